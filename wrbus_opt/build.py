@@ -1,0 +1,137 @@
+"""Build an instance folder from a real GTFS feed and real hourly weather files."""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from datetime import UTC, date, datetime
+from pathlib import Path
+
+import pandas as pd
+
+from wrbus_opt import __version__
+from wrbus_opt.errors import InputError
+from wrbus_opt.instance import write_instance
+from wrbus_opt.parameters import make_parameters
+
+
+def _sha256(path: Path) -> str:
+    if path.is_dir():
+        digest = hashlib.sha256()
+        for p in sorted(path.rglob("*")):
+            if p.is_file():
+                digest.update(p.name.encode())
+                digest.update(p.read_bytes())
+        return digest.hexdigest()
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def build_instance(
+    gtfs: str | Path,
+    weather_files: Sequence[str | Path],
+    service_date: date,
+    out: str | Path,
+    n_blocks: int | None = None,
+    seed: int | None = None,
+    name: str | None = None,
+    attribution: Sequence[str | Path] = (),
+    tz: str = "America/Toronto",
+) -> Path:
+    """Build ``out`` from ``gtfs`` (zip or folder) and ``weather_files`` (merged in order).
+
+    Parameters
+    ----------
+    gtfs : path
+        GTFS feed, zip or folder.
+    weather_files : sequence of path
+        Hourly weather files in any supported format; earlier files win where they overlap.
+    service_date : date
+        Service day whose blocks make the instance.
+    out : path
+        Instance folder to write (replaced atomically).
+    n_blocks, seed : int, optional
+        Sample this many usable multi-trip blocks with this seed (default: all blocks).
+    attribution : sequence of path
+        Markdown files (the data's SOURCE.md) whose text is copied into the instance SOURCE.md.
+    """
+    from wrbus_opt.data.gtfs import build_block_tables, read_feed
+    from wrbus_opt.data.weather import merge_weather, read_weather
+
+    if n_blocks is not None and seed is None:
+        raise InputError("--seed", None, "required with --blocks (sampling must be reproducible)")
+    gtfs = Path(gtfs)
+    if not gtfs.exists():
+        raise InputError(gtfs, None, "GTFS feed not found (expected a .zip file or a folder)")
+    if not weather_files:
+        raise InputError("--weather", None, "at least one weather file is required")
+    feed = read_feed(gtfs)
+    tables = build_block_tables(feed, service_date, n_blocks=n_blocks, seed=seed)
+    records = []
+    for wf in weather_files:
+        if not Path(wf).is_file():
+            raise InputError(wf, None, "weather file not found")
+        records.append(read_weather(wf, tz=tz))
+    series = merge_weather(records, tz=tz)
+    weather = series.frame
+    out = Path(out)
+    meta = {
+        "name": name or out.name,
+        "service_date": service_date.isoformat(),
+        "timezone": tz,
+        "built_with": f"wrbus_opt {__version__}",
+        "built_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "gtfs": gtfs.name,
+        "gtfs_sha256": _sha256(gtfs),
+        "weather_files": [Path(w).name for w in weather_files],
+        "sampled_blocks": -1 if n_blocks is None else int(n_blocks),
+        "sample_seed": -1 if seed is None else int(seed),
+        "weather_interpolated_hours": int(sum(series.interpolated_hours.values())),
+        "weather_long_gaps": len(series.long_gaps),
+    }
+    source_md = _source_markdown(meta, attribution, series)
+    tabs = {
+        "blocks": tables.blocks,
+        "trips": tables.trips,
+        "legs": tables.legs,
+        "layovers": tables.layovers,
+        "terminals": tables.terminals,
+        "weather": weather,
+    }
+    return write_instance(out, meta, make_parameters(), tabs, tables.rejected, source_md)
+
+
+def _source_markdown(meta: dict, attribution: Sequence[str | Path], series) -> str:
+    lines = [
+        f"# Instance `{meta['name']}`: sources and attribution",
+        "",
+        f"Built by `wrbus instance build` ({meta['built_with']}) from real public data:",
+        "",
+        f"- GTFS feed `{meta['gtfs']}` (sha256 `{meta['gtfs_sha256']}`), service date "
+        f"{meta['service_date']}"
+        + (
+            ""
+            if meta["sampled_blocks"] < 0
+            else f", {meta['sampled_blocks']} blocks sampled with seed {meta['sample_seed']}"
+        )
+        + ".",
+        f"- Hourly weather, merged in this priority: {', '.join(meta['weather_files'])}; "
+        f"{meta['weather_interpolated_hours']} short-gap hours interpolated, "
+        f"{meta['weather_long_gaps']} long gaps left missing.",
+        "",
+        "Parameter defaults and their sources: `wrbus_opt/parameters.csv`.",
+    ]
+    for path in attribution:
+        text = Path(path).read_text(encoding="utf-8").strip()
+        lines += ["", "---", "", f"## Attribution copied from `{Path(path).parent.name}/SOURCE.md`"]
+        lines += ["", text]
+    return "\n".join(lines) + "\n"
+
+
+def weather_summary(weather: pd.DataFrame) -> dict:
+    """Hours with temperature, first and last hour (UTC, ISO)."""
+    valid = weather.dropna(subset=["temp_c"])
+    return {
+        "weather_hours": int(len(valid)),
+        "weather_first": None if valid.empty else valid["time_utc"].min().isoformat(),
+        "weather_last": None if valid.empty else valid["time_utc"].max().isoformat(),
+    }

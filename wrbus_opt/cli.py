@@ -1,0 +1,200 @@
+"""The ``wrbus`` command: one entry point, one subcommand per job.
+
+Every subcommand is a thin layer over a library function; ``main(argv)`` is testable and returns
+the exit status. Bad input (:class:`~wrbus_opt.errors.InputError`) prints one line to stderr and
+returns 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from datetime import date
+from pathlib import Path
+
+from wrbus_opt import __version__
+from wrbus_opt.errors import InputError
+
+DEFAULT_INSTANCE = Path("instances/durham")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports errors as InputError (exit 2, one line)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise InputError(self.prog, None, message)
+
+
+def _date(value: str) -> date:
+    try:
+        return date.fromisoformat(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected YYYY-MM-DD, got {value!r}") from None
+
+
+def _dir(value: str) -> Path:
+    return Path(value)
+
+
+# --- instance --------------------------------------------------------------------------------
+
+
+def cmd_instance_build(args: argparse.Namespace) -> int:
+    from wrbus_opt.build import build_instance
+
+    out = build_instance(
+        gtfs=args.gtfs,
+        weather_files=args.weather,
+        service_date=args.service_date,
+        out=args.out,
+        n_blocks=args.blocks,
+        seed=args.seed,
+        name=args.name,
+        attribution=args.attribution or (),
+    )
+    print(f"wrote instance {out}")
+    return 0
+
+
+def cmd_instance_check(args: argparse.Namespace) -> int:
+    from wrbus_opt.check import format_summary, instance_summary
+    from wrbus_opt.instance import load_instance
+
+    summary = instance_summary(load_instance(args.dir))
+    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return 0
+
+
+# --- weather and gtfs ---------------------------------------------------------------------
+
+
+def cmd_weather_coldwaves(args: argparse.Namespace) -> int:
+    from wrbus_opt.data.coldwaves import daily_minima, detect_cold_waves
+    from wrbus_opt.instance import load_instance
+
+    inst = load_instance(args.dir)
+    result = detect_cold_waves(daily_minima(inst.weather), percentile=args.percentile)
+    rows = [
+        {
+            "start": w.start.isoformat(),
+            "end": w.end.isoformat(),
+            "days": w.days,
+            "min_c": round(w.min_c, 2),
+            "coldest_date": w.coldest_date.isoformat(),
+        }
+        for w in result.windows
+    ]
+    if args.json:
+        doc = {
+            "threshold_c": round(result.threshold_c, 3),
+            "windows": rows,
+            "coldest_day": result.coldest_day.isoformat(),
+            "coldest_day_min_c": round(result.coldest_day_min_c, 2),
+        }
+        print(json.dumps(doc, indent=2))
+        return 0
+    print(f"threshold (p{args.percentile:g} of daily minima): {result.threshold_c:.2f} degC")
+    print(f"{'start':<12}{'end':<12}{'days':>5}{'min_c':>8}  coldest")
+    for r in rows:
+        print(
+            f"{r['start']:<12}{r['end']:<12}{r['days']:>5}{r['min_c']:>8.2f}  {r['coldest_date']}"
+        )
+    print(
+        f"{len(rows)} windows; coldest day {result.coldest_day} at {result.coldest_day_min_c:.2f} degC"
+    )
+    return 0
+
+
+def cmd_weather_fetch(args: argparse.Namespace) -> int:
+    from wrbus_opt.data.fetch import fetch_nasa_power
+
+    path = fetch_nasa_power(
+        args.lat, args.lon, args.start, args.end, Path(args.out), fmt=args.format
+    )
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_gtfs_fetch(args: argparse.Namespace) -> int:
+    from wrbus_opt.data.fetch import fetch_gtfs
+
+    path = fetch_gtfs(args.url, Path(args.out))
+    print(f"wrote {path}")
+    return 0
+
+
+# --- parser ---------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``wrbus`` argument parser."""
+    parser = _Parser(prog="wrbus", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"wrbus_opt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    inst = sub.add_parser("instance", help="build and check instances")
+    isub = inst.add_subparsers(dest="instance_command", required=True, parser_class=_Parser)
+    b = isub.add_parser("build", help="build an instance from a GTFS feed and weather files")
+    b.add_argument("--gtfs", required=True, help="GTFS feed (.zip or folder)")
+    b.add_argument("--weather", required=True, action="append", help="hourly weather file (repeat)")
+    b.add_argument("--service-date", required=True, type=_date, help="YYYY-MM-DD")
+    b.add_argument("--blocks", type=int, help="sample N multi-trip blocks (default: all)")
+    b.add_argument("--seed", type=int, help="seed of the block sample")
+    b.add_argument("--name", help="instance name (default: the --out folder name)")
+    b.add_argument("--attribution", action="append", help="SOURCE.md to copy into the instance")
+    b.add_argument("--out", required=True, type=_dir, help="instance folder to write")
+    b.set_defaults(func=cmd_instance_build)
+    c = isub.add_parser("check", help="validate an instance and print its summary")
+    c.add_argument("dir", type=_dir)
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.set_defaults(func=cmd_instance_check)
+
+    wea = sub.add_parser("weather", help="weather tools")
+    wsub = wea.add_subparsers(dest="weather_command", required=True, parser_class=_Parser)
+    cw = wsub.add_parser("coldwaves", help="list the cold-wave windows of an instance")
+    cw.add_argument("dir", type=_dir)
+    cw.add_argument("--percentile", type=float, default=10.0)
+    cw.add_argument("--json", action="store_true")
+    cw.set_defaults(func=cmd_weather_coldwaves)
+    wf = wsub.add_parser("fetch", help="download hourly weather (needs internet)")
+    wf.add_argument("source", choices=["nasa-power"])
+    wf.add_argument("--lat", type=float, required=True)
+    wf.add_argument("--lon", type=float, required=True)
+    wf.add_argument("--start", type=_date, required=True)
+    wf.add_argument("--end", type=_date, required=True)
+    wf.add_argument("--format", choices=["csv", "json"], default="csv")
+    wf.add_argument("--out", required=True)
+    wf.set_defaults(func=cmd_weather_fetch)
+
+    gt = sub.add_parser("gtfs", help="GTFS tools")
+    gsub = gt.add_subparsers(dest="gtfs_command", required=True, parser_class=_Parser)
+    gf = gsub.add_parser("fetch", help="download a GTFS zip (needs internet)")
+    gf.add_argument("url")
+    gf.add_argument("--out", required=True)
+    gf.set_defaults(func=cmd_gtfs_fetch)
+
+    for register in EXTRA_COMMANDS:
+        register(sub)
+    return parser
+
+
+EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``wrbus`` with ``argv``; return the exit status (2 on bad input)."""
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"wrbus: error: {exc.one_line()}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("wrbus: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,192 @@
+"""The parameter catalogue: one table of every physical, cost, scenario and risk input.
+
+``parameters.csv`` (beside this module) holds, per parameter, its group, unit, type, default,
+valid range, the paper equation it feeds and its source. It is the single source of truth: the
+:class:`Parameters` dataclass is generated from it, ``instance.toml`` files are validated against
+it, and the README's parameter table is rendered from it.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from wrbus_opt.errors import InputError
+
+CATALOGUE_PATH = Path(__file__).with_name("parameters.csv")
+
+
+@dataclasses.dataclass(frozen=True)
+class ParameterSpec:
+    """One catalogue row.
+
+    Attributes
+    ----------
+    name : str
+        Identifier, with the unit in the name where it has one (``battery_usable_kwh``).
+    group : str
+        ``vehicle``, ``cabin``, ``heater``, ``charging``, ``cost``, ``scenario``, ``risk``,
+        ``weather``; the table of ``instance.toml`` it lives in.
+    unit, type : str
+        Unit (``1`` for dimensionless) and ``float`` or ``int``.
+    default, minimum, maximum : float
+        Default and inclusive valid range.
+    equation, source, description : str
+        Equation label of the seed paper it feeds, where the default comes from, meaning.
+    """
+
+    name: str
+    group: str
+    unit: str
+    type: str
+    default: float
+    minimum: float
+    maximum: float
+    equation: str
+    source: str
+    description: str
+
+    def coerce(self, value: Any, source: str | Path | None, where: str | None) -> float | int:
+        """Check ``value`` against type and range; return it as the catalogue's type."""
+        where = where or self.name
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(source, where, f"expected a number [{self.unit}], got {value!r}")
+        if self.type == "int":
+            if not float(value).is_integer():
+                raise InputError(source, where, f"expected an integer, got {value!r}")
+            value = int(value)
+        else:
+            value = float(value)
+        if not math.isfinite(value) or not (self.minimum <= value <= self.maximum):
+            raise InputError(
+                source,
+                where,
+                f"{value!r} is outside the valid range [{self.minimum:g}, {self.maximum:g}] "
+                f"{self.unit} ({self.description})",
+            )
+        return value
+
+
+def _read_catalogue(path: Path = CATALOGUE_PATH) -> dict[str, ParameterSpec]:
+    specs: dict[str, ParameterSpec] = {}
+    with path.open(newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            cast = int if row["type"] == "int" else float
+            specs[row["name"]] = ParameterSpec(
+                name=row["name"],
+                group=row["group"],
+                unit=row["unit"],
+                type=row["type"],
+                default=cast(float(row["default"])),
+                minimum=float(row["min"]),
+                maximum=float(row["max"]),
+                equation=row["equation"],
+                source=row["source"],
+                description=row["description"],
+            )
+    return specs
+
+
+CATALOGUE: dict[str, ParameterSpec] = _read_catalogue()
+GROUPS: tuple[str, ...] = tuple(dict.fromkeys(s.group for s in CATALOGUE.values()))
+
+
+def _make_parameters_class() -> type:
+    fields = [
+        (s.name, int if s.type == "int" else float, dataclasses.field(default=s.default))
+        for s in CATALOGUE.values()
+    ]
+    return dataclasses.make_dataclass(
+        "Parameters",
+        fields,
+        frozen=True,
+        namespace={"__doc__": "All catalogue parameters of an instance (see parameters.csv)."},
+    )
+
+
+Parameters = _make_parameters_class()
+Parameters.__module__ = __name__
+
+
+def make_parameters(
+    values: Mapping[str, Any] | None = None, source: str | Path | None = None
+) -> Any:
+    """Build validated :data:`Parameters` from a flat ``name -> value`` mapping.
+
+    Unknown names and out-of-range values raise :class:`InputError` naming ``source`` and the key.
+    Missing names take the catalogue default.
+    """
+    values = dict(values or {})
+    unknown = sorted(set(values) - set(CATALOGUE))
+    if unknown:
+        raise InputError(source, unknown[0], "unknown parameter (not in wrbus_opt/parameters.csv)")
+    checked = {k: CATALOGUE[k].coerce(v, source, k) for k, v in values.items()}
+    params = Parameters(**checked)
+    check_consistency(params, source)
+    return params
+
+
+def check_consistency(params: Any, source: str | Path | None = None) -> None:
+    """Cross-parameter checks that no single range can express."""
+    if params.soc_min >= params.soc_max:
+        raise InputError(
+            source, "soc_min", f"must be below soc_max ({params.soc_min} >= {params.soc_max})"
+        )
+
+
+def replace_parameters(params: Any, **changes: Any) -> Any:
+    """A copy of ``params`` with ``changes`` validated against the catalogue."""
+    merged = dataclasses.asdict(params) | changes
+    return make_parameters(merged)
+
+
+def parameters_from_toml(tables: Mapping[str, Any], source: str | Path | None = None) -> Any:
+    """Read the ``[parameters.<group>]`` tables of an ``instance.toml``.
+
+    Each parameter must sit in the table of its catalogue group.
+    """
+    flat: dict[str, Any] = {}
+    for group, table in tables.items():
+        if group not in GROUPS:
+            raise InputError(source, f"[parameters.{group}]", f"unknown group; expected {GROUPS}")
+        if not isinstance(table, Mapping):
+            raise InputError(source, f"[parameters.{group}]", "expected a table")
+        for name, value in table.items():
+            spec = CATALOGUE.get(name)
+            if spec is None:
+                raise InputError(source, f"parameters.{group}.{name}", "unknown parameter")
+            if spec.group != group:
+                raise InputError(
+                    source, f"parameters.{group}.{name}", f"belongs in [parameters.{spec.group}]"
+                )
+            flat[name] = value
+    return make_parameters(flat, source)
+
+
+def parameters_to_toml(params: Any) -> dict[str, dict[str, float | int]]:
+    """Group ``params`` into ``{group: {name: value}}`` for writing ``instance.toml``."""
+    out: dict[str, dict[str, float | int]] = {g: {} for g in GROUPS}
+    for name, spec in CATALOGUE.items():
+        out[spec.group][name] = getattr(params, name)
+    return out
+
+
+def annuity_factor(rate_per_year: float, lifetime_years: float) -> float:
+    """Capital recovery factor [1/a]: annual payment per unit of capital.
+
+    ``r / (1 - (1 + r)**-n)``, or ``1/n`` when ``r == 0``.
+    """
+    if rate_per_year == 0:
+        return 1.0 / lifetime_years
+    return rate_per_year / (1.0 - (1.0 + rate_per_year) ** (-lifetime_years))
+
+
+def daily_capital_usd(
+    capital_usd: float, rate_per_year: float, lifetime_years: float, days_per_year: float
+) -> float:
+    """Dailyised capital [USD/day]: annuity of ``capital_usd`` spread over ``days_per_year``."""
+    return capital_usd * annuity_factor(rate_per_year, lifetime_years) / days_per_year
