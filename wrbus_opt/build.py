@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import hashlib
 from collections.abc import Sequence
 from datetime import UTC, date, datetime
@@ -13,6 +14,8 @@ from wrbus_opt import __version__
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import write_instance
 from wrbus_opt.parameters import make_parameters
+
+EPW_TEMPLATE_FILE = "template.epw.gz"
 
 
 def _sha256(path: Path) -> str:
@@ -36,6 +39,7 @@ def build_instance(
     name: str | None = None,
     attribution: Sequence[str | Path] = (),
     tz: str = "America/Toronto",
+    epw_template: str | Path | None = None,
 ) -> Path:
     """Build ``out`` from ``gtfs`` (zip or folder) and ``weather_files`` (merged in order).
 
@@ -53,6 +57,10 @@ def build_instance(
         Sample this many usable multi-trip blocks with this seed (default: all blocks).
     attribution : sequence of path
         Markdown files (the data's SOURCE.md) whose text is copied into the instance SOURCE.md.
+    epw_template : path, optional
+        Typical-year EPW (``.epw`` or ``.epw.gz``) of the place, copied into the instance as
+        ``template.epw.gz``: the EnergyPlus reference and the energy models take the fields the
+        record lacks from it.
     """
     from wrbus_opt.data.gtfs import build_block_tables, read_feed
     from wrbus_opt.data.weather import merge_weather, read_weather
@@ -88,6 +96,12 @@ def build_instance(
         "weather_interpolated_hours": int(sum(series.interpolated_hours.values())),
         "weather_long_gaps": len(series.long_gaps),
     }
+    extra: dict[str, bytes] = {}
+    if epw_template is not None:
+        raw = Path(epw_template).read_bytes()
+        extra[EPW_TEMPLATE_FILE] = raw if raw[:2] == b"\x1f\x8b" else gzip.compress(raw, 9, mtime=0)
+        meta["epw_template"] = EPW_TEMPLATE_FILE
+        meta["epw_template_source"] = Path(epw_template).name
     source_md = _source_markdown(meta, attribution, series)
     tabs = {
         "blocks": tables.blocks,
@@ -97,7 +111,9 @@ def build_instance(
         "terminals": tables.terminals,
         "weather": weather,
     }
-    return write_instance(out, meta, make_parameters(), tabs, tables.rejected, source_md)
+    return write_instance(
+        out, meta, make_parameters(), tabs, tables.rejected, source_md, extra_files=extra
+    )
 
 
 def _source_markdown(meta: dict, attribution: Sequence[str | Path], series) -> str:

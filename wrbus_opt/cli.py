@@ -53,6 +53,7 @@ def cmd_instance_build(args: argparse.Namespace) -> int:
         seed=args.seed,
         name=args.name,
         attribution=args.attribution or (),
+        epw_template=args.epw_template,
     )
     print(f"wrote instance {out}")
     return 0
@@ -125,6 +126,50 @@ def cmd_gtfs_fetch(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- energy ----------------------------------------------------------------------------------
+
+
+def cmd_energyplus_run(args: argparse.Namespace) -> int:
+    from wrbus_opt.energy.energyplus import energyplus_reference
+    from wrbus_opt.instance import load_instance
+
+    inst = load_instance(args.dir)
+    template = _epw_template(inst)
+    outdir = Path(args.dir) / "energyplus"
+    result = energyplus_reference(inst.weather, template, outdir, year=args.year)
+    _gzip_in_place(outdir / "reference.epw")
+    hourly = result.hourly
+    print(
+        f"EnergyPlus {result.energyplus_version}: {len(hourly)} h in {result.elapsed_s:.1f} s, "
+        f"annual heating {hourly['heating_kwh'].sum():,.0f} kWh -> {outdir}"
+    )
+    return 0
+
+
+def _gzip_in_place(path: Path) -> Path:
+    """Replace ``path`` by ``path.gz`` (atomically; deterministic bytes)."""
+    import gzip
+    import os
+
+    target = path.with_name(path.name + ".gz")
+    tmp = target.with_name(target.name + ".tmp")
+    tmp.write_bytes(gzip.compress(path.read_bytes(), 9, mtime=0))
+    os.replace(tmp, target)
+    path.unlink()
+    return target
+
+
+def _epw_template(inst) -> Path:
+    name = inst.meta.get("epw_template")
+    if not name:
+        raise InputError(
+            inst.path / "instance.toml",
+            "instance.epw_template",
+            "missing: rebuild the instance with --epw-template FILE",
+        )
+    return Path(inst.path) / str(name)
+
+
 # --- parser ---------------------------------------------------------------------------------
 
 
@@ -144,6 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seed", type=int, help="seed of the block sample")
     b.add_argument("--name", help="instance name (default: the --out folder name)")
     b.add_argument("--attribution", action="append", help="SOURCE.md to copy into the instance")
+    b.add_argument("--epw-template", help="typical-year EPW of the place (copied in)")
     b.add_argument("--out", required=True, type=_dir, help="instance folder to write")
     b.set_defaults(func=cmd_instance_build)
     c = isub.add_parser("check", help="validate an instance and print its summary")
@@ -174,6 +220,13 @@ def build_parser() -> argparse.ArgumentParser:
     gf.add_argument("url")
     gf.add_argument("--out", required=True)
     gf.set_defaults(func=cmd_gtfs_fetch)
+
+    ep = sub.add_parser("energyplus", help="EnergyPlus bus-cabin reference")
+    esub = ep.add_subparsers(dest="energyplus_command", required=True, parser_class=_Parser)
+    er = esub.add_parser("run", help="regenerate the cached 8,760 h reference of an instance")
+    er.add_argument("dir", type=_dir)
+    er.add_argument("--year", type=int, help="reference year (default: coldest full year)")
+    er.set_defaults(func=cmd_energyplus_run)
 
     for register in EXTRA_COMMANDS:
         register(sub)

@@ -54,6 +54,8 @@ TABLE_COLUMNS: dict[str, tuple[str, ...]] = {
 }  # fmt: skip
 TABLE_FILES = {name: f"{name}.parquet" for name in TABLE_COLUMNS}
 REJECTED_FILE = "rejected_blocks.csv"
+HASH_EXCLUDED_DIRS = ("energyplus_out", "__pycache__")
+"""Scratch folders inside an instance that are not part of its data (not hashed, not shipped)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -267,9 +269,10 @@ def instance_hash(folder: str | Path) -> str:
     folder = Path(folder)
     digest = hashlib.sha256()
     for path in sorted(p for p in folder.rglob("*") if p.is_file()):
-        rel = path.relative_to(folder).as_posix()
-        if rel.startswith(".") or "/." in rel or "__pycache__" in rel:
+        rel = path.relative_to(folder)
+        if any(part.startswith(".") or part in HASH_EXCLUDED_DIRS for part in rel.parts):
             continue
+        rel = rel.as_posix()
         digest.update(rel.encode())
         digest.update(hashlib.sha256(path.read_bytes()).digest())
     return digest.hexdigest()

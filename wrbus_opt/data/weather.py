@@ -27,6 +27,7 @@ Every reader returns a :class:`WeatherRecord` whose ``frame`` has the columns of
 from __future__ import annotations
 
 import csv
+import gzip
 import json
 import math
 import os
@@ -172,11 +173,16 @@ class _Rows:
 
 
 def _read_text(path: Path) -> str:
-    """File content as text: UTF-8 (BOM stripped) or, failing that, latin-1."""
+    """File content as text (gunzipped if ``.gz``): UTF-8 (BOM stripped) or, failing that, latin-1."""
     try:
         raw = path.read_bytes()
     except OSError as exc:
         raise InputError(path, None, f"cannot read weather file: {exc.strerror}") from exc
+    if path.suffix == ".gz":
+        try:
+            raw = gzip.decompress(raw)
+        except (OSError, EOFError) as exc:
+            raise InputError(path, None, f"not a valid gzip file: {exc}") from exc
     if not raw.strip():
         raise InputError(path, None, "empty file; expected hourly weather data")
     try:

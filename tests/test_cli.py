@@ -1,0 +1,111 @@
+"""The wrbus command line: shipped instances check out, bad input exits 2 with one line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from tiny_instance import write_tiny_instance
+
+from wrbus_opt.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_check_json_keys_on_tiny_instance(tmp_path, capsys):
+    folder = write_tiny_instance(tmp_path / "tiny")
+    code, out, err = run(["instance", "check", folder, "--json"], capsys)
+    assert code == 0, err
+    doc = json.loads(out)
+    contract = (
+        "blocks trips legs block_km_min block_km_median block_km_max terminals "
+        "chargeable_layovers imputed_distance_legs weather_hours weather_first weather_last "
+        "cold_wave_windows coldest_day coldest_day_min_c"
+    ).split()
+    assert set(contract) <= set(doc)
+    assert (doc["blocks"], doc["trips"], doc["legs"]) == (2, 5, 7)
+    # block A 14 km, block B 30 km (tiny_instance.py)
+    assert (doc["block_km_min"], doc["block_km_max"]) == (14.0, 30.0)
+    # layovers of 1200, 1800, 1800 s, all >= the 300 s minimum
+    assert doc["chargeable_layovers"] == 3
+    assert doc["imputed_distance_legs"] == 1  # one haversine leg
+    assert doc["coldest_day"] == "2017-01-10"
+    assert doc["coldest_day_min_c"] == -15.0
+    assert doc["weather_hours"] == 480
+
+
+@pytest.mark.parametrize(
+    ("name", "blocks", "trips"),
+    # Counted independently from the raw feeds with plain pandas (trips of the services active
+    # on Wednesday 2026-03-18 that carry a block_id): Durham Weekday + Overnight services,
+    # Kingston calendar_dates services 1742, 1743, 1748.
+    [("durham", 226, 2453), ("kingston", 99, 1506)],
+)
+def test_shipped_instances(name, blocks, trips, capsys):
+    code, out, err = run(["instance", "check", REPO / "instances" / name, "--json"], capsys)
+    assert code == 0, err
+    doc = json.loads(out)
+    assert (doc["blocks"], doc["trips"]) == (blocks, trips)
+    assert doc["cold_wave_windows"] > 0
+    assert doc["coldest_day_min_c"] < -15
+
+
+def test_bad_input_is_one_line_exit_2(tmp_path, capsys):
+    code, out, err = run(["instance", "check", tmp_path], capsys)
+    assert code == 2
+    assert err.count("\n") == 1 and "no instance.toml" in err and "Traceback" not in err
+
+
+def test_bad_date_and_unknown_flag(tmp_path, capsys):
+    code, _, err = run(
+        ["instance", "build", "--gtfs", "x.zip", "--weather", "w.csv", "--service-date",
+         "2026-13-01", "--out", tmp_path / "o"],
+        capsys,
+    )  # fmt: skip
+    assert code == 2 and "YYYY-MM-DD" in err
+    code, _, err = run(["instance", "check", tmp_path, "--bogus"], capsys)
+    assert code == 2 and "--bogus" in err
+
+
+def test_build_missing_feed_names_it(tmp_path, capsys):
+    code, _, err = run(
+        ["instance", "build", "--gtfs", tmp_path / "none.zip", "--weather", "w.csv",
+         "--service-date", "2026-03-18", "--out", tmp_path / "o"],
+        capsys,
+    )  # fmt: skip
+    assert code == 2 and "none.zip" in err
+    assert not (tmp_path / "o").exists()
+
+
+def _digest(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+
+
+def test_build_from_real_cut_feed_and_weather_leaves_inputs_untouched(tmp_path, capsys):
+    data = Path(__file__).parent / "data"
+    feed = data / "gtfs" / "kingston_cut"
+    weather = [data / "weather" / "eccc_legacy_2017-01_cut.csv"]
+    before = _digest(feed) | _digest(data / "weather")
+    out = tmp_path / "kc"
+    code, _, err = run(
+        ["instance", "build", "--gtfs", feed, *[a for w in weather for a in ("--weather", w)],
+         "--service-date", "2026-03-17", "--epw-template", data / "weather" /
+         "epw_toronto_cwec_cut.epw", "--out", out],
+        capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    assert _digest(feed) | _digest(data / "weather") == before
+    code, out_text, err = run(["instance", "check", out, "--json"], capsys)
+    assert code == 0, err
+    doc = json.loads(out_text)
+    # kingston_cut is one real block (568927) of three trips; 49 stop_times rows -> 46 legs
+    assert (doc["blocks"], doc["trips"]) == (1, 3)
+    assert doc["legs"] == 49 - 3
+    assert (out / "template.epw.gz").is_file()
