@@ -1,0 +1,265 @@
+"""Timetable arrays, day weather and THE leg-energy function on a hand-made timetable."""
+
+from __future__ import annotations
+
+from datetime import date
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from wrbus_opt.energy.legs import (
+    DayWeather,
+    day_weather,
+    leg_energy,
+    timetable_from_tables,
+)
+from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.traction import traction_energy
+from wrbus_opt.errors import InputError
+from wrbus_opt.parameters import make_parameters
+
+DAY = date(2019, 1, 21)
+
+
+def _tables():
+    """Block A: trip 0 (2 legs) + deadhead, layover, trip 1 (1 leg). Block B: one trip past
+    midnight (departs 24:30)."""
+    legs = pd.DataFrame(
+        [
+            ("A", 0, 0, "revenue", 6 * 3600, 120, 30, 0.8),
+            ("A", 1, 0, "revenue", 6 * 3600 + 150, 90, 0, 0.5),
+            ("A", 2, 0, "deadhead", 6 * 3600 + 240, 300, 0, 2.0),
+            ("A", 3, 1, "revenue", 7 * 3600 + 600, 0, 20, 0.3),
+            ("B", 0, 0, "revenue", 24 * 3600 + 1800, 100, 0, 0.6),
+        ],
+        columns=["block_id", "leg_seq", "trip_seq", "kind", "depart_s", "duration_s",
+                 "dwell_s", "distance_km"],
+    )  # fmt: skip
+    trips = pd.DataFrame(
+        [
+            ("A", "a0", 0, 6 * 3600, 6 * 3600 + 240),
+            ("A", "a1", 1, 7 * 3600 + 600, 7 * 3600 + 620),
+            ("B", "b0", 0, 24 * 3600 + 1800, 24 * 3600 + 1900),
+        ],
+        columns=["block_id", "trip_id", "trip_seq", "start_s", "end_s"],
+    )
+    lay = pd.DataFrame(
+        [("A", 0, "T1", 6 * 3600 + 540, 7 * 3600 + 600, 3660)],
+        columns=["block_id", "after_trip_seq", "terminal_id", "start_s", "end_s", "duration_s"],
+    )
+    blocks = pd.DataFrame({"block_id": ["B", "A"]})
+    terminals = pd.DataFrame({"terminal_id": ["T0", "T1"]})
+    return blocks, trips, legs, lay, terminals
+
+
+def _weather(temp_c: float | np.ndarray = -15.0, hours: int = 36) -> DayWeather:
+    temp = np.broadcast_to(np.asarray(temp_c, dtype=float), (hours,)).copy()
+    return DayWeather(
+        day=DAY,
+        hour_start_local=np.datetime64("2019-01-21T00", "h") + np.arange(hours),
+        temp_c=temp,
+        rh_pct=np.full(hours, 70.0),
+        wind_ms=np.full(hours, 3.0),
+    )
+
+
+@pytest.fixture
+def tt():
+    return timetable_from_tables(*_tables())
+
+
+def _policy(tt, heater=False, buffer=1.0):
+    return np.full(tt.n_blocks, heater, dtype=bool), np.full(tt.n_blocks, buffer)
+
+
+class _Ensemble:
+    """Three members with constant factors and variance (a stand-in for the Sci-ML model)."""
+
+    name = "toy-ensemble"
+    n_members = 3
+    means = np.array([0.9, 1.0, 1.1])
+    var = 0.01
+
+    def cabin_factor(self, temp_c, rh_pct, wind_ms, hour_local):
+        h = len(temp_c)
+        return np.repeat(self.means[:, None], h, axis=1), np.full((3, h), self.var)
+
+
+def test_timetable_arrays(tt):
+    assert tt.block_ids.tolist() == ["A", "B"]
+    assert tt.leg_block.tolist() == [0, 0, 0, 0, 1]
+    assert tt.leg_trip.tolist() == [0, 0, 0, 1, 2]
+    assert tt.trip_first_leg.tolist() == [0, 3, 4]
+    assert tt.trip_last_leg.tolist() == [2, 3, 4]
+    assert tt.block_first_trip.tolist() == [0, 2] and tt.block_n_trips.tolist() == [2, 1]
+    assert tt.lay_after_trip.tolist() == [True, False, False]
+    assert tt.lay_terminal.tolist() == [1, -1, -1]
+    assert tt.lay_duration_s.tolist() == [3660.0, 0.0, 0.0]
+    assert tt.trip_running_s.tolist() == [240.0, 20.0, 100.0]
+    assert tt.leg_is_deadhead.tolist() == [False, False, True, False, False]
+
+
+def test_timetable_rejects_leg_of_unknown_trip():
+    blocks, trips, legs, lay, terminals = _tables()
+    legs.loc[4, "trip_seq"] = 5
+    with pytest.raises(InputError, match="no such trip"):
+        timetable_from_tables(blocks, trips, legs, lay, terminals)
+
+
+def test_timetable_rejects_layover_after_last_trip():
+    blocks, trips, legs, lay, terminals = _tables()
+    lay.loc[0, "after_trip_seq"] = 1
+    with pytest.raises(InputError, match="last trip"):
+        timetable_from_tables(blocks, trips, legs, lay, terminals)
+
+
+def test_totals_equal_hand_sum(tt):
+    p = make_parameters()
+    temp = np.linspace(-20.0, -5.0, 36)
+    w = _weather(temp)
+    heater, buffer = _policy(tt)
+    e = leg_energy(tt, w, p, PhysicsModel(), heater, buffer)
+    np.testing.assert_allclose(e.total_kwh, e.traction_kwh + e.cabin_kwh + e.aux_kwh - e.regen_kwh)
+    # leg 0 by hand: hour 6, one stop over 150 s, 20 occupants, no heater
+    t0 = temp[6]
+    rho = p.air_pressure_pa / (287.05 * (t0 + 273.15))
+    vol = p.cabin_length_m * p.cabin_width_m * p.cabin_height_m
+    m_dot = rho * (p.infiltration_base_ach * vol + p.door_exchange_m3_per_stop * 3600 / 150) / 3600
+    dt = p.cabin_setpoint_c - t0
+    q = p.cabin_ua_kw_per_k * dt + m_dot * p.air_cp_kj_per_kg_k * dt - p.occupants * 0.075
+    c = max(p.cop_min, p.cop_ref - p.cop_slope_per_k * max(p.cop_ref_temp_c - t0, 0))
+    assert e.cabin_kwh[0] == pytest.approx(q / c * 150 / 3600, rel=1e-12)
+    assert e.aux_kwh[0] == pytest.approx(p.aux_power_kw * 150 / 3600, rel=1e-12)
+    tr = traction_energy(np.array([0.8]), np.array([120.0]), t0, p)
+    assert e.traction_kwh[0] == pytest.approx(tr.traction_kwh[0], rel=1e-12)
+    # the deadhead (leg 2): doors closed, driver only, hour 6
+    q_dh = (
+        p.cabin_ua_kw_per_k + rho * p.infiltration_base_ach * vol / 3600 * p.air_cp_kj_per_kg_k
+    ) * dt
+    q_dh -= 1 * 0.075
+    assert e.cabin_kwh[2] == pytest.approx(q_dh / c * 300 / 3600, rel=1e-12)
+    # the layover after trip 0 (hour 6): same closed-door conditions for 3660 s, plus aux
+    assert e.lay_kwh[0] == pytest.approx((q_dh / c + p.aux_power_kw) * 3660 / 3600, rel=1e-12)
+    assert e.lay_kwh[1:].tolist() == [0.0, 0.0]
+    # block B departs 24:30: it reads hour 24 (next day's 00:00)
+    t24 = temp[24]
+    tr_b = traction_energy(np.array([0.6]), np.array([100.0]), t24, p)
+    assert e.traction_kwh[4] == pytest.approx(tr_b.traction_kwh[0], rel=1e-12)
+    assert e.cabin_sd_kwh.max() == 0.0 and e.lay_sd_kwh.max() == 0.0
+    assert (e.fuel_l == 0).all()
+
+
+def test_heater_adds_fuel_and_never_raises_electric(tt):
+    p = make_parameters()
+    w = _weather(-20.0)
+    off = leg_energy(tt, w, p, PhysicsModel(), *_policy(tt, heater=False))
+    on = leg_energy(tt, w, p, PhysicsModel(), *_policy(tt, heater=True))
+    # condition P_par <= min(Q, eta P)/COP holds at -20 degC on every leg with time > 0
+    moving = (tt.leg_duration_s + tt.leg_dwell_s) > 0
+    assert (on.cabin_kwh[moving] < off.cabin_kwh[moving]).all()
+    assert (on.fuel_l[moving] > 0).all() and on.lay_fuel_l[0] > 0
+    assert on.lay_kwh[0] < off.lay_kwh[0]
+    np.testing.assert_array_equal(on.traction_kwh, off.traction_kwh)
+
+
+def test_colder_weather_never_lowers_cabin_energy(tt):
+    p = make_parameters()
+    for heater in (False, True):
+        pol = _policy(tt, heater=heater)
+        prev = None
+        for temp in (10.0, 0.0, -10.0, -20.0, -35.0):
+            e = leg_energy(tt, _weather(temp), p, PhysicsModel(), *pol)
+            if prev is not None:
+                assert (e.cabin_kwh >= prev.cabin_kwh).all()
+                assert (e.lay_kwh >= prev.lay_kwh).all()
+                assert (e.fuel_l >= prev.fuel_l).all()
+            prev = e
+    # the forecast offset is the same as colder weather
+    a = leg_energy(tt, _weather(-10.0), p, PhysicsModel(), *_policy(tt), temp_offset_c=-5.0)
+    b = leg_energy(tt, _weather(-15.0), p, PhysicsModel(), *_policy(tt))
+    np.testing.assert_allclose(a.cabin_kwh, b.cabin_kwh, rtol=1e-12)
+
+
+def test_buffer_raises_layover_energy_linearly(tt):
+    p = make_parameters()
+    w = _weather(-15.0)
+    lay = [
+        leg_energy(tt, w, p, PhysicsModel(), *_policy(tt, buffer=b)).lay_kwh[0]
+        for b in (1.0, 1.5, 2.0, 3.0)
+    ]
+    step = lay[1] - lay[0]
+    assert step > 0
+    assert lay[2] - lay[0] == pytest.approx(2 * step, rel=1e-12)
+    assert lay[3] - lay[0] == pytest.approx(4 * step, rel=1e-12)
+    # per added second: cabin + aux power at layover conditions; trip 0 runs 240 s
+    rate_kw = lay[0] / (3660 / 3600)
+    assert step == pytest.approx(rate_kw * 0.5 * 240 / 3600, rel=1e-12)
+
+
+def test_ensemble_member_vs_mean(tt):
+    p = make_parameters()
+    w = _weather(-15.0)
+    pol = _policy(tt)  # no heater: electric energy is linear in the factor
+    ens = _Ensemble()
+    phys = leg_energy(tt, w, p, PhysicsModel(), *pol)
+    mean = leg_energy(tt, w, p, ens, *pol)
+    members = [leg_energy(tt, w, p, ens, *pol, member=m) for m in range(3)]
+    np.testing.assert_allclose(mean.cabin_kwh, phys.cabin_kwh, rtol=1e-12)
+    np.testing.assert_allclose(
+        np.mean([m.cabin_kwh for m in members], axis=0), mean.cabin_kwh, rtol=1e-12
+    )
+    np.testing.assert_allclose(members[2].cabin_kwh, 1.1 * phys.cabin_kwh, rtol=1e-12)
+    # eq ens_var: 0.01 + mean((mu - 1)^2) = 0.01 + 0.02/3
+    sd_f = np.sqrt(0.01 + 0.02 / 3)
+    np.testing.assert_allclose(mean.cabin_sd_kwh, sd_f * phys.cabin_kwh, rtol=1e-12)
+    np.testing.assert_allclose(members[0].cabin_sd_kwh, 0.1 * phys.cabin_kwh, rtol=1e-12)
+    # traction and aux do not depend on the cabin model
+    np.testing.assert_array_equal(mean.traction_kwh, phys.traction_kwh)
+    with pytest.raises(InputError, match="member"):
+        leg_energy(tt, w, p, ens, *pol, member=3)
+
+
+def test_bad_inputs_rejected(tt):
+    with pytest.raises(InputError, match="drivetrain_efficiency"):
+        make_parameters({"drivetrain_efficiency": 1.5})
+    p = make_parameters()
+    w = _weather(-10.0)
+    heater, buffer = _policy(tt)
+    with pytest.raises(InputError, match="buffer.*block B"):
+        leg_energy(tt, w, p, PhysicsModel(), heater, np.array([1.0, 0.9]))
+    with pytest.raises(InputError, match="heater"):
+        leg_energy(tt, w, p, PhysicsModel(), np.zeros(3, bool), buffer)
+    with pytest.raises(InputError, match="hour 24"):
+        leg_energy(tt, _weather(-10.0, hours=24), p, PhysicsModel(), heater, buffer)
+
+
+def _weather_frame(start_local: str, hours: int) -> pd.DataFrame:
+    local = pd.date_range(start_local, periods=hours, freq="h", tz="America/Toronto")
+    return pd.DataFrame(
+        {
+            "time_utc": local.tz_convert("UTC"),
+            "time_local": local.tz_localize(None),
+            "temp_c": -10.0 - np.arange(hours) * 0.1,
+            "rh_pct": 60.0,
+            "wind_ms": 2.0,
+        }
+    )
+
+
+def test_day_weather_cuts_from_local_midnight():
+    frame = _weather_frame("2019-01-20 00:00", 96)
+    w = day_weather(frame, DAY, hours=36)
+    assert w.hours == 36
+    assert w.hour_start_local[0] == np.datetime64("2019-01-21T00", "h")
+    assert w.hour_start_local[25] == np.datetime64("2019-01-22T01", "h")
+    np.testing.assert_allclose(w.temp_c, -10.0 - np.arange(24, 60) * 0.1)
+
+
+def test_day_weather_missing_hour_names_day_and_hour():
+    frame = _weather_frame("2019-01-20 00:00", 96)
+    frame.loc[24 + 7, "temp_c"] = np.nan
+    with pytest.raises(InputError, match=r"day 2019-01-21, hour 7 .*temp_c"):
+        day_weather(frame, DAY)
+    with pytest.raises(InputError, match="does not cover"):
+        day_weather(frame, date(2019, 3, 1))
