@@ -170,6 +170,57 @@ def _epw_template(inst) -> Path:
     return Path(inst.path) / str(name)
 
 
+# --- simulation ----------------------------------------------------------------------------
+
+
+def _model(inst, name: str):
+    from wrbus_opt.energy.registry import load_energy_model
+
+    return load_energy_model(inst, name)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from wrbus_opt.instance import load_instance
+    from wrbus_opt.simulate.experiments import run_simulate
+
+    inst = load_instance(args.dir)
+    res = run_simulate(
+        args.dir,
+        args.out,
+        day=args.day,
+        draws=args.draws,
+        ffh=args.ffh,
+        buffer=args.buffer,
+        opportunity_charging=args.opportunity_charging,
+        plan=args.plan,
+        model=_model(inst, args.model),
+        seed=args.seed,
+    )
+    fleet = res.fleet
+    print(json.dumps(fleet, indent=2, default=str) if isinstance(fleet, dict) else fleet)
+    print(f"wrote {args.out}/blocks.csv, days.csv, fleet.json")
+    return 0
+
+
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    from wrbus_opt.instance import load_instance
+    from wrbus_opt.simulate.experiments import run_benchmark
+
+    inst = load_instance(args.dir)
+    tables = run_benchmark(
+        inst, _model(inst, args.model), Path(args.out), draws=args.draws, seed=args.seed
+    )
+    print(tables["policies"].to_string(index=False))
+    print(f"wrote {args.out}/policies.csv, ablation.csv, envelope.csv, figures, summary.md")
+    return 0
+
+
+def _add_model_arg(p: argparse.ArgumentParser) -> None:
+    from wrbus_opt.energy.registry import DEFAULT_MODEL, MODEL_NAMES
+
+    p.add_argument("--model", choices=MODEL_NAMES, default=DEFAULT_MODEL, help="energy model")
+
+
 # --- parser ---------------------------------------------------------------------------------
 
 
@@ -227,6 +278,27 @@ def build_parser() -> argparse.ArgumentParser:
     er.add_argument("dir", type=_dir)
     er.add_argument("--year", type=int, help="reference year (default: coldest full year)")
     er.set_defaults(func=cmd_energyplus_run)
+
+    sim = sub.add_parser("simulate", help="Monte Carlo block feasibility of one policy or plan")
+    sim.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)
+    sim.add_argument("--day", type=_date, help="service day's weather (default: coldest)")
+    sim.add_argument("--draws", type=int, help="draws (default: instance draws_per_day)")
+    sim.add_argument("--ffh", type=float, default=0.0, help="fraction of buses with a heater")
+    sim.add_argument("--buffer", type=float, default=1.0, help="schedule buffer factor >= 1")
+    sim.add_argument("--opportunity-charging", action="store_true")
+    sim.add_argument("--plan", help="plan.json from wrbus solve (overrides the policy flags)")
+    sim.add_argument("--seed", type=int)
+    _add_model_arg(sim)
+    sim.add_argument("--out", required=True, type=_dir)
+    sim.set_defaults(func=cmd_simulate)
+
+    bm = sub.add_parser("benchmark", help="the seed's policy benchmark, ablation and envelope")
+    bm.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)
+    bm.add_argument("--draws", type=int)
+    bm.add_argument("--seed", type=int)
+    _add_model_arg(bm)
+    bm.add_argument("--out", required=True, type=_dir)
+    bm.set_defaults(func=cmd_benchmark)
 
     for register in EXTRA_COMMANDS:
         register(sub)

@@ -20,6 +20,7 @@ convention: values past 86,400 are after midnight of the next calendar day).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import os
 import shutil
@@ -89,6 +90,22 @@ class Instance:
     weather: pd.DataFrame
     rejected: pd.DataFrame
     meta: Mapping[str, Any]
+
+    @functools.cached_property
+    def model_weather(self) -> pd.DataFrame:
+        """Hourly energy-model inputs: ``weather`` with RH and wind completed from the template.
+
+        Hours whose RH or wind the record lacks take the instance's typical-year EPW value of the
+        same hour of the year (flagged ``<var>_from_template``; see
+        :func:`wrbus_opt.energy.model_weather.model_weather`). Without a template, the record as
+        it is.
+        """
+        name = self.meta.get("epw_template")
+        if not name or self.path is None:
+            return self.weather
+        from wrbus_opt.energy.model_weather import model_weather
+
+        return model_weather(self.weather, Path(self.path) / str(name), self.timezone)
 
 
 def _require_columns(df: pd.DataFrame, table: str, file: Path) -> None:

@@ -1,0 +1,183 @@
+"""Tests of the pure-data scenario generator: statistics, common random numbers, seeding."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import date, datetime
+
+import numpy as np
+import pytest
+from test_kernel import make_timetable
+
+from wrbus_opt.energy.legs import DayWeather, leg_energy
+from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.errors import InputError
+from wrbus_opt.parameters import make_parameters
+from wrbus_opt.scenarios import DEFAULT_TRACTION_CV, ScenarioSpec, draw_scenarios, scenario_normals
+
+DAY1, DAY2 = date(2019, 1, 21), date(2019, 1, 22)
+PARAMS = make_parameters({})
+
+
+@dataclass(frozen=True)
+class ThreeMembers:
+    """Test ensemble: member factors 0.7, 1.0, 1.4 with factor sd 0.1 each."""
+
+    name: str = "three"
+
+    @property
+    def n_members(self) -> int:
+        return 3
+
+    def cabin_factor(self, temp_c, rh_pct, wind_ms, hour_local):
+        h = np.asarray(temp_c).shape[-1]
+        mean = np.repeat(np.array([[0.7], [1.0], [1.4]]), h, axis=1)
+        return mean, np.full((3, h), 0.1**2)
+
+
+def weather(day, temp_c=-15.0):
+    t0 = np.datetime64(datetime(day.year, day.month, day.day), "h")
+    hours = t0 + np.arange(36)
+    temp = temp_c + 2.0 * np.sin(np.arange(36) / 5.0)
+    return DayWeather(day, hours, temp, np.full(36, 70.0), np.full(36, 3.0))
+
+
+def timetable():
+    blocks = [[[1.0, 0.8, 1.2]] * 4, [[0.6, 0.9]] * 3, [[1.5]] * 2]
+    tt = make_timetable(blocks)
+    return tt
+
+
+def spec(days=(DAY1,), draws=50, seed=7, realised=True, noise=1.0, sd_c=1.5):
+    return ScenarioSpec(tuple(days), draws, seed, sd_c, noise, realised)
+
+
+def block_energy(tt, draws):
+    leg = np.asarray(draws.leg_kwh, dtype=np.float64)
+    lay = np.asarray(draws.lay_kwh, dtype=np.float64)
+    n_b = len(tt.block_ids)
+    return np.stack(
+        [np.bincount(tt.leg_block, leg[:, s], n_b) + np.bincount(tt.trip_block, lay[:, s], n_b)
+         for s in range(leg.shape[1])], axis=1,
+    )  # fmt: skip
+
+
+def test_block_energy_variance_matches_analytic_member_model():
+    tt = timetable()
+    model = ThreeMembers()
+    n_b = len(tt.block_ids)
+    heater, buffer = np.zeros(n_b, bool), np.ones(n_b)
+    w = weather(DAY1)
+    r = 3000
+    d = draw_scenarios(tt, {DAY1: w}, PARAMS, model, spec(draws=r), heater, buffer)
+    e_b = block_energy(tt, d)
+    # independent calculation: mixture over members of (mean, independent noise variance)
+    mu, var, mu_leg = [], [], []
+    for m in range(3):
+        le = leg_energy(tt, w, PARAMS, model, heater, buffer, member=m)
+        mu_leg.append(le.total_kwh)
+        mu.append(np.bincount(tt.leg_block, le.total_kwh, n_b)
+                  + np.bincount(tt.trip_block, le.lay_kwh, n_b))  # fmt: skip
+        v_leg = le.cabin_sd_kwh**2 + (DEFAULT_TRACTION_CV * le.traction_kwh) ** 2
+        var.append(np.bincount(tt.leg_block, v_leg, n_b)
+                   + np.bincount(tt.trip_block, le.lay_sd_kwh**2, n_b))  # fmt: skip
+        assert np.all(le.total_kwh > 6 * np.sqrt(v_leg))  # truncation at 0 is negligible
+    mu, var = np.array(mu), np.array(var)
+    mean_expected = mu.mean(axis=0)
+    var_expected = var.mean(axis=0) + mu.var(axis=0)
+    assert np.all(mu.var(axis=0) > var.mean(axis=0))  # shared member error dominates
+    se_mean = np.sqrt(var_expected / r)
+    np.testing.assert_array_less(np.abs(e_b.mean(axis=1) - mean_expected), 4 * se_mean)
+    np.testing.assert_allclose(e_b.var(axis=1, ddof=1), var_expected, rtol=0.12)
+    # legs of different blocks are positively correlated through the shared member
+    i, j = 0, int(np.flatnonzero(tt.leg_block == 2)[0])
+    mu_leg = np.array(mu_leg)
+    cov_expected = np.mean(
+        (mu_leg[:, i] - mu_leg[:, i].mean()) * (mu_leg[:, j] - mu_leg[:, j].mean())
+    )
+    assert cov_expected > 0
+    cov = np.cov(d.leg_kwh[i].astype(float), d.leg_kwh[j].astype(float))[0, 1]
+    assert cov == pytest.approx(cov_expected, rel=0.2)
+
+
+def test_forecast_offset_variance_matches_gauss_hermite():
+    tt = timetable()
+    model = PhysicsModel()
+    n_b = len(tt.block_ids)
+    heater, buffer = np.zeros(n_b, bool), np.ones(n_b)
+    w = weather(DAY1)
+    r, sd_c = 2000, 1.5
+    d = draw_scenarios(tt, {DAY1: w}, PARAMS, model, spec(draws=r, realised=False), heater, buffer)
+    assert np.std(d.temp_offset_c) == pytest.approx(sd_c, rel=0.1)
+    e_b = block_energy(tt, d)
+    x, wt = np.polynomial.hermite_e.hermegauss(24)
+    wt = wt / wt.sum()
+    mus, vs = [], []
+    for node in x:
+        le = leg_energy(tt, w, PARAMS, model, heater, buffer, temp_offset_c=sd_c * node)
+        mus.append(np.bincount(tt.leg_block, le.total_kwh, n_b)
+                   + np.bincount(tt.trip_block, le.lay_kwh, n_b))  # fmt: skip
+        vs.append(np.bincount(tt.leg_block, (DEFAULT_TRACTION_CV * le.traction_kwh) ** 2, n_b))
+    mus, vs = np.array(mus), np.array(vs)
+    mean_o = wt @ mus
+    var_expected = wt @ vs + wt @ (mus - mean_o) ** 2
+    np.testing.assert_allclose(e_b.var(axis=1, ddof=1), var_expected, rtol=0.15)
+
+
+def test_common_random_numbers_across_policies():
+    tt = timetable()
+    model = ThreeMembers()
+    n_b = len(tt.block_ids)
+    w = {DAY1: weather(DAY1), DAY2: weather(DAY2, -10.0)}
+    sp = spec(days=(DAY1, DAY2), draws=20, realised=False, noise=0.0)
+    off = draw_scenarios(tt, w, PARAMS, model, sp, np.zeros(n_b, bool), np.ones(n_b))
+    on = draw_scenarios(tt, w, PARAMS, model, sp, np.ones(n_b, bool), np.full(n_b, 1.1))
+    np.testing.assert_array_equal(off.temp_offset_c, on.temp_offset_c)
+    np.testing.assert_array_equal(off.member, on.member)
+    assert len(np.unique(off.member)) == 3
+    # with no cabin noise the only leg noise is traction, which the heater does not change
+    for s in (0, 7, 33):
+        day = sp.days[off.day_index[s]]
+        z = scenario_normals(
+            sp.seed, day, s % sp.draws_per_day, len(tt.leg_block), len(tt.trip_block)
+        )
+        for d, heat in ((off, False), (on, True)):
+            le = leg_energy(tt, w[day], PARAMS, model, np.full(n_b, heat),
+                            np.full(n_b, 1.1 if heat else 1.0),
+                            temp_offset_c=d.temp_offset_c[s], member=int(d.member[s]))  # fmt: skip
+            y = (d.leg_kwh[:, s] - le.total_kwh) / (DEFAULT_TRACTION_CV * le.traction_kwh)
+            np.testing.assert_allclose(y, z.leg_y, atol=1e-4)
+    # fitting a heater never raises electric energy (cold day: P_par <= min(Q, cap)/COP)
+    assert np.all(on.leg_kwh <= off.leg_kwh)
+    assert np.all(on.leg_fuel_l >= off.leg_fuel_l) and on.leg_fuel_l.sum() > 0
+    assert np.all(off.leg_fuel_l == 0)
+
+
+def test_seeding_reproducible_and_subset_consistent():
+    tt = timetable()
+    model = ThreeMembers()
+    n_b = len(tt.block_ids)
+    w = {DAY1: weather(DAY1), DAY2: weather(DAY2)}
+    args = (np.zeros(n_b, bool), np.ones(n_b))
+    a = draw_scenarios(tt, w, PARAMS, model, spec(days=(DAY1, DAY2), draws=5), *args)
+    b = draw_scenarios(tt, w, PARAMS, model, spec(days=(DAY1, DAY2), draws=5), *args)
+    c = draw_scenarios(tt, w, PARAMS, model, spec(days=(DAY1, DAY2), draws=5, seed=8), *args)
+    sub = draw_scenarios(tt, w, PARAMS, model, spec(days=(DAY2,), draws=5), *args)
+    np.testing.assert_array_equal(a.leg_kwh, b.leg_kwh)
+    np.testing.assert_array_equal(a.lay_kwh, b.lay_kwh)
+    assert not np.array_equal(a.leg_kwh, c.leg_kwh)
+    np.testing.assert_array_equal(a.leg_kwh[:, 5:], sub.leg_kwh)  # any subset reproducible
+    assert a.leg_kwh.dtype == np.float32 and a.leg_kwh.shape == (len(tt.leg_block), 10)
+    assert np.all(a.leg_kwh >= 0) and np.all(a.lay_kwh >= 0)
+
+
+def test_spec_and_weather_validation():
+    with pytest.raises(InputError, match="draws_per_day"):
+        ScenarioSpec((DAY1,), 0, 1, 1.5, 1.0, True)
+    with pytest.raises(InputError, match="duplicate"):
+        ScenarioSpec((DAY1, DAY1), 2, 1, 1.5, 1.0, True)
+    tt = timetable()
+    n_b = len(tt.block_ids)
+    with pytest.raises(InputError, match="2019-01-22"):
+        draw_scenarios(tt, {DAY1: weather(DAY1)}, PARAMS, PhysicsModel(),
+                       spec(days=(DAY1, DAY2)), np.zeros(n_b, bool), np.ones(n_b))  # fmt: skip

@@ -1,0 +1,482 @@
+"""Vectorised Monte Carlo block-feasibility kernel (SoC recursion over blocks x scenarios).
+
+The kernel is pure NumPy on the arrays of a :class:`~wrbus_opt.energy.legs.Timetable`
+(it reads only its fields) and of a :class:`~wrbus_opt.scenarios.ScenarioDraws`:
+
+1. per-trip energy ``E_k^(s) = sum_{i in k} E_i^(s)`` with :func:`numpy.add.reduceat` over the
+   legs (CSR offsets ``trip_first_leg``);
+2. a loop over trip *position* ``p = 0 .. max trips per block - 1`` on ``(B, S)`` arrays: after
+   trip ``p`` the SoC drops by ``E/C`` and is tested against ``s_min``; in the layover after it
+   the SoC becomes ``min(s_max, s - E_lay/C + E_chg/C)`` (paper eq. soc);
+3. deficit kilometres (paper eq. deficit) only for the ``(trip, scenario)`` pairs whose trip
+   ends below ``s_min``, in chunks, with the leg-level SoC rebuilt from the trip's start SoC.
+
+Exactness of the failure test: no charging happens inside a trip and every leg energy is
+``>= 0``, so within a trip the SoC is non-increasing and its minimum over the trip's legs is
+the SoC at the trip's end. A layover's end SoC is ``>=`` the next trip's end SoC (that trip's
+energy is ``>= 0``), so testing trip ends only is exactly ``min_i s_i < s_min`` (eq. fail_prob).
+
+Precision: the leg draws are float32 (memory); trip sums are accumulated by ``reduceat`` in
+float64 (``dtype=numpy.float64``, no float32 round-off growth over long trips); the SoC
+recursion, the within-trip cumulative sums of the deficit and all outputs are float64.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from wrbus_opt.errors import InputError
+
+CHUNK_BYTES = 64 * 2**20
+"""Target size of the float64 temporaries of one block chunk (``legs_in_chunk * S * 8``)."""
+
+DEFICIT_CHUNK_ELEMENTS = 4_000_000
+"""Leg-scenario pairs processed at once in the deficit pass."""
+
+EPS_KWH = 1e-9
+"""epsilon_E of paper eq. deficit [kWh]."""
+
+
+@dataclass(frozen=True)
+class ChargePlan:
+    """Energy a charger can put into the battery during each layover.
+
+    Attributes
+    ----------
+    charge_kwh : numpy.ndarray
+        ``(K,)`` float64 [kWh], energy available in the layover after trip ``k`` (0 where the
+        layover is not eligible or none follows trip ``k``).
+    """
+
+    charge_kwh: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Outcome of one kernel run over blocks x scenarios.
+
+    Attributes
+    ----------
+    failed : numpy.ndarray
+        ``(B, S)`` bool, the block's SoC fell below ``s_min`` somewhere (eq. fail_prob).
+    first_fail_trip : numpy.ndarray
+        ``(B, S)`` int, position (0-based ``trip_seq`` order) of the first trip that ends below
+        ``s_min``; -1 where the block did not fail.
+    first_fail_leg : numpy.ndarray
+        ``(B, S)`` int, global leg index of the first leg that ends below ``s_min``; -1 if none.
+    deficit_km : numpy.ndarray
+        ``(B, S)`` float64 [km], paper eq. deficit with each leg clipped at its own distance.
+    min_soc, soc_end : numpy.ndarray
+        ``(B, S)`` float64 [1], minimum SoC over all legs and SoC at the end of the block.
+    charged_kwh : numpy.ndarray
+        ``(B, S)`` float64 [kWh], energy actually put into the battery (after the s_max cap).
+    energy_kwh : numpy.ndarray
+        ``(B, S)`` float64 [kWh], drawn electric energy of the block (legs + layovers).
+    fuel_l : numpy.ndarray
+        ``(B, S)`` float64 [L], heater fuel (from the draws; zeros when they carry none).
+    """
+
+    failed: np.ndarray
+    first_fail_trip: np.ndarray
+    first_fail_leg: np.ndarray
+    deficit_km: np.ndarray
+    min_soc: np.ndarray
+    soc_end: np.ndarray
+    charged_kwh: np.ndarray
+    energy_kwh: np.ndarray
+    fuel_l: np.ndarray
+
+    @property
+    def failure_probability(self) -> np.ndarray:
+        """``(B,)`` share of scenarios in which each block fails (p_hat_b of eq. fail_prob)."""
+        return self.failed.mean(axis=1)
+
+
+def charge_plan(
+    tt: Any,
+    params: Any,
+    opportunity_charging: np.ndarray,
+    buffer: np.ndarray,
+    terminal_open: np.ndarray | None = None,
+) -> ChargePlan:
+    """Charger energy per layover for a per-block opportunity-charging and buffer choice.
+
+    Parameters
+    ----------
+    tt : Timetable
+        The timetable (``lay_*``, ``trip_block``, ``trip_running_s``).
+    params : Parameters
+        Uses ``opp_charger_kw`` [kW], ``charging_efficiency`` [1], ``charger_connect_s`` [s]
+        and ``min_chargeable_layover_s`` [s].
+    opportunity_charging : numpy.ndarray
+        ``(B,)`` bool, block may charge at open terminals.
+    buffer : numpy.ndarray
+        ``(B,)`` float >= 1 [1], layover after trip ``k`` lengthened by
+        ``(buffer - 1) * trip_running_s[k]``.
+    terminal_open : numpy.ndarray or None
+        ``(T,)`` bool, terminal has a charger; None = every terminal has one.
+
+    Returns
+    -------
+    ChargePlan
+
+    Notes
+    -----
+    A layover is eligible when it exists, its block charges, its terminal is open and its
+    buffered duration ``l`` is at least ``min_chargeable_layover_s``; then
+    ``E_chg = eta_c * P_chg * (l - charger_connect_s) / 3600`` (numerator of eq. soc, with the
+    connect time lost), else 0.
+    """
+    n_blocks = len(tt.block_ids)
+    oc = np.asarray(opportunity_charging, dtype=bool)
+    buf = np.asarray(buffer, dtype=np.float64)
+    if oc.shape != (n_blocks,) or buf.shape != (n_blocks,):
+        raise InputError(
+            "charge_plan", "opportunity_charging/buffer", f"expected shape ({n_blocks},) each"
+        )
+    if not np.all(buf >= 1.0):
+        raise InputError("charge_plan", "buffer", "every buffer must be >= 1")
+    trip_block = np.asarray(tt.trip_block)
+    duration_s = np.asarray(tt.lay_duration_s, dtype=np.float64) + (
+        buf[trip_block] - 1.0
+    ) * np.asarray(tt.trip_running_s, dtype=np.float64)
+    term = np.asarray(tt.lay_terminal)
+    has_lay = np.asarray(tt.lay_after_trip, dtype=bool) & (term >= 0)
+    if terminal_open is None:
+        open_ok = has_lay
+    else:
+        topen = np.asarray(terminal_open, dtype=bool)
+        if topen.shape != (len(tt.terminal_ids),):
+            raise InputError(
+                "charge_plan", "terminal_open", f"expected shape ({len(tt.terminal_ids)},)"
+            )
+        open_ok = has_lay & topen[np.where(term >= 0, term, 0)]
+    eligible = open_ok & oc[trip_block] & (duration_s >= float(params.min_chargeable_layover_s))
+    usable_s = np.maximum(0.0, duration_s - float(params.charger_connect_s))
+    kwh = float(params.charging_efficiency) * float(params.opp_charger_kw) * usable_s / 3600.0
+    return ChargePlan(charge_kwh=np.where(eligible, kwh, 0.0))
+
+
+def _block_chunks(tt: Any, n_scen: int, chunk_bytes: int) -> list[tuple[int, int]]:
+    """Contiguous block ranges whose legs x scenarios float64 stay below ``chunk_bytes``."""
+    n_blocks = len(tt.block_ids)
+    first_trip = np.asarray(tt.block_first_trip)
+    n_trips = np.asarray(tt.block_n_trips)
+    first_leg = np.asarray(tt.trip_first_leg)
+    last_leg = np.asarray(tt.trip_last_leg)
+    legs_per_block = np.zeros(n_blocks, dtype=np.int64)
+    has = n_trips > 0
+    legs_per_block[has] = (
+        last_leg[first_trip[has] + n_trips[has] - 1] - first_leg[first_trip[has]] + 1
+    )
+    per_chunk = max(1, chunk_bytes // (8 * max(n_scen, 1)))
+    chunks: list[tuple[int, int]] = []
+    start, acc = 0, 0
+    for b in range(n_blocks):
+        if acc and acc + legs_per_block[b] > per_chunk:
+            chunks.append((start, b))
+            start, acc = b, 0
+        acc += int(legs_per_block[b])
+    if start < n_blocks:
+        chunks.append((start, n_blocks))
+    return chunks
+
+
+def _check_inputs(tt: Any, draws: Any, charge: ChargePlan) -> None:
+    n_legs, n_trips = len(tt.leg_block), len(tt.trip_block)
+    leg_kwh, lay_kwh = draws.leg_kwh, draws.lay_kwh
+    if leg_kwh.ndim != 2 or leg_kwh.shape[0] != n_legs:
+        raise InputError("simulate", "draws.leg_kwh", f"expected shape ({n_legs}, S)")
+    if lay_kwh.shape != (n_trips, leg_kwh.shape[1]):
+        raise InputError("simulate", "draws.lay_kwh", f"expected shape ({n_trips}, S)")
+    if np.shape(charge.charge_kwh) != (n_trips,):
+        raise InputError("simulate", "charge.charge_kwh", f"expected shape ({n_trips},)")
+    first, last = np.asarray(tt.trip_first_leg), np.asarray(tt.trip_last_leg)
+    contiguous = (
+        n_trips > 0
+        and first[0] == 0
+        and last[-1] == n_legs - 1
+        and np.all(first[1:] == last[:-1] + 1)
+        and np.all(last >= first)
+    )
+    if not contiguous:
+        raise InputError("simulate", "timetable", "trips must cover the legs contiguously")
+    if np.any(np.asarray(tt.block_n_trips) < 1):
+        raise InputError("simulate", "timetable", "every block needs at least one trip")
+
+
+def _fuel_by_block(draws: Any, n_blocks: int, n_scen: int) -> np.ndarray:
+    """Per-block fuel ``(B, S)`` from the draws' leg and layover fuel (zeros if absent)."""
+    fuel = np.zeros((n_blocks, n_scen))
+    for name in ("leg_fuel_l", "lay_fuel_l"):
+        arr = getattr(draws, name, None)
+        if arr is not None and np.shape(arr) == (n_blocks, n_scen):
+            fuel += arr
+    return fuel
+
+
+def simulate(tt: Any, draws: Any, charge: ChargePlan, params: Any) -> SimResult:
+    """Run the SoC recursion of every block under every scenario.
+
+    Parameters
+    ----------
+    tt : Timetable
+        Timetable arrays (``leg_*``, ``trip_*``, ``block_*``, ``lay_after_trip``).
+    draws : ScenarioDraws
+        ``leg_kwh`` ``(L, S)`` and ``lay_kwh`` ``(K, S)`` [kWh] drawn energies (``>= 0``);
+        ``leg_fuel_l``/``lay_fuel_l`` ``(B, S)`` [L] are passed through when present.
+    charge : ChargePlan
+        ``(K,)`` [kWh] charger energy per layover.
+    params : Parameters
+        ``battery_usable_kwh`` [kWh], ``soc_max``, ``soc_min`` [1].
+
+    Returns
+    -------
+    SimResult
+
+    Notes
+    -----
+    Paper eqs. soc, fail_prob and deficit; see the module docstring for the exactness of the
+    trip-end failure test. Deficit per leg ``i`` with start SoC ``s_i``:
+    ``d_i * clip((E_i - C (s_i - s_min)) / max(E_i, eps), 0, 1)`` -- the clip at ``d_i`` is a
+    documented deviation (the literal formula can exceed the leg's distance once
+    ``s_i < s_min``). After a failure the recursion continues (the bus is assumed to finish
+    the block below reserve), so later legs count their full distance until a charge lifts
+    the SoC back above ``s_min``.
+    """
+    _check_inputs(tt, draws, charge)
+    n_blocks = len(tt.block_ids)
+    n_scen = draws.leg_kwh.shape[1]
+    cap = float(params.battery_usable_kwh)
+    s_max, s_min = float(params.soc_max), float(params.soc_min)
+    out = {
+        "failed": np.zeros((n_blocks, n_scen), dtype=bool),
+        "first_fail_trip": np.full((n_blocks, n_scen), -1, dtype=np.int64),
+        "first_fail_leg": np.full((n_blocks, n_scen), -1, dtype=np.int64),
+        "deficit_km": np.zeros((n_blocks, n_scen)),
+        "min_soc": np.full((n_blocks, n_scen), s_max),
+        "soc_end": np.zeros((n_blocks, n_scen)),
+        "charged_kwh": np.zeros((n_blocks, n_scen)),
+        "energy_kwh": np.zeros((n_blocks, n_scen)),
+    }
+    first_trip = np.asarray(tt.block_first_trip, dtype=np.int64)
+    n_trips = np.asarray(tt.block_n_trips, dtype=np.int64)
+    first_leg = np.asarray(tt.trip_first_leg, dtype=np.int64)
+    last_leg = np.asarray(tt.trip_last_leg, dtype=np.int64)
+    has_lay = np.asarray(tt.lay_after_trip, dtype=bool)
+    chg = np.asarray(charge.charge_kwh, dtype=np.float64)
+    for b0, b1 in _block_chunks(tt, n_scen, CHUNK_BYTES):
+        k0 = int(first_trip[b0])
+        k1 = int(first_trip[b1 - 1] + n_trips[b1 - 1])
+        l0, l1 = int(first_leg[k0]), int(last_leg[k1 - 1]) + 1
+        trip_kwh = np.add.reduceat(
+            draws.leg_kwh[l0:l1], first_leg[k0:k1] - l0, axis=0, dtype=np.float64
+        )
+        lay_kwh = np.asarray(draws.lay_kwh[k0:k1], dtype=np.float64)
+        soc_start, soc_after = _soc_recursion(
+            first_trip[b0:b1] - k0, n_trips[b0:b1], trip_kwh, lay_kwh, chg[k0:k1],
+            has_lay[k0:k1], cap, s_max, s_min, {k: v[b0:b1] for k, v in out.items()},
+        )  # fmt: skip
+        _deficit(
+            tt, draws.leg_kwh, soc_start, soc_after, k0, cap, s_min,
+            out["deficit_km"], out["first_fail_trip"], out["first_fail_leg"],
+        )  # fmt: skip
+    return SimResult(**out, fuel_l=_fuel_by_block(draws, n_blocks, n_scen))
+
+
+def _soc_recursion(
+    first_trip: np.ndarray,
+    n_trips: np.ndarray,
+    trip_kwh: np.ndarray,
+    lay_kwh: np.ndarray,
+    chg: np.ndarray,
+    has_lay: np.ndarray,
+    cap: float,
+    s_max: float,
+    s_min: float,
+    out: dict[str, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Loop over trip position for one block chunk; fill ``out`` views in place.
+
+    Returns the SoC at the start and at the end of every trip of the chunk, ``(Kc, S)``.
+    """
+    n_scen = trip_kwh.shape[1]
+    soc_start = np.empty_like(trip_kwh)
+    soc_after = np.empty_like(trip_kwh)
+    soc = np.full((len(first_trip), n_scen), s_max)
+    for p in range(int(n_trips.max())):
+        act = np.nonzero(n_trips > p)[0]
+        k = first_trip[act] + p
+        s = soc[act]
+        soc_start[k] = s
+        s = s - trip_kwh[k] / cap
+        soc_after[k] = s
+        out["energy_kwh"][act] += trip_kwh[k]
+        below = s < s_min
+        new_fail = below & ~out["failed"][act]
+        ff = out["first_fail_trip"][act]
+        ff[new_fail] = p
+        out["first_fail_trip"][act] = ff
+        out["failed"][act] |= below
+        out["min_soc"][act] = np.minimum(out["min_soc"][act], s)
+        lay = has_lay[k]
+        if lay.any():
+            kl = k[lay]
+            drained = s[lay] - lay_kwh[kl] / cap
+            charged = np.minimum(s_max, drained + chg[kl][:, None] / cap)
+            out["charged_kwh"][act[lay]] += np.maximum(charged - drained, 0.0) * cap
+            out["energy_kwh"][act[lay]] += lay_kwh[kl]
+            s[lay] = charged
+        soc[act] = s
+        last = n_trips[act] == p + 1
+        out["soc_end"][act[last]] = soc[act[last]]
+    return soc_start, soc_after
+
+
+def _deficit(
+    tt: Any,
+    leg_kwh: np.ndarray,
+    soc_start: np.ndarray,
+    soc_after: np.ndarray,
+    k0: int,
+    cap: float,
+    s_min: float,
+    deficit_km: np.ndarray,
+    first_fail_trip: np.ndarray,
+    first_fail_leg: np.ndarray,
+) -> None:
+    """Add eq. deficit for the failing (trip, scenario) pairs of one block chunk.
+
+    Legs of a trip that ends at or above ``s_min`` all end above it (SoC non-increasing inside
+    a trip) and contribute exactly nothing, so only trips that end below ``s_min`` in some
+    scenario (rows) and scenarios in which some trip fails (columns) are expanded to leg level,
+    densely (cache-friendly gathers), in groups of about ``DEFICIT_CHUNK_ELEMENTS``. With the
+    headroom ``A_k = C (s_k - s_min)`` at the trip start and the inclusive within-trip sum
+    ``c_i``, leg ``i`` lacks the fraction ``clip((c_i - A_k) / max(E_i, eps), 0, 1)`` of its distance
+    (float64 cumulative sums).
+    """
+    fail_trip = soc_after < s_min
+    if not fail_trip.any():
+        return
+    first_leg = np.asarray(tt.trip_first_leg, dtype=np.int64)
+    last_leg = np.asarray(tt.trip_last_leg, dtype=np.int64)
+    trip_block = np.asarray(tt.trip_block, dtype=np.int64)
+    dist = np.asarray(tt.leg_distance_km, dtype=np.float64)
+    cols = np.nonzero(fail_trip.any(axis=0))[0]
+    all_cols = len(cols) == leg_kwh.shape[1]
+    trips = np.nonzero(fail_trip.any(axis=1))[0] + k0
+    n_leg = last_leg[trips] - first_leg[trips] + 1
+    bounds = np.concatenate([[0], np.cumsum(n_leg)])
+    per_group = max(1, DEFICIT_CHUNK_ELEMENTS // len(cols))
+    a = 0
+    while a < len(trips):
+        z = max(a + 1, int(np.searchsorted(bounds, bounds[a] + per_group, side="right")) - 1)
+        tk, cnt = trips[a:z], n_leg[a:z]
+        off = bounds[a:z] - bounds[a]
+        legs = np.repeat(first_leg[tk] - off, cnt) + np.arange(int(cnt.sum()))
+        e = leg_kwh[legs] if all_cols else leg_kwh[np.ix_(legs, cols)]
+        c = np.cumsum(e, axis=0, dtype=np.float64)
+        head = cap * (soc_start[tk - k0][:, cols] - s_min) + (c[off] - e[off])
+        c -= np.repeat(head, cnt, axis=0)  # c_i - A_k: energy missing up to the leg's end
+        c /= np.maximum(e, np.float32(EPS_KWH))
+        np.clip(c, 0.0, 1.0, out=c)  # eq. deficit fraction, clipped at the leg's distance
+        c *= dist[legs][:, None]
+        per_trip = np.add.reduceat(c, off, axis=0)
+        np.add.at(deficit_km, (trip_block[tk][:, None], cols[None, :]), per_trip)
+        a = z
+    _first_fail_leg(tt, leg_kwh, soc_start, k0, cap, s_min, first_fail_trip, first_fail_leg)
+
+
+def _first_fail_leg(
+    tt: Any,
+    leg_kwh: np.ndarray,
+    soc_start: np.ndarray,
+    k0: int,
+    cap: float,
+    s_min: float,
+    first_fail_trip: np.ndarray,
+    first_fail_leg: np.ndarray,
+) -> None:
+    """Global index of the first leg ending below ``s_min`` inside each first failing trip."""
+    first_leg = np.asarray(tt.trip_first_leg, dtype=np.int64)
+    last_leg = np.asarray(tt.trip_last_leg, dtype=np.int64)
+    bft = np.asarray(tt.block_first_trip, dtype=np.int64)
+    k1 = k0 + len(soc_start)
+    chunk_blocks = np.unique(np.asarray(tt.trip_block)[k0:k1])
+    sub = first_fail_trip[chunk_blocks]
+    bb, ss = np.nonzero(sub >= 0)
+    if bb.size == 0:
+        return
+    blk = chunk_blocks[bb]
+    k = bft[blk] + sub[bb, ss]
+    cnt = last_leg[k] - first_leg[k] + 1
+    off = np.concatenate([[0], np.cumsum(cnt)])[:-1]
+    legs = np.repeat(first_leg[k] - off, cnt) + np.arange(int(cnt.sum()))
+    scen = np.repeat(ss, cnt)
+    e = leg_kwh[legs, scen].astype(np.float64)
+    c = np.cumsum(e)
+    c -= np.repeat(c[off] - e[off], cnt)
+    below = np.repeat(soc_start[k - k0, ss], cnt) - c / cap < s_min
+    pos = np.where(below, np.arange(len(e)), len(e))
+    first = np.minimum.reduceat(pos, off)
+    found = first < len(e)
+    first_fail_leg[blk[found], ss[found]] = legs[first[found]]
+
+
+def simulate_loop(
+    tt: Any,
+    leg_kwh: np.ndarray,
+    lay_kwh: np.ndarray,
+    charge: ChargePlan,
+    params: Any,
+    blocks: range | None = None,
+    scenarios: range | None = None,
+) -> dict[str, np.ndarray]:
+    """Plain per-leg Python reference of :func:`simulate` (slow; for tests and the benchmark).
+
+    Walks every leg of every block for every scenario, applying eqs. soc, fail_prob and
+    deficit literally at leg level (no trip-end shortcut). Returns ``failed``,
+    ``first_fail_trip``, ``first_fail_leg``, ``deficit_km``, ``min_soc``, ``soc_end``
+    ``(len(blocks), len(scenarios))`` arrays.
+    """
+    blocks = range(len(tt.block_ids)) if blocks is None else blocks
+    scenarios = range(leg_kwh.shape[1]) if scenarios is None else scenarios
+    cap = float(params.battery_usable_kwh)
+    s_max, s_min = float(params.soc_max), float(params.soc_min)
+    shape = (len(blocks), len(scenarios))
+    res = {
+        "failed": np.zeros(shape, dtype=bool),
+        "first_fail_trip": np.full(shape, -1, dtype=np.int64),
+        "first_fail_leg": np.full(shape, -1, dtype=np.int64),
+        "deficit_km": np.zeros(shape),
+        "min_soc": np.zeros(shape),
+        "soc_end": np.zeros(shape),
+    }
+    chg = [float(x) for x in charge.charge_kwh]
+    dist = [float(x) for x in tt.leg_distance_km]
+    for bi, b in enumerate(blocks):
+        k_first, n_k = int(tt.block_first_trip[b]), int(tt.block_n_trips[b])
+        for si, s_col in enumerate(scenarios):
+            soc, low, deficit, ff_trip, ff_leg = s_max, s_max, 0.0, -1, -1
+            for p in range(n_k):
+                k = k_first + p
+                for i in range(int(tt.trip_first_leg[k]), int(tt.trip_last_leg[k]) + 1):
+                    e = float(leg_kwh[i, s_col])
+                    frac = (e - cap * (soc - s_min)) / max(e, EPS_KWH)
+                    deficit += dist[i] * min(1.0, max(0.0, frac))
+                    soc -= e / cap
+                    low = min(low, soc)
+                    if soc < s_min and ff_trip < 0:
+                        ff_trip, ff_leg = p, i
+                if tt.lay_after_trip[k]:
+                    soc = min(s_max, soc - float(lay_kwh[k, s_col]) / cap + chg[k] / cap)
+            res["failed"][bi, si] = ff_trip >= 0
+            res["first_fail_trip"][bi, si] = ff_trip
+            res["first_fail_leg"][bi, si] = ff_leg
+            res["deficit_km"][bi, si] = deficit
+            res["min_soc"][bi, si] = low
+            res["soc_end"][bi, si] = soc
+    return res

@@ -1,0 +1,262 @@
+"""Policy evaluation: draw scenarios, run the kernel, summarise per block, per day and fleet.
+
+Summaries (paper eqs. fail_prob, deficit, cost):
+
+- failure probability ``p_b`` = share of a block's scenarios that fail, with a Clopper-Pearson
+  95 % interval (``scipy.stats.beta``); the fleet value is the mean of ``p_b`` over blocks and
+  days (the seed's reported quantity). The fleet interval pools all block-scenarios as if
+  independent, which understates its width (blocks share the scenario's weather);
+- deficit km: per day, the sum over blocks of the mean over draws (fleet total per day);
+- energy by component (means at the drawn offset and member), fuel, CO2;
+- daily cost ``C = N_ffh c_ffh,day + c_fuel L_fuel + c_opp N_opp + c_buf H_add`` with the heater
+  capital dailyised by the annuity (:func:`wrbus_opt.parameters.daily_capital_usd`),
+  ``N_opp`` the blocks with opportunity charging and ``H_add = sum over layovers of
+  (b - 1) * trip_running_s / 3600`` the added vehicle hours.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from datetime import date
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy.stats import beta
+
+from wrbus_opt.energy.legs import Timetable, day_weather, leg_energy, timetable_from_instance
+from wrbus_opt.parameters import daily_capital_usd
+from wrbus_opt.scenarios import COMPONENTS, ScenarioDraws, ScenarioSpec, draw_scenarios
+from wrbus_opt.simulate.kernel import SimResult, charge_plan, simulate
+from wrbus_opt.simulate.policies import BlockPlan, Policy, policy_arrays
+
+
+def clopper_pearson(k: np.ndarray, n: np.ndarray | int, level: float = 0.95) -> tuple:
+    """Exact binomial interval for ``k`` successes out of ``n`` (arrays broadcast)."""
+    k = np.asarray(k, dtype=float)
+    n = np.asarray(n, dtype=float)
+    a = (1.0 - level) / 2.0
+    lo = np.where(k > 0, beta.ppf(a, np.maximum(k, 1e-300), n - k + 1), 0.0)
+    hi = np.where(k < n, beta.ppf(1 - a, k + 1, np.maximum(n - k, 1e-300)), 1.0)
+    return lo, hi
+
+
+def added_hours(tt: Timetable, buffer: np.ndarray) -> float:
+    """Added vehicle hours of a buffer: ``sum_k (b_block(k) - 1) trip_running_s[k] / 3600``
+    over trips followed by a layover [h]."""
+    lay = np.asarray(tt.lay_after_trip, dtype=bool)
+    b = np.asarray(buffer, dtype=float)[np.asarray(tt.trip_block)]
+    return float(np.sum(((b - 1.0) * np.asarray(tt.trip_running_s, dtype=float))[lay]) / 3600.0)
+
+
+def daily_cost_usd(tt: Timetable, plan: BlockPlan, fuel_l_per_day: float, params: Any) -> dict:
+    """Paper eq. cost, split by term [USD/day]."""
+    heater_day = daily_capital_usd(
+        params.heater_capital_usd, params.discount_rate, params.heater_lifetime_years,
+        params.service_days_per_year,
+    )  # fmt: skip
+    terms = {
+        "cost_heater_usd": heater_day * int(np.sum(plan.heater)),
+        "cost_fuel_usd": params.fuel_price_usd_per_l * fuel_l_per_day,
+        "cost_opp_usd": params.opp_charging_usd_per_block_day
+        * int(np.sum(plan.opportunity_charging)),
+        "cost_buffer_usd": params.buffer_usd_per_hour * added_hours(tt, plan.buffer),
+    }
+    terms["cost_usd_per_day"] = sum(terms.values())
+    return terms
+
+
+def heater_ranking_demand(
+    tt: Timetable, weather_by_day: dict, params: Any, model: Any
+) -> np.ndarray:
+    """No-heater mean block energy over the days [kWh] (ensemble mean, no offset), used to
+    place heaters on the highest-demand blocks."""
+    n_b = len(tt.block_ids)
+    total = np.zeros(n_b)
+    for w in weather_by_day.values():
+        le = leg_energy(tt, w, params, model, np.zeros(n_b, bool), np.ones(n_b))
+        total += np.bincount(tt.leg_block, le.total_kwh, n_b)
+        total += np.bincount(tt.trip_block, le.lay_kwh, n_b)
+    return total / max(len(weather_by_day), 1)
+
+
+@dataclass(frozen=True, eq=False)
+class PolicyResult:
+    """Evaluation of one policy on a scenario set.
+
+    Attributes
+    ----------
+    name : str
+    blocks : pandas.DataFrame
+        One row per block (see :func:`block_frame`).
+    days : pandas.DataFrame
+        One row per day: ``day, failure_probability, deficit_km, fuel_l, co2_kg,
+        energy_kwh, charged_kwh``.
+    fleet : dict
+        Fleet summary (levers, failure probability and CI, deficit, fuel, CO2, cost terms).
+    """
+
+    name: str
+    blocks: pd.DataFrame
+    days: pd.DataFrame
+    fleet: dict = field(default_factory=dict)
+
+    def to_frame(self) -> pd.DataFrame:
+        """The per-block frame."""
+        return self.blocks
+
+    def to_json(self) -> str:
+        """Fleet summary and per-day rows as JSON text."""
+        days = self.days.assign(day=self.days["day"].astype(str))
+        return json.dumps(
+            {"fleet": self.fleet, "days": days.to_dict(orient="records")}, indent=2, default=float
+        )
+
+
+def block_frame(
+    tt: Timetable, plan: BlockPlan, draws: ScenarioDraws, sim: SimResult, params: Any
+) -> pd.DataFrame:
+    """Per-block summary over all scenarios.
+
+    Columns: ``block_id, heater, buffer, opportunity_charging, failure_probability,
+    failure_ci_low, failure_ci_high, deficit_km_mean, first_fail_trip_min,
+    first_fail_trip_mean, min_soc_mean, energy_kwh_mean, <component>_kwh_mean,
+    charged_kwh_mean, fuel_l_mean, co2_kg_mean`` (means over scenarios; first failing trip
+    over failing scenarios only, NaN when the block never fails).
+    """
+    n_s = sim.failed.shape[1]
+    k = sim.failed.sum(axis=1)
+    lo, hi = clopper_pearson(k, n_s)
+    fft = np.where(sim.first_fail_trip >= 0, sim.first_fail_trip, np.nan)
+    with np.errstate(invalid="ignore"):
+        fft_mean = np.where(k > 0, np.nansum(fft, axis=1) / np.maximum(k, 1), np.nan)
+    fft_min = np.where(k > 0, np.where(np.isnan(fft), np.inf, fft).min(axis=1), np.nan)
+    fuel = sim.fuel_l.mean(axis=1)
+    frame = {
+        "block_id": np.asarray(tt.block_ids).astype(str),
+        "heater": plan.heater,
+        "buffer": plan.buffer,
+        "opportunity_charging": plan.opportunity_charging,
+        "failure_probability": k / n_s,
+        "failure_ci_low": lo,
+        "failure_ci_high": hi,
+        "deficit_km_mean": sim.deficit_km.mean(axis=1),
+        "first_fail_trip_min": fft_min,
+        "first_fail_trip_mean": fft_mean,
+        "min_soc_mean": sim.min_soc.mean(axis=1),
+        "energy_kwh_mean": sim.energy_kwh.mean(axis=1),
+    }
+    for c in COMPONENTS:
+        if c in draws.component_kwh:
+            frame[f"{c}_kwh_mean"] = draws.component_kwh[c].mean(axis=1)
+    frame["charged_kwh_mean"] = sim.charged_kwh.mean(axis=1)
+    frame["fuel_l_mean"] = fuel
+    frame["co2_kg_mean"] = fuel * params.fuel_co2_kg_per_l
+    return pd.DataFrame(frame)
+
+
+def day_frame(
+    days: tuple[date, ...], draws: ScenarioDraws, sim: SimResult, params: Any
+) -> pd.DataFrame:
+    """Per-day fleet rows (means over the day's draws; deficit and fuel summed over blocks)."""
+    rows = []
+    for i, day in enumerate(days):
+        cols = draws.day_index == i
+        fuel = float(sim.fuel_l[:, cols].sum(axis=0).mean())
+        rows.append({
+            "day": day,
+            "failure_probability": float(sim.failed[:, cols].mean()),
+            "deficit_km": float(sim.deficit_km[:, cols].sum(axis=0).mean()),
+            "fuel_l": fuel,
+            "co2_kg": fuel * params.fuel_co2_kg_per_l,
+            "energy_kwh": float(sim.energy_kwh[:, cols].sum(axis=0).mean()),
+            "charged_kwh": float(sim.charged_kwh[:, cols].sum(axis=0).mean()),
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def evaluate_plan(
+    tt: Timetable,
+    weather_by_day: dict,
+    params: Any,
+    model: Any,
+    plan: BlockPlan,
+    spec: ScenarioSpec,
+) -> PolicyResult:
+    """Draw ``spec``'s scenarios under ``plan``, run the kernel and summarise."""
+    draws = draw_scenarios(tt, weather_by_day, params, model, spec, plan.heater, plan.buffer)
+    charge = charge_plan(tt, params, plan.opportunity_charging, plan.buffer, plan.terminal_open)
+    sim = simulate(tt, draws, charge, params)
+    blocks = block_frame(tt, plan, draws, sim, params)
+    days = day_frame(spec.days, draws, sim, params)
+    k = int(sim.failed.sum())
+    lo, hi = clopper_pearson(k, sim.failed.size)
+    fuel_day = float(days["fuel_l"].mean())
+    fleet = {
+        "policy": plan.name,
+        "n_blocks": len(tt.block_ids),
+        "n_days": len(spec.days),
+        "draws_per_day": spec.draws_per_day,
+        "seed": spec.seed,
+        "realised": spec.realised,
+        "ffh_fraction": float(np.mean(plan.heater)),
+        "mean_buffer": float(np.mean(plan.buffer)),
+        "oc_fraction": float(np.mean(plan.opportunity_charging)),
+        "failure_probability": float(sim.failed.mean()),
+        "failure_ci_low": float(lo),
+        "failure_ci_high": float(hi),
+        "failure_probability_sd_days": float(days["failure_probability"].std(ddof=1))
+        if len(days) > 1 else 0.0,
+        "deficit_km_per_day": float(days["deficit_km"].mean()),
+        "fuel_l_per_day": fuel_day,
+        "co2_kg_per_day": fuel_day * params.fuel_co2_kg_per_l,
+        "added_hours": added_hours(tt, plan.buffer),
+        **daily_cost_usd(tt, plan, fuel_day, params),
+    }  # fmt: skip
+    return PolicyResult(name=plan.name, blocks=blocks, days=days, fleet=fleet)
+
+
+def simulate_policy(
+    inst: Any,
+    policy: Policy | BlockPlan,
+    days: list[date] | tuple[date, ...],
+    draws: int,
+    seed: int,
+    model: Any,
+    realised: bool = True,
+    tt: Timetable | None = None,
+) -> PolicyResult:
+    """Evaluate ``policy`` on ``inst`` over ``days`` x ``draws`` scenarios.
+
+    ``realised=True`` scores under the observed weather (no forecast offset; the seed's
+    "same realised plant"); a :class:`Policy` places heaters by
+    :func:`heater_ranking_demand`.
+    """
+    tt = timetable_from_instance(inst) if tt is None else tt
+    weather_by_day = {d: day_weather(inst.model_weather, d) for d in days}
+    p = inst.params
+    spec = ScenarioSpec(
+        tuple(days), int(draws), int(seed), p.forecast_error_sd_c, p.leg_noise_scale, realised
+    )
+    if isinstance(policy, Policy):
+        plan = policy_arrays(policy, heater_ranking_demand(tt, weather_by_day, p, model))
+    else:
+        plan = policy
+    return evaluate_plan(tt, weather_by_day, p, model, plan, spec)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
