@@ -221,6 +221,91 @@ def _add_model_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", choices=MODEL_NAMES, default=DEFAULT_MODEL, help="energy model")
 
 
+# --- optimisation --------------------------------------------------------------------------
+
+RISK_MEASURES = ("fleet-mean", "per-block", "joint")
+
+
+def _alpha(value: str) -> float:
+    try:
+        a = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability, got {value!r}") from None
+    if not 0.0 <= a <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {a}")
+    return a
+
+
+def _alphas(value: str) -> list[float]:
+    return [_alpha(v) for v in value.split(",") if v.strip()]
+
+
+def _profile(value: str | None):
+    from wrbus_opt.optimise.solve import load_profile
+
+    return load_profile(value or "highs")
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    from wrbus_opt.optimise.api import prepare, solve_prepared
+
+    prep = prepare(args.dir, args.model, site_chargers=args.site_chargers)
+    plan = solve_prepared(
+        prep, args.alpha, args.risk, args.k if args.k is not None else prep.inst.params.joint_k,
+        args.formulation, args.site_chargers, _profile(args.solver), calibrate=args.calibrate,
+    )  # fmt: skip
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    plan.to_json(out / "plan.json")
+    plan.to_csv(out / "plan.csv")
+    doc = plan.to_dict()
+    keys = ("status", "objective_usd_per_day", "mip_gap", "in_sample_failure",
+            "out_of_sample_failure", "out_of_sample_ci_high", "meets_target")  # fmt: skip
+    print(json.dumps({k: doc.get(k) for k in keys}, indent=2, default=str))
+    print(f"wrote {out}/plan.json and plan.csv")
+    return 0
+
+
+def cmd_frontier(args: argparse.Namespace) -> int:
+    from wrbus_opt.optimise.api import DEFAULT_ALPHAS, frontier_instance
+
+    table, _, fixed = frontier_instance(
+        args.dir, args.alphas or DEFAULT_ALPHAS, args.risk, args.k, args.formulation,
+        args.site_chargers, _profile(args.solver), out_dir=args.out, model=args.model,
+    )  # fmt: skip
+    with_pd_options = table.to_string(index=False)
+    print(with_pd_options)
+    print(fixed.to_string(index=False))
+    print(f"wrote {args.out}/frontier.csv, frontier.png, frontier.json and one plan per alpha")
+    return 0
+
+
+def cmd_validate_solver(args: argparse.Namespace) -> int:
+    from wrbus_opt.optimise.validation import validate_solver
+
+    folders = sorted(Path(args.cases).glob("tiny-*"))
+    if not folders:
+        raise InputError(args.cases, None, "no tiny-* validation cases found")
+    table = validate_solver(
+        folders, site_chargers=args.site_chargers, profile=_profile(args.solver)
+    )
+    print(table.to_string(index=False))
+    n_ok = int(table["agree"].sum())
+    print(f"brute force, menu and extensive agree on {n_ok}/{len(table)} cases")
+    return 0 if n_ok == len(table) else 1
+
+
+def _add_solve_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)
+    p.add_argument("--risk", choices=RISK_MEASURES, default="fleet-mean", help="risk measure")
+    p.add_argument("--k", type=int, help="joint risk: P(more than k blocks fail) <= alpha")
+    p.add_argument("--formulation", choices=("menu", "extensive"), default="menu")
+    p.add_argument("--site-chargers", action="store_true", help="choose terminal chargers too")
+    p.add_argument("--solver", help="solver profile TOML (default solvers/highs.toml)")
+    _add_model_arg(p)
+    p.add_argument("--out", required=True, type=_dir)
+
+
 # --- parser ---------------------------------------------------------------------------------
 
 
@@ -299,6 +384,23 @@ def build_parser() -> argparse.ArgumentParser:
     _add_model_arg(bm)
     bm.add_argument("--out", required=True, type=_dir)
     bm.set_defaults(func=cmd_benchmark)
+
+    so = sub.add_parser("solve", help="least-cost interventions under a failure-risk target")
+    so.add_argument("--alpha", type=_alpha, required=True, help="risk target in [0, 1]")
+    so.add_argument("--calibrate", action="store_true", help="tighten until out-of-sample meets")
+    _add_solve_args(so)
+    so.set_defaults(func=cmd_solve)
+
+    fr = sub.add_parser("frontier", help="sweep alpha into the cost-risk Pareto frontier")
+    fr.add_argument("--alphas", type=_alphas, help="comma-separated, e.g. 0.5,0.4,0.3")
+    _add_solve_args(fr)
+    fr.set_defaults(func=cmd_frontier)
+
+    vs = sub.add_parser("validate-solver", help="brute force vs menu vs extensive on tiny cases")
+    vs.add_argument("--cases", type=_dir, default=Path("instances/validation"))
+    vs.add_argument("--site-chargers", action="store_true")
+    vs.add_argument("--solver", help="solver profile TOML")
+    vs.set_defaults(func=cmd_validate_solver)
 
     for register in EXTRA_COMMANDS:
         register(sub)

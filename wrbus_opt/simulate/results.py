@@ -45,12 +45,21 @@ def clopper_pearson(k: np.ndarray, n: np.ndarray | int, level: float = 0.95) -> 
     return lo, hi
 
 
-def added_hours(tt: Timetable, buffer: np.ndarray) -> float:
-    """Added vehicle hours of a buffer: ``sum_k (b_block(k) - 1) trip_running_s[k] / 3600``
-    over trips followed by a layover [h]."""
+def buffer_base_hours(tt: Timetable) -> np.ndarray:
+    """Running hours per block that a buffer lengthens [h], shape (B,).
+
+    A buffer ``b`` lengthens the layover after trip ``k`` by ``(b - 1) trip_running_s[k]``, so a
+    block's added hours are ``(b - 1) H_b`` with ``H_b`` the running time of its trips that are
+    followed by a layover: the ``H`` of the seed's cost equation, per block.
+    """
     lay = np.asarray(tt.lay_after_trip, dtype=bool)
-    b = np.asarray(buffer, dtype=float)[np.asarray(tt.trip_block)]
-    return float(np.sum(((b - 1.0) * np.asarray(tt.trip_running_s, dtype=float))[lay]) / 3600.0)
+    running = np.where(lay, np.asarray(tt.trip_running_s, dtype=float), 0.0) / 3600.0
+    return np.bincount(np.asarray(tt.trip_block), weights=running, minlength=len(tt.block_ids))
+
+
+def added_hours(tt: Timetable, buffer: np.ndarray) -> float:
+    """Added vehicle hours of a buffer: ``sum_b (b_b - 1) H_b`` [h] (:func:`buffer_base_hours`)."""
+    return float(np.sum((np.asarray(buffer, dtype=float) - 1.0) * buffer_base_hours(tt)))
 
 
 def daily_cost_usd(tt: Timetable, plan: BlockPlan, fuel_l_per_day: float, params: Any) -> dict:

@@ -1,0 +1,76 @@
+"""Menu data checks, option enumeration and Plan output."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from wrbus_opt.errors import InputError
+from wrbus_opt.optimise.cost import cost_rates, option_cost_usd_per_day
+from wrbus_opt.optimise.options import OptionSpace, terminal_subsets
+from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.risk import RiskSpec
+from wrbus_opt.optimise.validation import case_menu, random_case
+from wrbus_opt.parameters import daily_capital_usd, make_parameters
+
+
+def test_terminal_subsets_cap() -> None:
+    assert terminal_subsets((2, 0), 8) == [(0, 2), (0,), (2,)]
+    subs = terminal_subsets((0, 1, 2, 3, 4), 8)
+    assert len(subs) == 8 and subs[0] == (0, 1, 2, 3, 4) and (0,) in subs
+    assert terminal_subsets((), 8) == []
+
+
+def test_option_cost_by_hand() -> None:
+    p = make_parameters()
+    r = cost_rates(p)
+    heater_day = 12000 * 0.05 / (1 - 1.05**-10) / 365
+    assert r.heater_usd_per_day == pytest.approx(heater_day)
+    assert r.charger_usd_per_day == pytest.approx(daily_capital_usd(650000, 0.05, 15, 365))
+    c = option_cost_usd_per_day(r, np.array([True]), np.array([True]), np.array([1.1]),
+                                np.array([10.0]), np.array([8.0]))  # fmt: skip
+    assert c[0] == pytest.approx(heater_day + 1.2 * 10 + 60 + 0.1 * 8 * 45)
+
+
+def test_menu_shape_errors() -> None:
+    case = random_case(0)
+    menu, _ = case_menu(case, OptionSpace(buffer_levels=(1.0,)))
+    with pytest.raises(InputError):
+        type(menu)(**{**menu.__dict__, "fail": menu.fail[:-1]})
+
+
+def test_menu_enumeration_and_plan_files(tmp_path) -> None:
+    case = random_case(3, n_blocks=2)
+    menu, _ = case_menu(case, OptionSpace())
+    frame = menu.options_frame()
+    # per block: 4 buffers x 2 heater x (no OC + OC at all eligible terminals)
+    assert (frame.groupby("block_id").size() == 16).all()
+    free = frame[~frame.heater & ~frame.opportunity_charging & (frame.buffer == 1.0)]
+    assert (free.cost_usd_per_day == 0).all()
+    plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.2))
+    d = json.loads(plan.to_json(tmp_path / "plan.json").read_text())
+    for key in (
+        "alpha",
+        "risk_measure",
+        "formulation",
+        "status",
+        "objective_usd_per_day",
+        "mip_gap",
+        "solve_seconds",
+        "in_sample_failure",
+        "out_of_sample_failure",
+        "out_of_sample_ci_high",
+        "meets_target",
+        "blocks",
+        "terminals",
+        "provenance",
+    ):
+        assert key in d
+    assert len(d["blocks"]) == 2
+    csv = plan.to_csv(tmp_path / "plan.csv").read_text().splitlines()
+    assert csv[0].startswith("block_id,option,opportunity_charging,heater,buffer")
+    assert len(csv) == 3
+    total = sum(b["cost_usd_per_day"] for b in d["blocks"])
+    assert total == pytest.approx(d["objective_usd_per_day"])

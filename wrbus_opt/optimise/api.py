@@ -1,0 +1,225 @@
+"""Library entry points behind ``wrbus solve`` and ``wrbus frontier``.
+
+Pipeline: instance -> Timetable -> scenarios (the ``n_cold_days`` coldest cold-wave days with
+complete weather x ``draws_per_day``, forecast error on) per (heater, buffer) -> kernel-scored
+menu -> MILP -> plan -> out-of-sample re-simulation by the same kernel on fresh draws of the same
+distribution (seed + 1, ``oos_draws_per_day`` >= 10x in-sample).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import platform
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import date
+from importlib.metadata import version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from wrbus_opt.optimise.menu import Menu
+from wrbus_opt.optimise.oos import oos_bound, plan_policy, simulate_policy
+from wrbus_opt.optimise.options import OptionSpace, build_menu
+from wrbus_opt.optimise.plan import Plan, solve_menu
+from wrbus_opt.optimise.risk import RiskSpec
+
+CALIBRATE_MAX_ITER = 5
+CALIBRATE_SHRINK = 0.7
+DEFAULT_ALPHAS: tuple[float, ...] = (0.5, 0.4, 0.3, 0.2, 0.15, 0.1, 0.05, 0.02, 0.01, 0.0)
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """Everything a solve needs once: timetable, scored menu and the out-of-sample sampler."""
+
+    folder: Path
+    inst: Any
+    tt: Any
+    model: Any
+    days: tuple[date, ...]
+    menu: Menu
+    energies: Any
+    draw_oos: Callable[[np.ndarray, np.ndarray], Any]
+    seed: int
+    oos_seed: int
+    provenance: dict[str, Any]
+
+
+def _draw_fn(tt: Any, weather: dict, params: Any, model: Any, days: Sequence[date], draws: int,
+             seed: int) -> Callable[[np.ndarray, np.ndarray], Any]:  # fmt: skip
+    from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+
+    spec = ScenarioSpec(days=tuple(days), draws_per_day=draws, seed=seed,
+                        forecast_error_sd_c=params.forecast_error_sd_c,
+                        leg_noise_scale=params.leg_noise_scale, realised=False)  # fmt: skip
+    return lambda h, b: draw_scenarios(tt, weather, params, model, spec, h, b)
+
+
+def prepare(
+    folder: str | Path,
+    model: Any = None,
+    days: Sequence[date] | None = None,
+    site_chargers: bool = False,
+    buffer_levels: tuple[float, ...] = (1.0, 1.05, 1.1, 1.2),
+    draws_per_day: int | None = None,
+    oos_draws_per_day: int | None = None,
+) -> Prepared:
+    """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel.
+
+    ``model`` default: the registry's default energy model; ``days`` default: the
+    ``n_cold_days`` coldest cold-wave days with complete weather.
+    """
+    from wrbus_opt.energy.legs import day_weather
+    from wrbus_opt.energy.registry import load_energy_model
+    from wrbus_opt.energy.timetable import timetable_from_instance
+    from wrbus_opt.instance import instance_hash, load_instance
+    from wrbus_opt.simulate.experiments import complete_cold_days
+    from wrbus_opt.simulate.results import buffer_base_hours
+
+    folder = Path(folder)
+    inst = load_instance(folder)
+    params = inst.params
+    model = load_energy_model(inst) if model is None or isinstance(model, str) else model
+    if days is None:
+        days, weather, _ = complete_cold_days(inst, int(params.n_cold_days))
+    else:
+        weather = {d: day_weather(inst.model_weather, d) for d in days}
+    draws = int(params.draws_per_day if draws_per_day is None else draws_per_day)
+    oos_draws = int(params.oos_draws_per_day if oos_draws_per_day is None else oos_draws_per_day)
+    seed = int(params.seed)
+    tt = timetable_from_instance(inst)
+    draw_in = _draw_fn(tt, weather, params, model, days, draws, seed)
+    draw_oos = _draw_fn(tt, weather, params, model, days, oos_draws, seed + 1)
+    space = OptionSpace(buffer_levels=buffer_levels, site_chargers=site_chargers)
+    menu, energies = build_menu(tt, draw_in, params, buffer_base_hours(tt), space)
+    import pyomo
+
+    prov = {
+        "instance": str(folder), "instance_hash": instance_hash(folder),
+        "energy_model": getattr(model, "name", type(model).__name__),
+        "seed": seed, "oos_seed": seed + 1, "days": [d.isoformat() for d in days],
+        "draws_per_day": draws, "oos_draws_per_day": oos_draws,
+        "buffer_levels": list(buffer_levels), "wrbus_opt": version("wrbus_opt"),
+        "pyomo": pyomo.__version__, "highspy": version("highspy"), "numpy": np.__version__,
+        "torch": version("torch"), "python": platform.python_version(),
+    }  # fmt: skip
+    return Prepared(folder, inst, tt, model, tuple(days), menu, energies, draw_oos, seed,
+                    seed + 1, prov)  # fmt: skip
+
+
+def oos_check(prep: Prepared, plan: Plan, spec: RiskSpec) -> Plan:
+    """``plan`` with its out-of-sample failure, one-sided 95 % bound and verdict filled in."""
+    h, b, oc, terms = plan_policy(prep.menu, plan.choice)
+    res = simulate_policy(prep.tt, prep.draw_oos, prep.inst.params, h, b, oc, terms)
+    r = oos_bound(res.failed, spec)
+    return plan.with_oos(r.failure, r.ci_high, r.meets_target)
+
+
+def _with_provenance(prep: Prepared, plan: Plan, **extra: Any) -> Plan:
+    return dataclasses.replace(plan, provenance={**plan.provenance, **prep.provenance, **extra})
+
+
+def solve_prepared(
+    prep: Prepared,
+    alpha: float,
+    measure: str = "fleet-mean",
+    k: int = 0,
+    formulation: str = "menu",
+    site_chargers: bool = False,
+    profile: Any = "highs",
+    calibrate: bool = False,
+    warm_choice: tuple[int, ...] | None = None,
+) -> Plan:
+    """Solve the prepared instance for one ``alpha`` and check the plan out of sample.
+
+    ``calibrate`` re-solves with a tighter internal alpha (x0.7 per step, at most 5 steps) until
+    the out-of-sample bound meets ``alpha``.
+    """
+    spec = RiskSpec(measure, float(alpha), int(k))
+    internal = spec
+    plan = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers, profile,
+                      warm_choice=warm_choice)  # fmt: skip
+    if plan.choice is not None:
+        plan = oos_check(prep, plan, spec)
+        for _ in range(CALIBRATE_MAX_ITER if calibrate else 0):
+            if plan.meets_target:
+                break
+            internal = dataclasses.replace(internal, alpha=internal.alpha * CALIBRATE_SHRINK)
+            nxt = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
+                             profile, warm_choice=plan.choice)  # fmt: skip
+            if nxt.choice is None:
+                break
+            plan = dataclasses.replace(oos_check(prep, nxt, spec), alpha=spec.alpha)
+    return _with_provenance(prep, plan, internal_alpha=internal.alpha, calibrate=calibrate)
+
+
+def solve_instance(
+    folder: str | Path,
+    alpha: float | None = None,
+    measure: str = "fleet-mean",
+    k: int | None = None,
+    formulation: str = "menu",
+    site_chargers: bool = False,
+    profile: Any = "highs",
+    days: list[date] | None = None,
+    model: Any = None,
+    buffer_levels: tuple[float, ...] = (1.0, 1.05, 1.1, 1.2),
+    calibrate: bool = False,
+) -> Plan:
+    """Prepare ``folder`` and solve it for ``alpha`` (default: the instance's ``alpha``)."""
+    prep = prepare(folder, model, days, site_chargers, buffer_levels)
+    p = prep.inst.params
+    return solve_prepared(
+        prep, float(p.alpha if alpha is None else alpha), measure,
+        int(p.joint_k if k is None else k), formulation, site_chargers, profile, calibrate,
+    )  # fmt: skip
+
+
+def frontier_instance(
+    folder: str | Path,
+    alphas: Sequence[float] = DEFAULT_ALPHAS,
+    measure: str = "fleet-mean",
+    k: int | None = None,
+    formulation: str = "menu",
+    site_chargers: bool = False,
+    profile: Any = "highs",
+    out_dir: str | Path | None = None,
+    model: Any = None,
+    progress: bool = True,
+) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
+    """Sweep ``alphas`` on ``folder``: every point solved (warm-started) and checked out of
+    sample; the seed's four fixed policies scored on the same out-of-sample draws."""
+    from wrbus_opt.optimise.frontier import run_frontier
+
+    prep = prepare(folder, model, None, site_chargers)
+    kk = int(prep.inst.params.joint_k if k is None else k)
+    spec = RiskSpec(measure, 1.0, kk)
+    table, plans, fixed = run_frontier(
+        prep.menu, prep.energies, alphas, measure, kk, formulation, site_chargers, profile,
+        out_dir=None, oos=lambda plan: oos_check(prep, plan, spec), progress=progress,
+    )  # fmt: skip
+    plans = [_with_provenance(prep, p) for p in plans]
+    fixed = _fixed_out_of_sample(prep, fixed, spec)
+    if out_dir is not None:
+        from wrbus_opt.optimise.frontier import write_frontier
+
+        write_frontier(Path(out_dir), table, plans, fixed, prep.provenance)
+    return table, plans, fixed
+
+
+def _fixed_out_of_sample(prep: Prepared, fixed: pd.DataFrame, spec: RiskSpec) -> pd.DataFrame:
+    from wrbus_opt.optimise.frontier import FIXED_POLICIES, fixed_policy_choice
+
+    rows = []
+    for _, r in fixed.iterrows():
+        oc, h, buf = FIXED_POLICIES[r["policy"]]
+        choice = fixed_policy_choice(prep.menu, oc, h, buf)
+        hh, bb, occ, terms = plan_policy(prep.menu, choice)
+        res = simulate_policy(prep.tt, prep.draw_oos, prep.inst.params, hh, bb, occ, terms)
+        o = oos_bound(res.failed, spec)
+        rows.append({**r.to_dict(), "out_of_sample_failure": o.failure,
+                     "out_of_sample_ci_high": o.ci_high})  # fmt: skip
+    return pd.DataFrame(rows)

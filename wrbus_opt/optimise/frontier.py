@@ -1,0 +1,171 @@
+"""Cost-risk frontier: an alpha sweep (warm-started) plus the seed's four fixed policies.
+
+Alphas are solved in increasing order so the previous (tighter) plan is feasible for the next
+one and is passed as the MIP start.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from wrbus_opt.optimise.menu import Menu
+from wrbus_opt.optimise.plan import Plan, solve_menu
+from wrbus_opt.optimise.risk import RiskSpec, risk_value
+
+FRONTIER_COLUMNS = (
+    "alpha", "cost_usd_per_day", "in_sample_failure", "out_of_sample_failure",
+    "out_of_sample_ci_high", "meets_target", "status",
+)  # fmt: skip
+
+FIXED_POLICIES = {
+    "no-deploy": (False, False, 1.0),
+    "10% buffer": (False, False, 1.1),
+    "FFH-only": (False, True, 1.0),
+    "OC+FFH+10% buffer": (True, True, 1.1),
+}
+"""Seed paper Table 'decision': (opportunity_charging, heater, buffer) for every block."""
+
+
+def fixed_policy_choice(
+    menu: Menu, oc: bool, heater: bool, buffer: float
+) -> tuple[int, ...] | None:
+    """Per block, the option matching a fixed policy (charging at every eligible terminal:
+    the option with the most terminals); None if some block has no such option."""
+    out = []
+    for b in range(menu.n_blocks):
+        cand = [
+            int(o) for o in menu.block_options(b)
+            if bool(menu.heater[o]) == heater and math.isclose(menu.buffer[o], buffer)
+            and bool(menu.opportunity_charging[o]) == oc
+        ]  # fmt: skip
+        if not cand and oc:  # a block without eligible layovers cannot charge
+            cand = [
+                int(o) for o in menu.block_options(b)
+                if bool(menu.heater[o]) == heater and math.isclose(menu.buffer[o], buffer)
+            ]  # fmt: skip
+        if not cand:
+            return None
+        out.append(max(cand, key=lambda o: len(menu.option_terminals[o])))
+    return tuple(out)
+
+
+def run_frontier(
+    menu: Menu,
+    energies: Any,
+    alphas: Sequence[float],
+    measure: str = "fleet-mean",
+    k: int = 0,
+    formulation: str = "menu",
+    site_chargers: bool = False,
+    profile: Any = None,
+    out_dir: str | Path | None = None,
+    oos: Callable[[Plan], Plan] | None = None,
+    progress: bool = False,
+) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
+    """Sweep ``alphas``; returns (frontier table, plans, fixed-policy table).
+
+    ``oos`` (optional) fills a plan's out-of-sample fields. With ``out_dir``, writes
+    ``frontier.csv``, ``fixed_policies.csv``, ``plan_alpha_<a>.json/.csv`` and
+    ``frontier.png``.
+    """
+    from tqdm import tqdm
+
+    plans: list[Plan] = []
+    warm = None
+    ordered = sorted(float(v) for v in alphas)
+    for a in tqdm(ordered, desc="frontier", unit="alpha", disable=not progress):
+        plan = solve_menu(menu, energies, RiskSpec(measure, a, k), formulation, site_chargers,
+                          profile, warm_choice=warm)  # fmt: skip
+        if oos is not None and plan.choice is not None:
+            plan = oos(plan)
+        if plan.choice is not None:
+            warm = plan.choice
+        plans.append(plan)
+    table = pd.DataFrame([{
+        "alpha": p.alpha, "cost_usd_per_day": p.objective_usd_per_day,
+        "in_sample_failure": p.in_sample_failure, "out_of_sample_failure": p.out_of_sample_failure,
+        "out_of_sample_ci_high": p.out_of_sample_ci_high, "meets_target": p.meets_target,
+        "status": p.status,
+    } for p in plans], columns=list(FRONTIER_COLUMNS))  # fmt: skip
+    spec = RiskSpec(measure, 1.0, k)
+    fixed_rows = []
+    for name, (oc, h, buf) in FIXED_POLICIES.items():
+        choice = fixed_policy_choice(menu, oc, h, buf)
+        if choice is None:
+            continue
+        o = np.asarray(choice)
+        fixed_rows.append({
+            "policy": name,
+            "cost_usd_per_day": float(np.asarray(menu.cost_usd_per_day)[o].sum()),
+            "in_sample_failure": risk_value(np.asarray(menu.fail)[o], menu.weights, spec),
+        })  # fmt: skip
+    fixed = pd.DataFrame(fixed_rows, columns=["policy", "cost_usd_per_day", "in_sample_failure"])
+    if out_dir is not None:
+        write_frontier(Path(out_dir), table, plans, fixed)
+    return table, plans, fixed
+
+
+def _atomic_csv(frame: pd.DataFrame, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    frame.to_csv(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def write_frontier(
+    out: Path,
+    table: pd.DataFrame,
+    plans: list[Plan],
+    fixed: pd.DataFrame,
+    provenance: dict[str, Any] | None = None,
+) -> None:
+    """Write ``frontier.csv``, ``fixed_policies.csv``, ``frontier.json`` (provenance), one
+    ``plan_alpha_<a>.json/.csv`` per point and ``frontier.png``; every file atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    _atomic_csv(table, out / "frontier.csv")
+    _atomic_csv(fixed, out / "fixed_policies.csv")
+    for p in plans:
+        p.to_json(out / f"plan_alpha_{p.alpha:g}.json")
+        p.to_csv(out / f"plan_alpha_{p.alpha:g}.csv")
+    doc = {
+        "points": table.to_dict(orient="records"),
+        "fixed_policies": fixed.to_dict(orient="records"),
+        "provenance": provenance or {},
+    }
+    tmp = out / "frontier.json.tmp"
+    tmp.write_text(json.dumps(doc, indent=2, default=str))
+    os.replace(tmp, out / "frontier.json")
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    ok = table[table["status"].isin(["optimal", "time_limit"])]
+    have_oos = ok["out_of_sample_failure"].notna()
+    y = ok["out_of_sample_failure"].where(have_oos, ok["in_sample_failure"])
+    ax.plot(ok["cost_usd_per_day"], y, "o-", color="k", label="optimised plans (out of sample)")
+    if have_oos.any():
+        hi = ok["out_of_sample_ci_high"] - y
+        ax.errorbar(ok["cost_usd_per_day"], y, yerr=[np.zeros(len(y)), hi.fillna(0)],
+                    fmt="none", ecolor="0.5", capsize=2, label="one-sided 95 % bound")  # fmt: skip
+    col = "out_of_sample_failure" if "out_of_sample_failure" in fixed else "in_sample_failure"
+    for (_, r), marker in zip(fixed.iterrows(), "sD^v", strict=False):
+        ax.plot(r["cost_usd_per_day"], r[col], marker, ms=8, label=f"seed policy: {r['policy']}")
+    ax.set_xlabel("cost [USD/day]")
+    ax.set_ylabel("failure probability (risk measure)")
+    ax.set_title("Cost-risk frontier")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    tmp_png = out / "frontier.png.tmp"
+    fig.savefig(tmp_png, dpi=120, format="png")
+    plt.close(fig)
+    os.replace(tmp_png, out / "frontier.png")

@@ -1,0 +1,230 @@
+"""The menu formulation: a multiple-choice knapsack over pre-scored block options
+(formulations/menu.md).
+
+:class:`Menu` is pure data (no Pyomo): every block's enumerated options, the simulator kernel's
+failure indicator of every (option, scenario) and the option costs. :func:`build_model` turns a
+menu into a Pyomo model by calling, in order, :func:`add_block_options`,
+:func:`~wrbus_opt.optimise.risk.add_risk_target`,
+:func:`~wrbus_opt.optimise.chargers.add_terminal_chargers` (siting on) and
+:func:`~wrbus_opt.optimise.cost.add_cost`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import pyomo.environ as pyo
+
+from wrbus_opt.errors import InputError
+from wrbus_opt.optimise.chargers import add_terminal_chargers, terminal_cliques
+from wrbus_opt.optimise.risk import RiskSpec, add_risk_target
+
+
+@dataclass(frozen=True)
+class Menu:
+    """Enumerated, kernel-scored options of every block.
+
+    Attributes
+    ----------
+    block_ids : tuple of str
+        ``(B,)``.
+    option_block : numpy.ndarray
+        ``(N,)`` int, block index of option ``o`` (options of a block are contiguous).
+    opportunity_charging, heater : numpy.ndarray
+        ``(N,)`` bool.
+    buffer : numpy.ndarray
+        ``(N,)`` float [1], buffer level.
+    option_terminals : tuple of tuple of int
+        ``(N,)`` terminal indices the option charges at (all its eligible layover terminals
+        without siting; a subset with siting; empty without charging).
+    fail : numpy.ndarray
+        ``(N, S)`` bool, the kernel's failure indicator (eq. fail_prob) of the option's block.
+    fuel_l : numpy.ndarray
+        ``(N,)`` float [L], expected heater fuel (weighted over scenarios).
+    cost_usd_per_day : numpy.ndarray
+        ``(N,)`` float [USD/day], option cost ``c_o`` (cost.md).
+    weights : numpy.ndarray
+        ``(S,)`` float, scenario probabilities ``p_s`` (sum 1).
+    day_index : numpy.ndarray
+        ``(S,)`` int, cold-wave day of each scenario.
+    terminal_ids : tuple of str
+        ``(T,)``.
+    interval_option, interval_terminal : numpy.ndarray
+        ``(M,)`` int, charger-occupancy intervals: option and terminal.
+    interval_start_s, interval_end_s : numpy.ndarray
+        ``(M,)`` float [s], half-open occupancy interval of that charging layover.
+    site_usd_per_day, charger_usd_per_day : float
+        Dailyised capital of a site and of a charger [USD/day].
+    max_chargers_per_site : int or None
+        Optional cap on chargers per terminal (None: the largest clique's block count).
+    """
+
+    block_ids: tuple[str, ...]
+    option_block: np.ndarray
+    opportunity_charging: np.ndarray
+    heater: np.ndarray
+    buffer: np.ndarray
+    option_terminals: tuple[tuple[int, ...], ...]
+    fail: np.ndarray
+    fuel_l: np.ndarray
+    cost_usd_per_day: np.ndarray
+    weights: np.ndarray
+    day_index: np.ndarray
+    terminal_ids: tuple[str, ...] = ()
+    interval_option: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    interval_terminal: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    interval_start_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    interval_end_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    site_usd_per_day: float = 0.0
+    charger_usd_per_day: float = 0.0
+    max_chargers_per_site: int | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.option_block)
+        for name in ("opportunity_charging", "heater", "buffer", "fuel_l", "cost_usd_per_day"):
+            if np.shape(getattr(self, name)) != (n,):
+                raise InputError("menu", name, f"expected shape ({n},)")
+        if np.ndim(self.fail) != 2 or np.shape(self.fail)[0] != n:
+            raise InputError("menu", "fail", f"expected shape ({n}, S)")
+        if np.shape(self.weights) != (np.shape(self.fail)[1],):
+            raise InputError("menu", "weights", "expected one weight per scenario")
+        if len(self.option_terminals) != n:
+            raise InputError("menu", "option_terminals", f"expected {n} entries")
+        counts = np.bincount(np.asarray(self.option_block), minlength=len(self.block_ids))
+        if len(counts) != len(self.block_ids) or np.any(counts == 0):
+            raise InputError("menu", "option_block", "every block needs at least one option")
+
+    @property
+    def n_blocks(self) -> int:
+        return len(self.block_ids)
+
+    @property
+    def n_scenarios(self) -> int:
+        return int(np.shape(self.fail)[1])
+
+    def block_options(self, b: int) -> np.ndarray:
+        """Global option indices of block ``b``."""
+        return np.nonzero(np.asarray(self.option_block) == b)[0]
+
+    def options_frame(self) -> pd.DataFrame:
+        """One row per option: block_id, option, opportunity_charging, heater, buffer,
+        terminals, failure_probability, fuel_l, cost_usd_per_day."""
+        return pd.DataFrame(
+            {
+                "block_id": [self.block_ids[b] for b in self.option_block],
+                "option": np.arange(len(self.option_block)),
+                "opportunity_charging": np.asarray(self.opportunity_charging, bool),
+                "heater": np.asarray(self.heater, bool),
+                "buffer": np.asarray(self.buffer, float),
+                "terminals": [
+                    ";".join(self.terminal_ids[t] for t in ts) for ts in self.option_terminals
+                ],
+                "failure_probability": np.asarray(self.fail, float) @ np.asarray(self.weights),
+                "fuel_l": np.asarray(self.fuel_l, float),
+                "cost_usd_per_day": np.asarray(self.cost_usd_per_day, float),
+            }
+        )
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """What :func:`build_model` builds.
+
+    Attributes
+    ----------
+    risk : RiskSpec
+    site_chargers : bool
+        Add the terminal siting and charger-count block.
+    min_risk : bool
+        Minimise the risk measure instead of cost (used to report the best achievable risk).
+    """
+
+    risk: RiskSpec
+    site_chargers: bool = False
+    min_risk: bool = False
+
+
+def add_block_options(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> None:
+    """Sets ``B``, ``BO``; variables ``<var_name>[b,o]`` binary; rows ``one_option[b]``
+    (menu.md eq. one_option: exactly one option per block)."""
+    m.B = pyo.RangeSet(0, menu.n_blocks - 1)
+    m.BO = pyo.Set(
+        dimen=2, initialize=[(int(b), o) for o, b in enumerate(menu.option_block)], ordered=True
+    )
+    x = pyo.Var(m.BO, domain=pyo.Binary)
+    setattr(m, var_name, x)
+    by_block = {b: [int(o) for o in menu.block_options(b)] for b in range(menu.n_blocks)}
+    m.one_option = pyo.Constraint(m.B, rule=lambda _m, b: sum(x[b, o] for o in by_block[b]) == 1)
+
+
+def failure_expressions(m: pyo.ConcreteModel, menu: Menu) -> dict[tuple[int, int], object]:
+    """``f[b,s] = sum_o fail[o,s] x[b,o]`` (menu.md eq. fail_menu); a constant where all of the
+    block's options agree."""
+    fail = np.asarray(menu.fail, dtype=bool)
+    out: dict[tuple[int, int], object] = {}
+    for b in range(menu.n_blocks):
+        opts = menu.block_options(b)
+        sub = fail[opts]
+        any_f, all_f = sub.any(axis=0), sub.all(axis=0)
+        for s in np.nonzero(all_f)[0]:
+            out[(b, int(s))] = 1
+        for s in np.nonzero(any_f & ~all_f)[0]:
+            out[(b, int(s))] = sum(m.x[b, int(o)] for o in opts[sub[:, s]])
+    return out
+
+
+def charger_bounds(menu: Menu, cliques: dict[int, list[tuple[int, ...]]]) -> np.ndarray:
+    """``N_t``: the most distinct blocks in one clique at ``t`` (never more buses at once),
+    optionally capped by ``menu.max_chargers_per_site``."""
+    out = np.zeros(len(menu.terminal_ids), dtype=np.int64)
+    for t, cl in cliques.items():
+        out[t] = max(len({int(menu.option_block[o]) for o in c}) for c in cl)
+    for ts in menu.option_terminals:
+        for t in ts:
+            out[t] = max(out[t], 1)
+    if menu.max_chargers_per_site is not None:
+        out = np.minimum(out, int(menu.max_chargers_per_site))
+    return out
+
+
+def add_menu_chargers(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> None:
+    """The siting block of chargers.md on the menu's options and occupancy intervals."""
+    cliques = terminal_cliques(
+        menu.interval_option, menu.interval_terminal, menu.interval_start_s,
+        menu.interval_end_s, len(menu.terminal_ids),
+    )  # fmt: skip
+    add_terminal_chargers(
+        m, menu.option_block, menu.option_terminals, cliques, charger_bounds(menu, cliques),
+        menu.site_usd_per_day, menu.charger_usd_per_day, var_name,
+    )  # fmt: skip
+
+
+def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
+    """The menu MILP (menu.md): options, risk target, chargers (optional), cost."""
+    from wrbus_opt.optimise.cost import add_cost
+
+    m = pyo.ConcreteModel(name="wrbus_menu")
+    add_block_options(m, menu, "x")
+    add_risk_target(
+        m, failure_expressions(m, menu), menu.weights, menu.n_blocks, opts.risk, opts.min_risk
+    )
+    if opts.site_chargers:
+        add_menu_chargers(m, menu, "x")
+    add_cost(m, np.asarray(menu.cost_usd_per_day, float), "x")
+    if opts.min_risk:
+        m.cost.deactivate()
+        m.min_risk = pyo.Objective(expr=m.risk_level, sense=pyo.minimize)
+    return m
+
+
+def chosen_options(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> np.ndarray:
+    """``(B,)`` global option index chosen per block (the ``x``/``w`` at 1)."""
+    x = getattr(m, var_name)
+    out = np.full(menu.n_blocks, -1, dtype=np.int64)
+    for b, o in m.BO:
+        v = x[b, o].value
+        if v is not None and v > 0.5:
+            out[b] = o
+    return out

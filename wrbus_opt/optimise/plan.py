@@ -1,0 +1,174 @@
+"""The result of a solve: :class:`Plan` (to_json / to_csv) and :func:`solve_menu`."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyomo.environ as pyo
+
+from wrbus_opt.optimise import extensive
+from wrbus_opt.optimise import menu as menu_mod
+from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options
+from wrbus_opt.optimise.risk import RiskSpec, risk_value
+from wrbus_opt.optimise.solve import Deadline, SolverProfile, load_profile, solve_model
+
+FORMULATIONS = ("menu", "extensive")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A solved (or failed) plan; keys of plan.json (see :meth:`to_json`).
+
+    ``blocks``: per block ``block_id, option, opportunity_charging, heater, buffer,
+    terminals, in_sample_failure, cost_usd_per_day``; ``terminals``: per opened terminal
+    ``terminal_id, chargers``.
+    """
+
+    alpha: float
+    risk_measure: str
+    joint_k: int
+    formulation: str
+    status: str
+    objective_usd_per_day: float
+    mip_gap: float
+    solve_seconds: float
+    in_sample_failure: float
+    min_achievable_risk: float | None
+    blocks: list[dict[str, Any]]
+    terminals: list[dict[str, Any]]
+    choice: tuple[int, ...] | None
+    out_of_sample_failure: float | None = None
+    out_of_sample_ci_high: float | None = None
+    meets_target: bool | None = None
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def with_oos(self, failure: float, ci_high: float, meets: bool) -> Plan:
+        return replace(
+            self, out_of_sample_failure=failure, out_of_sample_ci_high=ci_high, meets_target=meets
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["choice"] = None if self.choice is None else list(self.choice)
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in d.items()}  # fmt: skip
+
+    def to_json(self, path: str | Path) -> Path:
+        """Write ``plan.json`` atomically (temporary file, then rename)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.to_dict(), indent=2, default=_jsonable) + "\n")
+        os.replace(tmp, path)
+        return path
+
+    def to_csv(self, path: str | Path) -> Path:
+        """One row per block, written atomically."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        pd.DataFrame(self.blocks).to_csv(tmp, index=False)
+        os.replace(tmp, path)
+        return path
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return str(v)
+
+
+def build_formulation(
+    menu: Menu, en: extensive.OptionEnergies | None, opts: ModelOptions, formulation: str
+) -> tuple[pyo.ConcreteModel, str]:
+    """The Pyomo model and the name of its option variable (``x`` menu, ``w`` extensive)."""
+    if formulation == "menu":
+        return menu_mod.build_model(menu, opts), "x"
+    if formulation == "extensive":
+        if en is None:
+            raise ValueError("the extensive formulation needs OptionEnergies")
+        return extensive.build_model(menu, en, opts), "w"
+    raise ValueError(f"formulation must be one of {FORMULATIONS}")
+
+
+def solve_menu(
+    menu: Menu,
+    en: extensive.OptionEnergies | None,
+    spec: RiskSpec,
+    formulation: str = "menu",
+    site_chargers: bool = False,
+    profile: str | Path | SolverProfile | None = None,
+    deadline: Deadline | None = None,
+    warm_choice: tuple[int, ...] | None = None,
+) -> Plan:
+    """Build, solve and read back one plan. An unmeetable ``alpha`` returns status
+    ``infeasible`` with ``min_achievable_risk`` from the min-risk problem (never raises)."""
+    prof = load_profile(profile)
+    opts = ModelOptions(risk=spec, site_chargers=site_chargers)
+    m, var = build_formulation(menu, en, opts, formulation)
+    if warm_choice is not None:
+        x = getattr(m, var)
+        for b, o in m.BO:
+            x[b, o].set_value(1.0 if warm_choice[b] == o else 0.0)
+    out = solve_model(m, prof, deadline, warm_start=warm_choice is not None)
+    min_risk: float | None = None
+    if out.status == "infeasible":
+        mr, var_r = build_formulation(menu, en, replace(opts, min_risk=True), formulation)
+        out_r = solve_model(mr, prof, deadline)
+        if out_r.has_solution:
+            min_risk = float(risk_value(_chosen_fail(menu, chosen_options(mr, menu, var_r)),
+                                        menu.weights, spec))  # fmt: skip
+        return _plan(menu, spec, formulation, out.status, math.nan, math.nan,
+                     out.solve_seconds + out_r.solve_seconds, None, min_risk, m, prof)  # fmt: skip
+    if not out.has_solution:
+        return _plan(menu, spec, formulation, out.status, math.nan, math.nan, out.solve_seconds,
+                     None, None, m, prof)  # fmt: skip
+    choice = chosen_options(m, menu, var)
+    return _plan(menu, spec, formulation, out.status, out.objective, out.mip_gap,
+                 out.solve_seconds, choice, None, m, prof)  # fmt: skip
+
+
+def _chosen_fail(menu: Menu, choice: np.ndarray) -> np.ndarray:
+    return np.asarray(menu.fail, dtype=bool)[choice]
+
+
+def _plan(
+    menu: Menu, spec: RiskSpec, formulation: str, status: str, objective: float, gap: float,
+    seconds: float, choice: np.ndarray | None, min_risk: float | None, m: pyo.ConcreteModel,
+    prof: SolverProfile,
+) -> Plan:  # fmt: skip
+    blocks: list[dict[str, Any]] = []
+    terminals: list[dict[str, Any]] = []
+    in_sample = math.nan
+    if choice is not None:
+        fail = _chosen_fail(menu, choice)
+        in_sample = risk_value(fail, menu.weights, spec)
+        for b, o in enumerate(choice):
+            blocks.append({
+                "block_id": menu.block_ids[b], "option": int(o),
+                "opportunity_charging": bool(menu.opportunity_charging[o]),
+                "heater": bool(menu.heater[o]), "buffer": float(menu.buffer[o]),
+                "terminals": ";".join(menu.terminal_ids[t] for t in menu.option_terminals[o]),
+                "in_sample_failure": float(fail[b] @ menu.weights),
+                "fuel_l": float(menu.fuel_l[o]),
+                "cost_usd_per_day": float(menu.cost_usd_per_day[o]),
+            })  # fmt: skip
+        if hasattr(m, "chargers"):
+            for t in m.T:
+                n = int(round(pyo.value(m.chargers[t]) or 0))
+                if (pyo.value(m.open[t]) or 0) > 0.5:
+                    terminals.append({"terminal_id": menu.terminal_ids[t], "chargers": n})
+    return Plan(
+        alpha=spec.alpha, risk_measure=spec.measure, joint_k=spec.k, formulation=formulation,
+        status=status, objective_usd_per_day=objective, mip_gap=gap, solve_seconds=seconds,
+        in_sample_failure=in_sample, min_achievable_risk=min_risk, blocks=blocks,
+        terminals=terminals, choice=None if choice is None else tuple(int(c) for c in choice),
+        provenance={"solver_profile": asdict(prof), "n_scenarios": menu.n_scenarios},
+    )  # fmt: skip

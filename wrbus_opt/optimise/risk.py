@@ -1,0 +1,133 @@
+"""Risk target rows shared by the menu and the extensive formulation (formulations/risk.md).
+
+Both formulations hand :func:`add_risk_target` an affine failure indicator ``f[b, s]`` (menu:
+``sum_o fail[o,s] x[b,o]``; extensive: ``z[b,s]``) or a constant 0/1 where the pair is decided
+before the solve, plus the scenario weights ``p_s``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pyomo.environ as pyo
+
+from wrbus_opt.errors import InputError
+
+RISK_MEASURES = ("fleet-mean", "per-block", "joint")
+RISK_RHS_TOL = 1e-9
+"""Slack on the rhs of the risk rows so that a target met exactly by counts is not lost to
+floating-point rounding of ``p_s`` [1]."""
+
+
+@dataclass(frozen=True)
+class RiskSpec:
+    """Risk target.
+
+    Attributes
+    ----------
+    measure : str
+        ``fleet-mean`` (mean over blocks and scenarios of failure <= alpha), ``per-block``
+        (each block's failure probability <= alpha) or ``joint`` (P(more than k blocks fail
+        in a scenario) <= alpha).
+    alpha : float
+        Target in [0, 1].
+    k : int
+        Joint measure only: number of failing blocks tolerated in a scenario.
+    """
+
+    measure: str = "fleet-mean"
+    alpha: float = 0.10
+    k: int = 0
+
+    def __post_init__(self) -> None:
+        if self.measure not in RISK_MEASURES:
+            raise InputError("--risk-measure", None, f"expected one of {RISK_MEASURES}")
+        if not 0.0 <= self.alpha <= 1.0:
+            raise InputError("--alpha", None, f"expected 0 <= alpha <= 1, got {self.alpha}")
+        if self.k < 0:
+            raise InputError("--joint-k", None, "expected k >= 0")
+
+
+def risk_value(failed: np.ndarray, weights: np.ndarray, spec: RiskSpec) -> float:
+    """The measure of ``spec`` evaluated on a ``(B, S)`` bool failure matrix [1].
+
+    ``per-block`` returns the worst block's failure probability.
+    """
+    failed = np.asarray(failed, dtype=bool)
+    w = np.asarray(weights, dtype=float)
+    if spec.measure == "fleet-mean":
+        return float((failed.mean(axis=0) * w).sum()) if failed.size else 0.0
+    if spec.measure == "per-block":
+        return float((failed @ w).max()) if failed.size else 0.0
+    return float(((failed.sum(axis=0) > spec.k) * w).sum())
+
+
+def add_risk_target(
+    m: pyo.ConcreteModel,
+    fail: Mapping[tuple[int, int], Any],
+    weights: np.ndarray,
+    n_blocks: int,
+    spec: RiskSpec,
+    min_risk: bool = False,
+) -> None:
+    """Risk rows (risk.md): ``risk_fleet_mean``, ``risk_per_block[b]`` or ``joint_excess[s]``
+    with ``joint_target``.
+
+    Parameters
+    ----------
+    fail : Mapping
+        ``(b, s) -> f[b,s]``: a Pyomo affine expression in binaries, or an int 0/1 constant.
+    weights : numpy.ndarray
+        ``(S,)`` scenario probabilities ``p_s``.
+    min_risk : bool
+        Replace ``alpha`` by a variable ``risk_level`` (the min-risk problem's objective).
+
+    Notes
+    -----
+    Joint: ``y[s]`` binary, ``sum_b f[b,s] - k <= M_s y[s]`` with ``M_s = n_s - k`` where
+    ``n_s`` counts the blocks that can fail in ``s`` (``f`` not the constant 0); scenarios with
+    ``M_s <= 0`` cannot exceed ``k`` and get no ``y``. Tight: ``sum_b f[b,s] <= n_s``.
+    """
+    p = np.asarray(weights, dtype=float)
+    n_scen = len(p)
+    m.risk_zero = pyo.Var(bounds=(0.0, 0.0))
+    if min_risk:
+        m.risk_level = pyo.Var(bounds=(0.0, 1.0))
+        rhs: Any = m.risk_level
+    else:
+        rhs = spec.alpha + RISK_RHS_TOL
+
+    def f(b: int, s: int) -> Any:
+        return fail.get((b, s), 0)
+
+    if spec.measure == "fleet-mean":
+        expr = sum(p[s] / n_blocks * f(b, s) for b in range(n_blocks) for s in range(n_scen))
+        m.risk_fleet_mean = pyo.Constraint(expr=_le(m, expr, rhs))
+    elif spec.measure == "per-block":
+        m.risk_per_block = pyo.Constraint(
+            range(n_blocks),
+            rule=lambda _m, b: _le(_m, sum(p[s] * f(b, s) for s in range(n_scen)), rhs),
+        )
+    else:
+        n_can = {s: sum(1 for b in range(n_blocks) if not _is_zero(f(b, s))) for s in range(n_scen)}
+        big_m = {s: n_can[s] - spec.k for s in range(n_scen)}
+        m.S_joint = pyo.Set(initialize=[s for s in range(n_scen) if big_m[s] > 0])
+        m.y = pyo.Var(m.S_joint, domain=pyo.Binary)
+        m.joint_excess = pyo.Constraint(
+            m.S_joint,
+            rule=lambda _m, s: sum(f(b, s) for b in range(n_blocks)) - spec.k <= big_m[s] * _m.y[s],
+        )
+        m.joint_target = pyo.Constraint(expr=_le(m, sum(p[s] * m.y[s] for s in m.S_joint), rhs))
+
+
+def _is_zero(v: Any) -> bool:
+    return isinstance(v, int | float) and v == 0
+
+
+def _le(m: pyo.ConcreteModel, lhs: Any, rhs: Any) -> Any:
+    """``lhs <= rhs``; a constant ``lhs`` gets a fixed-at-zero variable so that an unmeetable
+    target becomes an infeasible model (reported by the solver) rather than a build error."""
+    return lhs + m.risk_zero <= rhs

@@ -1,0 +1,193 @@
+"""Solver profiles and the HiGHS call (through Pyomo's APPSI HiGHS interface).
+
+Interface choice (pyomo 6.10): ``pyomo.contrib.appsi.solvers.Highs`` takes ``time_limit``,
+``mip_gap``, ``warmstart`` (a MIP start built from the variables' current values) and raw HiGHS
+options (``threads``, ``random_seed``); ``pyomo.contrib.solver``'s ``highs`` has time limit and
+gap but no warm start in this version, so APPSI is used.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyomo.environ as pyo
+from pyomo.contrib.appsi.base import TerminationCondition
+from pyomo.contrib.appsi.solvers import Highs
+
+from wrbus_opt.errors import InputError
+
+SOLVERS_DIR = Path(__file__).resolve().parents[2] / "solvers"
+"""The repository's ``solvers/`` folder of profiles (``<name>.toml``)."""
+
+DEFAULT_PROFILE = {"threads": 1, "time_limit_s": 600.0, "mip_rel_gap": 1e-6, "random_seed": 0}
+
+
+@dataclass(frozen=True)
+class SolverProfile:
+    """HiGHS settings.
+
+    Attributes
+    ----------
+    name : str
+    threads : int
+    time_limit_s : float [s]
+    mip_rel_gap : float [1]
+    random_seed : int
+    """
+
+    name: str = "highs"
+    threads: int = 1
+    time_limit_s: float = 600.0
+    mip_rel_gap: float = 1e-6
+    random_seed: int = 0
+
+
+def load_profile(profile: str | Path | SolverProfile | None = None) -> SolverProfile:
+    """A profile from a TOML file path, a name in ``solvers/`` (``highs``, ``highs-fast``) or
+    the defaults; unknown keys and bad values raise :class:`InputError`."""
+    if isinstance(profile, SolverProfile):
+        return profile
+    if profile is None:
+        return SolverProfile()
+    path = Path(profile)
+    if not path.suffix:
+        path = SOLVERS_DIR / f"{profile}.toml"
+    if not path.is_file():
+        raise InputError(path, None, "solver profile not found")
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(path, None, f"invalid TOML: {exc}") from None
+    table = dict(doc.get("solver", {}))
+    name = str(table.pop("name", path.stem))
+    unknown = sorted(set(table) - set(DEFAULT_PROFILE))
+    if unknown:
+        raise InputError(
+            path, f"solver.{unknown[0]}", f"unknown key; expected {list(DEFAULT_PROFILE)}"
+        )
+    values = DEFAULT_PROFILE | table
+    try:
+        prof = SolverProfile(
+            name=name,
+            threads=int(values["threads"]),
+            time_limit_s=float(values["time_limit_s"]),
+            mip_rel_gap=float(values["mip_rel_gap"]),
+            random_seed=int(values["random_seed"]),
+        )
+    except (TypeError, ValueError) as exc:
+        raise InputError(path, "solver", f"bad value: {exc}") from None
+    if prof.threads < 1 or not prof.time_limit_s > 0 or not 0 <= prof.mip_rel_gap < 1:
+        raise InputError(path, "solver", "need threads >= 1, time_limit_s > 0, 0 <= gap < 1")
+    return prof
+
+
+class Deadline:
+    """Wall-clock guard over a sequence of solves: each solve gets the remaining budget."""
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds = float(seconds)
+        self.t0 = time.perf_counter()
+
+    def remaining_s(self) -> float:
+        return max(0.0, self.seconds - (time.perf_counter() - self.t0))
+
+    def expired(self) -> bool:
+        return self.remaining_s() <= 0.0
+
+
+@dataclass(frozen=True)
+class SolveOutcome:
+    """Result of one HiGHS call.
+
+    Attributes
+    ----------
+    status : str
+        ``optimal``, ``time_limit`` (incumbent returned, see ``mip_gap``), ``infeasible``,
+        ``no_solution`` (limit hit before any incumbent) or ``error``.
+    objective : float
+        Incumbent objective (NaN without one).
+    bound : float
+        Best dual bound (NaN if unknown).
+    mip_gap : float
+        ``|obj - bound| / max(|obj|, 1e-9)`` (0 when proven optimal, NaN without incumbent).
+    solve_seconds : float [s]
+        Wall clock of the call.
+    termination : str
+        Pyomo's termination condition name.
+    """
+
+    status: str
+    objective: float
+    bound: float
+    mip_gap: float
+    solve_seconds: float
+    termination: str
+
+    @property
+    def has_solution(self) -> bool:
+        return self.status in ("optimal", "time_limit")
+
+
+def solve_model(
+    m: pyo.ConcreteModel,
+    profile: SolverProfile,
+    deadline: Deadline | None = None,
+    warm_start: bool = False,
+) -> SolveOutcome:
+    """Solve ``m`` with HiGHS; load the incumbent into ``m`` when there is one.
+
+    ``warm_start`` passes the variables' current values as a MIP start (ignored by HiGHS if
+    infeasible). The time limit is ``min(profile.time_limit_s, deadline.remaining_s())``.
+    """
+    limit = profile.time_limit_s
+    if deadline is not None:
+        limit = min(limit, deadline.remaining_s())
+    if limit <= 0:
+        return SolveOutcome("no_solution", math.nan, math.nan, math.nan, 0.0, "deadline")
+    opt = Highs()
+    opt.config.time_limit = float(limit)
+    opt.config.mip_gap = float(profile.mip_rel_gap)
+    opt.config.load_solution = False
+    opt.config.warmstart = bool(warm_start)
+    opt.highs_options = {
+        "threads": int(profile.threads),
+        "random_seed": int(profile.random_seed),
+        "mip_feasibility_tolerance": 1e-7,
+    }
+    t0 = time.perf_counter()
+    try:
+        res = opt.solve(m)
+    except Exception as exc:  # noqa: BLE001 - report, never crash the caller
+        return SolveOutcome(
+            "error", math.nan, math.nan, math.nan, time.perf_counter() - t0, repr(exc)
+        )
+    seconds = time.perf_counter() - t0
+    tc = res.termination_condition
+    obj = res.best_feasible_objective
+    bound = res.best_objective_bound
+    has_sol = obj is not None and math.isfinite(obj)
+    if has_sol:
+        res.solution_loader.load_vars()
+    if tc == TerminationCondition.optimal:
+        status = "optimal"
+    elif tc in (TerminationCondition.infeasible, TerminationCondition.infeasibleOrUnbounded):
+        status = "infeasible"
+    elif has_sol:
+        status = "time_limit"
+    elif tc in (TerminationCondition.maxTimeLimit, TerminationCondition.interrupted):
+        status = "no_solution"
+    else:
+        status = "error"
+    objective = float(obj) if has_sol else math.nan
+    b = float(bound) if bound is not None and math.isfinite(bound) else math.nan
+    if status == "optimal":
+        gap = 0.0 if math.isnan(b) else abs(objective - b) / max(abs(objective), 1e-9)
+    elif has_sol and not math.isnan(b):
+        gap = abs(objective - b) / max(abs(objective), 1e-9)
+    else:
+        gap = math.nan
+    return SolveOutcome(status, objective, b, gap, seconds, tc.name)
