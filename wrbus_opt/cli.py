@@ -130,13 +130,14 @@ def cmd_gtfs_fetch(args: argparse.Namespace) -> int:
 
 
 def cmd_energyplus_run(args: argparse.Namespace) -> int:
-    from wrbus_opt.energy.energyplus import energyplus_reference
+    from wrbus_opt.energy.energyplus import bus_cabin_spec_from_params, energyplus_reference
     from wrbus_opt.instance import load_instance
 
     inst = load_instance(args.dir)
     template = _epw_template(inst)
     outdir = Path(args.dir) / "energyplus"
-    result = energyplus_reference(inst.weather, template, outdir, year=args.year)
+    spec = bus_cabin_spec_from_params(inst.params)
+    result = energyplus_reference(inst.weather, template, outdir, spec=spec, year=args.year)
     _gzip_in_place(outdir / "reference.epw")
     hourly = result.hourly
     print(
@@ -144,6 +145,54 @@ def cmd_energyplus_run(args: argparse.Namespace) -> int:
         f"annual heating {hourly['heating_kwh'].sum():,.0f} kWh -> {outdir}"
     )
     return 0
+
+
+def cmd_energy_validate(args: argparse.Namespace) -> int:
+    from wrbus_opt.energy.registry import (
+        ENERGY_MODEL_DIR,
+        load_reference,
+        reference_service_hours,
+    )
+    from wrbus_opt.energy.validate import validate_energy, weather_for_reference
+    from wrbus_opt.instance import load_instance
+
+    inst = load_instance(args.dir)
+    ref = load_reference(inst)
+    offset_h = _standard_offset_h(inst.timezone)
+    weather = weather_for_reference(inst.model_weather, ref["time_local_standard"], offset_h)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = validate_energy(
+        ref, inst.params, out, seed=int(inst.params.seed), weather=weather,
+        service_hours=reference_service_hours(inst), model_dir="sciml_model",
+    )  # fmt: skip
+    _replace_tree(out / "sciml_model", Path(args.dir) / ENERGY_MODEL_DIR)
+    cols = ["model", "split", "rmse_kwh", "mae_kwh", "mape_pct", "n", "rmse_ci_low",
+            "rmse_ci_high"]  # fmt: skip
+    print(result.table[cols].round(3).to_string(index=False))
+    print(f"wrote {out}/energy_validation.csv, .json and the cold-tail figure; "
+          f"Sci-ML ensemble cached in {Path(args.dir) / ENERGY_MODEL_DIR}")  # fmt: skip
+    return 0
+
+
+def _standard_offset_h(tz: str) -> float:
+    from wrbus_opt.data.weather import standard_offset
+
+    return standard_offset(tz).total_seconds() / 3600.0
+
+
+def _replace_tree(src: Path, dst: Path) -> None:
+    """Copy folder ``src`` to ``dst`` atomically (staged beside it, then renamed)."""
+    import shutil
+    import tempfile
+
+    from wrbus_opt.instance import replace_dir
+
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", dir=dst.parent))
+    shutil.rmtree(stage)
+    shutil.copytree(src, stage)
+    replace_dir(stage, dst)
 
 
 def _gzip_in_place(path: Path) -> Path:
@@ -363,6 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
     er.add_argument("dir", type=_dir)
     er.add_argument("--year", type=int, help="reference year (default: coldest full year)")
     er.set_defaults(func=cmd_energyplus_run)
+
+    en = sub.add_parser("energy", help="energy models")
+    ensub = en.add_subparsers(dest="energy_command", required=True, parser_class=_Parser)
+    ev = ensub.add_parser("validate", help="all models against the EnergyPlus reference")
+    ev.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)
+    ev.add_argument("--out", required=True, type=_dir)
+    ev.set_defaults(func=cmd_energy_validate)
 
     sim = sub.add_parser("simulate", help="Monte Carlo block feasibility of one policy or plan")
     sim.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)

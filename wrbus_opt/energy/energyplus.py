@@ -18,6 +18,7 @@ import dataclasses
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -73,6 +74,35 @@ def _json_default(value: object) -> object:
     if isinstance(value, Path):
         return str(value)
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def bus_cabin_spec_from_params(params: Any, base: BusCabinSpec = DEFAULT_BUS_CABIN) -> BusCabinSpec:
+    """The EnergyPlus cabin described by the same catalogue inputs as the lumped backbone.
+
+    Geometry (``cabin_length_m`` ...), occupants and their sensible gain, the heating setpoint
+    and the air change are taken from the catalogue, so that the independent reference and the
+    backbone describe one bus: in service the air change is
+    ``infiltration_base_ach + door_exchange_m3_per_stop * reference_stops_per_hour / V`` [1/h]
+    (door cycling), in lay-up ``infiltration_base_ach``. Envelope layers, glazing and schedule
+    stay those of ``base`` -- EnergyPlus resolves them, the backbone lumps them into ``UA``.
+    """
+    volume_m3 = params.cabin_length_m * params.cabin_width_m * params.cabin_height_m
+    service_ach = (
+        params.infiltration_base_ach
+        + params.door_exchange_m3_per_stop * params.reference_stops_per_hour / volume_m3
+    )
+    return dataclasses.replace(
+        base,
+        length_m=float(params.cabin_length_m),
+        width_m=float(params.cabin_width_m),
+        height_m=float(params.cabin_height_m),
+        occupants=int(round(params.occupants)),
+        occupant_sensible_heat_w=float(params.occupant_sensible_w),
+        occupant_total_heat_w=max(base.occupant_total_heat_w, float(params.occupant_sensible_w)),
+        heating_setpoint_c=float(params.cabin_setpoint_c),
+        infiltration_service_ach=float(service_ach),
+        infiltration_layup_ach=float(params.infiltration_base_ach),
+    )
 
 
 def energyplus_reference(

@@ -3,26 +3,63 @@
 ``physics``            the lumped backbone with catalogue parameters (uncalibrated);
 ``physics_calibrated`` the backbone times the single gain of eq. ``calibration``, fitted on the
                        instance's EnergyPlus reference inside the training support;
-``sciml``              the bounded residual ensemble trained on that reference (the default).
+``sciml``              the bounded residual ensemble trained on that reference by
+                       ``wrbus energy validate`` and cached in ``<instance>/energy_model/sciml``
+                       (the default).
 """
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
-from wrbus_opt.energy.model import PhysicsModel
+import numpy as np
+
+from wrbus_opt.energy.model import PhysicsModel, calibration_gain
 from wrbus_opt.errors import InputError
 
 MODEL_NAMES: tuple[str, ...] = ("physics", "physics_calibrated", "sciml")
-DEFAULT_MODEL = "physics"
+DEFAULT_MODEL = "sciml"
+ENERGY_MODEL_DIR = Path("energy_model") / "sciml"
+"""Where ``wrbus energy validate`` caches the trained ensemble inside an instance."""
 
 
-def _reference(inst: Any):
-    from wrbus_opt.energy.energyplus import load_energyplus_reference
-
+def _instance_dir(inst: Any) -> Path:
     if inst.path is None:
         raise InputError(None, "instance", "needs an instance folder with an EnergyPlus reference")
-    return load_energyplus_reference(inst.path / "energyplus")
+    return Path(inst.path)
+
+
+def reference_service_hours(inst: Any) -> tuple[int, int] | None:
+    """Service hours (start, end) [h, local standard time] of the cached EnergyPlus run."""
+    run = _instance_dir(inst) / "energyplus" / "energyplus_run.json"
+    if not run.is_file():
+        return None
+    spec = json.loads(run.read_text(encoding="utf-8")).get("spec", {})
+    if "service_start_hour" not in spec:
+        return None
+    return int(spec["service_start_hour"]), int(spec["service_end_hour"])
+
+
+def load_reference(inst: Any):
+    """The instance's cached EnergyPlus hourly reference (``wrbus energyplus run``)."""
+    from wrbus_opt.energy.energyplus import load_energyplus_reference
+
+    return load_energyplus_reference(_instance_dir(inst) / "energyplus")
+
+
+def calibrated_gain(inst: Any) -> float:
+    """gamma* of eq. ``calibration`` on the reference's training support (T >= -2 degC)."""
+    from wrbus_opt.energy.validate import ReferenceBackbone, protocol_splits
+
+    ref = load_reference(inst)
+    time_local = ref["time_local_standard"].to_numpy(dtype="datetime64[s]")
+    temp = ref["outdoor_temp_c"].to_numpy(float)
+    backbone = ReferenceBackbone(inst.params, reference_service_hours(inst))
+    f = np.asarray(backbone(temp, time_local), float)
+    train = protocol_splits(temp, time_local).train
+    return float(calibration_gain(f[train], ref["heating_kwh"].to_numpy(float)[train]))
 
 
 def load_energy_model(inst: Any, name: str = DEFAULT_MODEL) -> Any:
@@ -32,9 +69,15 @@ def load_energy_model(inst: Any, name: str = DEFAULT_MODEL) -> Any:
     if name == "physics":
         return PhysicsModel()
     if name == "physics_calibrated":
-        from wrbus_opt.energy.validate import calibrated_gain_from_reference
+        return PhysicsModel(gain=calibrated_gain(inst), name="physics_calibrated")
+    from wrbus_opt.energy.sciml import load_sciml
 
-        return PhysicsModel(gain=calibrated_gain_from_reference(_reference(inst), inst.params))
-    from wrbus_opt.energy.sciml import instance_ensemble
-
-    return instance_ensemble(inst, _reference(inst))
+    folder = _instance_dir(inst) / ENERGY_MODEL_DIR
+    if not folder.is_dir():
+        raise InputError(
+            folder,
+            None,
+            "no trained Sci-ML ensemble; run `wrbus energy validate DIR --out OUT` (trains and "
+            "caches it) or choose --model physics_calibrated",
+        )
+    return load_sciml(folder)

@@ -82,7 +82,10 @@ def prepare(
     folder = Path(folder)
     inst = load_instance(folder)
     params = inst.params
-    model = load_energy_model(inst) if model is None or isinstance(model, str) else model
+    if model is None:
+        model = load_energy_model(inst)
+    elif isinstance(model, str):
+        model = load_energy_model(inst, model)
     if days is None:
         days, weather, _ = complete_cold_days(inst, int(params.n_cold_days))
     else:

@@ -1,0 +1,555 @@
+"""Physics-anchored Sci-ML residual ensemble (paper section "Physics-anchored Sci-ML residual
+ensemble", eqs. ``residual``, ``loss``, ``ens_mean``, ``ens_var``).
+
+Each member ``m`` corrects the lumped physics backbone ``f`` (hourly cabin thermal demand
+[kWh], ``f >= 0``) by a bounded multiplicative residual and carries a variance head::
+
+    mu_m  = f + lambda * f * tanh(h_m(z))                       (eq. residual)
+    s2_m  = f**2 * (softplus(v_m(z)) + floor_rel) + floor_abs   (variance proxy)
+
+so ``|mu_m - f| <= lambda * f`` for any weights. Training minimises the Gaussian negative
+log-likelihood (mean and variance members, Lakshminarayanan et al. 2017) plus
+``lambda_wd * ||phi||^2`` plus the one-sided monotonicity penalty of eq. ``loss``. The five
+members (fixed seeds) combine by eqs. ``ens_mean``/``ens_var``.
+
+Deviation from the paper, documented: eq. ``loss`` writes a squared-error data term; the
+project's issue asks for mean + variance members, so the data term here is the Gaussian NLL.
+The variance proxy is relative to ``f`` (plus a tiny absolute floor that only keeps the NLL
+finite where ``f = 0``), so that the learned relative uncertainty carries over to any leg: the
+:meth:`SciMLEnsemble.cabin_factor` variance is ``s2/f**2`` without the absolute floor.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from wrbus_opt.energy.features import (
+    FeatureScaling,
+    FeatureSet,
+    hourly_features,
+    scaling_from_dict,
+)
+from wrbus_opt.errors import InputError
+
+MODEL_JSON = "sciml.json"
+Z_90 = 1.6448536269514722  # standard-normal 95th percentile: central 90 % interval
+
+
+@dataclass(frozen=True)
+class SciMLConfig:
+    """Hyperparameters of one ensemble.
+
+    Attributes
+    ----------
+    residual_cap : float
+        ``lambda`` of eq. ``residual``: the residual is at most this fraction of ``f``.
+    hidden, n_layers : int
+        Width and depth of the tanh MLP trunk of ``h_phi``.
+    lambda_mono : float [(K/kWh)^2]
+        Weight of the one-sided monotonicity penalty (eq. ``loss``).
+    lambda_wd : float
+        Weight of ``||phi||_2^2`` (all weights and biases).
+    lr : float
+        Adam learning rate (full batch).
+    max_epochs, patience : int
+        Epoch cap and early-stopping patience on the validation NLL.
+    mono_eps_k : float [K]
+        Perturbation ``epsilon`` of the heating degree in the monotonicity penalty.
+    var_floor_rel : float
+        Floor of ``s2 / f**2`` (relative variance).
+    var_floor_kwh2 : float [kWh^2]
+        Absolute variance floor (keeps the NLL finite where ``f = 0``).
+    n_members : int
+        Ensemble size M.
+    seed : int
+        Member ``m`` is initialised with seed ``seed + m``.
+    """
+
+    residual_cap: float = 0.3
+    hidden: int = 16
+    n_layers: int = 2
+    lambda_mono: float = 1.0
+    lambda_wd: float = 1e-5
+    lr: float = 2e-2
+    max_epochs: int = 600
+    patience: int = 50
+    mono_eps_k: float = 0.5
+    var_floor_rel: float = 1e-4
+    var_floor_kwh2: float = 1e-4
+    n_members: int = 5
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        checks = {
+            "residual_cap": 0.0 <= self.residual_cap <= 1.0,
+            "hidden": self.hidden >= 1,
+            "n_layers": self.n_layers >= 1,
+            "lambda_mono": self.lambda_mono >= 0.0,
+            "lambda_wd": self.lambda_wd >= 0.0,
+            "lr": self.lr > 0.0,
+            "max_epochs": self.max_epochs >= 1,
+            "patience": self.patience >= 1,
+            "mono_eps_k": self.mono_eps_k > 0.0,
+            "var_floor_rel": self.var_floor_rel > 0.0,
+            "var_floor_kwh2": self.var_floor_kwh2 > 0.0,
+            "n_members": self.n_members >= 1,
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise InputError("SciMLConfig", name, f"invalid value {getattr(self, name)!r}")
+
+
+class ResidualNet(nn.Module):
+    """``z -> (h, v)``: tanh MLP trunk with a residual and a variance output."""
+
+    def __init__(self, n_inputs: int, hidden: int, n_layers: int) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        width = n_inputs
+        for _ in range(n_layers):
+            layers += [nn.Linear(width, hidden), nn.Tanh()]
+            width = hidden
+        self.trunk = nn.Sequential(*layers)
+        self.head = nn.Linear(width, 2)
+        with torch.no_grad():
+            self.head.weight[1].mul_(0.1)
+            # softplus(v) ~ 0.01 at start: relative sd ~10 %
+            self.head.bias[1].fill_(math.log(math.expm1(0.01)))
+
+    def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        out = self.head(self.trunk(z))
+        return out[:, 0], out[:, 1]
+
+
+def member_outputs(
+    net: ResidualNet, z: torch.Tensor, f: torch.Tensor, cfg: SciMLConfig
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Mean ``mu``, variance proxy ``s2`` [kWh, kWh^2] and relative variance of one member.
+
+    Notes
+    -----
+    Eq. ``residual``: ``mu = f + lambda f tanh(h)``; ``s2 = f^2 (softplus(v) + floor_rel) +
+    floor_abs``.
+    """
+    h, v = net(z)
+    mu = f + cfg.residual_cap * f * torch.tanh(h)
+    rel_var = nn.functional.softplus(v) + cfg.var_floor_rel
+    s2 = f * f * rel_var + cfg.var_floor_kwh2
+    return mu, s2, rel_var
+
+
+@contextlib.contextmanager
+def _torch_threads(n: int) -> Iterator[None]:
+    old = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
+def new_member(n_inputs: int, cfg: SciMLConfig, seed: int) -> ResidualNet:
+    """A freshly initialised member; the global torch RNG state is left unchanged."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(int(seed))
+        return ResidualNet(n_inputs, cfg.hidden, cfg.n_layers)
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """Tensors of one training or validation split.
+
+    Attributes
+    ----------
+    z : torch.Tensor
+        (N, F) float32 normalised features.
+    f, f_pert, y : torch.Tensor [kWh]
+        (N,) backbone at the hour's temperature, backbone at the heating degree raised by
+        ``mono_eps_k`` (temperature ``min(T, T_set) - eps``), reference target.
+    """
+
+    z: torch.Tensor
+    f: torch.Tensor
+    f_pert: torch.Tensor
+    y: torch.Tensor
+
+
+def training_data(
+    z: np.ndarray, f_kwh: np.ndarray, f_pert_kwh: np.ndarray, y_kwh: np.ndarray
+) -> TrainingData:
+    """Float32 tensors of one split (see :class:`TrainingData`)."""
+
+    def t(a: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(np.ascontiguousarray(a, dtype=np.float32))
+
+    f = np.asarray(f_kwh, dtype=float)
+    if np.any(f < 0) or np.any(np.asarray(f_pert_kwh) < 0):
+        raise InputError("backbone", None, "physics backbone f must be >= 0")
+    return TrainingData(t(z), t(f), t(f_pert_kwh), t(y_kwh))
+
+
+def _nll(mu: torch.Tensor, s2: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    return 0.5 * (torch.log(s2) + (y - mu) ** 2 / s2).mean()
+
+
+def member_loss(
+    net: ResidualNet,
+    data: TrainingData,
+    cfg: SciMLConfig,
+    delta_index: int,
+    delta_shift: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Training loss and its NLL part for one member.
+
+    Parameters
+    ----------
+    delta_index : int
+        Column of the heating degree in ``data.z``.
+    delta_shift : float
+        Shift of that normalised column equal to ``mono_eps_k`` kelvin
+        (``mono_eps_k / scale_delta``); ``data.f_pert`` is the backbone at the same shift.
+
+    Notes
+    -----
+    Eq. ``loss`` with the Gaussian NLL as data term:
+    ``NLL + lambda_wd ||phi||^2 + lambda_mono mean([-(mu(delta+eps) - mu(delta))/eps]_+^2)``.
+    """
+    mu, s2, _ = member_outputs(net, data.z, data.f, cfg)
+    nll = _nll(mu, s2, data.y)
+    loss = nll
+    if cfg.lambda_wd > 0:
+        loss = loss + cfg.lambda_wd * sum((p * p).sum() for p in net.parameters())
+    if cfg.lambda_mono > 0:
+        z_pert = data.z.clone()
+        z_pert[:, delta_index] += delta_shift
+        mu_pert, _, _ = member_outputs(net, z_pert, data.f_pert, cfg)
+        slope = (mu_pert - mu) / cfg.mono_eps_k
+        loss = loss + cfg.lambda_mono * (torch.relu(-slope) ** 2).mean()
+    return loss, nll
+
+
+@dataclass(frozen=True)
+class MemberFit:
+    """Outcome of training one member: weights at the best validation NLL."""
+
+    state: dict[str, torch.Tensor]
+    best_epoch: int
+    best_val_nll: float
+    epochs_run: int
+
+
+def train_member(
+    train: TrainingData,
+    val: TrainingData,
+    cfg: SciMLConfig,
+    seed: int,
+    delta_index: int,
+    delta_shift: float,
+) -> MemberFit:
+    """Full-batch Adam with early stopping on the validation NLL (deterministic, 1 thread)."""
+    with _torch_threads(1):
+        net = new_member(train.z.shape[1], cfg, seed)
+        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+        best = (math.inf, 0, {k: v.clone() for k, v in net.state_dict().items()})
+        epoch = 0
+        for epoch in range(1, cfg.max_epochs + 1):
+            opt.zero_grad()
+            loss, _ = member_loss(net, train, cfg, delta_index, delta_shift)
+            loss.backward()
+            opt.step()
+            with torch.no_grad():
+                mu, s2, _ = member_outputs(net, val.z, val.f, cfg)
+                val_nll = float(_nll(mu, s2, val.y))
+            if val_nll < best[0] - 1e-7:
+                best = (val_nll, epoch, {k: v.clone() for k, v in net.state_dict().items()})
+            elif epoch - best[1] >= cfg.patience:
+                break
+    return MemberFit(best[2], best[1], best[0], epoch)
+
+
+@dataclass(frozen=True)
+class EnsemblePrediction:
+    """Ensemble output over N hours [kWh, kWh^2].
+
+    Attributes
+    ----------
+    mean, var : numpy.ndarray
+        (N,) eqs. ``ens_mean`` and ``ens_var``.
+    member_mean, member_var : numpy.ndarray
+        (M, N) per-member ``mu`` and ``s2``.
+    """
+
+    mean: np.ndarray
+    var: np.ndarray
+    member_mean: np.ndarray
+    member_var: np.ndarray
+
+    def interval(self, z: float = Z_90) -> tuple[np.ndarray, np.ndarray]:
+        """Gaussian interval ``mean -/+ z sd``, lower end truncated at 0 (default: 90 %)."""
+        sd = np.sqrt(self.var)
+        return np.maximum(self.mean - z * sd, 0.0), self.mean + z * sd
+
+
+def combine_members(member_mean: np.ndarray, member_var: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Ensemble mean and variance of (M, N) member means and variances.
+
+    Notes
+    -----
+    Eqs. ``ens_mean``/``ens_var``: ``mu_bar = mean_m mu_m``,
+    ``sigma^2 = mean_m [s2_m + (mu_m - mu_bar)^2]``.
+    """
+    mm = np.asarray(member_mean, dtype=float)
+    mv = np.asarray(member_var, dtype=float)
+    mean = mm.mean(axis=0)
+    var = (mv + (mm - mean) ** 2).mean(axis=0)
+    return mean, var
+
+
+@dataclass(frozen=True)
+class SciMLEnsemble:
+    """A trained ensemble; implements the ``EnergyModel`` protocol (``cabin_factor``).
+
+    Attributes
+    ----------
+    config : SciMLConfig
+    scaling : FeatureScaling
+        Feature normalisation fitted on the training rows.
+    nets : tuple[ResidualNet, ...]
+        The M members (eval mode).
+    seeds : tuple[int, ...]
+    provenance : Mapping
+        Training record (epochs, validation NLL, n_train ...), saved with the model.
+    name : str
+        Label used in reports (``EnergyModel`` protocol).
+    """
+
+    config: SciMLConfig
+    scaling: FeatureScaling
+    nets: tuple[ResidualNet, ...]
+    seeds: tuple[int, ...]
+    provenance: Mapping[str, Any] = field(default_factory=dict)
+    name: str = "sciml"
+
+    @property
+    def n_members(self) -> int:
+        return len(self.nets)
+
+    def _raw_outputs(self, z: np.ndarray, f_kwh: np.ndarray) -> tuple[np.ndarray, ...]:
+        zt = torch.as_tensor(np.ascontiguousarray(z, dtype=np.float32))
+        ft = torch.as_tensor(np.ascontiguousarray(f_kwh, dtype=np.float32).reshape(-1))
+        mus, s2s, rels = [], [], []
+        with torch.no_grad(), _torch_threads(1):
+            for net in self.nets:
+                mu, s2, rel = member_outputs(net, zt, ft, self.config)
+                mus.append(mu.double().numpy())
+                s2s.append(s2.double().numpy())
+                rels.append(rel.double().numpy())
+        return np.stack(mus), np.stack(s2s), np.stack(rels)
+
+    def predict(self, z: np.ndarray, f_kwh: np.ndarray) -> EnsemblePrediction:
+        """Ensemble prediction for normalised features ``z`` (N, F) and backbone ``f`` (N,)."""
+        mm, mv, _ = self._raw_outputs(z, f_kwh)
+        mean, var = combine_members(mm, mv)
+        return EnsemblePrediction(mean, var, mm, mv)
+
+    def features(
+        self, temp_c: Any, rh_pct: Any | None, wind_ms: Any | None, time_local: Any
+    ) -> FeatureSet:
+        """Covariates with the stored scaling (RH/wind ignored if the model was trained
+        without them)."""
+        names = self.scaling.names
+        return hourly_features(
+            temp_c,
+            rh_pct if "rh_pct" in names else None,
+            wind_ms if "wind_ms" in names else None,
+            time_local,
+            scaling=self.scaling,
+        )
+
+    def cabin_factor(
+        self, temp_c: Any, rh_pct: Any, wind_ms: Any, hour_local: Any
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Multiplicative correction of the physics cabin thermal demand per member.
+
+        Returns
+        -------
+        mean, var : numpy.ndarray
+            (M, H): ``mu_m / f = 1 + lambda tanh(h_m)`` and ``s2_m / f^2`` without the absolute
+            floor (``softplus(v_m) + floor_rel``). Neither depends on ``f``, so the factor
+            applies to the physics demand of any leg.
+        """
+        fs = self.features(temp_c, rh_pct, wind_ms, hour_local)
+        ones = np.ones(fs.z.shape[0])
+        mm, _, rel = self._raw_outputs(fs.z, ones)
+        return mm, rel
+
+    def save(self, folder: Path) -> Path:
+        """Write ``sciml.json`` and ``member_<m>.pt`` (state dicts) into ``folder``,
+        atomically per file."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        for m, net in enumerate(self.nets):
+            _atomic(folder / f"member_{m}.pt", lambda p, net=net: torch.save(net.state_dict(), p))
+        record = {
+            "config": dataclasses.asdict(self.config),
+            "scaling": self.scaling.to_dict(),
+            "seeds": list(self.seeds),
+            "n_inputs": len(self.scaling.names),
+            "provenance": dict(self.provenance),
+        }
+        text = json.dumps(record, indent=2, sort_keys=True, default=_json_default)
+        _atomic(folder / MODEL_JSON, lambda p: Path(p).write_text(text, encoding="utf-8"))
+        return folder / MODEL_JSON
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj)}")
+
+
+def _atomic(path: Path, write: Any) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary files
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def load_sciml(folder: Path) -> SciMLEnsemble:
+    """Load an ensemble written by :meth:`SciMLEnsemble.save`."""
+    folder = Path(folder)
+    path = folder / MODEL_JSON
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+        cfg = SciMLConfig(**record["config"])
+        scaling = scaling_from_dict(record["scaling"])
+        seeds = tuple(int(s) for s in record["seeds"])
+    except FileNotFoundError as exc:
+        raise InputError(path, None, "no saved Sci-ML ensemble here") from exc
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(path, None, f"malformed Sci-ML model record: {exc}") from exc
+    nets = []
+    for m in range(len(seeds)):
+        net = ResidualNet(len(scaling.names), cfg.hidden, cfg.n_layers)
+        try:
+            state = torch.load(folder / f"member_{m}.pt", weights_only=True)
+            net.load_state_dict(state)
+        except (FileNotFoundError, RuntimeError) as exc:
+            raise InputError(folder / f"member_{m}.pt", None, f"cannot load member: {exc}") from exc
+        net.eval()
+        nets.append(net)
+    return SciMLEnsemble(cfg, scaling, tuple(nets), seeds, record.get("provenance", {}))
+
+
+def fit_sciml(
+    features: FeatureSet,
+    f_kwh: np.ndarray,
+    f_pert_kwh: np.ndarray,
+    y_kwh: np.ndarray,
+    fit_mask: np.ndarray,
+    val_mask: np.ndarray,
+    config: SciMLConfig,
+) -> SciMLEnsemble:
+    """Train ``config.n_members`` members on ``fit_mask`` rows, early-stopped on ``val_mask``.
+
+    Parameters
+    ----------
+    features : FeatureSet
+        Covariates of all N rows (scaling fitted on the training rows).
+    f_kwh, f_pert_kwh : numpy.ndarray [kWh]
+        (N,) backbone at ``T`` and at ``min(T, T_set) - config.mono_eps_k``.
+    y_kwh : numpy.ndarray [kWh]
+        (N,) reference heating energy.
+    fit_mask, val_mask : numpy.ndarray of bool
+        Disjoint training and early-stopping rows.
+    """
+    fit_mask = np.asarray(fit_mask, bool)
+    val_mask = np.asarray(val_mask, bool)
+    if (fit_mask & val_mask).any() or not fit_mask.any() or not val_mask.any():
+        raise InputError("fit_sciml", "masks", "need disjoint, non-empty fit and val rows")
+    tr = training_data(features.z[fit_mask], f_kwh[fit_mask], f_pert_kwh[fit_mask], y_kwh[fit_mask])
+    va = training_data(features.z[val_mask], f_kwh[val_mask], f_pert_kwh[val_mask], y_kwh[val_mask])
+    shift = config.mono_eps_k * features.delta_scale
+    seeds = tuple(config.seed + m for m in range(config.n_members))
+    nets, record = [], []
+    for s in seeds:
+        fit = train_member(tr, va, config, s, features.delta_index, shift)
+        net = ResidualNet(features.z.shape[1], config.hidden, config.n_layers)
+        net.load_state_dict(fit.state)
+        net.eval()
+        nets.append(net)
+        record.append(
+            {
+                "seed": s,
+                "best_epoch": fit.best_epoch,
+                "epochs_run": fit.epochs_run,
+                "best_val_nll": fit.best_val_nll,
+            }
+        )
+    prov = {"n_fit": int(fit_mask.sum()), "n_val": int(val_mask.sum()), "members": record}
+    return SciMLEnsemble(config, features.scaling, tuple(nets), seeds, prov)
+
+
+def select_hyperparameters(
+    features: FeatureSet,
+    f_kwh: np.ndarray,
+    f_pert_kwh: np.ndarray,
+    y_kwh: np.ndarray,
+    fit_mask: np.ndarray,
+    val_mask: np.ndarray,
+    base: SciMLConfig,
+    grid: Sequence[Mapping[str, Any]],
+) -> tuple[SciMLConfig, list[dict[str, Any]]]:
+    """Pick the grid point with the lowest validation RMSE of a single member (seed
+    ``base.seed``).
+
+    The validation rows must lie inside the training support (the caller's responsibility:
+    ``T >= -2 degC`` in the validation protocol); the cold tail is never used.
+
+    Returns
+    -------
+    best : SciMLConfig
+        ``base`` with the winning grid values (``n_members`` of ``base``).
+    table : list of dict
+        Per grid point: its values, ``val_rmse_kwh``, ``val_nll``, ``best_epoch``.
+    """
+    if not grid:
+        return base, []
+    table = []
+    for point in grid:
+        cfg = dataclasses.replace(base, n_members=1, **dict(point))
+        ens = fit_sciml(features, f_kwh, f_pert_kwh, y_kwh, fit_mask, val_mask, cfg)
+        pred = ens.predict(features.z[val_mask], f_kwh[val_mask])
+        rmse = float(np.sqrt(np.mean((pred.mean - y_kwh[val_mask]) ** 2)))
+        member = ens.provenance["members"][0]
+        table.append(
+            {
+                **dict(point),
+                "val_rmse_kwh": rmse,
+                "val_nll": member["best_val_nll"],
+                "best_epoch": member["best_epoch"],
+            }
+        )
+    best = min(range(len(grid)), key=lambda i: (table[i]["val_rmse_kwh"], i))
+    return dataclasses.replace(base, **dict(grid[best])), table

@@ -1,0 +1,582 @@
+"""Energy validation against the EnergyPlus cabin-heating reference (paper table ``tab:ep``,
+section "Evaluation protocol").
+
+Protocol: every model is trained on the hours with ``T >= -2 degC`` (the training support);
+the Sci-ML hyperparameters are chosen on a day-blocked validation split *inside* that support
+(every fifth calendar day); the cold tail ``T <= -12 degC`` is never used for fitting or
+selection. Metrics are reported for all 8,760 hours (``all_year``) and for the cold tail
+(``cold_tail``): RMSE, MAE, MAPE (over hours whose reference exceeds ``MAPE_FLOOR_KWH``), a
+seeded paired bootstrap 95 % interval of RMSE (hours resampled i.i.d., as in the paper; a
+day-cluster interval is also in the JSON), and for the Sci-ML ensemble the seed stability of
+its five members and the empirical coverage of its 90 % prediction interval.
+
+Outputs (written atomically): ``energy_validation.csv``, ``energy_validation.json``,
+``energy_validation_cold_tail.csv`` (cold-tail predictions) and
+``energy_validation_cold_tail.png``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from itertools import product
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from wrbus_opt.energy.baselines import (
+    ML_MODELS,
+    PhysicsFitter,
+    fit_predict_ml,
+    physics_baselines,
+)
+from wrbus_opt.energy.features import hourly_features
+from wrbus_opt.energy.sciml import SciMLConfig, fit_sciml, select_hyperparameters
+from wrbus_opt.errors import InputError
+
+TRAIN_MIN_TEMP_C = -2.0
+COLD_TAIL_MAX_TEMP_C = -12.0
+MAPE_FLOOR_KWH = 0.1
+VAL_EVERY_NTH_DAY = 5
+N_BOOT = 1000
+MODELS = (
+    "physics_uncalibrated",
+    "physics_calibrated",
+    "physics_fitted",
+    *ML_MODELS,
+    "sciml",
+)
+SPLITS = ("all_year", "cold_tail")
+CSV_NAME = "energy_validation.csv"
+JSON_NAME = "energy_validation.json"
+COLD_CSV_NAME = "energy_validation_cold_tail.csv"
+FIGURE_NAME = "energy_validation_cold_tail.png"
+TABLE_COLUMNS = (
+    "model", "split", "rmse_kwh", "mae_kwh", "mape_pct", "bias_kwh", "n", "n_mape",
+    "rmse_ci_low", "rmse_ci_high", "member_rmse_sd", "pi90_coverage",
+)  # fmt: skip
+
+#: Default Sci-ML grid (3 x 2 = 6 points, one member each; width 16, lr 2e-2 fixed).
+DEFAULT_GRID: dict[str, tuple[Any, ...]] = {
+    "residual_cap": (0.25, 0.5, 0.75),
+    "lambda_mono": (1.0, 100.0),
+}
+
+#: ``backbone(temp_c (N,), time_local (N,) datetime64) -> f (N,) [kWh]``.
+Backbone = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    """Outcome of :func:`validate_energy`.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        One row per (model, split), columns :data:`TABLE_COLUMNS`.
+    summary : dict
+        The JSON record (provenance, Sci-ML stability and coverage, timings).
+    csv_path, json_path, figure_path, cold_csv_path : Path
+    """
+
+    table: pd.DataFrame
+    summary: dict[str, Any]
+    csv_path: Path
+    json_path: Path
+    figure_path: Path | None
+    cold_csv_path: Path
+
+
+def grid_points(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
+    """Cartesian product of a grid given as ``{name: values}``."""
+    keys = list(grid)
+    return [dict(zip(keys, vals, strict=True)) for vals in product(*(grid[k] for k in keys))]
+
+
+@dataclass(frozen=True)
+class ReferenceBackbone:
+    """The lumped backbone ``f_theta`` of the stationary reference cabin
+    (:func:`wrbus_opt.energy.model.physics_cabin_hourly_kwh`), callable as
+    ``backbone(temp_c, time_local) -> kWh``.
+
+    Attributes
+    ----------
+    params : Parameters
+    service_hours : (start, end) or None [h, local]
+        None: every hour in service (the model's defaults: ``params.occupants`` aboard and
+        ``reference_stops_per_hour`` door cycles). Otherwise hours ``start <= hour < end`` are
+        in service and the others are lay-up hours (no occupants, no door cycles), as in the
+        EnergyPlus schedule.
+    """
+
+    params: Any
+    service_hours: tuple[int, int] | None = None
+
+    def schedule(self, time_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Door cycles per hour [1/h] and occupants [-] of each hour."""
+        t = np.asarray(time_local, dtype="datetime64[h]")
+        if self.service_hours is None:
+            on = np.ones(t.shape, bool)
+        else:
+            hour = (t - t.astype("datetime64[D]")).astype(int)
+            on = (hour >= self.service_hours[0]) & (hour < self.service_hours[1])
+        stops = np.where(on, float(self.params.reference_stops_per_hour), 0.0)
+        return stops, np.where(on, float(self.params.occupants), 0.0)
+
+    def __call__(
+        self, temp_c: np.ndarray, time_local: np.ndarray, params: Any = None
+    ) -> np.ndarray:
+        from wrbus_opt.energy.model import physics_cabin_hourly_kwh
+
+        stops, occ = self.schedule(time_local)
+        return physics_cabin_hourly_kwh(
+            temp_c, params or self.params, stops_per_hour=stops, occupants=occ
+        )
+
+
+def casadi_fitter(
+    backbone: ReferenceBackbone, temp_c: np.ndarray, time_local: np.ndarray, y_kwh: np.ndarray
+) -> PhysicsFitter:
+    """``physics_fitted``: CasADi least-squares fit of ``UA`` and base ACH
+    (:func:`wrbus_opt.energy.fit.fit_cabin`) on the training rows, then the backbone with the
+    fitted parameters on every row."""
+    from wrbus_opt.energy.fit import fit_cabin
+
+    def fitter(train_mask: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        stops, occ = backbone.schedule(time_local)
+        m = np.asarray(train_mask, bool)
+        fitted = fit_cabin(temp_c[m], y_kwh[m], backbone.params, stops[m], occ[m])
+        if not fitted.success:
+            raise InputError("physics_fitted", "IPOPT", f"cabin fit failed: {fitted.status}")
+        pred = backbone(temp_c, time_local, fitted.apply(backbone.params))
+        info = {
+            "values": dict(fitted.values),
+            "objective_kwh2": fitted.objective,
+            "status": fitted.status,
+            "iterations": fitted.iterations,
+        }
+        return pred, info
+
+    return fitter
+
+
+def perturbed_temp_c(temp_c: np.ndarray, setpoint_c: float, eps_k: float) -> np.ndarray:
+    """Temperature whose heating degree is ``(T_set - T)_+ + eps``: ``min(T, T_set) - eps``."""
+    return np.minimum(np.asarray(temp_c, float), setpoint_c) - eps_k
+
+
+@dataclass(frozen=True)
+class Splits:
+    """Boolean row masks of the protocol."""
+
+    train: np.ndarray  # T >= -2 degC
+    fit: np.ndarray  # train minus the validation days
+    val: np.ndarray  # every VAL_EVERY_NTH_DAY-th calendar day inside train
+    cold: np.ndarray  # T <= -12 degC
+    day: np.ndarray  # calendar day index of each row (for the cluster bootstrap)
+
+
+def protocol_splits(temp_c: np.ndarray, time_local: np.ndarray) -> Splits:
+    """Training support, its day-blocked validation split and the cold tail."""
+    temp = np.asarray(temp_c, float)
+    days = np.asarray(time_local, dtype="datetime64[D]").astype(np.int64)
+    train = temp >= TRAIN_MIN_TEMP_C
+    val = train & (days % VAL_EVERY_NTH_DAY == 0)
+    return Splits(train, train & ~val, val, temp <= COLD_TAIL_MAX_TEMP_C, days)
+
+
+def error_metrics(pred: np.ndarray, y: np.ndarray, mape_floor_kwh: float) -> dict[str, float]:
+    """RMSE, MAE, bias [kWh] and MAPE [%] (over ``y > mape_floor_kwh``) of one prediction."""
+    err = np.asarray(pred, float) - np.asarray(y, float)
+    big = y > mape_floor_kwh
+    mape = float(np.mean(np.abs(err[big]) / y[big]) * 100.0) if big.any() else float("nan")
+    return {
+        "rmse_kwh": float(np.sqrt(np.mean(err**2))),
+        "mae_kwh": float(np.mean(np.abs(err))),
+        "mape_pct": mape,
+        "bias_kwh": float(np.mean(err)),
+        "n": int(err.size),
+        "n_mape": int(big.sum()),
+    }
+
+
+def bootstrap_rmse(
+    sq_err: np.ndarray, rng: np.random.Generator, n_boot: int, groups: np.ndarray | None = None
+) -> np.ndarray:
+    """Bootstrap RMSE replicates of (K, n) squared errors, paired across the K models.
+
+    ``groups`` None: hours resampled i.i.d.; else whole groups (days) resampled.
+
+    Returns
+    -------
+    numpy.ndarray (K, n_boot)
+    """
+    sq = np.atleast_2d(np.asarray(sq_err, float))
+    n = sq.shape[1]
+    if groups is None:
+        idx = rng.integers(0, n, size=(n_boot, n))
+        return np.sqrt(np.stack([row[idx].mean(axis=1) for row in sq]))
+    labels, inv = np.unique(groups, return_inverse=True)
+    d = labels.size
+    sums = np.zeros((sq.shape[0], d))
+    for k in range(sq.shape[0]):
+        sums[k] = np.bincount(inv, weights=sq[k], minlength=d)
+    counts = np.bincount(inv, minlength=d).astype(float)
+    w = rng.multinomial(d, np.full(d, 1.0 / d), size=n_boot).astype(float)
+    return np.sqrt((w @ sums.T).T / (w @ counts))
+
+
+def _column(frame: pd.DataFrame, name: str, source: str) -> np.ndarray:
+    if name not in frame.columns:
+        raise InputError(source, f"column '{name}'", "missing")
+    values = pd.to_numeric(frame[name], errors="coerce").to_numpy(dtype=float)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        raise InputError(
+            source, f"row {int(np.flatnonzero(bad)[0])}, column '{name}'", "not finite"
+        )
+    return values
+
+
+def _reference_arrays(
+    reference: pd.DataFrame, weather: pd.DataFrame | None
+) -> tuple[np.ndarray, ...]:
+    src = "EnergyPlus reference"
+    if "time_local_standard" not in reference.columns:
+        raise InputError(src, "column 'time_local_standard'", "missing")
+    time_local = pd.to_datetime(reference["time_local_standard"]).to_numpy(dtype="datetime64[s]")
+    temp = _column(reference, "outdoor_temp_c", src)
+    y = _column(reference, "heating_kwh", src)
+    if (y < 0).any():
+        raise InputError(src, f"row {int(np.flatnonzero(y < 0)[0])}", "heating_kwh < 0")
+    rh = wind = None
+    if {"rh_pct", "wind_ms"} <= set(reference.columns):
+        rh, wind = _column(reference, "rh_pct", src), _column(reference, "wind_ms", src)
+    elif weather is not None:
+        w = weather.assign(time_local_standard=pd.to_datetime(weather["time_local_standard"]))
+        keys = pd.DataFrame({"time_local_standard": pd.to_datetime(time_local)})
+        merged = keys.merge(w, on="time_local_standard", how="left", validate="one_to_one")
+        rh = _column(merged, "rh_pct", "weather (joined on time_local_standard)")
+        wind = _column(merged, "wind_ms", "weather (joined on time_local_standard)")
+    return time_local, temp, y, rh, wind
+
+
+def _versions() -> dict[str, str]:
+    import sklearn
+    import torch
+
+    import wrbus_opt
+
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pandas": pd.__version__,
+        "torch": torch.__version__,
+        "scikit-learn": sklearn.__version__,
+        "wrbus_opt": getattr(wrbus_opt, "__version__", "unknown"),
+    }
+
+
+def write_atomic(path: Path, write: Callable[[str], Any]) -> Path:
+    """Call ``write(tmp_path)`` then ``os.replace`` it onto ``path``."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary files
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _finite_or_none(x: Any) -> Any:
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+def validate_energy(
+    reference: pd.DataFrame,
+    params: Any,
+    out: Path,
+    seed: int = 20260101,
+    *,
+    weather: pd.DataFrame | None = None,
+    backbone: Backbone | None = None,
+    service_hours: tuple[int, int] | None = None,
+    physics_fitter: PhysicsFitter | Callable[..., Any] | None = None,
+    grid: Mapping[str, Sequence[Any]] | None = None,
+    config: SciMLConfig | None = None,
+    n_boot: int = N_BOOT,
+    mape_floor_kwh: float = MAPE_FLOOR_KWH,
+    figure: bool = True,
+    model_dir: str | None = "sciml_model",
+) -> ValidationResult:
+    """Validate every cabin-energy model against the EnergyPlus hourly reference.
+
+    Parameters
+    ----------
+    reference : pandas.DataFrame
+        ``time_local_standard``, ``outdoor_temp_c`` [degC], ``heating_kwh`` [kWh] (optionally
+        ``rh_pct`` [%], ``wind_ms`` [m/s]); typically 8,760 rows.
+    params : Parameters
+        Catalogue parameters of the backbone (``cabin_setpoint_c`` etc.).
+    out : Path
+        Output folder (created).
+    seed : int
+        Seeds the ensemble members (``seed + m``), the ML baselines and the bootstrap.
+    weather : pandas.DataFrame, optional
+        ``time_local_standard``, ``rh_pct``, ``wind_ms`` joined to the reference when the
+        reference lacks them. Without either, RH and wind are not features (recorded).
+    backbone : callable, optional
+        ``f(temp_c, time_local) -> kWh``; default :class:`ReferenceBackbone`.
+    service_hours : (start, end), optional
+        Service schedule given to the default backbone.
+    physics_fitter : callable, optional
+        ``fitter(train_mask) -> (pred (N,), info)``; default with the default backbone:
+        :func:`casadi_fitter`. With a custom backbone and no fitter, ``physics_fitted`` is
+        skipped (recorded in the JSON).
+    grid : mapping, optional
+        Sci-ML grid ``{field: values}`` (default :data:`DEFAULT_GRID`; ``{}`` = no search).
+    config : SciMLConfig, optional
+        Base Sci-ML configuration (its ``seed`` is replaced by ``seed``).
+    n_boot : int
+        Bootstrap resamples.
+    mape_floor_kwh : float [kWh]
+        MAPE is averaged over hours whose reference exceeds this floor.
+    figure : bool
+        Write the cold-tail figure.
+    model_dir : str or None
+        Sub-folder of ``out`` receiving the trained ensemble (:meth:`SciMLEnsemble.save`);
+        None = not saved.
+    """
+    timings: dict[str, float] = {}
+    t_all = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    time_local, temp, y, rh, wind = _reference_arrays(reference, weather)
+    setpoint = float(params.cabin_setpoint_c)
+    cfg = dataclasses.replace(config or SciMLConfig(), seed=int(seed))
+    f_of = backbone or ReferenceBackbone(params, service_hours)
+    f = np.asarray(f_of(temp, time_local), float)
+    f_pert = np.asarray(f_of(perturbed_temp_c(temp, setpoint, cfg.mono_eps_k), time_local), float)
+    sp = protocol_splits(temp, time_local)
+    if sp.fit.sum() < 10 or sp.val.sum() < 5:
+        raise InputError("EnergyPlus reference", "outdoor_temp_c", "too few hours >= -2 degC")
+    feats = hourly_features(temp, rh, wind, time_local, setpoint_c=setpoint, train_mask=sp.train)
+
+    t0 = time.perf_counter()
+    fitter = physics_fitter
+    if fitter is None and isinstance(f_of, ReferenceBackbone):
+        fitter = casadi_fitter(f_of, temp, time_local, y)
+    phys = physics_baselines(f, y, sp.train, fitter)
+    timings["physics_s"] = time.perf_counter() - t0
+    preds: dict[str, np.ndarray] = dict(phys.predictions)
+
+    t0 = time.perf_counter()
+    for name in ML_MODELS:
+        t1 = time.perf_counter()
+        preds[name] = fit_predict_ml(name, feats.z, y, sp.train, seed)
+        timings[f"{name}_s"] = time.perf_counter() - t1
+    timings["ml_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    points = grid_points(DEFAULT_GRID if grid is None else grid)
+    best_cfg, grid_table = select_hyperparameters(feats, f, f_pert, y, sp.fit, sp.val, cfg, points)
+    timings["sciml_grid_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ens = fit_sciml(feats, f, f_pert, y, sp.fit, sp.val, best_cfg)
+    ens_pred = ens.predict(feats.z, f)
+    timings["sciml_fit_s"] = time.perf_counter() - t0
+    preds["sciml"] = ens_pred.mean
+    lo90, hi90 = ens_pred.interval()
+    # monotonicity diagnostic: does any member's mean fall when every hour is 1 K colder?
+    colder = temp - 1.0
+    feats_c = hourly_features(colder, rh, wind, time_local, scaling=feats.scaling)
+    colder_pred = ens.predict(feats_c.z, np.asarray(f_of(colder, time_local), float))
+    falls = (colder_pred.member_mean < ens_pred.member_mean - 1e-6).any(axis=0)
+    if model_dir is not None:
+        ens.save(out / model_dir)
+
+    t0 = time.perf_counter()
+    rng = np.random.default_rng([int(seed), 7331])
+    masks = {"all_year": np.ones_like(y, bool), "cold_tail": sp.cold}
+    names = [m for m in MODELS if m in preds]
+    rows: list[dict[str, Any]] = []
+    stability: dict[str, Any] = {}
+    day_ci: dict[str, Any] = {}
+    for split, mask in masks.items():
+        if not mask.any():
+            continue
+        sq = np.stack([(preds[m][mask] - y[mask]) ** 2 for m in names])
+        boots = bootstrap_rmse(sq, rng, n_boot)
+        boots_day = bootstrap_rmse(sq, rng, n_boot, groups=sp.day[mask])
+        member_rmse = np.sqrt(np.mean((ens_pred.member_mean[:, mask] - y[mask]) ** 2, axis=1))
+        cover = float(np.mean((y[mask] >= lo90[mask]) & (y[mask] <= hi90[mask])))
+        stability[split] = {
+            "member_rmse_kwh": member_rmse.tolist(),
+            "member_rmse_min": float(member_rmse.min()),
+            "member_rmse_max": float(member_rmse.max()),
+            "member_rmse_sd": float(member_rmse.std(ddof=1)) if member_rmse.size > 1 else 0.0,
+            "pi90_coverage": cover,
+            "pi90_mean_width_kwh": float(np.mean(hi90[mask] - lo90[mask])),
+            "mono_violation_frac_1k": float(np.mean(falls[mask])),
+        }
+        for k, name in enumerate(names):
+            row = {
+                "model": name,
+                "split": split,
+                **error_metrics(preds[name][mask], y[mask], mape_floor_kwh),
+            }
+            row["rmse_ci_low"], row["rmse_ci_high"] = np.quantile(boots[k], [0.025, 0.975])
+            day_ci.setdefault(split, {})[name] = np.quantile(boots_day[k], [0.025, 0.975]).tolist()
+            is_sciml = name == "sciml"
+            row["member_rmse_sd"] = stability[split]["member_rmse_sd"] if is_sciml else np.nan
+            row["pi90_coverage"] = cover if is_sciml else np.nan
+            rows.append(row)
+    table = pd.DataFrame(rows, columns=list(TABLE_COLUMNS))
+    timings["metrics_s"] = time.perf_counter() - t0
+
+    cold = pd.DataFrame(
+        {
+            "time_local_standard": pd.to_datetime(time_local[sp.cold]),
+            "outdoor_temp_c": temp[sp.cold],
+            "reference_kwh": y[sp.cold],
+            **{name: preds[name][sp.cold] for name in names},
+            "sciml_pi90_low": lo90[sp.cold],
+            "sciml_pi90_high": hi90[sp.cold],
+        }
+    )
+    csv_path = write_atomic(
+        out / CSV_NAME, lambda p: table.to_csv(p, index=False, float_format="%.6g")
+    )
+    cold_path = write_atomic(
+        out / COLD_CSV_NAME, lambda p: cold.to_csv(p, index=False, float_format="%.6g")
+    )
+    fig_path = None
+    if figure and sp.cold.any():
+        t0 = time.perf_counter()
+        from wrbus_opt.report.energy_figures import plot_cold_tail_validation
+
+        fig_path = plot_cold_tail_validation(cold, table, out / FIGURE_NAME)
+        timings["figure_s"] = time.perf_counter() - t0
+    timings["total_s"] = time.perf_counter() - t_all
+
+    summary = {
+        "protocol": {
+            "train": f"outdoor_temp_c >= {TRAIN_MIN_TEMP_C} degC",
+            "cold_tail": f"outdoor_temp_c <= {COLD_TAIL_MAX_TEMP_C} degC",
+            "sciml_validation": (
+                f"train hours on every {VAL_EVERY_NTH_DAY}th calendar day (days since 1970 % "
+                f"{VAL_EVERY_NTH_DAY} == 0); early stopping and grid selection only"
+            ),
+            "mape": f"mean |err|/reference over hours with reference > {mape_floor_kwh} kWh",
+            "rmse_ci": f"paired bootstrap, {n_boot} resamples, hours i.i.d., 2.5/97.5 %",
+            "rmse_ci_day_cluster": "same, resampling whole calendar days (in 'rmse_ci_day')",
+            "pi90": "ensemble mean -/+ 1.645 sigma (eq. ens_var), lower end truncated at 0",
+            "member_rmse_sd": "sample sd (ddof=1) of the five members' RMSE",
+            "mono_violation_frac_1k": (
+                "share of hours where some member's mean falls when the hour is 1 K colder"
+            ),
+            "ml_clip": "pure-ML predictions clipped at 0",
+        },
+        "seed": int(seed),
+        "versions": _versions(),
+        "n_all": int(y.size),
+        "n_train": int(sp.train.sum()),
+        "n_fit": int(sp.fit.sum()),
+        "n_val": int(sp.val.sum()),
+        "n_cold_tail": int(sp.cold.sum()),
+        "features": list(feats.names),
+        "backbone": repr(f_of) if backbone is None else "custom (caller-supplied)",
+        "calibration_gain": phys.gain,
+        "physics_fitted": {"skipped": dict(phys.skipped), "info": _jsonable(phys.info)},
+        "sciml": {
+            "grid": {k: list(v) for k, v in (DEFAULT_GRID if grid is None else grid).items()},
+            "grid_results": grid_table,
+            "chosen": dataclasses.asdict(best_cfg),
+            "training": _jsonable(dict(ens.provenance)),
+            "stability": stability,
+        },
+        "rmse_ci_day": day_ci,
+        "table": json.loads(table.to_json(orient="records")),
+        "timings_s": {k: round(v, 3) for k, v in timings.items()},
+    }
+    text = json.dumps(_jsonable(summary), indent=2, sort_keys=False)
+    json_path = write_atomic(out / JSON_NAME, lambda p: Path(p).write_text(text, encoding="utf-8"))
+    return ValidationResult(table, summary, csv_path, json_path, fig_path, cold_path)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    if isinstance(obj, float):
+        return _finite_or_none(obj)
+    if isinstance(obj, str | int | bool) or obj is None:
+        return obj
+    return str(obj)
+
+
+def weather_for_reference(
+    weather: pd.DataFrame, time_local_standard: Any, utc_offset_h: float
+) -> pd.DataFrame:
+    """RH and wind of each reference hour from an hourly UTC record.
+
+    Parameters
+    ----------
+    weather : pandas.DataFrame
+        ``time_utc`` (tz-aware UTC), ``rh_pct`` [%], ``wind_ms`` [m/s] (instance weather).
+    time_local_standard : array_like of datetime
+        Hour starts of the reference in local standard time.
+    utc_offset_h : float [h]
+        Offset of local standard time from UTC (-5 for Toronto).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``time_local_standard``, ``rh_pct``, ``wind_ms``: the mean of the observations at the
+        hour's start and end (EnergyPlus interpolates linearly between the instantaneous EPW
+        values, so this is the hour's mean).
+
+    Raises
+    ------
+    InputError
+        If an hour has no observation at either end (the EPW filled such hours from its
+        template; this record cannot reproduce them).
+    """
+    w = weather.loc[:, ["time_utc", "rh_pct", "wind_ms"]].copy()
+    w["t"] = pd.to_datetime(w["time_utc"], utc=True).dt.tz_localize(None) + pd.Timedelta(
+        hours=utc_offset_h
+    )
+    w = w.drop_duplicates("t").set_index("t")[["rh_pct", "wind_ms"]]
+    start = pd.DatetimeIndex(pd.to_datetime(time_local_standard))
+    a = w.reindex(start).to_numpy(float)
+    b = w.reindex(start + pd.Timedelta(hours=1)).to_numpy(float)
+    both = np.where(np.isfinite(a) & np.isfinite(b), 0.5 * (a + b), np.where(np.isfinite(a), a, b))
+    bad = ~np.isfinite(both).all(axis=1)
+    if bad.any():
+        raise InputError(
+            "weather",
+            f"{int(bad.sum())} reference hours, first {start[int(np.flatnonzero(bad)[0])]}",
+            "no RH/wind observation at the hour's start or end",
+        )
+    return pd.DataFrame({"time_local_standard": start, "rh_pct": both[:, 0], "wind_ms": both[:, 1]})
