@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pandas as pd
@@ -52,16 +53,49 @@ def trained() -> sciml.SciMLEnsemble:
     return monotone_ensemble()
 
 
+def reference_like_kwh(temp_c: np.ndarray, hour: np.ndarray) -> np.ndarray:
+    """A monotone target shaped like the EnergyPlus reference: ``y = f r`` with the ratio
+    ``r = 0.65 - 0.6 b(hour) exp(-delta / 3)`` in service hours (>= 5 h) and 0.43 in lay-up,
+    ``b = 0.5 + 0.4 sin(2 pi (hour - 6) / 24)`` in [0.1, 0.9].
+
+    Monotone in ``delta``: ``d(delta r)/d delta = 0.65 - 0.6 b exp(-x)(1 - x) >= 0.65 - 0.54``
+    with ``x = delta / 3 >= 0`` (``exp(-x)(1 - x) <= 1``), and ``f = 0.4 delta``.
+    """
+    delta = np.maximum(SETPOINT_C - np.asarray(temp_c, float), 0.0)
+    bump = 0.5 + 0.4 * np.sin(2 * np.pi * (np.asarray(hour) - 6) / 24)
+    ratio = np.where(np.asarray(hour) >= 5, 0.65 - 0.6 * bump * np.exp(-delta / 3.0), 0.43)
+    return backbone_kwh(temp_c) * ratio
+
+
+@pytest.fixture(scope="module")
+def cold_tail_trained() -> sciml.SciMLEnsemble:
+    """Three members trained (200 epochs) on ``reference_like_kwh`` over T in [-2, 17] degC
+    only, with RH and wind covariates; the default (monotone) architecture."""
+    rng = np.random.default_rng(3)
+    time_local = pd.date_range("2021-01-01", periods=24 * 40, freq="h").to_numpy()
+    temp = rng.uniform(-2.0, 17.0, time_local.size)
+    rh, wind = rng.uniform(40, 100, temp.size), rng.uniform(0, 10, temp.size)
+    hour = pd.DatetimeIndex(time_local).hour.to_numpy()
+    cfg = sciml.SciMLConfig(hidden=8, residual_cap=0.75, lambda_mono=100.0, max_epochs=200,
+                            patience=200, n_members=3, seed=0)  # fmt: skip
+    fs = hourly_features(temp, rh, wind, time_local, setpoint_c=SETPOINT_C)
+    val = np.arange(temp.size) % 5 == 0
+    f_pert = backbone_kwh(np.minimum(temp, SETPOINT_C) - cfg.mono_eps_k)
+    y = reference_like_kwh(temp, hour)
+    return sciml.fit_sciml(fs, backbone_kwh(temp), f_pert, y, ~val, val, cfg)
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     seed=st.integers(0, 2**31 - 1),
     cap=st.floats(0.0, 1.0),
     weight_scale=st.floats(0.1, 50.0),
     n=st.integers(1, 40),
+    monotone=st.booleans(),
 )
-def test_residual_bound_holds_for_arbitrary_weights(seed, cap, weight_scale, n):
-    cfg = sciml.SciMLConfig(residual_cap=cap, hidden=6)
-    net = sciml.new_member(5, cfg, seed)
+def test_residual_bound_holds_for_arbitrary_weights(seed, cap, weight_scale, n, monotone):
+    cfg = sciml.SciMLConfig(residual_cap=cap, hidden=6, monotone_delta=monotone)
+    net = sciml.new_member(5, cfg, seed, delta_index=0)
     with torch.no_grad():
         for p in net.parameters():
             p.mul_(weight_scale)
@@ -96,27 +130,87 @@ def test_same_seed_gives_identical_predictions_and_other_seed_differs():
     assert not np.array_equal(pa.member_mean, pc.member_mean)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(
-    temp_c=st.floats(-2.0, 17.0),
-    step_k=st.floats(0.05, 5.0),
+    seed=st.integers(0, 2**31 - 1),
+    n_layers=st.integers(1, 3),
+    weight_scale=st.floats(0.1, 50.0),
+    delta_index=st.integers(0, 4),
+    step=st.floats(1e-3, 20.0),
+)
+def test_members_are_monotone_in_delta_for_arbitrary_weights(
+    seed, n_layers, weight_scale, delta_index, step
+):
+    # The guarantee is architectural: h(z) is non-decreasing in z_delta for ANY weights, so
+    # mu = f (1 + lambda tanh h) is non-decreasing for any f >= 0 non-decreasing in delta.
+    cfg = sciml.SciMLConfig(residual_cap=0.9, hidden=6, n_layers=n_layers)
+    net = sciml.new_member(5, cfg, seed, delta_index)
+    with torch.no_grad():
+        for p in net.parameters():
+            p.mul_(weight_scale)
+    rng = np.random.default_rng(seed)
+    z = torch.as_tensor(rng.normal(0, 3, (50, 5)), dtype=torch.float32)
+    z_up = z.clone()
+    z_up[:, delta_index] += step
+    f = torch.as_tensor(rng.uniform(0, 20, 50), dtype=torch.float32)
+    f_up = f + torch.as_tensor(rng.uniform(0, 5, 50), dtype=torch.float32)
+    h, _ = net(z)
+    h_up, _ = net(z_up)
+    assert torch.all(h_up >= h - 1e-5)
+    mu, _, _ = sciml.member_outputs(net, z, f, cfg)
+    mu_up, _, _ = sciml.member_outputs(net, z_up, f_up, cfg)
+    assert torch.all(mu_up >= mu - 1e-5 * (1 + f))
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(
+    temp_c=st.floats(-35.0, 17.0),
+    step_k=st.floats(0.25, 5.0),
     hour=st.integers(0, 23),
     day=st.integers(0, 39),
+    rh_pct=st.floats(40.0, 100.0),
+    wind_ms=st.floats(0.0, 10.0),
 )
-def test_trained_ensemble_is_monotone_in_heating_degree(trained, temp_c, step_k, hour, day):
-    # Tolerance: a colder hour may not get less energy by more than 1e-3 kWh.
+def test_trained_ensemble_is_monotone_in_heating_degree_far_outside_support(
+    cold_tail_trained, temp_c, step_k, hour, day, rh_pct, wind_ms
+):
+    # Trained on T >= -2 degC only; every member's mean must not fall anywhere on the way
+    # from temp_c down to -35 degC (heating degree up to 54 K, support ends at 21 K).
+    # Tolerance: float32 round-off, 1e-5 kWh.
     t = np.datetime64("2021-01-01T00") + np.timedelta64(24 * day + hour, "h")
-    temps = np.array([temp_c, temp_c - step_k])
-    times = np.array([t, t])
-    fs = trained.features(temps, None, None, times)
-    mm = trained.predict(fs.z, backbone_kwh(temps)).member_mean
-    assert np.all(mm[:, 1] >= mm[:, 0] - 1e-3)
+    temps = np.append(np.arange(temp_c, -35.0, -step_k), -35.0)
+    n = temps.size
+    fs = cold_tail_trained.features(temps, np.full(n, rh_pct), np.full(n, wind_ms),
+                                    np.full(n, t))  # fmt: skip
+    pred = cold_tail_trained.predict(fs.z, backbone_kwh(temps))
+    assert np.all(np.diff(pred.member_mean, axis=1) >= -1e-5)
+    assert np.all(np.diff(pred.mean) >= -1e-5)
+    factor, _ = cold_tail_trained.cabin_factor(temps, np.full(n, rh_pct), np.full(n, wind_ms),
+                                               np.full(n, t))  # fmt: skip
+    assert np.all(np.diff(factor, axis=1) >= -1e-6)  # g itself is non-decreasing
+
+
+def test_cold_tail_ensemble_fits_its_training_support(cold_tail_trained):
+    # The constraint must not stop the members from learning the (monotone) target:
+    # in-support RMSE well below that of the backbone alone.
+    rng = np.random.default_rng(11)
+    time_local = pd.date_range("2021-01-05", periods=24 * 5, freq="h").to_numpy()
+    temp = rng.uniform(-2.0, 17.0, time_local.size)
+    n = temp.size
+    hour = pd.DatetimeIndex(time_local).hour.to_numpy()
+    fs = cold_tail_trained.features(temp, rng.uniform(40, 100, n), rng.uniform(0, 10, n),
+                                    time_local)  # fmt: skip
+    y = reference_like_kwh(temp, hour)
+    f = backbone_kwh(temp)
+    rmse = np.sqrt(np.mean((cold_tail_trained.predict(fs.z, f).mean - y) ** 2))
+    rmse_f = np.sqrt(np.mean((f - y) ** 2))
+    assert rmse < 0.25 * rmse_f
 
 
 def test_monotonicity_penalty_matches_hand_value():
     # Net whose residual falls with delta: h = -3 * z_delta, so mu decreases where f is flat.
     cfg = sciml.SciMLConfig(residual_cap=0.5, hidden=1, n_layers=1, lambda_wd=0.0,
-                            lambda_mono=2.0, mono_eps_k=0.5)  # fmt: skip
+                            lambda_mono=2.0, mono_eps_k=0.5, monotone_delta=False)  # fmt: skip
     net = sciml.new_member(1, cfg, 0)
     with torch.no_grad():
         net.trunk[0].weight.fill_(1.0)
@@ -137,6 +231,32 @@ def test_monotonicity_penalty_matches_hand_value():
     penalty = np.mean([max(-s, 0.0) ** 2 for s in slopes])
     assert penalty > 0
     assert float((loss - nll).detach()) == pytest.approx(2.0 * penalty, rel=1e-5)
+    # the monotone member cannot fall, so its penalty is identically zero and not added
+    mono = dataclasses.replace(cfg, monotone_delta=True)
+    net_m = sciml.new_member(1, mono, 0, delta_index=0)
+    loss_m, nll_m = sciml.member_loss(net_m, data, mono, 0, shift)
+    assert float((loss_m - nll_m).detach()) == 0.0
+
+
+def test_model_saved_before_monotone_flag_loads_unconstrained(tmp_path):
+    # A record without ``monotone_delta`` holds unconstrained members: it must load as such
+    # and predict exactly what it predicted before it was saved.
+    old = monotone_ensemble(10, 0)
+    old = sciml.SciMLEnsemble(dataclasses.replace(old.config, monotone_delta=False),
+                              old.scaling, old.nets, old.seeds, old.provenance)  # fmt: skip
+    for net in old.nets:
+        net.monotone_index = None  # as trained by the paper's penalty-only member
+    folder = tmp_path / "old"
+    old.save(folder)
+    record = json.loads((folder / sciml.MODEL_JSON).read_text())
+    del record["config"]["monotone_delta"]
+    (folder / sciml.MODEL_JSON).write_text(json.dumps(record))
+    loaded = sciml.load_sciml(folder)
+    assert loaded.config.monotone_delta is False
+    time_local, temp = synthetic_year(2, seed=8)
+    fs = old.features(temp, None, None, time_local)
+    f = backbone_kwh(temp)
+    assert np.array_equal(loaded.predict(fs.z, f).member_mean, old.predict(fs.z, f).member_mean)
 
 
 def test_cabin_factor_is_mean_over_physics_and_save_load_roundtrip(trained, tmp_path):

@@ -114,14 +114,40 @@ def test_validate_energy_end_to_end_on_synthetic_reference(tmp_path):
     assert summary["seed"] == 11 and "torch" in summary["versions"]
     assert res.figure_path is not None and res.figure_path.stat().st_size > 10_000
     assert not list(tmp_path.glob(".*tmp"))  # atomic writes leave no temporaries
-    stab = summary["sciml"]["stability"]["all_year"]
-    assert 0.0 <= stab["mono_violation_frac_1k"] <= 1.0
+    # members are monotone by construction: no hour falls, 1 K colder or down to -40 degC
+    for split in ("all_year", "cold_tail"):
+        stab = summary["sciml"]["stability"][split]
+        assert stab["mono_violation_frac_1k"] == 0.0
+        assert stab["mono_violation_frac_sweep"] == 0.0
+    mono = summary["sciml"]["monotonicity"]
+    assert mono["worst_member_drop_kwh"] <= validate.MONO_TOL_KWH
+    assert mono["sweep_min_temp_c"] == validate.MONO_SWEEP_MIN_TEMP_C
     # the cached ensemble reproduces the reported cold-tail predictions
     ens = load_sciml(tmp_path / "sciml_model")
     tc = cold_csv["outdoor_temp_c"].to_numpy()
     tl = pd.to_datetime(cold_csv["time_local_standard"]).to_numpy()
     again = ens.predict(ens.features(tc, None, None, tl).z, backbone(tc, None)).mean
     np.testing.assert_allclose(again, cold_csv["sciml"], rtol=1e-5, atol=1e-6)
+
+
+def test_monotonicity_check_finds_a_hand_built_fall():
+    # member 0: 19 - T (rises as it gets colder); member 1: the same above -30 degC and half
+    # of it at or below -30 degC, i.e. it falls when a step crosses -30 degC.
+    def member_mean(t: np.ndarray) -> np.ndarray:
+        d = 19.0 - t
+        return np.vstack([d, np.where(t > -30.0, d, 0.5 * d)])
+
+    temp = np.array([10.0, -29.5, -35.0, 25.0, -45.0])
+    chk = validate.monotonicity_check(member_mean, temp, min_temp_c=-40.0, step_k=1.0)
+    # 1 K colder crosses -30 only from (-30, -29]
+    assert chk.falls_1k.tolist() == [False, True, False, False, False]
+    # the sweep to -40 crosses -30 from every hour warmer than -30
+    assert chk.falls_sweep.tolist() == [True, True, False, True, False]
+    # drop over the crossing step from t_a in (-30, -29]: (19 - t_a) - 0.5 (20 - t_a)
+    # = 9 - 0.5 t_a; largest at t_a = -29.5 (hour -29.5): 23.75
+    assert chk.worst_drop_kwh == pytest.approx(23.75)
+    monotone = validate.monotonicity_check(lambda t: (19.0 - t)[None, :], temp)
+    assert not monotone.falls_sweep.any() and monotone.worst_drop_kwh == 0.0
 
 
 def test_reference_backbone_and_casadi_fit_integrate(tmp_path):

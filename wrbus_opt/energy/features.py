@@ -3,7 +3,9 @@
 One feature matrix feeds every learned model of the energy validation (paper section
 "Physics-anchored Sci-ML residual ensemble", covariates ``z_i``). The heating degree
 ``delta = (T_set - T)_+`` is the *only* temperature-derived column, so the monotonicity penalty
-(paper eq. ``loss``) perturbs temperature coherently by shifting that one column. Relative
+(paper eq. ``loss``) perturbs temperature coherently by shifting that one column, and the Sci-ML
+members, monotone by construction in that one column (:mod:`wrbus_opt.energy.sciml`), are
+monotone in temperature with every other covariate held fixed. Relative
 humidity and wind speed are optional (omitted when not supplied); hour of day and day of year
 enter as sine/cosine pairs (the day-of-year pair is a solar proxy).
 

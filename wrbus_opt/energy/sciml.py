@@ -4,13 +4,45 @@ ensemble", eqs. ``residual``, ``loss``, ``ens_mean``, ``ens_var``).
 Each member ``m`` corrects the lumped physics backbone ``f`` (hourly cabin thermal demand
 [kWh], ``f >= 0``) by a bounded multiplicative residual and carries a variance head::
 
-    mu_m  = f + lambda * f * tanh(h_m(z))                       (eq. residual)
+    mu_m  = f + lambda * f * tanh(h_m(z)) = f * g_m(z),  g_m = 1 + lambda tanh(h_m)
     s2_m  = f**2 * (softplus(v_m(z)) + floor_rel) + floor_abs   (variance proxy)
 
 so ``|mu_m - f| <= lambda * f`` for any weights. Training minimises the Gaussian negative
 log-likelihood (mean and variance members, Lakshminarayanan et al. 2017) plus
-``lambda_wd * ||phi||^2`` plus the one-sided monotonicity penalty of eq. ``loss``. The five
-members (fixed seeds) combine by eqs. ``ens_mean``/``ens_var``.
+``lambda_wd * ||phi||^2`` (eq. ``loss``). The five members (fixed seeds) combine by eqs.
+``ens_mean``/``ens_var``.
+
+Monotonicity in the heating degree ``delta = (T_set - T)_+`` (by construction)
+------------------------------------------------------------------------------
+The paper enforces "a larger heating degree must not reduce heating energy" with the one-sided
+penalty of eq. ``loss``, evaluated at the training inputs. With the training support
+``T >= -2 degC`` that penalty never sees the cold tail, and an unconstrained member can (and on
+the Durham EnergyPlus reference did) bend down below about -15 degC. With
+``SciMLConfig.monotone_delta`` (the default) each member is instead monotone *by construction*:
+``h_m`` is a non-decreasing function of the normalised ``delta`` column for every value of its
+weights, because every path from that input to ``h`` has non-negative weights (the ``delta``
+column of the first layer, all deeper trunk layers and the ``h`` row of the head are used
+through ``|w|``) and ``tanh`` is increasing. The other covariates enter the first layer freely
+and the variance head ``v`` is unconstrained. Hence ``g_m = 1 + lambda tanh(h_m)`` is
+non-decreasing and ``>= 1 - lambda >= 0``, and for every backbone ``f >= 0`` that is
+non-decreasing in ``delta`` the product ``mu_m = f g_m`` is non-decreasing in ``delta`` over the
+whole real line (no range limit, no training-support condition).
+
+Why this option and not a weaker one. (i) Penalising falls at unlabelled colder collocation
+points (eq. ``loss`` evaluated off the data) only makes violations rare, and only on the
+sampled range. (ii) The exact condition ``d/d delta [f g] >= 0`` only bounds how fast ``g`` may
+fall relative to ``f'/f``, but ``f`` is not fixed: :meth:`SciMLEnsemble.cabin_factor` returns
+``g`` alone and the simulator multiplies it onto the physics demand of every leg (other door
+cycles, occupancy, ...). ``g`` non-decreasing is the condition that keeps ``f g`` monotone for
+*every* non-decreasing ``f >= 0`` (necessary, too: where some admissible ``f`` is locally flat,
+a falling ``g`` makes ``f g`` fall). It is also what the reference shows at every hour of the
+day: on the training support ``y / f`` rises with ``delta`` (service hours ~0.1 warm to ~0.6 at
+-2 degC). With one hidden layer the restriction loses nothing beyond monotonicity itself (``tanh``
+is odd, so any unit with ``w_out w_delta >= 0`` can be written with both weights ``>= 0``).
+The architecture costs nothing at run time. With it the eq. ``loss`` penalty is identically
+zero (``f`` and ``g`` both rise with ``delta``), so it is not evaluated; ``lambda_mono`` only
+acts with ``monotone_delta=False``, the paper's original, penalty-only member (kept so that
+ensembles saved before this change load and predict exactly as they were trained).
 
 Deviation from the paper, documented: eq. ``loss`` writes a squared-error data term; the
 project's issue asks for mean + variance members, so the data term here is the Gaussian NLL.
@@ -59,7 +91,8 @@ class SciMLConfig:
     hidden, n_layers : int
         Width and depth of the tanh MLP trunk of ``h_phi``.
     lambda_mono : float [(K/kWh)^2]
-        Weight of the one-sided monotonicity penalty (eq. ``loss``).
+        Weight of the one-sided monotonicity penalty (eq. ``loss``); only used when
+        ``monotone_delta`` is False (the penalty vanishes identically otherwise).
     lambda_wd : float
         Weight of ``||phi||_2^2`` (all weights and biases).
     lr : float
@@ -76,6 +109,9 @@ class SciMLConfig:
         Ensemble size M.
     seed : int
         Member ``m`` is initialised with seed ``seed + m``.
+    monotone_delta : bool
+        Members monotone non-decreasing in the heating degree by construction (see the
+        module docstring). False: the paper's unconstrained member with the penalty only.
     """
 
     residual_cap: float = 0.3
@@ -91,6 +127,7 @@ class SciMLConfig:
     var_floor_kwh2: float = 1e-4
     n_members: int = 5
     seed: int = 0
+    monotone_delta: bool = True
 
     def __post_init__(self) -> None:
         checks = {
@@ -113,10 +150,30 @@ class SciMLConfig:
 
 
 class ResidualNet(nn.Module):
-    """``z -> (h, v)``: tanh MLP trunk with a residual and a variance output."""
+    """``z -> (h, v)``: tanh MLP trunk with a residual and a variance output.
 
-    def __init__(self, n_inputs: int, hidden: int, n_layers: int) -> None:
+    Parameters
+    ----------
+    n_inputs, hidden, n_layers : int
+        Input width, trunk width and number of tanh layers.
+    monotone_index : int or None
+        Column of ``z`` in which ``h`` is non-decreasing for any weights: that column of the
+        first layer, every deeper trunk layer and the ``h`` row of the head enter through
+        ``|w|``. None: unconstrained (weights used as stored).
+
+    Notes
+    -----
+    The stored parameters (state dict) have the same names and shapes either way; the
+    constraint is a reparametrisation applied in :meth:`forward`, so it holds for any values
+    the optimiser or a loaded file gives them.
+    """
+
+    def __init__(
+        self, n_inputs: int, hidden: int, n_layers: int, monotone_index: int | None = None
+    ) -> None:
         super().__init__()
+        if monotone_index is not None and not 0 <= monotone_index < n_inputs:
+            raise InputError("ResidualNet", "monotone_index", f"{monotone_index} not in inputs")
         layers: list[nn.Module] = []
         width = n_inputs
         for _ in range(n_layers):
@@ -124,13 +181,35 @@ class ResidualNet(nn.Module):
             width = hidden
         self.trunk = nn.Sequential(*layers)
         self.head = nn.Linear(width, 2)
+        self.monotone_index = monotone_index
         with torch.no_grad():
             self.head.weight[1].mul_(0.1)
             # softplus(v) ~ 0.01 at start: relative sd ~10 %
             self.head.bias[1].fill_(math.log(math.expm1(0.01)))
+        if monotone_index is not None:
+            mask = torch.zeros(hidden, n_inputs, dtype=torch.bool)
+            mask[:, monotone_index] = True
+            self.register_buffer("_first_mask", mask, persistent=False)
+            head_mask = torch.zeros(2, width, dtype=torch.bool)
+            head_mask[0] = True
+            self.register_buffer("_head_mask", head_mask, persistent=False)
+
+    def _linears(self) -> list[nn.Linear]:
+        return [m for m in self.trunk if isinstance(m, nn.Linear)]
 
     def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self.head(self.trunk(z))
+        if self.monotone_index is None:
+            out = self.head(self.trunk(z))
+            return out[:, 0], out[:, 1]
+        x = z
+        for k, lin in enumerate(self._linears()):
+            if k == 0:  # only the delta column is sign-constrained
+                w = torch.where(self._first_mask, lin.weight.abs(), lin.weight)
+            else:
+                w = lin.weight.abs()
+            x = torch.tanh(nn.functional.linear(x, w, lin.bias))
+        w_head = torch.where(self._head_mask, self.head.weight.abs(), self.head.weight)
+        out = nn.functional.linear(x, w_head, self.head.bias)
         return out[:, 0], out[:, 1]
 
 
@@ -161,11 +240,25 @@ def _torch_threads(n: int) -> Iterator[None]:
         torch.set_num_threads(old)
 
 
-def new_member(n_inputs: int, cfg: SciMLConfig, seed: int) -> ResidualNet:
-    """A freshly initialised member; the global torch RNG state is left unchanged."""
+def new_member(
+    n_inputs: int, cfg: SciMLConfig, seed: int, delta_index: int | None = None
+) -> ResidualNet:
+    """A freshly initialised member; the global torch RNG state is left unchanged.
+
+    ``delta_index`` (the heating-degree column) is required when ``cfg.monotone_delta``.
+    """
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(seed))
-        return ResidualNet(n_inputs, cfg.hidden, cfg.n_layers)
+        return _make_net(n_inputs, cfg, delta_index)
+
+
+def _make_net(n_inputs: int, cfg: SciMLConfig, delta_index: int | None) -> ResidualNet:
+    mono = None
+    if cfg.monotone_delta:
+        if delta_index is None:
+            raise InputError("SciMLConfig", "monotone_delta", "needs the heating-degree column")
+        mono = int(delta_index)
+    return ResidualNet(n_inputs, cfg.hidden, cfg.n_layers, monotone_index=mono)
 
 
 @dataclass(frozen=True)
@@ -226,13 +319,15 @@ def member_loss(
     -----
     Eq. ``loss`` with the Gaussian NLL as data term:
     ``NLL + lambda_wd ||phi||^2 + lambda_mono mean([-(mu(delta+eps) - mu(delta))/eps]_+^2)``.
+    With ``cfg.monotone_delta`` the last term is identically zero (``f`` and ``g`` both
+    non-decreasing in ``delta``) and is not evaluated.
     """
     mu, s2, _ = member_outputs(net, data.z, data.f, cfg)
     nll = _nll(mu, s2, data.y)
     loss = nll
     if cfg.lambda_wd > 0:
         loss = loss + cfg.lambda_wd * sum((p * p).sum() for p in net.parameters())
-    if cfg.lambda_mono > 0:
+    if cfg.lambda_mono > 0 and not cfg.monotone_delta:
         z_pert = data.z.clone()
         z_pert[:, delta_index] += delta_shift
         mu_pert, _, _ = member_outputs(net, z_pert, data.f_pert, cfg)
@@ -261,7 +356,7 @@ def train_member(
 ) -> MemberFit:
     """Full-batch Adam with early stopping on the validation NLL (deterministic, 1 thread)."""
     with _torch_threads(1):
-        net = new_member(train.z.shape[1], cfg, seed)
+        net = new_member(train.z.shape[1], cfg, seed, delta_index)
         opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
         best = (math.inf, 0, {k: v.clone() for k, v in net.state_dict().items()})
         epoch = 0
@@ -442,7 +537,8 @@ def load_sciml(folder: Path) -> SciMLEnsemble:
     path = folder / MODEL_JSON
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
-        cfg = SciMLConfig(**record["config"])
+        # records written before ``monotone_delta`` existed hold unconstrained members
+        cfg = SciMLConfig(**{"monotone_delta": False, **record["config"]})
         scaling = scaling_from_dict(record["scaling"])
         seeds = tuple(int(s) for s in record["seeds"])
     except FileNotFoundError as exc:
@@ -451,7 +547,7 @@ def load_sciml(folder: Path) -> SciMLEnsemble:
         raise InputError(path, None, f"malformed Sci-ML model record: {exc}") from exc
     nets = []
     for m in range(len(seeds)):
-        net = ResidualNet(len(scaling.names), cfg.hidden, cfg.n_layers)
+        net = _make_net(len(scaling.names), cfg, scaling.delta_index)
         try:
             state = torch.load(folder / f"member_{m}.pt", weights_only=True)
             net.load_state_dict(state)
@@ -495,7 +591,7 @@ def fit_sciml(
     nets, record = [], []
     for s in seeds:
         fit = train_member(tr, va, config, s, features.delta_index, shift)
-        net = ResidualNet(features.z.shape[1], config.hidden, config.n_layers)
+        net = _make_net(features.z.shape[1], config, features.delta_index)
         net.load_state_dict(fit.state)
         net.eval()
         nets.append(net)

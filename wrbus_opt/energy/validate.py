@@ -8,7 +8,9 @@ selection. Metrics are reported for all 8,760 hours (``all_year``) and for the c
 (``cold_tail``): RMSE, MAE, MAPE (over hours whose reference exceeds ``MAPE_FLOOR_KWH``), a
 seeded paired bootstrap 95 % interval of RMSE (hours resampled i.i.d., as in the paper; a
 day-cluster interval is also in the JSON), and for the Sci-ML ensemble the seed stability of
-its five members and the empirical coverage of its 90 % prediction interval.
+its five members, the empirical coverage of its 90 % prediction interval and a label-free
+monotonicity check (:func:`monotonicity_check`: does some member's mean fall when an hour is
+made 1 K colder, or anywhere while it is cooled step by step to -40 degC?).
 
 Outputs (written atomically): ``energy_validation.csv``, ``energy_validation.json``,
 ``energy_validation_cold_tail.csv`` (cold-tail predictions) and
@@ -65,11 +67,20 @@ TABLE_COLUMNS = (
     "rmse_ci_low", "rmse_ci_high", "member_rmse_sd", "pi90_coverage",
 )  # fmt: skip
 
-#: Default Sci-ML grid (3 x 2 = 6 points, one member each; width 16, lr 2e-2 fixed).
+#: Default Sci-ML grid (3 x 2 = 6 points, one member each; width 16, lr 2e-2 fixed). The
+#: members are monotone in the heating degree by construction, so the eq. ``loss`` penalty
+#: weight ``lambda_mono`` is inert and not searched; the cap axis reaches 0.9 because on the
+#: training support ``y / f`` falls to ~0.1 in warm service hours, below ``1 - 0.75``.
 DEFAULT_GRID: dict[str, tuple[Any, ...]] = {
-    "residual_cap": (0.25, 0.5, 0.75),
-    "lambda_mono": (1.0, 100.0),
+    "residual_cap": (0.5, 0.75, 0.9),
+    "n_layers": (1, 2),
 }
+#: Monotonicity sweep: every hour is cooled in ``MONO_SWEEP_STEP_K`` steps down to this
+#: temperature (the physically relevant range of the cold tail).
+MONO_SWEEP_MIN_TEMP_C = -40.0
+MONO_SWEEP_STEP_K = 1.0
+#: A member "falls" when its mean drops by more than this (float32 round-off) [kWh].
+MONO_TOL_KWH = 1e-6
 
 #: ``backbone(temp_c (N,), time_local (N,) datetime64) -> f (N,) [kWh]``.
 Backbone = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -172,6 +183,76 @@ def casadi_fitter(
 def perturbed_temp_c(temp_c: np.ndarray, setpoint_c: float, eps_k: float) -> np.ndarray:
     """Temperature whose heating degree is ``(T_set - T)_+ + eps``: ``min(T, T_set) - eps``."""
     return np.minimum(np.asarray(temp_c, float), setpoint_c) - eps_k
+
+
+@dataclass(frozen=True)
+class MonotonicityCheck:
+    """Does some member's mean fall when an hour is made colder?
+
+    Attributes
+    ----------
+    falls_1k : numpy.ndarray
+        (N,) bool: some member's mean at ``T - 1 K`` is below its mean at ``T``.
+    falls_sweep : numpy.ndarray
+        (N,) bool: some member's mean falls between two consecutive temperatures of the
+        sweep ``T, T - step, T - 2 step, ...`` down to ``min_temp_c``.
+    worst_drop_kwh : float [kWh]
+        Largest fall of one member over one step of the sweep (0 if none).
+    min_temp_c, step_k : float [degC], [K]
+        The sweep.
+    """
+
+    falls_1k: np.ndarray
+    falls_sweep: np.ndarray
+    worst_drop_kwh: float
+    min_temp_c: float
+    step_k: float
+
+
+def monotonicity_check(
+    member_mean: Callable[[np.ndarray], np.ndarray],
+    temp_c: np.ndarray,
+    min_temp_c: float = MONO_SWEEP_MIN_TEMP_C,
+    step_k: float = MONO_SWEEP_STEP_K,
+    tol_kwh: float = MONO_TOL_KWH,
+) -> MonotonicityCheck:
+    """Cool every hour step by step and record where a member's mean falls.
+
+    Parameters
+    ----------
+    member_mean : callable
+        ``member_mean(temp_c (N,)) -> (M, N)`` member means [kWh] with every other covariate
+        of the N hours held fixed (the backbone recomputed at the given temperature).
+    temp_c : numpy.ndarray (N,) [degC]
+        The hours' own temperatures.
+    min_temp_c : float [degC]
+        Lower end of the sweep (hours already colder start and stay at their own ``T``).
+    step_k : float [K]
+        Sweep step; the first step is also the 1 K check when ``step_k = 1``.
+    tol_kwh : float [kWh]
+        Falls smaller than this are round-off.
+
+    Notes
+    -----
+    The property checked is the one eq. ``loss`` encodes (a larger heating degree must not
+    reduce heating energy), here off the training inputs: no labels are used.
+    """
+    temp = np.asarray(temp_c, float)
+    if step_k <= 0:
+        raise InputError("monotonicity_check", "step_k", "expected a positive step")
+    prev = np.asarray(member_mean(temp), float)
+    falls_1k = (np.asarray(member_mean(temp - 1.0), float) < prev - tol_kwh).any(axis=0)
+    floor = np.minimum(temp, min_temp_c)
+    falls = np.zeros(temp.shape, bool)
+    worst = 0.0
+    n_steps = int(np.ceil(max(float(temp.max()) - min_temp_c, 0.0) / step_k))
+    for k in range(1, n_steps + 1):
+        cur = np.asarray(member_mean(np.maximum(temp - k * step_k, floor)), float)
+        drop = prev - cur
+        falls |= (drop > tol_kwh).any(axis=0)
+        worst = max(worst, float(drop.max()))
+        prev = cur
+    return MonotonicityCheck(falls_1k, falls, worst, float(min_temp_c), float(step_k))
 
 
 @dataclass(frozen=True)
@@ -403,11 +484,16 @@ def validate_energy(
     timings["sciml_fit_s"] = time.perf_counter() - t0
     preds["sciml"] = ens_pred.mean
     lo90, hi90 = ens_pred.interval()
-    # monotonicity diagnostic: does any member's mean fall when every hour is 1 K colder?
-    colder = temp - 1.0
-    feats_c = hourly_features(colder, rh, wind, time_local, scaling=feats.scaling)
-    colder_pred = ens.predict(feats_c.z, np.asarray(f_of(colder, time_local), float))
-    falls = (colder_pred.member_mean < ens_pred.member_mean - 1e-6).any(axis=0)
+    # monotonicity diagnostic: does any member's mean fall when an hour is made colder
+    # (1 K, and step by step down to MONO_SWEEP_MIN_TEMP_C)?
+    t0 = time.perf_counter()
+
+    def member_mean(t: np.ndarray) -> np.ndarray:
+        z = hourly_features(t, rh, wind, time_local, scaling=feats.scaling).z
+        return ens.predict(z, np.asarray(f_of(t, time_local), float)).member_mean
+
+    mono = monotonicity_check(member_mean, temp)
+    timings["monotonicity_s"] = time.perf_counter() - t0
     if model_dir is not None:
         ens.save(out / model_dir)
 
@@ -433,7 +519,8 @@ def validate_energy(
             "member_rmse_sd": float(member_rmse.std(ddof=1)) if member_rmse.size > 1 else 0.0,
             "pi90_coverage": cover,
             "pi90_mean_width_kwh": float(np.mean(hi90[mask] - lo90[mask])),
-            "mono_violation_frac_1k": float(np.mean(falls[mask])),
+            "mono_violation_frac_1k": float(np.mean(mono.falls_1k[mask])),
+            "mono_violation_frac_sweep": float(np.mean(mono.falls_sweep[mask])),
         }
         for k, name in enumerate(names):
             row = {
@@ -491,6 +578,11 @@ def validate_energy(
             "mono_violation_frac_1k": (
                 "share of hours where some member's mean falls when the hour is 1 K colder"
             ),
+            "mono_violation_frac_sweep": (
+                f"share of hours where some member's mean falls over a {MONO_SWEEP_STEP_K:g} K "
+                f"step while the hour is cooled from its own temperature to "
+                f"{MONO_SWEEP_MIN_TEMP_C:g} degC (other covariates fixed, backbone recomputed)"
+            ),
             "ml_clip": "pure-ML predictions clipped at 0",
         },
         "seed": int(seed),
@@ -510,6 +602,11 @@ def validate_energy(
             "chosen": dataclasses.asdict(best_cfg),
             "training": _jsonable(dict(ens.provenance)),
             "stability": stability,
+            "monotonicity": {
+                "sweep_min_temp_c": mono.min_temp_c,
+                "sweep_step_k": mono.step_k,
+                "worst_member_drop_kwh": mono.worst_drop_kwh,
+            },
         },
         "rmse_ci_day": day_ci,
         "table": json.loads(table.to_json(orient="records")),
