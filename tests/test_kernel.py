@@ -156,8 +156,11 @@ def test_chunked_deficit_equals_unchunked(monkeypatch):
     full = simulate(tt, draws, charge, PARAMS)
     monkeypatch.setattr(kernel, "DEFICIT_CHUNK_ELEMENTS", 3)
     monkeypatch.setattr(kernel, "CHUNK_BYTES", 8 * 7 * 4)  # a few legs per block chunk
+    monkeypatch.setattr(kernel, "TRIP_GROUP", 2)  # trip sums widened two trips at a time
     small = simulate(tt, draws, charge, PARAMS)
+    assert full.failed.any()
     np.testing.assert_allclose(small.deficit_km, full.deficit_km, atol=1e-12)
+    np.testing.assert_array_equal(small.min_soc, full.min_soc)  # same sequential trip sums
     np.testing.assert_array_equal(small.first_fail_leg, full.first_fail_leg)
     np.testing.assert_allclose(small.soc_end, full.soc_end, atol=1e-12)
 
@@ -204,3 +207,50 @@ def test_invalid_inputs_rejected():
         simulate(tt, Draws(draws.leg_kwh[:-1], draws.lay_kwh), charge, PARAMS)
     with pytest.raises(InputError, match="buffer"):
         charge_plan(tt, PARAMS, np.ones(2, bool), np.array([0.9, 1.0]))
+
+
+def test_trip_starting_below_reserve_counts_its_full_distance():
+    # block 0: trip 0 = [30] kWh, layover drains 60 kWh (no charger), trip 1 = legs of
+    # [5, 0, 5] kWh over [1.5, 2.0, 2.5] km starts at 0.95 - 0.30 - 0.60 = 0.05 < s_min
+    tt = make_timetable([[[1.0], [1.5, 2.0, 2.5]]])
+    leg = np.array([[30.0], [5.0], [0.0], [5.0]], dtype=np.float32)
+    lay = np.array([[60.0], [0.0]], dtype=np.float32)
+    r = simulate(tt, Draws(leg, lay), ChargePlan(np.zeros(2)), PARAMS)
+    # every leg of trip 1 lacks its whole distance, the zero-energy leg included
+    # (literal formula: (0 - 100 (s_i - 0.15)) / eps > 0 -> clipped to 1)
+    assert r.deficit_km[0, 0] == pytest.approx(1.5 + 2.0 + 2.5, abs=TOL)
+    assert r.first_fail_trip[0, 0] == 1 and r.first_fail_leg[0, 0] == 1
+    assert r.min_soc[0, 0] == pytest.approx(0.05 - 0.10, abs=TOL)
+    ref = simulate_loop(tt, leg, lay, ChargePlan(np.zeros(2)), PARAMS)
+    assert ref["deficit_km"][0, 0] == pytest.approx(6.0, abs=TOL)
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_kernel_matches_reference_in_all_three_trip_regimes(seed):
+    # heavy energies and long blocks: trips entirely above, crossing and entirely below s_min
+    rng = np.random.default_rng(seed)
+    tt, draws = random_case(rng, n_blocks=6, max_trips=8, max_legs=6, n_scen=9, scale=9.0)
+    charge = ChargePlan(rng.uniform(0, 60, len(tt.trip_block)))
+    r = simulate(tt, draws, charge, PARAMS)
+    ref = simulate_loop(tt, draws.leg_kwh, draws.lay_kwh, charge, PARAMS)
+    # rebuild the trip-start SoC independently from the loop's leg-level walk
+    starts, ends = [], []
+    cap = PARAMS.battery_usable_kwh
+    for b in range(len(tt.block_ids)):
+        soc = np.full(draws.leg_kwh.shape[1], PARAMS.soc_max)
+        for k in range(tt.block_first_trip[b], tt.block_first_trip[b] + tt.block_n_trips[b]):
+            starts.append(soc.copy())
+            for i in range(tt.trip_first_leg[k], tt.trip_last_leg[k] + 1):
+                soc = soc - draws.leg_kwh[i].astype(float) / cap
+            ends.append(soc.copy())
+            if tt.lay_after_trip[k]:
+                soc = np.minimum(PARAMS.soc_max,
+                                 soc - draws.lay_kwh[k] / cap + charge.charge_kwh[k] / cap)  # fmt: skip
+    starts, ends = np.array(starts), np.array(ends)
+    s_min = PARAMS.soc_min
+    assert (starts < s_min).any() and ((starts >= s_min) & (ends < s_min)).any()
+    assert (ends >= s_min).any()
+    for key in ("failed", "first_fail_trip", "first_fail_leg"):
+        np.testing.assert_array_equal(getattr(r, key), ref[key], err_msg=key)
+    for key in ("deficit_km", "min_soc", "soc_end"):
+        np.testing.assert_allclose(getattr(r, key), ref[key], atol=1e-9, err_msg=key)

@@ -263,3 +263,114 @@ def test_day_weather_missing_hour_names_day_and_hour():
         day_weather(frame, DAY)
     with pytest.raises(InputError, match="does not cover"):
         day_weather(frame, date(2019, 3, 1))
+
+
+# batched path ------------------------------------------------------------------------------
+
+BATCH_FIELDS = ("traction_kwh", "regen_kwh", "cabin_kwh", "cabin_sd_kwh", "fuel_l", "total_kwh")
+
+
+def _assert_batch_matches(tt, w, p, model, heater, buffer, offsets, members):
+    from wrbus_opt.energy.legs import leg_energy_batch
+
+    be = leg_energy_batch(tt, w, p, model, heater, buffer, offsets, members)
+    for r, (o, m) in enumerate(zip(offsets, members, strict=True)):
+        le = leg_energy(tt, w, p, model, heater, buffer, temp_offset_c=o,
+                        member=None if m < 0 else int(m))  # fmt: skip
+        for f in BATCH_FIELDS:  # float32 arithmetic: float32 rounding of each term
+            ref = getattr(le, f)
+            got = getattr(be, f)[r].astype(float)
+            np.testing.assert_allclose(got, ref, rtol=2e-6, atol=1e-6 * ref.max(), err_msg=f)
+        for f in ("lay_kwh", "lay_sd_kwh", "lay_fuel_l"):  # same float64 code: identical
+            np.testing.assert_array_equal(getattr(be, f)[r], getattr(le, f), err_msg=f)
+        np.testing.assert_array_equal(be.aux_kwh, le.aux_kwh)
+    return be
+
+
+def test_batch_equals_per_realisation_calls(tt):
+    # small heater so the demand straddles its capacity: the smoothed slope Phi(z) is exercised
+    p = make_parameters({"ffh_thermal_kw": 5.0})
+    w = _weather(-15.0 + 3.0 * np.sin(np.arange(36) / 4.0))
+    heater, buffer = np.array([True, False]), np.array([1.2, 1.0])
+    offsets = np.array([-2.0, 0.0, 0.0, 1.3, 4.0])
+    members = np.array([0, 2, -1, 1, 0])
+    be = _assert_batch_matches(tt, w, p, _Ensemble(), heater, buffer, offsets, members)
+    assert np.all(be.cabin_sd_kwh[:, 0] > 0) and np.all(be.fuel_l[:, 0] > 0)
+    _assert_batch_matches(tt, w, p, PhysicsModel(gain=1.2), heater, buffer, offsets,
+                          np.zeros(5, dtype=int))  # fmt: skip
+
+
+def test_drag_linear_traction_equals_general_formula(tt):
+    from wrbus_opt.energy.legs import _leg_profile, drag_linear_traction
+    from wrbus_opt.energy.traction import air_density_kg_m3
+
+    p = make_parameters()
+    prof = _leg_profile(tt, p)
+    for temp in (-30.0, -5.0, 20.0):
+        k = (
+            0.5
+            * air_density_kg_m3(temp, p.air_pressure_pa)
+            * p.frontal_area_m2
+            * p.drag_coefficient
+        )
+        lin = drag_linear_traction(prof, p, k)
+        tr = traction_energy(tt.leg_distance_km, tt.leg_duration_s, temp, p, prof)
+        assert lin.linear.all()
+        np.testing.assert_allclose(lin.traction_a_kwh + lin.traction_b * k, tr.traction_kwh,
+                                   rtol=1e-12, atol=1e-15)  # fmt: skip
+        np.testing.assert_allclose(lin.regen_c_kwh + lin.regen_d * k, tr.regen_kwh,
+                                   rtol=1e-12, atol=1e-15)  # fmt: skip
+
+
+def test_batch_falls_back_on_nonlinear_legs(tt):
+    from wrbus_opt.energy.legs import _leg_profile, drag_linear_traction
+
+    # steep descent: cruise force R + k v^2 < 0 and braking regenerates differently
+    p = make_parameters({"grade_rad": -0.15})
+    assert not drag_linear_traction(_leg_profile(tt, p), p, 1.0).linear.any()
+    _assert_batch_matches(tt, _weather(-10.0), p, PhysicsModel(), np.array([False, True]),
+                          np.ones(2), np.array([-1.0, 0.5]), np.zeros(2, dtype=int))  # fmt: skip
+
+
+def test_batch_rejects_bad_member(tt):
+    from wrbus_opt.energy.legs import leg_energy_batch
+
+    with pytest.raises(InputError, match="member"):
+        leg_energy_batch(tt, _weather(), make_parameters(), _Ensemble(), *_policy(tt),
+                         np.zeros(2), np.array([0, 3]))  # fmt: skip
+
+
+def test_affine_form_equals_elementwise_batch(tt):
+    from wrbus_opt.energy.legs import (
+        AFFINE_FIELDS,
+        AFFINE_TABLES,
+        leg_energy_affine,
+        leg_energy_batch,
+    )
+
+    w = _weather(-12.0 + 6.0 * np.sin(np.arange(36) / 3.0))
+    offsets = np.array([-3.0, -1.0, 0.0, 0.5, 2.5, 4.0])
+    seen = {"above": 0, "below": 0, "fallback": 0}
+    one, fa = AFFINE_TABLES.index("one"), AFFINE_TABLES.index("fa")
+    cases = [(PhysicsModel(), np.zeros(6, int)), (_Ensemble(), np.array([0, 1, 2, -1, 0, 2]))]
+    for thermal_kw in (5.0, 12.0, 16.0, 60.0):
+        p = make_parameters({"ffh_thermal_kw": thermal_kw})
+        for model, members in cases:
+            heater, buffer = np.array([True, False]), np.array([1.1, 1.0])
+            af = leg_energy_affine(tt, w, p, model, heater, buffer, offsets, members)
+            be = leg_energy_batch(tt, w, p, model, heater, buffer, offsets, members)
+            for f in AFFINE_FIELDS:
+                ref = getattr(be, f).astype(float)
+                np.testing.assert_allclose(af.materialize(f), ref, rtol=2e-6,
+                                           atol=1e-6 * max(ref.max(), 1e-9), err_msg=f)  # fmt: skip
+                sums = af.block_sums((f,), tt.leg_block, tt.n_blocks)[f]
+                expected = np.stack([ref[:, tt.leg_block == b].sum(axis=1)
+                                     for b in range(tt.n_blocks)], axis=1)  # fmt: skip
+                np.testing.assert_allclose(sums, expected, rtol=2e-6, atol=1e-9, err_msg=f)
+            np.testing.assert_array_equal(af.fallback_batch.lay_kwh, be.lay_kwh)
+            fuel = af.coef64["fuel_l"]
+            seen["above"] += int(np.count_nonzero(fuel[:, one]))
+            seen["below"] += int(np.count_nonzero(fuel[:, fa]))
+            seen["fallback"] += int(af.fallback.size)
+    # the cases exercise both heater regimes and the elementwise fallback
+    assert all(v > 0 for v in seen.values()), seen

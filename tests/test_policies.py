@@ -67,3 +67,70 @@ def test_daily_cost_by_hand():
     assert daily_capital_usd(12000, 0.05, 10, 365) == pytest.approx(heater)
     expected = heater + 1.2 * 10 + 60 * 2 + 45 * 1.0
     assert c["cost_usd_per_day"] == pytest.approx(expected)
+
+
+# scenario-clustered fleet interval and one-sided bounds ------------------------------------
+
+Z975, Z95 = 1.959963984540054, 1.6448536269514722  # standard normal quantiles
+
+
+def _failed():
+    """3 blocks x 4 scenarios; fleet fractions per scenario 1/3, 0, 2/3, 1/3."""
+    return np.array([[1, 0, 1, 0], [0, 0, 1, 1], [0, 0, 0, 0]], dtype=bool)
+
+
+def test_fleet_ci_is_clustered_by_scenario():
+    from wrbus_opt.simulate.results import fleet_failure_ci
+
+    mean, lo, hi = fleet_failure_ci(_failed())
+    # f = (1/3, 0, 2/3, 1/3): mean 1/3, deviations (0, -1/3, 1/3, 0), var = (2/9)/3
+    sd = np.sqrt(2.0 / 27.0)
+    assert mean == pytest.approx(1 / 3)
+    assert lo == pytest.approx(1 / 3 - Z975 * sd / 2.0)
+    assert hi == pytest.approx(1 / 3 + Z975 * sd / 2.0)
+    # perfectly correlated blocks: the clustered interval is wider than a pooled one
+    together = np.repeat(np.array([[1, 0, 0, 1, 0, 0, 0, 0]], dtype=bool), 50, axis=0)
+    _, lo_c, hi_c = fleet_failure_ci(together)
+    p = 0.25
+    pooled_half = Z975 * np.sqrt(p * (1 - p) / together.size)
+    assert hi_c - lo_c > 5 * 2 * pooled_half
+    assert fleet_failure_ci(np.zeros((3, 5), bool)) == (0.0, 0.0, 0.0)
+
+
+def test_fleet_mean_upper_bound_by_hand():
+    from wrbus_opt.simulate.results import fleet_mean_upper_bound
+
+    ub = fleet_mean_upper_bound(_failed(), level=0.95)
+    assert ub == pytest.approx(1 / 3 + Z95 * np.sqrt(2.0 / 27.0) / 2.0)
+    assert fleet_mean_upper_bound(np.ones((2, 3), bool)) == 1.0
+    assert fleet_mean_upper_bound(_failed()[:, :1]) == pytest.approx(1 / 3)  # S = 1: sd 0
+
+
+def test_block_upper_bound_clopper_pearson_one_sided():
+    from wrbus_opt.simulate.results import block_upper_bound
+
+    ub = block_upper_bound(_failed(), level=0.9)
+    # k = 0 of n = 4: (1 - p)^4 = 0.1 -> p = 1 - 0.1^(1/4)
+    assert ub[2] == pytest.approx(1 - 0.1**0.25, rel=1e-12)
+    # k = 2 of 4: P(X <= 2 | p_up) = 0.1
+    assert binom.cdf(2, 4, ub[0]) == pytest.approx(0.1, abs=1e-12)
+    assert block_upper_bound(np.ones((1, 4), bool))[0] == 1.0
+
+
+def test_joint_upper_bound_counts_scenarios_with_more_than_k_failures():
+    from wrbus_opt.simulate.results import joint_upper_bound
+
+    failed = _failed()  # failed blocks per scenario: 1, 0, 2, 1
+    # k = 1: only scenario 2 has more than one failed block -> x = 1 of 4
+    ub = joint_upper_bound(failed, k=1, level=0.95)
+    assert binom.cdf(1, 4, ub) == pytest.approx(0.05, abs=1e-12)
+    # k = 2: no scenario -> 1 - 0.05^(1/4)
+    assert joint_upper_bound(failed, k=2) == pytest.approx(1 - 0.05**0.25, rel=1e-12)
+    # k = 0: x = 3 of 4
+    assert binom.cdf(3, 4, joint_upper_bound(failed, 0)) == pytest.approx(0.05, abs=1e-12)
+    with pytest.raises(InputError, match="k"):
+        joint_upper_bound(failed, -1)
+    with pytest.raises(InputError, match="level"):
+        joint_upper_bound(failed, 1, level=1.5)
+    with pytest.raises(InputError, match="failed"):
+        joint_upper_bound(np.zeros(3, bool), 1)

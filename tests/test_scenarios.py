@@ -181,3 +181,90 @@ def test_spec_and_weather_validation():
     with pytest.raises(InputError, match="2019-01-22"):
         draw_scenarios(tt, {DAY1: weather(DAY1)}, PARAMS, PhysicsModel(),
                        spec(days=(DAY1, DAY2)), np.zeros(n_b, bool), np.ones(n_b))  # fmt: skip
+
+
+def _mixed_policy(n_b):
+    return np.arange(n_b) % 2 == 0, np.where(np.arange(n_b) % 2 == 0, 1.1, 1.0)
+
+
+def test_batched_realised_is_bit_identical_to_per_draw():
+    tt = timetable()
+    n_b = len(tt.block_ids)
+    w = {DAY1: weather(DAY1), DAY2: weather(DAY2, -8.0)}
+    p = make_parameters({"ffh_thermal_kw": 5.0})  # heater capacity inside the demand range
+    sp = spec(days=(DAY1, DAY2), draws=13, realised=True)
+    ref = draw_scenarios(tt, w, p, ThreeMembers(), sp, *_mixed_policy(n_b), batched=False)
+    got = draw_scenarios(tt, w, p, ThreeMembers(), sp, *_mixed_policy(n_b))
+    for f in ("leg_kwh", "lay_kwh", "leg_fuel_l", "lay_fuel_l", "day_index", "temp_offset_c",
+              "member"):  # fmt: skip
+        np.testing.assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)
+    for c, v in ref.component_kwh.items():
+        np.testing.assert_array_equal(got.component_kwh[c], v, err_msg=c)
+    assert got.leg_kwh.dtype == np.float32 and got.leg_kwh.flags.c_contiguous
+
+
+@pytest.mark.parametrize("model", [ThreeMembers(), PhysicsModel(gain=1.1)])
+def test_batched_offsets_equal_per_draw_within_float32(model, monkeypatch):
+    import wrbus_opt.scenarios as scenarios
+
+    monkeypatch.setattr(scenarios, "DRAW_CHUNK", 4)  # several chunks per day
+    tt = timetable()
+    n_b = len(tt.block_ids)
+    w = {DAY1: weather(DAY1), DAY2: weather(DAY2, -8.0)}
+    p = make_parameters({"ffh_thermal_kw": 5.0})
+    sp = spec(days=(DAY1, DAY2), draws=9, realised=False)
+    ref = draw_scenarios(tt, w, p, model, sp, *_mixed_policy(n_b), batched=False)
+    got = draw_scenarios(tt, w, p, model, sp, *_mixed_policy(n_b))
+    np.testing.assert_array_equal(got.temp_offset_c, ref.temp_offset_c)
+    np.testing.assert_array_equal(got.member, ref.member)
+    assert np.std(got.temp_offset_c) > 0.5  # offsets really vary
+    # legs: float32 arithmetic (a few float32 ulp); layovers: the same float64 code
+    np.testing.assert_allclose(got.leg_kwh, ref.leg_kwh, rtol=3e-6, atol=1e-6)
+    np.testing.assert_array_equal(got.lay_kwh, ref.lay_kwh)
+    np.testing.assert_array_equal(got.lay_fuel_l, ref.lay_fuel_l)
+    np.testing.assert_allclose(got.leg_fuel_l, ref.leg_fuel_l, rtol=1e-6)
+    assert ref.leg_fuel_l.sum() > 0
+    for c, v in ref.component_kwh.items():
+        np.testing.assert_allclose(got.component_kwh[c], v, rtol=1e-6, err_msg=c)
+
+
+def test_noise_object_reused_and_checked():
+    from wrbus_opt.scenarios import scenario_noise
+
+    tt = timetable()
+    n_b = len(tt.block_ids)
+    n_l, n_k = len(tt.leg_block), len(tt.trip_block)
+    w = {DAY1: weather(DAY1), DAY2: weather(DAY2)}
+    sp = spec(days=(DAY1, DAY2), draws=6, realised=False)
+    one = scenario_noise(sp, n_l, n_k, workers=1)
+    two = scenario_noise(sp, n_l, n_k, workers=2)
+    np.testing.assert_array_equal(one.leg_z, two.leg_z)
+    for s in (0, 7, 11):  # row s is scenario_normals of scenario s
+        z = scenario_normals(sp.seed, sp.days[s // 6], s % 6, n_l, n_k)
+        np.testing.assert_array_equal(one.leg_y[s], z.leg_y)
+        np.testing.assert_array_equal(one.lay_z[s], z.lay_z)
+        assert one.offset_z[s] == z.offset_z and one.member_u[s] == z.member_u
+    pol = (np.zeros(n_b, bool), np.ones(n_b))
+    a = draw_scenarios(tt, w, PARAMS, ThreeMembers(), sp, *pol, noise=one)
+    b = draw_scenarios(tt, w, PARAMS, ThreeMembers(), sp, *pol)  # generates its own
+    np.testing.assert_array_equal(a.leg_kwh, b.leg_kwh)
+    with pytest.raises(InputError, match="noise"):
+        draw_scenarios(tt, w, PARAMS, ThreeMembers(), spec(days=(DAY1, DAY2), draws=5), *pol,
+                       noise=one)  # fmt: skip
+
+
+def test_uncached_chunked_generation_equals_reference(monkeypatch):
+    import wrbus_opt.scenarios as scenarios
+
+    monkeypatch.setattr(scenarios, "NOISE_CACHE_BYTES", 0)  # generate chunk by chunk
+    monkeypatch.setattr(scenarios, "DRAW_CHUNK", 3)
+    monkeypatch.setattr(scenarios, "_NOISE_CACHE", {})
+    tt = timetable()
+    n_b = len(tt.block_ids)
+    w = {DAY1: weather(DAY1)}
+    sp = spec(draws=8, realised=True)
+    ref = draw_scenarios(tt, w, PARAMS, ThreeMembers(), sp, *_mixed_policy(n_b), batched=False)
+    got = draw_scenarios(tt, w, PARAMS, ThreeMembers(), sp, *_mixed_policy(n_b), workers=2)
+    assert scenarios._NOISE_CACHE == {}
+    np.testing.assert_array_equal(got.leg_kwh, ref.leg_kwh)
+    np.testing.assert_array_equal(got.lay_kwh, ref.lay_kwh)

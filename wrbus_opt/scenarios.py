@@ -24,20 +24,30 @@ Legs of one scenario are therefore positively correlated through ``o`` and ``m``
 independent noise averages out over a block. Truncation at zero (paper, after eq. ens_var) is
 the only non-Gaussian step. Heater fuel is not noised (the mean at ``(o, m)``).
 
-Efficiency: :func:`~wrbus_opt.energy.legs.leg_energy` is evaluated once per distinct
-``(day, offset, member)`` and cached; with ``realised=True`` that is at most ``M`` calls per
-day, otherwise one call per (day, draw).
+Efficiency (:func:`draw_scenarios`): the random numbers of a spec are generated once
+(:func:`scenario_noise`, threaded by draw) and reused for every policy (explicit ``noise=`` or
+a one-entry cache up to :data:`NOISE_CACHE_BYTES`). With forecast offsets a day's draws are
+evaluated together by :func:`~wrbus_opt.energy.legs.leg_energy_affine` (each leg affine in a
+few per-(hour, draw) tables: one small float32 matrix product per hour; legs near a branch
+point elementwise by :func:`~wrbus_opt.energy.legs.leg_energy_batch`); legs agree with the
+per-draw path within float32 rounding, layovers and offsets/members exactly; with
+``realised=True`` one float64 :func:`~wrbus_opt.energy.legs.leg_energy` per (day, member) and
+the per-draw arithmetic make the draws bit-identical to the per-draw path
+(``batched=False``, kept as the reference). Days are processed by parallel threads.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import date
 from typing import Any
 
 import numpy as np
 
-from wrbus_opt.energy.legs import DayWeather, LegEnergy, leg_energy
+from wrbus_opt.energy.legs import DayWeather, LegEnergy, leg_energy, leg_energy_affine
 from wrbus_opt.errors import InputError
 
 DEFAULT_TRACTION_CV = 0.05
@@ -156,6 +166,124 @@ def _by_block(values: np.ndarray, index: np.ndarray, n_blocks: int) -> np.ndarra
     return np.bincount(index, weights=values, minlength=n_blocks)
 
 
+@dataclass(frozen=True, eq=False)
+class ScenarioNoise:
+    """All policy-independent random numbers of a :class:`ScenarioSpec` (scenario-major).
+
+    Row ``s`` equals :func:`scenario_normals` of scenario ``s``; build once with
+    :func:`scenario_noise` and pass to :func:`draw_scenarios` for every policy to skip the
+    generation (common random numbers at no cost).
+
+    Attributes
+    ----------
+    key : tuple
+        ``(seed, days, draws_per_day, n_legs, n_trips)`` the numbers belong to.
+    offset_z, member_u : numpy.ndarray (S,) float64
+    leg_z, leg_y : numpy.ndarray (S, L) float32
+    lay_z : numpy.ndarray (S, K) float32
+    """
+
+    key: tuple
+    offset_z: np.ndarray
+    member_u: np.ndarray
+    leg_z: np.ndarray
+    leg_y: np.ndarray
+    lay_z: np.ndarray
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held [bytes]."""
+        return int(self.leg_z.nbytes + self.leg_y.nbytes + self.lay_z.nbytes)
+
+
+def _noise_key(spec: ScenarioSpec, n_legs: int, n_trips: int) -> tuple:
+    return (int(spec.seed), tuple(spec.days), int(spec.draws_per_day), n_legs, n_trips)
+
+
+def _fill_normals(
+    seed: int, day: date, draws: range, rows: tuple[np.ndarray, ...], workers: int | None = None
+) -> None:
+    """Write the numbers of :func:`scenario_normals` of ``draws`` of one day into ``rows``.
+
+    ``rows = (offset_z (n,), member_u (n,), leg_z (n, L), leg_y (n, L), lay_z (n, K))``; row
+    ``i`` belongs to draw ``draws[i]``. Every draw has its own generator, so the draws are
+    filled by ``workers`` threads (NumPy fills arrays without the GIL) with identical results.
+    """
+    off, uni, z, y, w = rows
+
+    def one(i: int) -> None:
+        ss = np.random.SeedSequence(int(seed), spawn_key=(day.toordinal(), int(draws[i])))
+        rng = np.random.default_rng(ss)
+        off[i] = rng.standard_normal()
+        uni[i] = rng.random()
+        rng.standard_normal(dtype=np.float32, out=z[i])
+        rng.standard_normal(dtype=np.float32, out=y[i])
+        rng.standard_normal(dtype=np.float32, out=w[i])
+
+    n_workers = _workers(workers, len(draws))
+    if n_workers <= 1:
+        for i in range(len(draws)):
+            one(i)
+        return
+    with ThreadPoolExecutor(n_workers) as ex:
+        list(ex.map(one, range(len(draws))))
+
+
+def _workers(workers: int | None, n_tasks: int) -> int:
+    n = (os.cpu_count() or 1) if workers is None else int(workers)
+    return max(1, min(n, n_tasks))
+
+
+def _noise_rows(n: int, n_legs: int, n_trips: int) -> tuple[np.ndarray, ...]:
+    return (np.empty(n), np.empty(n), np.empty((n, n_legs), dtype=np.float32),
+            np.empty((n, n_legs), dtype=np.float32), np.empty((n, n_trips), dtype=np.float32))  # fmt: skip
+
+
+def scenario_noise(
+    spec: ScenarioSpec, n_legs: int, n_trips: int, workers: int | None = None
+) -> ScenarioNoise:
+    """Generate every scenario's random numbers (same streams as :func:`scenario_normals`).
+
+    Memory: ``S (2 L + K) 4`` bytes (Durham, 8 days x 50 draws: about 0.3 GB).
+    ``workers``: threads (None = one per CPU); the numbers do not depend on it.
+    """
+    rows = _noise_rows(spec.n_scenarios, n_legs, n_trips)
+    n_r = spec.draws_per_day
+    for d, day in enumerate(spec.days):
+        sl = slice(d * n_r, (d + 1) * n_r)
+        _fill_normals(spec.seed, day, range(n_r), tuple(x[sl] for x in rows), workers)
+    return ScenarioNoise(_noise_key(spec, n_legs, n_trips), *rows)
+
+
+NOISE_CACHE_BYTES = 1 << 30
+"""Largest :class:`ScenarioNoise` that :func:`draw_scenarios` keeps between calls (one entry;
+the optimiser draws the same spec for every policy)."""
+
+_NOISE_CACHE: dict[tuple, ScenarioNoise] = {}
+
+DRAW_CHUNK = 100
+"""Draws of one day evaluated together by the batched path (bounds its ``(R, L)`` memory)."""
+
+
+def _day_noise(
+    spec: ScenarioSpec,
+    noise: ScenarioNoise | None,
+    d: int,
+    r0: int,
+    r1: int,
+    buf: tuple[np.ndarray, ...],
+    workers: int | None,
+) -> tuple[np.ndarray, ...]:
+    """Random numbers of draws ``r0 .. r1 - 1`` of day ``d`` (views of ``noise`` or ``buf``)."""
+    if noise is not None:
+        sl = slice(d * spec.draws_per_day + r0, d * spec.draws_per_day + r1)
+        return noise.offset_z[sl], noise.member_u[sl], noise.leg_z[sl], noise.leg_y[sl], \
+            noise.lay_z[sl]  # fmt: skip
+    rows = tuple(x[: r1 - r0] for x in buf)
+    _fill_normals(spec.seed, spec.days[d], range(r0, r1), rows, workers)
+    return rows
+
+
 def draw_scenarios(
     tt: Any,
     weather_by_day: dict[date, DayWeather],
@@ -164,6 +292,9 @@ def draw_scenarios(
     spec: ScenarioSpec,
     heater: np.ndarray,
     buffer: np.ndarray,
+    noise: ScenarioNoise | None = None,
+    batched: bool = True,
+    workers: int | None = None,
 ) -> ScenarioDraws:
     """Draw leg and layover energies of every scenario of ``spec`` for one policy.
 
@@ -177,6 +308,16 @@ def draw_scenarios(
     spec : ScenarioSpec
     heater : numpy.ndarray (B,) bool
     buffer : numpy.ndarray (B,) float >= 1
+    noise : ScenarioNoise or None
+        Precomputed random numbers of ``spec`` (:func:`scenario_noise`); None = reuse the
+        cached ones of the previous call with the same spec and sizes, or generate (and cache
+        when below :data:`NOISE_CACHE_BYTES`).
+    batched : bool
+        False = the per-draw reference path (one :func:`~wrbus_opt.energy.legs.leg_energy`
+        call per scenario; slow, for tests and benchmarks).
+    workers : int or None
+        Threads (None = one per CPU): random numbers by draw, energies by day; results do not
+        depend on it.
 
     Returns
     -------
@@ -186,22 +327,271 @@ def draw_scenarios(
     -----
     See the module docstring for the stochastic model (offset, member, per-leg noise, truncation
     at zero; paper eqs. ens_mean, ens_var and the sampling sentence after them).
+
+    Batched path. ``realised``: one float64 :func:`leg_energy` per (day, member) and the noise
+    in float64, exactly the reference's arithmetic: results are bit-identical to
+    ``batched=False``. With forecast offsets: one
+    :func:`~wrbus_opt.energy.legs.leg_energy_affine` per day and chunk of draws (float32 leg
+    arithmetic) and the noise in float32; leg draws agree with the reference within float32 rounding (a few ulp),
+    layover draws are bit-identical, per-block leg fuel and components are float32 values
+    summed in float64 (relative differences ~1e-7).
     """
     missing = [d for d in spec.days if d not in weather_by_day]
     if missing:
         raise InputError("weather", f"day {missing[0].isoformat()}", "no weather for this day")
+    if not batched:
+        return _draw_per_draw(tt, weather_by_day, params, model, spec, heater, buffer)
+    n_legs, n_trips = len(tt.leg_block), len(tt.trip_block)
+    key = _noise_key(spec, n_legs, n_trips)
+    if noise is not None and noise.key != key:
+        raise InputError("draw_scenarios", "noise", "random numbers of a different spec or size")
+    if noise is None:
+        noise = _NOISE_CACHE.get(key)
+    if noise is None and spec.n_scenarios * (2 * n_legs + n_trips) * 4 <= NOISE_CACHE_BYTES:
+        noise = scenario_noise(spec, n_legs, n_trips, workers)
+        _NOISE_CACHE.clear()
+        _NOISE_CACHE[key] = noise
+    with _single_threaded_blas():  # tiny matrix products in threads: no BLAS thread pools
+        return _draw_batched(tt, weather_by_day, params, model, spec, heater, buffer, noise,
+                             workers)  # fmt: skip
+
+
+def _single_threaded_blas() -> Any:
+    """``threadpoolctl.threadpool_limits(1, "blas")`` when available, else a no-op context.
+
+    The batched path calls many small matrix products (and runs days in threads); multi-
+    threaded BLAS spins on them and is ~20x slower on a busy machine.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _scenario_arrays(tt: Any, spec: ScenarioSpec) -> dict[str, np.ndarray]:
+    n_legs, n_trips, n_blocks = len(tt.leg_block), len(tt.trip_block), len(tt.block_ids)
+    n_scen = spec.n_scenarios
+    return {
+        "leg_kwh": np.empty((n_legs, n_scen), dtype=np.float32),
+        "lay_kwh": np.empty((n_trips, n_scen), dtype=np.float32),
+        "leg_fuel_l": np.zeros((n_blocks, n_scen)),
+        "lay_fuel_l": np.zeros((n_blocks, n_scen)),
+        "offsets": np.zeros(n_scen),
+        "members": np.zeros(n_scen, dtype=np.int64),
+        **{f"comp_{c}": np.zeros((n_blocks, n_scen)) for c in COMPONENTS},
+    }
+
+
+def _finish(spec: ScenarioSpec, a: dict[str, np.ndarray]) -> ScenarioDraws:
+    return ScenarioDraws(
+        leg_kwh=a["leg_kwh"],
+        lay_kwh=a["lay_kwh"],
+        leg_fuel_l=a["leg_fuel_l"],
+        lay_fuel_l=a["lay_fuel_l"],
+        day_index=np.repeat(np.arange(len(spec.days)), spec.draws_per_day),
+        temp_offset_c=a["offsets"],
+        member=a["members"],
+        component_kwh={c: a[f"comp_{c}"] for c in COMPONENTS},
+    )
+
+
+def _member_index(member_u: np.ndarray, n_members: int) -> np.ndarray:
+    """``min(floor(u M), M - 1)`` exactly as the reference (``int(u * M)``)."""
+    return np.minimum((np.asarray(member_u) * n_members).astype(np.int64), n_members - 1)
+
+
+TILE_LEGS = 2048
+"""Legs per cache-resident tile when writing draws into the ``(L, S)`` output."""
+
+
+def _draw_batched(
+    tt: Any,
+    weather_by_day: dict[date, DayWeather],
+    params: Any,
+    model: Any,
+    spec: ScenarioSpec,
+    heater: np.ndarray,
+    buffer: np.ndarray,
+    noise: ScenarioNoise | None,
+    workers: int | None,
+) -> ScenarioDraws:
+    cv = float(getattr(params, "traction_cv", DEFAULT_TRACTION_CV))
+    k = float(spec.leg_noise_scale)
+    n_legs, n_trips, n_blocks = len(tt.leg_block), len(tt.trip_block), len(tt.block_ids)
+    n_members = int(model.n_members)
+    idx = {"leg": np.asarray(tt.leg_block), "trip": np.asarray(tt.trip_block)}
+    a = _scenario_arrays(tt, spec)
+    n_r = spec.draws_per_day
+    n_workers = _workers(workers, len(spec.days))
+
+    def one_day(d: int) -> None:  # writes only day d's columns of ``a``
+        w = weather_by_day[spec.days[d]]
+        by_member: dict[int, LegEnergy] = {}
+        buf = None if noise is not None else _noise_rows(min(DRAW_CHUNK, n_r), n_legs, n_trips)
+        for r0 in range(0, n_r, DRAW_CHUNK):
+            r1 = min(r0 + DRAW_CHUNK, n_r)
+            c0 = d * n_r + r0
+            cols = slice(c0, d * n_r + r1)
+            rows = _day_noise(spec, noise, d, r0, r1, buf, 1 if n_workers > 1 else workers)
+            off_z, mem_u, z, y, lz = rows
+            mem = _member_index(mem_u, n_members)
+            if spec.realised:
+                off = np.zeros(r1 - r0)
+                for m in np.unique(mem):
+                    if int(m) not in by_member:
+                        by_member[int(m)] = leg_energy(tt, w, params, model, heater, buffer,
+                                                       temp_offset_c=0.0, member=int(m))  # fmt: skip
+                _realised_chunk(by_member, k, cv, mem, z, y, lz, c0, a, idx, n_blocks)
+            else:
+                off = spec.forecast_error_sd_c * np.asarray(off_z, dtype=float)
+                af = leg_energy_affine(tt, w, params, model, heater, buffer, off, mem)
+                _offset_chunk(af, k, cv, z, y, lz, c0, a)
+                sums = af.block_sums(("fuel_l", "traction_kwh", "regen_kwh", "cabin_kwh"),
+                                     idx["leg"], n_blocks)  # fmt: skip
+                for name, fld in (
+                    ("leg_fuel_l", "fuel_l"),
+                    ("comp_traction", "traction_kwh"),
+                    ("comp_regen", "regen_kwh"),
+                    ("comp_cabin", "cabin_kwh"),
+                ):
+                    a[name][:, cols] = sums[fld].T  # fmt: skip
+                a["comp_aux"][:, cols] = _by_block(af.aux_kwh, idx["leg"], n_blocks)[:, None]
+                be = af.fallback_batch  # its layover arrays cover every layover
+                for i in range(r1 - r0):
+                    a["lay_fuel_l"][:, c0 + i] = _by_block(be.lay_fuel_l[i], idx["trip"], n_blocks)
+                    a["comp_layover"][:, c0 + i] = _by_block(be.lay_kwh[i], idx["trip"], n_blocks)
+            a["offsets"][cols], a["members"][cols] = off, mem
+
+    if n_workers <= 1:
+        for d in range(len(spec.days)):
+            one_day(d)
+    else:  # NumPy releases the GIL inside its loops: days run in parallel
+        with ThreadPoolExecutor(n_workers) as ex:
+            list(ex.map(one_day, range(len(spec.days))))
+    return _finish(spec, a)
+
+
+def _offset_chunk(
+    af: Any,
+    k: float,
+    cv: float,
+    z: np.ndarray,
+    y: np.ndarray,
+    lz: np.ndarray,
+    c0: int,
+    a: dict[str, np.ndarray],
+) -> None:
+    """Forecast offsets: float32 noise on a factored batch, written hour group by hour group.
+
+    ``E = max(total + cv T y + k sd z, 0)`` with ``total``, ``T``, ``sd`` of an hour's affine
+    legs from one small matrix product each (``(L_h, J) @ (J, R)``), the fallback legs from
+    their elementwise values.
+    """
+    n = z.shape[0]
+    cols = slice(c0, c0 + n)
+    k32, cv32 = np.float32(k), np.float32(cv)
+    fb, be = af.fallback, af.fallback_batch
+    with_sd = k != 0.0 and bool(np.any(af.coef["cabin_sd_kwh"]) or np.any(be.cabin_sd_kwh))
+    for h, legs in enumerate(af.hour_legs):
+        if not legs.size:
+            continue
+        e = af.hour_values("total_kwh", h)  # (L_h, R)
+        tr = af.hour_values("traction_kwh", h)
+        tr *= cv32
+        tr *= y[:, legs].T
+        e += tr
+        if with_sd:
+            sd = af.hour_values("cabin_sd_kwh", h)
+            sd *= k32
+            sd *= z[:, legs].T
+            e += sd
+        np.maximum(e, 0.0, out=e)
+        a["leg_kwh"][legs, cols] = e
+    if fb.size:
+        e = cv32 * be.traction_kwh * y[:, fb]
+        if with_sd:
+            e += k32 * be.cabin_sd_kwh * z[:, fb]
+        e += be.total_kwh
+        np.maximum(e, 0.0, out=e)
+        a["leg_kwh"][fb, cols] = e.T
+    lay = be.lay_kwh + k * be.lay_sd_kwh * lz
+    out = np.empty(lay.shape, dtype=np.float32)
+    np.maximum(lay, 0.0, out=out, casting="unsafe")
+    a["lay_kwh"][:, cols] = out.T
+
+
+def _realised_chunk(
+    by_member: dict[int, LegEnergy],
+    k: float,
+    cv: float,
+    mem: np.ndarray,
+    z: np.ndarray,
+    y: np.ndarray,
+    lz: np.ndarray,
+    c0: int,
+    a: dict[str, np.ndarray],
+    idx: dict[str, np.ndarray],
+    n_blocks: int,
+) -> None:
+    """Observed weather: the reference's float64 arithmetic per draw, tile by tile.
+
+    ``E = max(total + ((k sd) z + (cv T) y), 0)`` cast to float32 exactly as the per-draw path
+    (the ``k sd z`` term is skipped when every sd is 0: adding a signed zero is exact).
+    """
+    ms = sorted(by_member)
+    pos = np.searchsorted(ms, mem)
+    tot = np.stack([by_member[m].total_kwh for m in ms])
+    ksd = np.stack([k * by_member[m].cabin_sd_kwh for m in ms])
+    cvt = np.stack([cv * by_member[m].traction_kwh for m in ms])
+    with_sd = bool(np.any(ksd))
+    n, n_l = z.shape
+    out = np.empty((n, TILE_LEGS), dtype=np.float32)
+    rows = slice(0, 1) if len(ms) == 1 else pos  # one member: broadcast its rows
+    for l0 in range(0, n_l, TILE_LEGS):
+        l1 = min(l0 + TILE_LEGS, n_l)
+        e = cvt[rows, l0:l1] * y[:, l0:l1]
+        if with_sd:
+            e = ksd[rows, l0:l1] * z[:, l0:l1] + e
+        np.add(tot[rows, l0:l1], e, out=e)
+        o = out[:, : l1 - l0]
+        np.maximum(e, 0.0, out=o, casting="unsafe")
+        a["leg_kwh"][l0:l1, c0 : c0 + n] = o.T
+    lay_mu = np.stack([by_member[m].lay_kwh for m in ms])[pos]
+    lay_ksd = np.stack([k * by_member[m].lay_sd_kwh for m in ms])[pos]
+    lay_out = np.empty(lay_mu.shape, dtype=np.float32)
+    np.maximum(lay_mu + lay_ksd * lz, 0.0, out=lay_out, casting="unsafe")
+    a["lay_kwh"][:, c0 : c0 + n] = lay_out.T
+    for m, le in by_member.items():
+        sel = c0 + np.flatnonzero(mem == m)
+        if sel.size == 0:
+            continue
+        for name, v, ix in (("leg_fuel_l", le.fuel_l, "leg"), ("lay_fuel_l", le.lay_fuel_l, "trip"),
+                            ("comp_traction", le.traction_kwh, "leg"),
+                            ("comp_regen", le.regen_kwh, "leg"), ("comp_aux", le.aux_kwh, "leg"),
+                            ("comp_cabin", le.cabin_kwh, "leg"),
+                            ("comp_layover", le.lay_kwh, "trip")):  # fmt: skip
+            a[name][:, sel] = _by_block(v, idx[ix], n_blocks)[:, None]
+
+
+def _draw_per_draw(
+    tt: Any,
+    weather_by_day: dict[date, DayWeather],
+    params: Any,
+    model: Any,
+    spec: ScenarioSpec,
+    heater: np.ndarray,
+    buffer: np.ndarray,
+) -> ScenarioDraws:
+    """Reference path: one :func:`leg_energy` per scenario (cached per member if realised)."""
     cv = float(getattr(params, "traction_cv", DEFAULT_TRACTION_CV))
     n_legs, n_trips, n_blocks = len(tt.leg_block), len(tt.trip_block), len(tt.block_ids)
     n_members = int(model.n_members)
     n_scen = spec.n_scenarios
     legs_sl = np.empty((n_scen, n_legs), dtype=np.float32)
     lay_sl = np.empty((n_scen, n_trips), dtype=np.float32)
-    fuel_leg = np.zeros((n_blocks, n_scen))
-    fuel_lay = np.zeros((n_blocks, n_scen))
-    comp = {c: np.zeros((n_blocks, n_scen)) for c in COMPONENTS}
+    a = _scenario_arrays(tt, spec)
     day_index = np.repeat(np.arange(len(spec.days)), spec.draws_per_day)
-    offsets = np.zeros(n_scen)
-    members = np.zeros(n_scen, dtype=np.int64)
     cache: dict[tuple[date, float, int], LegEnergy] = {}
     leg_block = np.asarray(tt.leg_block)
     trip_block = np.asarray(tt.trip_block)
@@ -219,25 +609,18 @@ def draw_scenarios(
             )  # fmt: skip
             if spec.realised:  # offsets repeat only when realised; else keep memory flat
                 cache[key] = le
-        offsets[s], members[s] = off, m
+        a["offsets"][s], a["members"][s] = off, m
         noise = spec.leg_noise_scale * le.cabin_sd_kwh * z.leg_z + cv * le.traction_kwh * z.leg_y
         np.maximum(le.total_kwh + noise, 0.0, out=legs_sl[s], casting="unsafe")
         lay_noise = spec.leg_noise_scale * le.lay_sd_kwh * z.lay_z
         np.maximum(le.lay_kwh + lay_noise, 0.0, out=lay_sl[s], casting="unsafe")
-        fuel_leg[:, s] = _by_block(le.fuel_l, leg_block, n_blocks)
-        fuel_lay[:, s] = _by_block(le.lay_fuel_l, trip_block, n_blocks)
-        comp["traction"][:, s] = _by_block(le.traction_kwh, leg_block, n_blocks)
-        comp["regen"][:, s] = _by_block(le.regen_kwh, leg_block, n_blocks)
-        comp["aux"][:, s] = _by_block(le.aux_kwh, leg_block, n_blocks)
-        comp["cabin"][:, s] = _by_block(le.cabin_kwh, leg_block, n_blocks)
-        comp["layover"][:, s] = _by_block(le.lay_kwh, trip_block, n_blocks)
-    return ScenarioDraws(
-        leg_kwh=np.ascontiguousarray(legs_sl.T),
-        lay_kwh=np.ascontiguousarray(lay_sl.T),
-        leg_fuel_l=fuel_leg,
-        lay_fuel_l=fuel_lay,
-        day_index=day_index,
-        temp_offset_c=offsets,
-        member=members,
-        component_kwh=comp,
-    )
+        a["leg_fuel_l"][:, s] = _by_block(le.fuel_l, leg_block, n_blocks)
+        a["lay_fuel_l"][:, s] = _by_block(le.lay_fuel_l, trip_block, n_blocks)
+        a["comp_traction"][:, s] = _by_block(le.traction_kwh, leg_block, n_blocks)
+        a["comp_regen"][:, s] = _by_block(le.regen_kwh, leg_block, n_blocks)
+        a["comp_aux"][:, s] = _by_block(le.aux_kwh, leg_block, n_blocks)
+        a["comp_cabin"][:, s] = _by_block(le.cabin_kwh, leg_block, n_blocks)
+        a["comp_layover"][:, s] = _by_block(le.lay_kwh, trip_block, n_blocks)
+    a["leg_kwh"] = np.ascontiguousarray(legs_sl.T)
+    a["lay_kwh"] = np.ascontiguousarray(lay_sl.T)
+    return _finish(spec, a)

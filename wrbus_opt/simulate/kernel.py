@@ -3,22 +3,26 @@
 The kernel is pure NumPy on the arrays of a :class:`~wrbus_opt.energy.legs.Timetable`
 (it reads only its fields) and of a :class:`~wrbus_opt.scenarios.ScenarioDraws`:
 
-1. per-trip energy ``E_k^(s) = sum_{i in k} E_i^(s)`` with :func:`numpy.add.reduceat` over the
-   legs (CSR offsets ``trip_first_leg``);
+1. per-trip energy ``E_k^(s) = sum_{i in k} E_i^(s)``: groups of :data:`TRIP_GROUP` trips are
+   widened to float64 (cache-resident) and summed with :func:`numpy.add.reduceat`;
 2. a loop over trip *position* ``p = 0 .. max trips per block - 1`` on ``(B, S)`` arrays: after
    trip ``p`` the SoC drops by ``E/C`` and is tested against ``s_min``; in the layover after it
    the SoC becomes ``min(s_max, s - E_lay/C + E_chg/C)`` (paper eq. soc);
-3. deficit kilometres (paper eq. deficit) only for the ``(trip, scenario)`` pairs whose trip
-   ends below ``s_min``, in chunks, with the leg-level SoC rebuilt from the trip's start SoC.
+3. deficit kilometres (paper eq. deficit) by trip regime: a trip that ends at or above
+   ``s_min`` contributes nothing, a trip that starts below it contributes its whole distance,
+   and only the ``(trip, scenario)`` pairs that cross ``s_min`` are expanded to leg level
+   (sparse gather, within-trip float64 cumulative sums); see :func:`_deficit`.
 
 Exactness of the failure test: no charging happens inside a trip and every leg energy is
 ``>= 0``, so within a trip the SoC is non-increasing and its minimum over the trip's legs is
 the SoC at the trip's end. A layover's end SoC is ``>=`` the next trip's end SoC (that trip's
 energy is ``>= 0``), so testing trip ends only is exactly ``min_i s_i < s_min`` (eq. fail_prob).
 
-Precision: the leg draws are float32 (memory); trip sums are accumulated by ``reduceat`` in
-float64 (``dtype=numpy.float64``, no float32 round-off growth over long trips); the SoC
-recursion, the within-trip cumulative sums of the deficit and all outputs are float64.
+Precision: the leg draws are float32 (memory); trip sums are accumulated in float64 (no
+float32 round-off growth over long trips; no float64 copy of the whole ``(L, S)`` input is
+made); the SoC recursion, the within-trip cumulative sums of the deficit and all outputs are
+float64. Results agree with the per-leg reference :func:`simulate_loop` (failure flags and
+first failing trip/leg exactly, SoC and deficit to ~1e-12) except at exact float ties.
 """
 
 from __future__ import annotations
@@ -33,8 +37,11 @@ from wrbus_opt.errors import InputError
 CHUNK_BYTES = 64 * 2**20
 """Target size of the float64 temporaries of one block chunk (``legs_in_chunk * S * 8``)."""
 
-DEFICIT_CHUNK_ELEMENTS = 4_000_000
-"""Leg-scenario pairs processed at once in the deficit pass."""
+DEFICIT_CHUNK_ELEMENTS = 1_000_000
+"""Leg-scenario pairs of trips crossing ``s_min`` expanded at once in the deficit pass."""
+
+TRIP_GROUP = 64
+"""Trips whose legs are widened to float64 together when summing trip energies."""
 
 EPS_KWH = 1e-9
 """epsilon_E of paper eq. deficit [kWh]."""
@@ -268,20 +275,18 @@ def simulate(tt: Any, draws: Any, charge: ChargePlan, params: Any) -> SimResult:
     last_leg = np.asarray(tt.trip_last_leg, dtype=np.int64)
     has_lay = np.asarray(tt.lay_after_trip, dtype=bool)
     chg = np.asarray(charge.charge_kwh, dtype=np.float64)
+    trip_km = np.add.reduceat(np.asarray(tt.leg_distance_km, dtype=np.float64), first_leg)
     for b0, b1 in _block_chunks(tt, n_scen, CHUNK_BYTES):
         k0 = int(first_trip[b0])
         k1 = int(first_trip[b1 - 1] + n_trips[b1 - 1])
-        l0, l1 = int(first_leg[k0]), int(last_leg[k1 - 1]) + 1
-        trip_kwh = np.add.reduceat(
-            draws.leg_kwh[l0:l1], first_leg[k0:k1] - l0, axis=0, dtype=np.float64
-        )
+        trip_kwh = _trip_sums(draws.leg_kwh, first_leg, last_leg, k0, k1)
         lay_kwh = np.asarray(draws.lay_kwh[k0:k1], dtype=np.float64)
         soc_start, soc_after = _soc_recursion(
             first_trip[b0:b1] - k0, n_trips[b0:b1], trip_kwh, lay_kwh, chg[k0:k1],
             has_lay[k0:k1], cap, s_max, s_min, {k: v[b0:b1] for k, v in out.items()},
         )  # fmt: skip
         _deficit(
-            tt, draws.leg_kwh, soc_start, soc_after, k0, cap, s_min,
+            tt, draws.leg_kwh, soc_start, soc_after, k0, cap, s_min, trip_km,
             out["deficit_km"], out["first_fail_trip"], out["first_fail_leg"],
         )  # fmt: skip
     return SimResult(**out, fuel_l=_fuel_by_block(draws, n_blocks, n_scen))
@@ -336,6 +341,23 @@ def _soc_recursion(
     return soc_start, soc_after
 
 
+def _trip_sums(
+    leg_kwh: np.ndarray, first_leg: np.ndarray, last_leg: np.ndarray, k0: int, k1: int
+) -> np.ndarray:
+    """Per-trip energy ``(k1 - k0, S)`` float64: sequential float64 sums of the float32 legs.
+
+    Groups of :data:`TRIP_GROUP` trips are widened to float64 and reduced (cache-resident;
+    the same numbers as ``numpy.add.reduceat(..., dtype=float64)`` on the whole chunk).
+    """
+    out = np.empty((k1 - k0, leg_kwh.shape[1]))
+    for a in range(k0, k1, TRIP_GROUP):
+        b = min(k1, a + TRIP_GROUP)
+        l0, l1 = int(first_leg[a]), int(last_leg[b - 1]) + 1
+        wide = leg_kwh[l0:l1].astype(np.float64)
+        out[a - k0 : b - k0] = np.add.reduceat(wide, first_leg[a:b] - l0, axis=0)
+    return out
+
+
 def _deficit(
     tt: Any,
     leg_kwh: np.ndarray,
@@ -344,86 +366,76 @@ def _deficit(
     k0: int,
     cap: float,
     s_min: float,
+    trip_km: np.ndarray,
     deficit_km: np.ndarray,
     first_fail_trip: np.ndarray,
     first_fail_leg: np.ndarray,
 ) -> None:
-    """Add eq. deficit for the failing (trip, scenario) pairs of one block chunk.
+    """Add eq. deficit (and the first failing leg) for the trips of one block chunk.
 
-    Legs of a trip that ends at or above ``s_min`` all end above it (SoC non-increasing inside
-    a trip) and contribute exactly nothing, so only trips that end below ``s_min`` in some
-    scenario (rows) and scenarios in which some trip fails (columns) are expanded to leg level,
-    densely (cache-friendly gathers), in groups of about ``DEFICIT_CHUNK_ELEMENTS``. With the
-    headroom ``A_k = C (s_k - s_min)`` at the trip start and the inclusive within-trip sum
-    ``c_i``, leg ``i`` lacks the fraction ``clip((c_i - A_k) / max(E_i, eps), 0, 1)`` of its distance
-    (float64 cumulative sums).
+    Three exact cases per (trip ``k``, scenario) with start SoC ``s_k`` and end SoC ``e_k``
+    (the SoC is non-increasing inside a trip, so ``s_i`` of every leg lies in ``[e_k, s_k]``):
+
+    - ``e_k >= s_min``: every leg ends at or above ``s_min``, ``E_i <= C (s_i - s_min)``, the
+      fraction is ``<= 0``: no deficit;
+    - ``s_k < s_min``: every leg starts below, ``E_i - C (s_i - s_min) > E_i`` (and ``> 0``
+      for ``E_i = 0``), the fraction clips at 1: the deficit is the trip's distance, and the
+      first leg is the first one ending below ``s_min``;
+    - otherwise the trip crosses ``s_min``: leg level, with the inclusive within-trip sum
+      ``c_i`` (float64, sequential), fraction ``clip((c_i - C (s_k - s_min)) / max(E_i, eps),
+      0, 1)`` -- algebraically the literal ``(E_i - C (s_i - s_min)) / max(E_i, eps)``.
+      Crossing pairs are expanded sparsely, about :data:`DEFICIT_CHUNK_ELEMENTS` legs at once.
     """
-    fail_trip = soc_after < s_min
-    if not fail_trip.any():
-        return
+    kc, n_scen = soc_start.shape
     first_leg = np.asarray(tt.trip_first_leg, dtype=np.int64)
     last_leg = np.asarray(tt.trip_last_leg, dtype=np.int64)
-    trip_block = np.asarray(tt.trip_block, dtype=np.int64)
-    dist = np.asarray(tt.leg_distance_km, dtype=np.float64)
-    cols = np.nonzero(fail_trip.any(axis=0))[0]
-    all_cols = len(cols) == leg_kwh.shape[1]
-    trips = np.nonzero(fail_trip.any(axis=1))[0] + k0
-    n_leg = last_leg[trips] - first_leg[trips] + 1
-    bounds = np.concatenate([[0], np.cumsum(n_leg)])
-    per_group = max(1, DEFICIT_CHUNK_ELEMENTS // len(cols))
-    a = 0
-    while a < len(trips):
-        z = max(a + 1, int(np.searchsorted(bounds, bounds[a] + per_group, side="right")) - 1)
-        tk, cnt = trips[a:z], n_leg[a:z]
-        off = bounds[a:z] - bounds[a]
-        legs = np.repeat(first_leg[tk] - off, cnt) + np.arange(int(cnt.sum()))
-        e = leg_kwh[legs] if all_cols else leg_kwh[np.ix_(legs, cols)]
-        c = np.cumsum(e, axis=0, dtype=np.float64)
-        head = cap * (soc_start[tk - k0][:, cols] - s_min) + (c[off] - e[off])
-        c -= np.repeat(head, cnt, axis=0)  # c_i - A_k: energy missing up to the leg's end
-        c /= np.maximum(e, np.float32(EPS_KWH))
-        np.clip(c, 0.0, 1.0, out=c)  # eq. deficit fraction, clipped at the leg's distance
-        c *= dist[legs][:, None]
-        per_trip = np.add.reduceat(c, off, axis=0)
-        np.add.at(deficit_km, (trip_block[tk][:, None], cols[None, :]), per_trip)
-        a = z
-    _first_fail_leg(tt, leg_kwh, soc_start, k0, cap, s_min, first_fail_trip, first_fail_leg)
-
-
-def _first_fail_leg(
-    tt: Any,
-    leg_kwh: np.ndarray,
-    soc_start: np.ndarray,
-    k0: int,
-    cap: float,
-    s_min: float,
-    first_fail_trip: np.ndarray,
-    first_fail_leg: np.ndarray,
-) -> None:
-    """Global index of the first leg ending below ``s_min`` inside each first failing trip."""
-    first_leg = np.asarray(tt.trip_first_leg, dtype=np.int64)
-    last_leg = np.asarray(tt.trip_last_leg, dtype=np.int64)
+    trip_block = np.asarray(tt.trip_block, dtype=np.int64)[k0 : k0 + kc]
+    start_below = soc_start < s_min
+    if start_below.any():
+        blocks, b_start = np.unique(trip_block, return_index=True)  # trips sorted by block
+        full = np.where(start_below, trip_km[k0 : k0 + kc, None], 0.0)
+        deficit_km[blocks] += np.add.reduceat(full, b_start, axis=0)
+    kk, ss = np.nonzero(~start_below & (soc_after < s_min))
+    cross_leg = np.full((kc, n_scen), -1, dtype=np.int64)
+    if kk.size:
+        dist = np.append(np.asarray(tt.leg_distance_km, dtype=np.float64), 0.0)  # [-1]: pad
+        n_leg = last_leg[kk + k0] - first_leg[kk + k0] + 1
+        order = np.argsort(n_leg, kind="stable")  # similar lengths together, trip-major within
+        kk, ss, n_leg = kk[order], ss[order], n_leg[order]
+        a = 0
+        while a < len(kk):  # chunk [a, z): (z - a) pairs padded to the longest, n_leg[z - 1]
+            width = n_leg[a : a + DEFICIT_CHUNK_ELEMENTS]
+            fits = np.arange(1, len(width) + 1) * width <= DEFICIT_CHUNK_ELEMENTS
+            z = a + max(1, int(np.count_nonzero(fits)))
+            k, s, n = kk[a:z] + k0, ss[a:z], n_leg[a:z]
+            a = z
+            # (position in trip, pair) layout: a position's gather reads neighbouring scenarios
+            # of the same leg row (pairs are in trip-major order), the cumsum runs down axis 0
+            pos = np.arange(int(n.max()))[:, None]
+            valid = pos < n[None, :]
+            legs = first_leg[k][None, :] + np.where(valid, pos, 0)
+            e = leg_kwh[legs, s[None, :]].astype(np.float64)  # exact widening
+            e[~valid] = 0.0
+            c = np.cumsum(e, axis=0)
+            s0 = soc_start[k - k0, s]
+            frac = (c - cap * (s0 - s_min)) / np.maximum(e, EPS_KWH)
+            np.clip(frac, 0.0, 1.0, out=frac)
+            frac *= dist[np.where(valid, legs, -1)]
+            np.add.at(deficit_km, (trip_block[k - k0], s), frac.sum(axis=0))
+            below = valid & (s0 - c / cap < s_min)
+            hit = below.any(axis=0)
+            j = np.argmax(below, axis=0)
+            cross_leg[k[hit] - k0, s[hit]] = legs[j[hit], np.flatnonzero(hit)]
+    # first failing leg of each block-scenario whose first failing trip lies in this chunk
     bft = np.asarray(tt.block_first_trip, dtype=np.int64)
-    k1 = k0 + len(soc_start)
-    chunk_blocks = np.unique(np.asarray(tt.trip_block)[k0:k1])
+    chunk_blocks = np.unique(trip_block)
     sub = first_fail_trip[chunk_blocks]
-    bb, ss = np.nonzero(sub >= 0)
-    if bb.size == 0:
-        return
-    blk = chunk_blocks[bb]
-    k = bft[blk] + sub[bb, ss]
-    cnt = last_leg[k] - first_leg[k] + 1
-    off = np.concatenate([[0], np.cumsum(cnt)])[:-1]
-    legs = np.repeat(first_leg[k] - off, cnt) + np.arange(int(cnt.sum()))
-    scen = np.repeat(ss, cnt)
-    e = leg_kwh[legs, scen].astype(np.float64)
-    c = np.cumsum(e)
-    c -= np.repeat(c[off] - e[off], cnt)
-    below = np.repeat(soc_start[k - k0, ss], cnt) - c / cap < s_min
-    pos = np.where(below, np.arange(len(e)), len(e))
-    first = np.minimum.reduceat(pos, off)
-    found = first < len(e)
-    first_fail_leg[blk[found], ss[found]] = legs[first[found]]
+    bb, sc = np.nonzero(sub >= 0)
+    if bb.size:
+        k = bft[chunk_blocks[bb]] + sub[bb, sc] - k0
+        first_fail_leg[chunk_blocks[bb], sc] = np.where(
+            start_below[k, sc], first_leg[k + k0], cross_leg[k, sc]
+        )
 
 
 def simulate_loop(

@@ -4,8 +4,9 @@ Summaries (paper eqs. fail_prob, deficit, cost):
 
 - failure probability ``p_b`` = share of a block's scenarios that fail, with a Clopper-Pearson
   95 % interval (``scipy.stats.beta``); the fleet value is the mean of ``p_b`` over blocks and
-  days (the seed's reported quantity). The fleet interval pools all block-scenarios as if
-  independent, which understates its width (blocks share the scenario's weather);
+  days (the seed's reported quantity). The fleet interval is clustered by scenario
+  (:func:`fleet_failure_ci`): blocks of one scenario share its weather draw, so the scenario,
+  not the block-scenario, is the independent unit;
 - deficit km: per day, the sum over blocks of the mean over draws (fleet total per day);
 - energy by component (means at the drawn offset and member), fuel, CO2;
 - daily cost ``C = N_ffh c_ffh,day + c_fuel L_fuel + c_opp N_opp + c_buf H_add`` with the heater
@@ -26,9 +27,10 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.stats import beta
+from scipy.stats import beta, norm
 
 from wrbus_opt.energy.legs import Timetable, day_weather, leg_energy, timetable_from_instance
+from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import daily_capital_usd
 from wrbus_opt.scenarios import COMPONENTS, ScenarioDraws, ScenarioSpec, draw_scenarios
 from wrbus_opt.simulate.kernel import SimResult, charge_plan, simulate
@@ -55,6 +57,89 @@ def buffer_base_hours(tt: Timetable) -> np.ndarray:
     lay = np.asarray(tt.lay_after_trip, dtype=bool)
     running = np.where(lay, np.asarray(tt.trip_running_s, dtype=float), 0.0) / 3600.0
     return np.bincount(np.asarray(tt.trip_block), weights=running, minlength=len(tt.block_ids))
+
+
+def _check_failed(failed: np.ndarray) -> np.ndarray:
+    f = np.asarray(failed)
+    if f.ndim != 2 or f.shape[1] < 1:
+        raise InputError("failed", None, f"expected a (B, S) array with S >= 1, got {f.shape}")
+    return f.astype(bool)
+
+
+def _check_level(level: float) -> float:
+    if not (0.0 < float(level) < 1.0):
+        raise InputError("level", None, f"expected 0 < level < 1, got {level!r}")
+    return float(level)
+
+
+def _fleet_fractions(failed: np.ndarray) -> tuple[float, float, int]:
+    """Mean and sample sd (ddof=1; 0 when S = 1) of ``f_s = mean_b I_bs`` over scenarios."""
+    f_s = failed.mean(axis=0)
+    n = len(f_s)
+    sd = float(f_s.std(ddof=1)) if n > 1 else 0.0
+    return float(f_s.mean()), sd, n
+
+
+def fleet_failure_ci(failed: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
+    """Scenario-clustered two-sided CI of the fleet failure probability.
+
+    Parameters
+    ----------
+    failed : numpy.ndarray (B, S) bool
+    level : float
+        Two-sided confidence level.
+
+    Returns
+    -------
+    (mean, low, high) : tuple of float [1]
+        ``mean = mean_s f_s`` with ``f_s = mean_b I_bs`` the fleet fraction failing in scenario
+        ``s``; ``mean -/+ z_{(1+level)/2} sd_s(f) / sqrt(S)`` (normal / CLT over scenarios,
+        ``sd`` with ddof=1), clipped to ``[0, 1]``.
+
+    Notes
+    -----
+    Paper eq. fail_prob. Blocks within one scenario are dependent (shared offset, member and
+    day), scenarios are independent draws; the days are fixed strata, so treating the ``S``
+    fractions as iid is conservative when days differ.
+    """
+    mean, sd, n = _fleet_fractions(_check_failed(failed))
+    half = float(norm.ppf(0.5 + _check_level(level) / 2.0)) * sd / np.sqrt(n)
+    return mean, max(0.0, mean - half), min(1.0, mean + half)
+
+
+def fleet_mean_upper_bound(failed: np.ndarray, level: float = 0.95) -> float:
+    """One-sided upper confidence bound of the fleet failure probability (scenario-clustered).
+
+    ``min(1, mean_s f_s + z_level sd_s(f) / sqrt(S))`` with ``f_s = mean_b I_bs`` (see
+    :func:`fleet_failure_ci`); the optimiser's out-of-sample check.
+    """
+    mean, sd, n = _fleet_fractions(_check_failed(failed))
+    return min(1.0, mean + float(norm.ppf(_check_level(level))) * sd / np.sqrt(n))
+
+
+def _cp_upper(k: np.ndarray, n: int, level: float) -> np.ndarray:
+    """One-sided Clopper-Pearson upper bound: ``P(X <= k | p_up) = 1 - level``; 1 at k = n."""
+    k = np.asarray(k, dtype=float)
+    return np.where(k < n, beta.ppf(level, k + 1.0, np.maximum(n - k, 1e-300)), 1.0)
+
+
+def block_upper_bound(failed: np.ndarray, level: float = 0.95) -> np.ndarray:
+    """Per-block one-sided Clopper-Pearson upper bound ``(B,)`` of ``p_b`` over the S
+    scenarios (k = failing scenarios of block b)."""
+    f = _check_failed(failed)
+    return _cp_upper(f.sum(axis=1), f.shape[1], _check_level(level))
+
+
+def joint_upper_bound(failed: np.ndarray, k: int, level: float = 0.95) -> float:
+    """One-sided Clopper-Pearson upper bound of ``P(#failed blocks > k)`` over scenarios.
+
+    The event of scenario ``s`` is ``1[sum_b I_bs > k]``; scenarios are independent trials.
+    """
+    f = _check_failed(failed)
+    if not (isinstance(k, int | np.integer) and k >= 0):
+        raise InputError("k", None, f"expected an integer >= 0, got {k!r}")
+    x = int(np.sum(f.sum(axis=0) > k))
+    return float(_cp_upper(x, f.shape[1], _check_level(level)))
 
 
 def added_hours(tt: Timetable, buffer: np.ndarray) -> float:
@@ -202,8 +287,7 @@ def evaluate_plan(
     sim = simulate(tt, draws, charge, params)
     blocks = block_frame(tt, plan, draws, sim, params)
     days = day_frame(spec.days, draws, sim, params)
-    k = int(sim.failed.sum())
-    lo, hi = clopper_pearson(k, sim.failed.size)
+    _, lo, hi = fleet_failure_ci(sim.failed)
     fuel_day = float(days["fuel_l"].mean())
     fleet = {
         "policy": plan.name,
@@ -216,7 +300,7 @@ def evaluate_plan(
         "mean_buffer": float(np.mean(plan.buffer)),
         "oc_fraction": float(np.mean(plan.opportunity_charging)),
         "failure_probability": float(sim.failed.mean()),
-        "failure_ci_low": float(lo),
+        "failure_ci_low": float(lo),  # scenario-clustered (fleet_failure_ci)
         "failure_ci_high": float(hi),
         "failure_probability_sd_days": float(days["failure_probability"].std(ddof=1))
         if len(days) > 1 else 0.0,
