@@ -344,7 +344,7 @@ def cmd_validate_solver(args: argparse.Namespace) -> int:
     return 0 if n_ok == len(table) else 1
 
 
-def _add_solve_args(p: argparse.ArgumentParser) -> None:
+def _add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None) -> None:
     p.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)
     p.add_argument("--risk", choices=RISK_MEASURES, default="fleet-mean", help="risk measure")
     p.add_argument("--k", type=int, help="joint risk: P(more than k blocks fail) <= alpha")
@@ -352,7 +352,10 @@ def _add_solve_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--site-chargers", action="store_true", help="choose terminal chargers too")
     p.add_argument("--solver", help="solver profile TOML (default solvers/highs.toml)")
     _add_model_arg(p)
-    p.add_argument("--out", required=True, type=_dir)
+    if default_out is None:
+        p.add_argument("--out", required=True, type=_dir)
+    else:
+        p.add_argument("--out", type=_dir, default=default_out, help=f"default {default_out}")
 
 
 # --- parser ---------------------------------------------------------------------------------
@@ -449,7 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     fr = sub.add_parser("frontier", help="sweep alpha into the cost-risk Pareto frontier")
     fr.add_argument("--alphas", type=_alphas, help="comma-separated, e.g. 0.5,0.4,0.3")
-    _add_solve_args(fr)
+    _add_solve_args(fr, default_out=Path("out/frontier"))
     fr.set_defaults(func=cmd_frontier)
 
     vs = sub.add_parser("validate-solver", help="brute force vs menu vs extensive on tiny cases")

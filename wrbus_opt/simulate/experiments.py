@@ -223,7 +223,7 @@ def run_benchmark(
             "n_blocks": len(tt.block_ids), "realised": True}  # fmt: skip
     write_atomic(out / "benchmark.json", json.dumps(meta, indent=2))
     write_figures(policies, ablation, envelope, out)
-    write_atomic(out / "summary.md", summary_markdown(policies, ablation, meta, dm))
+    write_atomic(out / "summary.md", summary_markdown(policies, ablation, meta, dm, envelope))
     return {"policies": policies, "ablation": ablation, "envelope": envelope}
 
 
@@ -238,7 +238,11 @@ def _verdict(ok: bool | None) -> str:
 
 
 def summary_markdown(
-    policies: pd.DataFrame, ablation: pd.DataFrame, meta: dict, dm: pd.Series
+    policies: pd.DataFrame,
+    ablation: pd.DataFrame,
+    meta: dict,
+    dm: pd.Series,
+    envelope: pd.DataFrame | None = None,
 ) -> str:
     """The seed's five findings, each checked against the measured numbers.
 
@@ -306,12 +310,27 @@ def summary_markdown(
         "",
         "Decision rules: see `wrbus_opt.simulate.experiments.summary_markdown`. Failure "
         "probability = mean over blocks and days of the share of failing draws; SDs are over "
-        "the days. Numbers depend on the energy model and the catalogue parameters; with a "
-        "single-member physics model the draws vary only by the per-leg traction noise, so "
-        "failure is close to deterministic per day.",
+        "the days. Numbers depend on the energy model and the catalogue parameters.",
         "",
     ]
+    if envelope is not None and not envelope.empty:
+        lines += _envelope_lines(envelope)
     return "\n".join(lines)
+
+
+def _envelope_lines(envelope: pd.DataFrame) -> list[str]:
+    """How much of the no-heater failure risk the cold adds (warmest vs coldest envelope day)."""
+    env = envelope[~envelope["heater"].astype(bool)].sort_values("daily_min_c")
+    cold, warm = env.iloc[0], env.iloc[-1]
+    added = cold["failure_probability"] - warm["failure_probability"]
+    return [
+        "Weather-attributable versus baseline risk (envelope, no heater): failure probability "
+        f"{warm['failure_probability']:.3f} on the mildest day sampled ({warm['day']}, daily "
+        f"minimum {warm['daily_min_c']:.1f} degC) against {cold['failure_probability']:.3f} on "
+        f"the coldest ({cold['day']}, {cold['daily_min_c']:.1f} degC): the cold adds "
+        f"{added:+.3f}; the rest is blocks too long for the usable battery band in any weather.",
+        "",
+    ]
 
 
 def run_simulate(
