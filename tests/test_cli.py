@@ -109,3 +109,20 @@ def test_build_from_real_cut_feed_and_weather_leaves_inputs_untouched(tmp_path, 
     assert (doc["blocks"], doc["trips"]) == (1, 3)
     assert doc["legs"] == 49 - 3
     assert (out / "template.epw.gz").is_file()
+
+
+def test_fetch_commands_report_network_failure_as_one_line(tmp_path, capsys, monkeypatch):
+    """Machines here have no internet: the fetchers must fail cleanly (exit 2), write nothing."""
+    import urllib.request
+
+    def offline(*args, **kwargs):
+        raise OSError("network unreachable")
+
+    monkeypatch.setattr(urllib.request, "urlopen", offline)
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(["weather", "fetch", "nasa-power", "--lat", "43.7", "--lon", "-79.4",
+                        "--start", "2019-01-01", "--end", "2019-01-02"], capsys)  # fmt: skip
+    assert code == 2 and err.count("\n") == 1, err
+    code, _, err = run(["gtfs", "fetch", "https://example.invalid/feed.zip"], capsys)
+    assert code == 2 and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []

@@ -111,17 +111,21 @@ def cmd_weather_coldwaves(args: argparse.Namespace) -> int:
 def cmd_weather_fetch(args: argparse.Namespace) -> int:
     from wrbus_opt.data.fetch import fetch_nasa_power
 
-    path = fetch_nasa_power(
-        args.lat, args.lon, args.start, args.end, Path(args.out), fmt=args.format
+    out = args.out or (
+        f"nasa_power_{args.lat:g}_{args.lon:g}_{args.start:%Y%m%d}_{args.end:%Y%m%d}.{args.format}"
     )
+    path = fetch_nasa_power(args.lat, args.lon, args.start, args.end, Path(out), fmt=args.format)
     print(f"wrote {path}")
     return 0
 
 
 def cmd_gtfs_fetch(args: argparse.Namespace) -> int:
+    from urllib.parse import urlparse
+
     from wrbus_opt.data.fetch import fetch_gtfs
 
-    path = fetch_gtfs(args.url, Path(args.out))
+    out = args.out or (Path(urlparse(args.url).path).name or "gtfs.zip")
+    path = fetch_gtfs(args.url, Path(out))
     print(f"wrote {path}")
     return 0
 
@@ -399,14 +403,14 @@ def build_parser() -> argparse.ArgumentParser:
     wf.add_argument("--start", type=_date, required=True)
     wf.add_argument("--end", type=_date, required=True)
     wf.add_argument("--format", choices=["csv", "json"], default="csv")
-    wf.add_argument("--out", required=True)
+    wf.add_argument("--out", help="file to write (default nasa_power_LAT_LON_START_END.FORMAT)")
     wf.set_defaults(func=cmd_weather_fetch)
 
     gt = sub.add_parser("gtfs", help="GTFS tools")
     gsub = gt.add_subparsers(dest="gtfs_command", required=True, parser_class=_Parser)
     gf = gsub.add_parser("fetch", help="download a GTFS zip (needs internet)")
     gf.add_argument("url")
-    gf.add_argument("--out", required=True)
+    gf.add_argument("--out", help="file to write (default: the URL's file name)")
     gf.set_defaults(func=cmd_gtfs_fetch)
 
     ep = sub.add_parser("energyplus", help="EnergyPlus bus-cabin reference")

@@ -91,8 +91,10 @@ def _error_messages(body: bytes) -> str:
     return text[:300]
 
 
-def _download(url: str, opener: Opener, timeout_s: float) -> bytes:
-    """GET ``url``; HTTP and network failures become :class:`FetchError`."""
+def _download(url: str, opener: Opener | None, timeout_s: float) -> bytes:
+    """GET ``url`` (``opener`` None: :func:`urllib.request.urlopen`, looked up at call time);
+    HTTP and network failures become :class:`FetchError`."""
+    opener = urllib.request.urlopen if opener is None else opener
     try:
         with opener(url, timeout=timeout_s) as resp:
             status = getattr(resp, "status", None)
@@ -223,7 +225,7 @@ def fetch_nasa_power(
     end: date,
     out: Path,
     fmt: str = "csv",
-    opener: Opener = urllib.request.urlopen,
+    opener: Opener | None = None,
     timeout_s: float = DEFAULT_TIMEOUT_S,
 ) -> Path:
     """Download NASA POWER hourly T2M, RH2M, WS2M (community RE, UTC) to ``out``.
@@ -344,7 +346,7 @@ def check_gtfs_zip(data: bytes, source: str) -> list[str]:
 def fetch_gtfs(
     url: str,
     out: Path,
-    opener: Opener = urllib.request.urlopen,
+    opener: Opener | None = None,
     timeout_s: float = DEFAULT_TIMEOUT_S,
 ) -> Path:
     """Download a GTFS feed, check it, write it atomically and record its provenance.
