@@ -111,6 +111,8 @@ def _download(url: str, opener: Opener | None, timeout_s: float) -> bytes:
         raise FetchError(url, None, f"network error: {exc.reason}") from exc
     except TimeoutError as exc:
         raise FetchError(url, None, f"timed out after {timeout_s:g} s") from exc
+    except OSError as exc:  # connection reset, TLS failure, ... outside URLError
+        raise FetchError(url, None, f"network error: {exc}") from exc
     if status is not None and not 200 <= int(status) < 300:
         raise FetchError(url, f"HTTP {status}", _error_messages(body))
     return body
