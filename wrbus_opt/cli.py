@@ -68,6 +68,14 @@ def cmd_instance_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_instance_replicate(args: argparse.Namespace) -> int:
+    from wrbus_opt.data.replicate import replicate_instance
+
+    out = replicate_instance(args.dir, args.blocks, args.seed, args.out)
+    print(f"wrote scale-benchmark instance {out}")
+    return 0
+
+
 # --- weather and gtfs ---------------------------------------------------------------------
 
 
@@ -389,6 +397,15 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--json", action="store_true", help="print one JSON object")
     c.set_defaults(func=cmd_instance_check)
 
+    rp = isub.add_parser(
+        "replicate", help="scale-test instance: N blocks resampled from DIR (SCALE BENCHMARK)"
+    )
+    rp.add_argument("dir", type=_dir)
+    rp.add_argument("--blocks", type=int, required=True, help="number of blocks N")
+    rp.add_argument("--seed", type=int, required=True)
+    rp.add_argument("--out", required=True, type=_dir)
+    rp.set_defaults(func=cmd_instance_replicate)
+
     wea = sub.add_parser("weather", help="weather tools")
     wsub = wea.add_subparsers(dest="weather_command", required=True, parser_class=_Parser)
     cw = wsub.add_parser("coldwaves", help="list the cold-wave windows of an instance")
@@ -484,6 +501,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("wrbus: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `wrbus instance check DIR --json | head`
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

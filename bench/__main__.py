@@ -1,0 +1,166 @@
+"""``python -m bench``: every figure the project promises, each against its baseline in the run.
+
+Runs the benchmark scripts one after another, each in its own process (so one's memory and
+threads never disturb the next one's timing), reads the JSON each writes, and merges the
+records into ``bench/results.json`` -- a list of entries with ``name, value, unit, baseline,
+ratio, machine {platform, cpu_count}, date`` (plus each script's own details and ``source``).
+``--quick`` runs a fast subset (smaller sizes) into ``bench/results_quick.json``; ``--only``
+picks scripts by name. A script that fails gets an entry ``<script>_failed`` and the exit
+status is 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+BENCH = Path(__file__).resolve().parent
+REPO = BENCH.parent
+KEYS = ("name", "value", "unit", "baseline", "ratio", "machine", "date")
+
+
+@dataclass(frozen=True)
+class Script:
+    """One benchmark script: file, the JSON it writes, and its full / quick arguments."""
+
+    name: str
+    file: str
+    results: str
+    full: tuple[str, ...] = ()
+    quick: tuple[str, ...] | None = ()
+    """Arguments of the quick run; None = not part of ``--quick``."""
+
+
+SCRIPTS = (
+    Script("kernel", "bench_kernel.py", "results_kernel.json", (), ("--draws", "40", "--repeat", "2")),
+    Script("leg_energy", "bench_leg_energy.py", "results_leg_energy.json", (), ("--repeat", "1")),
+    Script("scenarios", "bench_scenarios.py", "results_scenarios.json", (),
+           ("--days", "2", "--draws", "20", "--oos-draws", "100")),
+    Script("build", "bench_build.py", "results_build.json", (), ("--quick",)),
+    Script("menu_vs_extensive", "bench_menu_vs_extensive.py", "results_menu_vs_extensive.json",
+           (), ("--quick",)),
+    Script("dask", "bench_dask.py", "results_dask.json", (),
+           ("--blocks", "400", "--draws", "100", "--options", "8", "--chunks", "4")),
+    Script("frontier", "bench_frontier.py", "results_frontier.json", (), ("--quick",)),
+)  # fmt: skip
+
+
+def machine() -> dict:
+    return {"platform": platform.platform(), "cpu_count": os.cpu_count()}
+
+
+def _accepts(path: Path, flag: str) -> bool:
+    """Whether the script's ``--help`` lists ``flag`` (bench_frontier.py may not have --quick)."""
+    res = subprocess.run(
+        [sys.executable, str(path), "--help"], capture_output=True, text=True, cwd=REPO,
+        timeout=120, check=False,
+    )  # fmt: skip
+    return flag in res.stdout
+
+
+def normalise(rec: dict, source: str) -> dict:
+    """An entry with the common keys first (``machine`` as {platform, cpu_count})."""
+    out = {k: rec.get(k) for k in KEYS}
+    if out["ratio"] is None and out["baseline"] and out["value"] is not None:
+        out["ratio"] = out["value"] / out["baseline"]
+    if not isinstance(rec.get("machine"), dict):
+        out["machine"] = machine()
+        if rec.get("machine") is not None:
+            out["machine_detail"] = rec["machine"]
+    out["date"] = rec.get("date") or datetime.now(UTC).isoformat(timespec="seconds")
+    out["source"] = source
+    out.update({k: v for k, v in rec.items() if k not in out})
+    return out
+
+
+def run_script(s: Script, quick: bool, out_dir: Path) -> list[dict]:
+    """Run one script in a subprocess; its records (a ``_failed`` entry when it fails)."""
+    path = BENCH / s.file
+    args = list(s.quick if quick else s.full)
+    if quick and "--quick" in args and not _accepts(path, "--quick"):
+        print(f"== {s.name}: {s.file} has no --quick, skipped in a quick run", flush=True)
+        return []
+    target = out_dir / s.results
+    if _accepts(path, "--out"):
+        args += ["--out", str(target)]
+    else:  # writes to its default place only
+        target = BENCH / s.results
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])
+    )
+    print(f"== {s.name}: {s.file} {' '.join(args)}", flush=True)
+    t0 = time.perf_counter()
+    res = subprocess.run(
+        [sys.executable, str(path), *args], cwd=REPO, env=env, capture_output=True, text=True,
+        check=False,
+    )  # fmt: skip
+    seconds = time.perf_counter() - t0
+    if res.returncode != 0 or not target.is_file():
+        tail = (res.stderr or res.stdout)[-2000:]
+        print(f"   FAILED after {seconds:.0f} s:\n{tail}", flush=True)
+        return [normalise({"name": f"{s.name}_failed", "value": None, "unit": None,
+                           "baseline": None, "ratio": None, "error": tail}, s.file)]  # fmt: skip
+    records = json.loads(target.read_text(encoding="utf-8"))
+    if isinstance(records, dict):
+        records = [records]
+    print(f"   {len(records)} figures in {seconds:.0f} s", flush=True)
+    return [normalise(r, s.file) for r in records]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fast subset (smaller sizes)")
+    ap.add_argument(
+        "--only", help="comma-separated script names: " + ",".join(s.name for s in SCRIPTS)
+    )
+    ap.add_argument(
+        "--out", help="results file (default bench/results.json, quick: results_quick.json)"
+    )
+    args = ap.parse_args(argv)
+    wanted = set(args.only.split(",")) if args.only else {s.name for s in SCRIPTS}
+    unknown = wanted - {s.name for s in SCRIPTS}
+    if unknown:
+        ap.error(f"unknown benchmark(s) {sorted(unknown)}")
+    out_path = (
+        Path(args.out)
+        if args.out
+        else BENCH / ("results_quick.json" if args.quick else "results.json")
+    )
+    entries: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="wrbus-bench-") as tmp:
+        for s in SCRIPTS:
+            if s.name not in wanted or (args.quick and s.quick is None):
+                continue
+            if not (BENCH / s.file).is_file():
+                print(f"== {s.name}: {s.file} not present, skipped", flush=True)
+                continue
+            out_dir = Path(tmp) if args.quick else BENCH
+            entries += run_script(s, args.quick, out_dir)
+    tmp_out = out_path.with_name(out_path.name + ".tmp")
+    tmp_out.write_text(json.dumps(entries, indent=2, default=str) + "\n", encoding="utf-8")
+    os.replace(tmp_out, out_path)
+    print(f"{'name':<48}{'value':>14} {'unit':<12}{'baseline':>14}{'ratio':>10}")
+    for e in entries:
+        v, b, r = e["value"], e["baseline"], e["ratio"]
+        print(f"{e['name']:<48}{_fmt(v):>14} {str(e['unit'] or ''):<12}{_fmt(b):>14}{_fmt(r):>10}")
+    print(f"wrote {out_path}")
+    return 1 if any(e["name"].endswith("_failed") for e in entries) else 0
+
+
+def _fmt(v: object) -> str:
+    if isinstance(v, int | float):
+        return f"{v:.4g}"
+    return "-" if v is None else str(v)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
