@@ -16,8 +16,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
-import tempfile
 import urllib.error
 import urllib.parse
 import urllib.request
@@ -28,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_bytes_atomic
 
 NASA_POWER_HOURLY_URL = "https://power.larc.nasa.gov/api/temporal/hourly/point"
 NASA_POWER_PARAMETERS: tuple[str, ...] = ("T2M", "RH2M", "WS2M")
@@ -49,18 +48,8 @@ def _sha256(data: bytes) -> str:
 
 
 def _write_atomic(out: Path, data: bytes) -> None:
-    """Write ``data`` to ``out`` via a temporary file in the same folder + rename."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=out.name + ".", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``data`` to ``out`` atomically (:func:`wrbus_opt.io.write_bytes_atomic`)."""
+    write_bytes_atomic(out, data)
 
 
 def sidecar_path(out: Path) -> Path:

@@ -57,8 +57,6 @@ import contextlib
 import dataclasses
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,6 +73,7 @@ from wrbus_opt.energy.features import (
     scaling_from_dict,
 )
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_with
 
 MODEL_JSON = "sciml.json"
 Z_90 = 1.6448536269514722  # standard-normal 95th percentile: central 90 % interval
@@ -519,16 +518,7 @@ def _json_default(obj: Any) -> Any:
 
 
 def _atomic(path: Path, write: Any) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary files
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    write_with(path, write)
 
 
 def load_sciml(folder: Path) -> SciMLEnsemble:

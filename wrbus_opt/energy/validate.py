@@ -19,12 +19,9 @@ Outputs (written atomically): ``energy_validation.csv``, ``energy_validation.jso
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
-import os
 import platform
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -44,6 +41,7 @@ from wrbus_opt.energy.baselines import (
 from wrbus_opt.energy.features import hourly_features
 from wrbus_opt.energy.sciml import SciMLConfig, fit_sciml, select_hyperparameters
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_with
 
 TRAIN_MIN_TEMP_C = -2.0
 COLD_TAIL_MAX_TEMP_C = -12.0
@@ -368,19 +366,8 @@ def _versions() -> dict[str, str]:
 
 
 def write_atomic(path: Path, write: Callable[[str], Any]) -> Path:
-    """Call ``write(tmp_path)`` then ``os.replace`` it onto ``path``."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary files
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    return path
+    """Call ``write(tmp_path)`` then move it onto ``path`` (:func:`wrbus_opt.io.write_with`)."""
+    return write_with(path, write)
 
 
 def _finite_or_none(x: Any) -> Any:

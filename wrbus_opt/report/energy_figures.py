@@ -6,9 +6,6 @@ touches a model.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -17,6 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+
+from wrbus_opt.io import save_figure_atomic
 
 LABELS = {
     "physics_uncalibrated": "Physics, uncalibrated",
@@ -73,16 +72,8 @@ def plot_cold_tail_validation(cold: pd.DataFrame, table: pd.DataFrame, path: Pat
     ax1.set(ylabel="Cold-tail RMSE (kWh), bootstrap 95% CI", title="Cold-tail RMSE")
     fig.tight_layout()
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
-    os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary files
     try:
-        fig.savefig(tmp, dpi=150)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+        save_figure_atomic(fig, path, dpi=150)
     finally:
         plt.close(fig)
     return path

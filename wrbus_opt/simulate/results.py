@@ -18,8 +18,6 @@ Summaries (paper eqs. fail_prob, deficit, cost):
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from datetime import date
 from pathlib import Path
@@ -31,6 +29,7 @@ from scipy.stats import beta, norm
 
 from wrbus_opt.energy.legs import Timetable, day_weather, leg_energy, timetable_from_instance
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_text_atomic
 from wrbus_opt.parameters import daily_capital_usd
 from wrbus_opt.scenarios import COMPONENTS, ScenarioDraws, ScenarioSpec, draw_scenarios
 from wrbus_opt.simulate.kernel import SimResult, charge_plan, simulate
@@ -343,13 +342,5 @@ def simulate_policy(
 
 
 def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    """Write ``text`` to ``path`` atomically (:func:`wrbus_opt.io.write_text_atomic`)."""
+    write_text_atomic(path, text)

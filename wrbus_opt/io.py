@@ -1,0 +1,67 @@
+"""Atomic output files: every result wrbus_opt writes goes through :func:`atomic_path`.
+
+A file is written to a temporary sibling (same folder, so the rename cannot cross file systems)
+and moved onto its name with :func:`os.replace` only once complete; on any failure the
+temporary file is removed and an existing output is left untouched.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary files
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_with(path: str | Path, write: Callable[[str], Any]) -> Path:
+    """Call ``write(tmp_path)`` (any writer taking a path) and move the result onto ``path``."""
+    with atomic_path(path) as tmp:
+        write(str(tmp))
+    return Path(path)
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    return write_with(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (flushed to disk before the rename)."""
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    return write_with(path, write)
+
+
+def write_csv_atomic(frame: Any, path: str | Path) -> Path:
+    """Write a DataFrame as CSV (no index) atomically."""
+    return write_with(path, lambda tmp: frame.to_csv(tmp, index=False))
+
+
+def save_figure_atomic(fig: Any, path: str | Path, **savefig_kwargs: Any) -> Path:
+    """Save a matplotlib figure as PNG atomically (format fixed: the temp name has no .png)."""
+    kwargs = {"format": "png", **savefig_kwargs}
+    return write_with(path, lambda tmp: fig.savefig(tmp, **kwargs))
