@@ -23,6 +23,28 @@ def test_terminal_subsets_cap() -> None:
     assert terminal_subsets((), 8) == []
 
 
+def test_layout_rows_and_sort_order() -> None:
+    from wrbus_opt.optimise.options import menu_layout
+
+    case = random_case(3, n_blocks=3)
+    lay = menu_layout(case.tt, case.params, OptionSpace(buffer_levels=(1.0, 1.1)))
+    keys = [(int(b), bool(c), bool(h), float(u), t) for b, c, h, u, t in zip(
+        lay.option_block, lay.opportunity_charging, lay.heater, lay.buffer,
+        lay.option_terminals, strict=True)]  # fmt: skip
+    assert keys == sorted(keys) and len(set(keys)) == len(keys)
+    assert len(lay.policies) == 4  # 2 heater x 2 buffer, each on every block
+    for o in range(lay.n_options):
+        assert lay.policies[lay.option_policy[o]] == (bool(lay.heater[o]), float(lay.buffer[o]))
+        assert (lay.option_variant[o] == 0) == (not lay.opportunity_charging[o])
+        charge = lay.charge_kwh[lay.option_policy[o]][lay.option_variant[o]]
+        own = np.asarray(case.tt.trip_block) == lay.option_block[o]
+        if not lay.opportunity_charging[o]:
+            assert not charge.any()
+        else:  # charges only at the option's terminals
+            assert np.isin(np.asarray(case.tt.lay_terminal)[own & (charge > 0)],
+                           lay.option_terminals[o]).all()  # fmt: skip
+
+
 def test_option_cost_by_hand() -> None:
     p = make_parameters()
     r = cost_rates(p)

@@ -42,3 +42,75 @@ def test_oos_on_fresh_draws() -> None:
     k = int(res.failed.any(axis=0).sum())
     assert r.ci_high == pytest.approx(clopper_pearson_upper(k, 100))
     assert r.meets_target is False  # alpha = 0 is never certified by a finite sample
+
+
+@pytest.fixture(scope="module")
+def tiny_prepared(tmp_path_factory):
+    from tiny_instance import write_tiny_instance
+
+    from wrbus_opt.energy.model import PhysicsModel
+    from wrbus_opt.optimise.api import prepare
+
+    folder = write_tiny_instance(
+        tmp_path_factory.mktemp("inst") / "tiny",
+        battery_usable_kwh=22.0, draws_per_day=10, oos_draws_per_day=100,
+    )  # fmt: skip
+    return prepare(folder, PhysicsModel(), buffer_levels=(1.0, 1.1))
+
+
+def _direct_failed(prep, choice):
+    """Independent re-simulation: draw the plan's mixed per-block policy on the whole
+    out-of-sample set (unchunked, scenario module's own random numbers), leg-level kernel."""
+    from wrbus_opt.energy.legs import day_weather
+    from wrbus_opt.optimise.options import masked_plan
+    from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+    from wrbus_opt.simulate.kernel import charge_plan, simulate
+
+    m, p, tt = prep.menu, prep.inst.params, prep.tt
+    o = np.asarray(choice)
+    weather = {d: day_weather(prep.inst.model_weather, d) for d in prep.days}
+    spec = ScenarioSpec(prep.days, int(p.oos_draws_per_day), prep.oos_seed,
+                        p.forecast_error_sd_c, p.leg_noise_scale, realised=False)  # fmt: skip
+    draws = draw_scenarios(tt, weather, p, prep.model, spec, m.heater[o], m.buffer[o])
+    oc = m.opportunity_charging[o]
+    terms = [m.option_terminals[oi] if oc[b] else None for b, oi in enumerate(o)]
+    plan = masked_plan(tt, charge_plan(tt, p, oc, m.buffer[o]), terms)
+    return simulate(tt, draws, plan, p).failed
+
+
+def test_oos_lookup_equals_direct_resimulation_of_mixed_plans(tiny_prepared) -> None:
+    prep = tiny_prepared
+    prep.oos.ensure()  # every option scored once on the fresh draws: plans are looked up
+    menu = prep.menu
+    a, b = (list(menu.block_options(i)) for i in range(menu.n_blocks))
+    combos = [(x, y) for x in a for y in b]
+    mixed = [c for c in combos if (menu.heater[c[0]], menu.buffer[c[0]], menu.opportunity_charging[c[0]])
+             != (menu.heater[c[1]], menu.buffer[c[1]], menu.opportunity_charging[c[1]])]  # fmt: skip
+    assert len(mixed) > len(combos) // 2
+    n_fail = 0
+    for choice in combos:
+        got = prep.oos.failed(choice)
+        want = _direct_failed(prep, choice)
+        assert got.shape == want.shape == (2, prep.oos.n_scenarios)
+        assert np.array_equal(got, want), choice
+        # the streamed re-simulation of the plan itself (used for a single check)
+        assert np.array_equal(prep.oos.simulate_plan(choice), want), choice
+        n_fail += int(want.sum())
+    assert 0 < n_fail < len(combos) * want.size  # the comparison is not vacuous
+
+
+def test_oos_scorer_chunks_and_packing_do_not_change_results(tiny_prepared) -> None:
+    from wrbus_opt.optimise.oos import OosScorer
+
+    prep = tiny_prepared
+    s = prep.oos
+    one_day = OosScorer(s.layout, s.tt, s.weather_by_day, s.params, s.model, s.spec,
+                        task_bytes=1)  # fmt: skip
+    one_day.ensure()
+    choice = [int(prep.menu.block_options(b)[-1]) for b in range(prep.menu.n_blocks)]
+    assert np.array_equal(one_day.failed(choice), s.failed(choice))
+    # packed storage: V x B x ceil(S / 8) bytes per policy
+    bits = one_day._bits[0]
+    assert bits.dtype == np.uint8 and bits.shape[1:] == (2, -(-s.n_scenarios // 8))
+    with pytest.raises(ValueError):
+        s.failed(choice[::-1])  # options must belong to blocks 0, 1 in order

@@ -89,6 +89,22 @@ def test_extensive_equals_menu_on_the_instance(prepared):
         assert a.objective_usd_per_day == pytest.approx(b.objective_usd_per_day, abs=1e-5)
 
 
+def test_oos_check_equals_direct_resimulation(prepared):
+    """plan.json's out-of-sample numbers: the bound of a direct kernel re-simulation of the
+    plan on fresh draws (seed + 1, oos_draws_per_day), not of the in-sample scenarios."""
+    from wrbus_opt.optimise.oos import oos_bound, plan_policy, simulate_policy
+    from wrbus_opt.optimise.risk import RiskSpec
+
+    plan = solve_prepared(prepared, 0.25, "fleet-mean", 0, "menu")
+    h, b, oc, terms = plan_policy(prepared.menu, plan.choice)
+    res = simulate_policy(prepared.tt, prepared.draw_oos, prepared.inst.params, h, b, oc, terms)
+    assert res.failed.shape[1] == 120 * len(prepared.days)
+    want = oos_bound(res.failed, RiskSpec("fleet-mean", 0.25))
+    assert plan.out_of_sample_failure == want.failure
+    assert plan.out_of_sample_ci_high == want.ci_high
+    assert plan.meets_target == want.meets_target
+
+
 def test_solve_cli_writes_contract_keys(tmp_path, capsys):
     folder = write_tiny_instance(
         tmp_path / "tiny", battery_usable_kwh=25.0, draws_per_day=8, oos_draws_per_day=80

@@ -624,3 +624,89 @@ def _draw_per_draw(
     a["leg_kwh"] = np.ascontiguousarray(legs_sl.T)
     a["lay_kwh"] = np.ascontiguousarray(lay_sl.T)
     return _finish(spec, a)
+
+
+def draw_layovers(
+    tt: Any,
+    weather_by_day: dict[date, DayWeather],
+    params: Any,
+    model: Any,
+    spec: ScenarioSpec,
+    policies: list[tuple[np.ndarray, np.ndarray]],
+    noise: ScenarioNoise | None = None,
+    workers: int | None = None,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Layover draws of several (heater, buffer) policies on the same scenarios.
+
+    Leg energies do not depend on the buffer (only layover durations do), so a caller that
+    scores several buffer levels needs the legs once per heater choice and only the layovers
+    per policy. Here the per-(hour, realisation) tables are evaluated once per day and chunk
+    of draws and shared by every policy.
+
+    Parameters
+    ----------
+    tt, weather_by_day, params, model, spec, noise, workers
+        As in :func:`draw_scenarios`.
+    policies : list of (heater (B,) bool, buffer (B,) float)
+
+    Returns
+    -------
+    list of (lay_kwh (K, S) float32 [kWh], lay_fuel_l (B, S) float64 [L])
+        One pair per policy, equal (``numpy.array_equal``) to the ``lay_kwh`` and
+        ``lay_fuel_l`` of ``draw_scenarios(..., heater, buffer, noise=noise)``: the same
+        tables, the same layover code and the same float arithmetic.
+    """
+    missing = [d for d in spec.days if d not in weather_by_day]
+    if missing:
+        raise InputError("weather", f"day {missing[0].isoformat()}", "no weather for this day")
+    if spec.realised:  # one leg_energy per (day, member): reuse the reference arithmetic
+        out = []
+        for heater, buffer in policies:
+            d = draw_scenarios(tt, weather_by_day, params, model, spec, heater, buffer, noise,
+                               workers=workers)  # fmt: skip
+            out.append((d.lay_kwh, d.lay_fuel_l))
+        return out
+    from wrbus_opt.energy.legs import _check_policy, _check_realisations, _day_tables
+    from wrbus_opt.energy.legs import _layover_batch as layover_batch
+
+    n_legs, n_trips, n_blocks = len(tt.leg_block), len(tt.trip_block), len(tt.block_ids)
+    key = _noise_key(spec, n_legs, n_trips)
+    if noise is not None and noise.key != key:
+        raise InputError("draw_layovers", "noise", "random numbers of a different spec or size")
+    checked = [_check_policy(tt, h, b) for h, b in policies]
+    k = float(spec.leg_noise_scale)
+    n_r, n_members = spec.draws_per_day, int(model.n_members)
+    trip_block = np.asarray(tt.trip_block)
+    lay = [np.empty((n_trips, spec.n_scenarios), dtype=np.float32) for _ in checked]
+    fuel = [np.zeros((n_blocks, spec.n_scenarios)) for _ in checked]
+    n_workers = _workers(workers, len(spec.days))
+
+    def one_day(d: int) -> None:  # writes only day d's columns
+        w = weather_by_day[spec.days[d]]
+        buf = None if noise is not None else _noise_rows(min(DRAW_CHUNK, n_r), n_legs, n_trips)
+        for r0 in range(0, n_r, DRAW_CHUNK):  # the chunks of _draw_batched (same tables)
+            r1 = min(r0 + DRAW_CHUNK, n_r)
+            c0 = d * n_r + r0
+            off_z, mem_u, _, _, lz = _day_noise(spec, noise, d, r0, r1, buf,
+                                                1 if n_workers > 1 else workers)  # fmt: skip
+            off = spec.forecast_error_sd_c * np.asarray(off_z, dtype=float)
+            offs, members = _check_realisations(off, _member_index(mem_u, n_members))
+            temp_rh, tabs64, _ = _day_tables(w, params, model, offs, members)
+            for i, (heater, buffer) in enumerate(checked):
+                lay_kwh, lay_sd, lay_fuel = layover_batch(tt, w, params, heater, buffer,
+                                                          temp_rh, tabs64)  # fmt: skip
+                e = lay_kwh + k * lay_sd * lz
+                o = np.empty(e.shape, dtype=np.float32)
+                np.maximum(e, 0.0, out=o, casting="unsafe")
+                lay[i][:, c0 : c0 + r1 - r0] = o.T
+                for j in range(r1 - r0):
+                    fuel[i][:, c0 + j] = _by_block(lay_fuel[j], trip_block, n_blocks)
+
+    with _single_threaded_blas():
+        if n_workers <= 1:
+            for d in range(len(spec.days)):
+                one_day(d)
+        else:
+            with ThreadPoolExecutor(n_workers) as ex:
+                list(ex.map(one_day, range(len(spec.days))))
+    return list(zip(lay, fuel, strict=True))

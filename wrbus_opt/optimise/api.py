@@ -2,8 +2,12 @@
 
 Pipeline: instance -> Timetable -> scenarios (the ``n_cold_days`` coldest cold-wave days with
 complete weather x ``draws_per_day``, forecast error on) per (heater, buffer) -> kernel-scored
-menu -> MILP -> plan -> out-of-sample re-simulation by the same kernel on fresh draws of the same
-distribution (seed + 1, ``oos_draws_per_day`` >= 10x in-sample).
+menu (streamed scoring tasks, :mod:`wrbus_opt.optimise.options`) -> MILP -> plan ->
+out-of-sample re-simulation by the same kernel on fresh draws of the same distribution
+(seed + 1, ``oos_draws_per_day`` >= 10x in-sample): every needed option is scored once on the
+fresh draws (:class:`~wrbus_opt.optimise.oos.OosScorer`) and a plan's failure matrix is a row
+lookup, equal to re-simulating the plan (blocks are independent, draws use common random
+numbers).
 """
 
 from __future__ import annotations
@@ -21,8 +25,8 @@ import numpy as np
 import pandas as pd
 
 from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.optimise.oos import oos_bound, plan_policy, simulate_policy
-from wrbus_opt.optimise.options import OptionSpace, build_menu
+from wrbus_opt.optimise.oos import OosScorer, oos_bound
+from wrbus_opt.optimise.options import MapFn, OptionSpace, build_menu_streamed
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.risk import RiskSpec
 
@@ -33,7 +37,11 @@ DEFAULT_ALPHAS: tuple[float, ...] = (0.5, 0.4, 0.3, 0.2, 0.15, 0.1, 0.05, 0.02, 
 
 @dataclass(frozen=True)
 class Prepared:
-    """Everything a solve needs once: timetable, scored menu and the out-of-sample sampler."""
+    """Everything a solve needs once: timetable, scored menu and the out-of-sample scorer.
+
+    ``draw_oos(heater, buffer)`` draws the out-of-sample scenarios of a per-block policy
+    (kept for direct re-simulation); ``oos`` scores options on them and looks plans up.
+    """
 
     folder: Path
     inst: Any
@@ -46,15 +54,21 @@ class Prepared:
     seed: int
     oos_seed: int
     provenance: dict[str, Any]
+    oos: OosScorer | None = None
 
 
-def _draw_fn(tt: Any, weather: dict, params: Any, model: Any, days: Sequence[date], draws: int,
-             seed: int) -> Callable[[np.ndarray, np.ndarray], Any]:  # fmt: skip
-    from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+def _spec(params: Any, days: Sequence[date], draws: int, seed: int) -> Any:
+    from wrbus_opt.scenarios import ScenarioSpec
 
-    spec = ScenarioSpec(days=tuple(days), draws_per_day=draws, seed=seed,
+    return ScenarioSpec(days=tuple(days), draws_per_day=draws, seed=seed,
                         forecast_error_sd_c=params.forecast_error_sd_c,
                         leg_noise_scale=params.leg_noise_scale, realised=False)  # fmt: skip
+
+
+def _draw_fn(tt: Any, weather: dict, params: Any, model: Any, spec: Any
+             ) -> Callable[[np.ndarray, np.ndarray], Any]:  # fmt: skip
+    from wrbus_opt.scenarios import draw_scenarios
+
     return lambda h, b: draw_scenarios(tt, weather, params, model, spec, h, b)
 
 
@@ -66,11 +80,14 @@ def prepare(
     buffer_levels: tuple[float, ...] = (1.0, 1.05, 1.1, 1.2),
     draws_per_day: int | None = None,
     oos_draws_per_day: int | None = None,
+    map_fn: MapFn | None = None,
 ) -> Prepared:
     """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel.
 
     ``model`` default: the registry's default energy model; ``days`` default: the
-    ``n_cold_days`` coldest cold-wave days with complete weather.
+    ``n_cold_days`` coldest cold-wave days with complete weather; ``map_fn`` runs the scoring
+    tasks (default builtin :func:`map`; results do not depend on it). Out-of-sample options
+    are scored when first needed (:class:`~wrbus_opt.optimise.oos.OosScorer`).
     """
     from wrbus_opt.energy.legs import day_weather
     from wrbus_opt.energy.registry import load_energy_model
@@ -94,10 +111,13 @@ def prepare(
     oos_draws = int(params.oos_draws_per_day if oos_draws_per_day is None else oos_draws_per_day)
     seed = int(params.seed)
     tt = timetable_from_instance(inst)
-    draw_in = _draw_fn(tt, weather, params, model, days, draws, seed)
-    draw_oos = _draw_fn(tt, weather, params, model, days, oos_draws, seed + 1)
+    spec_in, spec_oos = _spec(params, days, draws, seed), _spec(params, days, oos_draws, seed + 1)
     space = OptionSpace(buffer_levels=buffer_levels, site_chargers=site_chargers)
-    menu, energies = build_menu(tt, draw_in, params, buffer_base_hours(tt), space)
+    menu, energies, layout = build_menu_streamed(
+        tt, weather, params, model, spec_in, buffer_base_hours(tt), space, map_fn
+    )
+    oos = OosScorer(layout, tt, weather, params, model, spec_oos, map_fn)
+    draw_oos = _draw_fn(tt, weather, params, model, spec_oos)
     import pyomo
 
     prov = {
@@ -110,15 +130,23 @@ def prepare(
         "torch": version("torch"), "python": platform.python_version(),
     }  # fmt: skip
     return Prepared(folder, inst, tt, model, tuple(days), menu, energies, draw_oos, seed,
-                    seed + 1, prov)  # fmt: skip
+                    seed + 1, prov, oos)  # fmt: skip
 
 
 def oos_check(prep: Prepared, plan: Plan, spec: RiskSpec) -> Plan:
     """``plan`` with its out-of-sample failure, one-sided 95 % bound and verdict filled in."""
-    h, b, oc, terms = plan_policy(prep.menu, plan.choice)
-    res = simulate_policy(prep.tt, prep.draw_oos, prep.inst.params, h, b, oc, terms)
-    r = oos_bound(res.failed, spec)
+    r = oos_bound(_oos_failed(prep, plan.choice), spec)
     return plan.with_oos(r.failure, r.ci_high, r.meets_target)
+
+
+def _oos_failed(prep: Prepared, choice: tuple[int, ...]) -> np.ndarray:
+    """``(B, S_oos)`` kernel failures of ``choice`` on the out-of-sample scenarios."""
+    if prep.oos is not None:
+        return prep.oos.failed(choice)
+    from wrbus_opt.optimise.oos import plan_policy, simulate_policy
+
+    h, b, oc, terms = plan_policy(prep.menu, choice)
+    return simulate_policy(prep.tt, prep.draw_oos, prep.inst.params, h, b, oc, terms).failed
 
 
 def _with_provenance(prep: Prepared, plan: Plan, **extra: Any) -> Plan:
@@ -150,6 +178,8 @@ def solve_prepared(
         for _ in range(CALIBRATE_MAX_ITER if calibrate else 0):
             if plan.meets_target:
                 break
+            if prep.oos is not None:  # several checks follow: score every option once
+                prep.oos.ensure()
             internal = dataclasses.replace(internal, alpha=internal.alpha * CALIBRATE_SHRINK)
             nxt = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
                              profile, warm_choice=plan.choice)  # fmt: skip
@@ -192,12 +222,16 @@ def frontier_instance(
     out_dir: str | Path | None = None,
     model: Any = None,
     progress: bool = True,
+    map_fn: MapFn | None = None,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas`` on ``folder``: every point solved (warm-started) and checked out of
-    sample; the seed's four fixed policies scored on the same out-of-sample draws."""
+    sample; the seed's four fixed policies scored on the same out-of-sample draws (every
+    option scored once on them up front, then looked up per plan)."""
     from wrbus_opt.optimise.frontier import run_frontier
 
-    prep = prepare(folder, model, None, site_chargers)
+    prep = prepare(folder, model, None, site_chargers, map_fn=map_fn)
+    if prep.oos is not None:
+        prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)
     spec = RiskSpec(measure, 1.0, kk)
     table, plans, fixed = run_frontier(
@@ -220,9 +254,7 @@ def _fixed_out_of_sample(prep: Prepared, fixed: pd.DataFrame, spec: RiskSpec) ->
     for _, r in fixed.iterrows():
         oc, h, buf = FIXED_POLICIES[r["policy"]]
         choice = fixed_policy_choice(prep.menu, oc, h, buf)
-        hh, bb, occ, terms = plan_policy(prep.menu, choice)
-        res = simulate_policy(prep.tt, prep.draw_oos, prep.inst.params, hh, bb, occ, terms)
-        o = oos_bound(res.failed, spec)
+        o = oos_bound(_oos_failed(prep, choice), spec)
         rows.append({**r.to_dict(), "out_of_sample_failure": o.failure,
                      "out_of_sample_ci_high": o.ci_high})  # fmt: skip
     return pd.DataFrame(rows)

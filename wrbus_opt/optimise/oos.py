@@ -1,7 +1,13 @@
 """Out-of-sample check of a plan on fresh draws (formulations/risk.md, "Out of sample").
 
-The plan's per-block policy is re-drawn on a fresh scenario set (different seed, >= 10x the
-in-sample count) and run through the simulator kernel. Bounds (one-sided, level ``conf``):
+The plan's per-block policy is re-simulated by the kernel on a fresh scenario set (different
+seed, >= 10x the in-sample count). Since blocks are independent given the scenario and the
+draws use common random numbers keyed by ``(seed, day, draw)`` and leg, block ``b``'s failure
+row under a plan is the row of its option scored on the fresh scenarios exactly as the
+in-sample menu is scored: :class:`OosScorer` scores every needed option once (streamed
+:class:`~wrbus_opt.optimise.options.ScoringTask` s, failure bits packed) and any plan's
+``(B, S_oos)`` failure matrix is a row lookup (equal to a direct re-simulation of the plan:
+``tests/test_oos.py``). Bounds (one-sided, level ``conf``):
 
 * per-block: Clopper-Pearson upper bound of each block's failure count; the worst block
   counts;
@@ -15,8 +21,9 @@ in-sample count) and run through the simulator kernel. Bounds (one-sided, level 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from datetime import date
 from typing import Any
 
 import numpy as np
@@ -86,3 +93,97 @@ def plan_policy(menu: Any, choice: tuple[int, ...]) -> tuple[np.ndarray, ...] | 
     oc = np.asarray(menu.opportunity_charging)[o]
     terms = [menu.option_terminals[oi] if oc[b] else None for b, oi in enumerate(o)]
     return np.asarray(menu.heater)[o], np.asarray(menu.buffer, float)[o], oc, terms
+
+
+class OosScorer:
+    """Out-of-sample option scores, computed on demand policy by policy and kept packed.
+
+    Parameters
+    ----------
+    layout : MenuLayout
+        The in-sample menu's layout (same option indices).
+    tt, weather_by_day, params, model
+        As for the in-sample scoring.
+    spec : ScenarioSpec
+        The fresh scenarios (seed + 1, ``oos_draws_per_day``).
+    map_fn : MapFn or None
+        Executor of the scoring tasks (default builtin :func:`map`).
+    task_bytes : int or None
+        Memory budget of one task (default :data:`~wrbus_opt.optimise.options.SCORING_TASK_BYTES`).
+
+    Notes
+    -----
+    :meth:`failed` looks a plan up when its policies are scored (:meth:`ensure`), else
+    re-simulates the plan itself (:meth:`simulate_plan`, streamed, one draw of its mixed
+    policy: cheaper than scoring its policies for a single check). Both give the kernel's
+    failures of the plan on the fresh draws. Memory: ``V B ceil(S / 8)`` bytes per scored
+    (heater, buffer) policy.
+    """
+
+    def __init__(self, layout: Any, tt: Any, weather_by_day: dict[date, Any], params: Any,
+                 model: Any, spec: Any, map_fn: Any = None, task_bytes: int | None = None) -> None:  # fmt: skip
+        self.layout, self.tt, self.weather_by_day = layout, tt, weather_by_day
+        self.params, self.model, self.spec = params, model, spec
+        self.map_fn, self.task_bytes = map_fn, task_bytes
+        self._bits: dict[int, np.ndarray] = {}
+
+    @property
+    def n_scenarios(self) -> int:
+        return int(self.spec.n_scenarios)
+
+    def ensure(self, policies: Iterable[int] | None = None) -> None:
+        """Score the policies (indices into ``layout.policies``; default all) not yet scored,
+        together (one pass over the scenario chunks)."""
+        from wrbus_opt.optimise.options import SCORING_TASK_BYTES, score_policies, scoring_tasks
+
+        todo = range(len(self.layout.policies)) if policies is None else policies
+        todo = sorted({int(p) for p in todo} - set(self._bits))
+        if not todo:
+            return
+        tasks = scoring_tasks(
+            self.tt, self.weather_by_day, self.params, self.model, self.spec, self.layout,
+            todo, False, SCORING_TASK_BYTES if self.task_bytes is None else self.task_bytes,
+        )  # fmt: skip
+        scores = score_policies(tasks, self.map_fn)
+        for p in todo:
+            self._bits[p] = np.packbits(scores.fail[self.layout.policies[p]], axis=-1)
+
+    def _choice(self, choice: Iterable[int]) -> np.ndarray:
+        o = np.asarray(list(choice), dtype=np.int64)
+        if o.shape != (len(self.tt.block_ids),) or np.any(
+            self.layout.option_block[o] != np.arange(len(o))
+        ):
+            raise ValueError("choice must give one option of each block, in block order")
+        return o
+
+    def failed(self, choice: Iterable[int]) -> np.ndarray:
+        """``(B, S_oos)`` bool kernel failure matrix of the plan choosing option
+        ``choice[b]`` for block ``b`` (lookup if its policies are scored, else
+        :meth:`simulate_plan`)."""
+        o = self._choice(choice)
+        lay = self.layout
+        if not {int(p) for p in lay.option_policy[o]} <= set(self._bits):
+            return self.simulate_plan(o)
+        rows = np.stack([self._bits[int(lay.option_policy[oi])][lay.option_variant[oi], b]
+                         for b, oi in enumerate(o)])  # fmt: skip
+        return np.unpackbits(rows, axis=-1, count=self.n_scenarios).astype(bool)
+
+    def simulate_plan(self, choice: Iterable[int]) -> np.ndarray:
+        """``(B, S_oos)`` failures of one plan by re-simulating its mixed per-block policy
+        (streamed :class:`~wrbus_opt.optimise.options.ScoringTask` s, no lookup)."""
+        from wrbus_opt.optimise.options import SCORING_TASK_BYTES, chunk_tasks, score_policies
+
+        o = self._choice(choice)
+        lay = self.layout
+        trip_block = np.asarray(self.tt.trip_block)
+        charge = np.zeros(len(trip_block))
+        for b, oi in enumerate(o):  # the option's charging on its own block's layovers
+            own = trip_block == b
+            charge[own] = lay.charge_kwh[lay.option_policy[oi]][lay.option_variant[oi], own]
+        policy = (tuple(bool(h) for h in lay.heater[o]), tuple(float(u) for u in lay.buffer[o]))
+        tasks = chunk_tasks(
+            self.tt, self.weather_by_day, self.params, self.model, self.spec, [policy],
+            [charge[None, :]], False,  # one policy: two days' budget, days in threads
+            2 * SCORING_TASK_BYTES if self.task_bytes is None else self.task_bytes,
+        )  # fmt: skip
+        return score_policies(tasks, self.map_fn).fail[policy][0]
