@@ -307,10 +307,20 @@ def _profile(value: str | None):
     return load_profile(value or "highs")
 
 
+def _engine(args: argparse.Namespace):
+    from wrbus_opt.engine import make_engine
+
+    return make_engine(workers=args.workers, scheduler=args.scheduler, progress=True)
+
+
 def cmd_solve(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.api import prepare, solve_prepared
+    from wrbus_opt.optimise.options import engine_map_fn
 
-    prep = prepare(args.dir, args.model, site_chargers=args.site_chargers)
+    with _engine(args) as engine:
+        prep = prepare(
+            args.dir, args.model, site_chargers=args.site_chargers, map_fn=engine_map_fn(engine)
+        )
     plan = solve_prepared(
         prep, args.alpha, args.risk, args.k if args.k is not None else prep.inst.params.joint_k,
         args.formulation, args.site_chargers, _profile(args.solver), calibrate=args.calibrate,
@@ -329,11 +339,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 def cmd_frontier(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.api import DEFAULT_ALPHAS, frontier_instance
+    from wrbus_opt.optimise.options import engine_map_fn
 
-    table, _, fixed = frontier_instance(
-        args.dir, args.alphas or DEFAULT_ALPHAS, args.risk, args.k, args.formulation,
-        args.site_chargers, _profile(args.solver), out_dir=args.out, model=args.model,
-    )  # fmt: skip
+    with _engine(args) as engine:
+        table, _, fixed = frontier_instance(
+            args.dir, args.alphas or DEFAULT_ALPHAS, args.risk, args.k, args.formulation,
+            args.site_chargers, _profile(args.solver), out_dir=args.out, model=args.model,
+            map_fn=engine_map_fn(engine),
+        )  # fmt: skip
     with_pd_options = table.to_string(index=False)
     print(with_pd_options)
     print(fixed.to_string(index=False))
@@ -364,6 +377,8 @@ def _add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None)
     p.add_argument("--site-chargers", action="store_true", help="choose terminal chargers too")
     p.add_argument("--solver", help="solver profile TOML (default solvers/highs.toml)")
     _add_model_arg(p)
+    p.add_argument("--workers", type=int, help="start a local Dask cluster of N workers")
+    p.add_argument("--scheduler", help="join an existing Dask cluster at tcp://HOST:PORT")
     if default_out is None:
         p.add_argument("--out", required=True, type=_dir)
     else:

@@ -22,7 +22,7 @@ pure and picklable and are run by a ``map_fn`` (builtin :func:`map` by default).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import date
 from itertools import combinations
 from typing import Any
@@ -685,3 +685,55 @@ def assemble_menu(
         soc_max=float(params.soc_max),
     )
     return menu, energies
+
+
+@dataclass(frozen=True, eq=False)
+class ScoringContext:
+    """The large, read-only inputs every :class:`ScoringTask` of one solve shares."""
+
+    tt: Any
+    weather_by_day: dict[date, Any]
+    params: Any
+    model: Any
+
+
+def _light(task: ScoringTask) -> ScoringTask:
+    """``task`` without its shared inputs (what travels per task to a worker)."""
+    return replace(task, tt=None, weather_by_day={}, params=None, model=None)
+
+
+def score_light_task(task: ScoringTask, ctx: ScoringContext) -> ScoringPart:
+    """:func:`score_task` of a light task with the shared context put back (worker side)."""
+    days = {d: ctx.weather_by_day[d] for d in task.spec.days}
+    return score_task(
+        replace(task, tt=ctx.tt, weather_by_day=days, params=ctx.params, model=ctx.model)
+    )
+
+
+def engine_map_fn(engine: Any) -> MapFn:
+    """A ``map_fn`` running scoring tasks on ``engine`` (:mod:`wrbus_opt.engine`).
+
+    The timetable, weather, parameters and energy model are uploaded to every worker once per
+    call (they are the same objects for every task of a solve); each task then carries only its
+    day chunk, policies and their small charging variants. Results come back in task order, so the
+    reduction -- and the plan -- is identical to the in-process path.
+    """
+
+    def map_fn(fn: Callable, tasks: Any) -> list[Any]:
+        tasks = list(tasks)
+        if fn is not score_task or not tasks or getattr(engine, "client", None) is None:
+            return list(engine.map(fn, tasks))
+        first = tasks[0]
+        same = all(
+            t.tt is first.tt and t.params is first.params and t.model is first.model
+            for t in tasks
+        )  # fmt: skip
+        if not same:
+            return list(engine.map(fn, tasks))
+        weather: dict[date, Any] = {}
+        for t in tasks:
+            weather.update(t.weather_by_day)
+        ctx = ScoringContext(first.tt, weather, first.params, first.model)
+        return list(engine.map(score_light_task, [_light(t) for t in tasks], shared=ctx))
+
+    return map_fn

@@ -1,0 +1,37 @@
+"""Same plan in-process, on 1 worker and on 2 workers of a loopback Dask LocalCluster."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from tiny_instance import write_tiny_instance
+
+from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.engine import make_engine
+from wrbus_opt.optimise.api import prepare, solve_prepared
+from wrbus_opt.optimise.options import engine_map_fn
+
+
+def _solve(folder, map_fn):
+    prep = prepare(folder, PhysicsModel(), buffer_levels=(1.0, 1.1), map_fn=map_fn)
+    plan = solve_prepared(prep, 0.25, "fleet-mean", 0, "menu")
+    return prep, plan
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_plan_and_figures_identical_in_process_and_on_a_cluster(tmp_path, workers):
+    folder = write_tiny_instance(
+        tmp_path / "tiny", battery_usable_kwh=25.0, draws_per_day=12, oos_draws_per_day=120
+    )
+    prep0, plan0 = _solve(folder, None)
+    with make_engine(workers=workers) as engine:
+        assert engine.n_workers == workers
+        prep2, plan2 = _solve(folder, engine_map_fn(engine))
+        # the heavy context went to the workers once per scoring call, not once per task
+        assert engine.uploads >= 1
+    assert np.array_equal(np.asarray(prep0.menu.fail), np.asarray(prep2.menu.fail))
+    assert np.array_equal(np.asarray(prep0.menu.fuel_l), np.asarray(prep2.menu.fuel_l))
+    assert plan0.choice == plan2.choice
+    assert plan0.objective_usd_per_day == plan2.objective_usd_per_day
+    assert plan0.out_of_sample_failure == plan2.out_of_sample_failure
+    assert plan0.out_of_sample_ci_high == plan2.out_of_sample_ci_high
