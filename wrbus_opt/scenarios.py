@@ -666,14 +666,13 @@ def draw_layovers(
                                workers=workers)  # fmt: skip
             out.append((d.lay_kwh, d.lay_fuel_l))
         return out
-    from wrbus_opt.energy.legs import _check_policy, _check_realisations, _day_tables
-    from wrbus_opt.energy.legs import _layover_batch as layover_batch
+    from wrbus_opt.energy.legs import check_policy, check_realisations, day_tables, layover_batch
 
     n_legs, n_trips, n_blocks = len(tt.leg_block), len(tt.trip_block), len(tt.block_ids)
     key = _noise_key(spec, n_legs, n_trips)
     if noise is not None and noise.key != key:
         raise InputError("draw_layovers", "noise", "random numbers of a different spec or size")
-    checked = [_check_policy(tt, h, b) for h, b in policies]
+    checked = [check_policy(tt, h, b) for h, b in policies]
     k = float(spec.leg_noise_scale)
     n_r, n_members = spec.draws_per_day, int(model.n_members)
     trip_block = np.asarray(tt.trip_block)
@@ -690,8 +689,8 @@ def draw_layovers(
             off_z, mem_u, _, _, lz = _day_noise(spec, noise, d, r0, r1, buf,
                                                 1 if n_workers > 1 else workers)  # fmt: skip
             off = spec.forecast_error_sd_c * np.asarray(off_z, dtype=float)
-            offs, members = _check_realisations(off, _member_index(mem_u, n_members))
-            temp_rh, tabs64, _ = _day_tables(w, params, model, offs, members)
+            offs, members = check_realisations(off, _member_index(mem_u, n_members))
+            temp_rh, tabs64, _ = day_tables(w, params, model, offs, members)
             for i, (heater, buffer) in enumerate(checked):
                 lay_kwh, lay_sd, lay_fuel = layover_batch(tt, w, params, heater, buffer,
                                                           temp_rh, tabs64)  # fmt: skip

@@ -248,7 +248,7 @@ def _leg_profile(tt: Timetable, params: Any) -> SpeedProfile:
     return profile
 
 
-def _check_policy(
+def check_policy(
     tt: Timetable, heater: np.ndarray, buffer: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     heater = np.asarray(heater)
@@ -319,7 +319,7 @@ def leg_energy(
     ``aux_power_kw (t_run + t_dwell)``. The mean uses the plug-in mean factor (not the mean of
     the members' electric energies; they agree where the conversion is linear).
     """
-    heater, buffer = _check_policy(tt, heater, buffer)
+    heater, buffer = check_policy(tt, heater, buffer)
     if not np.isfinite(temp_offset_c):
         raise InputError("temp_offset_c", None, f"expected a finite offset, got {temp_offset_c!r}")
     temp_h = weather.temp_c + float(temp_offset_c)
@@ -528,7 +528,7 @@ def _member_factor_arrays(
     return mean[member], var[member]
 
 
-def _day_tables(
+def day_tables(
     weather: DayWeather, params: Any, model: EnergyModel, offs: np.ndarray, members: np.ndarray
 ) -> tuple[np.ndarray, dict[str, np.ndarray], bool]:
     """Per (realisation, hour) float64 tables ``(R, H)`` of the batched paths.
@@ -591,7 +591,7 @@ def _leg_constants(
     }  # fmt: skip
 
 
-def _check_realisations(temp_offset_c: Any, member: Any) -> tuple[np.ndarray, np.ndarray]:
+def check_realisations(temp_offset_c: Any, member: Any) -> tuple[np.ndarray, np.ndarray]:
     offs = np.asarray(temp_offset_c, dtype=float).reshape(-1)
     members = np.asarray(member, dtype=np.int64).reshape(-1)
     if offs.shape != members.shape:
@@ -643,9 +643,9 @@ def leg_energy_batch(
     - N q_occ]_+``, affine in the per-leg ventilation volume. Legs are processed in chunks of
     about :data:`BATCH_CHUNK_ELEMENTS` (draw, leg) pairs so temporaries stay in cache.
     """
-    heater, buffer = _check_policy(tt, heater, buffer)
-    offs, members = _check_realisations(temp_offset_c, member)
-    temp_rh, tabs64, with_sd = _day_tables(weather, params, model, offs, members)
+    heater, buffer = check_policy(tt, heater, buffer)
+    offs, members = check_realisations(temp_offset_c, member)
+    temp_rh, tabs64, with_sd = day_tables(weather, params, model, offs, members)
     const = _leg_constants(tt, weather, params, heater, float(tabs64["k"].max()))
     sel = np.arange(len(tt.leg_block)) if legs is None else np.asarray(legs, dtype=np.int64)
     return _batch_core(tt, weather, params, heater, buffer, offs, members, temp_rh, tabs64,
@@ -699,7 +699,7 @@ def _batch_core(
         out["regen_kwh"][:, nonlin] = tr.regen_kwh
         tot = tr.traction_kwh + out["cabin_kwh"][:, nonlin] + const["aux"][g] - tr.regen_kwh
         out["total_kwh"][:, nonlin] = np.maximum(tot, 0.0)
-    lay_kwh, lay_sd, lay_fuel = _layover_batch(tt, weather, params, heater, buffer, temp_rh,
+    lay_kwh, lay_sd, lay_fuel = layover_batch(tt, weather, params, heater, buffer, temp_rh,
                                                tabs64)  # fmt: skip
     return LegEnergyBatch(
         **out,
@@ -712,7 +712,7 @@ def _batch_core(
     )
 
 
-def _layover_batch(
+def layover_batch(
     tt: Timetable,
     weather: DayWeather,
     params: Any,
@@ -917,9 +917,9 @@ def leg_energy_affine(
     realisations and margin :data:`AFFINE_MARGIN`) are evaluated elementwise. Values agree
     with :func:`leg_energy_batch` within float32 rounding.
     """
-    heater, buffer = _check_policy(tt, heater, buffer)
-    offs, members = _check_realisations(temp_offset_c, member)
-    temp_rh, tabs64, with_sd = _day_tables(weather, params, model, offs, members)
+    heater, buffer = check_policy(tt, heater, buffer)
+    offs, members = check_realisations(temp_offset_c, member)
+    temp_rh, tabs64, with_sd = day_tables(weather, params, model, offs, members)
     const = _leg_constants(tt, weather, params, heater, float(tabs64["k"].max()))
     h, pl, heat_leg = const["h"], const["per_leg"], const["heater"]
     n_l, n_h = len(h), weather.hours

@@ -32,7 +32,7 @@ import numpy as np
 from wrbus_opt.optimise.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.optimise.extensive import OptionEnergies
 from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.simulate.kernel import ChargePlan, _trip_sums, charge_plan, simulate
+from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, simulate, trip_sums
 
 DrawFn = Callable[[np.ndarray, np.ndarray], Any]
 """``draw_fn(heater (B,) bool, buffer (B,) float) -> ScenarioDraws`` on fixed scenarios."""
@@ -279,9 +279,9 @@ class TripDraws:
 
 
 def kernel_trip_kwh(tt: Any, leg_kwh: np.ndarray) -> np.ndarray:
-    """``(K, S)`` float64 trip energies exactly as the kernel sums them (``_trip_sums``)."""
+    """``(K, S)`` float64 trip energies exactly as the kernel sums them (``trip_sums``)."""
     first, last = np.asarray(tt.trip_first_leg), np.asarray(tt.trip_last_leg)
-    return _trip_sums(leg_kwh, first, last, 0, len(first))
+    return trip_sums(leg_kwh, first, last, 0, len(first))
 
 
 def score_trip_draws(

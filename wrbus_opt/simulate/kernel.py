@@ -279,7 +279,7 @@ def simulate(tt: Any, draws: Any, charge: ChargePlan, params: Any) -> SimResult:
     for b0, b1 in _block_chunks(tt, n_scen, CHUNK_BYTES):
         k0 = int(first_trip[b0])
         k1 = int(first_trip[b1 - 1] + n_trips[b1 - 1])
-        trip_kwh = _trip_sums(draws.leg_kwh, first_leg, last_leg, k0, k1)
+        trip_kwh = trip_sums(draws.leg_kwh, first_leg, last_leg, k0, k1)
         lay_kwh = np.asarray(draws.lay_kwh[k0:k1], dtype=np.float64)
         soc_start, soc_after = _soc_recursion(
             first_trip[b0:b1] - k0, n_trips[b0:b1], trip_kwh, lay_kwh, chg[k0:k1],
@@ -341,7 +341,7 @@ def _soc_recursion(
     return soc_start, soc_after
 
 
-def _trip_sums(
+def trip_sums(
     leg_kwh: np.ndarray, first_leg: np.ndarray, last_leg: np.ndarray, k0: int, k1: int
 ) -> np.ndarray:
     """Per-trip energy ``(k1 - k0, S)`` float64: sequential float64 sums of the float32 legs.
