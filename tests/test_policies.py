@@ -134,3 +134,36 @@ def test_joint_upper_bound_counts_scenarios_with_more_than_k_failures():
         joint_upper_bound(failed, 1, level=1.5)
     with pytest.raises(InputError, match="failed"):
         joint_upper_bound(np.zeros(3, bool), 1)
+
+
+def test_evaluate_plan_streams_days_without_changing_results(tmp_path):
+    """Day-by-day streaming equals drawing all days at once (streams keyed by seed, day, draw)."""
+    from datetime import date
+
+    from tiny_instance import write_tiny_instance
+
+    from wrbus_opt.energy.legs import day_weather, timetable_from_instance
+    from wrbus_opt.energy.model import PhysicsModel
+    from wrbus_opt.instance import load_instance
+    from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+    from wrbus_opt.simulate.kernel import charge_plan, simulate
+    from wrbus_opt.simulate.policies import BlockPlan
+    from wrbus_opt.simulate.results import evaluate_plan
+
+    inst = load_instance(write_tiny_instance(tmp_path / "t", battery_usable_kwh=25.0))
+    tt, p = timetable_from_instance(inst), inst.params
+    days = (date(2017, 1, 10), date(2017, 1, 5))
+    weather = {d: day_weather(inst.model_weather, d) for d in days}
+    plan = BlockPlan(
+        "mixed", np.array([True, False]), np.array([1.0, 1.1]), np.array([False, True])
+    )
+    spec = ScenarioSpec(days, 7, 11, p.forecast_error_sd_c, p.leg_noise_scale, realised=False)
+    res = evaluate_plan(tt, weather, p, PhysicsModel(), plan, spec)
+    draws = draw_scenarios(tt, weather, p, PhysicsModel(), spec, plan.heater, plan.buffer)
+    sim = simulate(tt, draws, charge_plan(tt, p, plan.opportunity_charging, plan.buffer), p)
+    np.testing.assert_allclose(
+        res.blocks["failure_probability"].to_numpy(), sim.failed.mean(axis=1), rtol=0, atol=0
+    )
+    np.testing.assert_allclose(res.blocks["deficit_km_mean"].to_numpy(),
+                               sim.deficit_km.mean(axis=1), rtol=1e-12)  # fmt: skip
+    assert len(res.days) == len(days)

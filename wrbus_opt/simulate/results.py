@@ -17,6 +17,7 @@ Summaries (paper eqs. fail_prob, deficit, cost):
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from datetime import date
@@ -272,6 +273,14 @@ def day_frame(
     return pd.DataFrame(rows)
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class _DrawSummary:
+    """What the summaries read of the draws: block component means and the day of each column."""
+
+    component_kwh: dict
+    day_index: np.ndarray
+
+
 def evaluate_plan(
     tt: Timetable,
     weather_by_day: dict,
@@ -280,10 +289,29 @@ def evaluate_plan(
     plan: BlockPlan,
     spec: ScenarioSpec,
 ) -> PolicyResult:
-    """Draw ``spec``'s scenarios under ``plan``, run the kernel and summarise."""
-    draws = draw_scenarios(tt, weather_by_day, params, model, spec, plan.heater, plan.buffer)
+    """Draw ``spec``'s scenarios under ``plan``, run the kernel and summarise.
+
+    Streamed one day at a time (scenario streams are keyed by ``(seed, day, draw)``, so the
+    result equals drawing every day at once), keeping only the ``(B, S)`` kernel outputs: memory
+    is that of one day's ``(legs x draws)`` draws, not of the whole scenario set.
+    """
     charge = charge_plan(tt, params, plan.opportunity_charging, plan.buffer, plan.terminal_open)
-    sim = simulate(tt, draws, charge, params)
+    sims, comps, day_idx = [], [], []
+    for i, day in enumerate(spec.days):
+        one = dataclasses.replace(spec, days=(day,))
+        d = draw_scenarios(tt, {day: weather_by_day[day]}, params, model, one, plan.heater,
+                           plan.buffer)  # fmt: skip
+        sims.append(simulate(tt, d, charge, params))
+        comps.append(d.component_kwh)
+        day_idx.append(np.full(spec.draws_per_day, i))
+    sim = SimResult(**{
+        f.name: np.concatenate([getattr(r, f.name) for r in sims], axis=1)
+        for f in dataclasses.fields(SimResult)
+    })  # fmt: skip
+    draws = _DrawSummary(
+        component_kwh={c: np.concatenate([x[c] for x in comps], axis=1) for c in comps[0]},
+        day_index=np.concatenate(day_idx),
+    )
     blocks = block_frame(tt, plan, draws, sim, params)
     days = day_frame(spec.days, draws, sim, params)
     _, lo, hi = fleet_failure_ci(sim.failed)
