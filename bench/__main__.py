@@ -51,6 +51,7 @@ SCRIPTS = (
     Script("dask", "bench_dask.py", "results_dask.json", (),
            ("--blocks", "400", "--draws", "100", "--options", "8", "--chunks", "4")),
     Script("frontier", "bench_frontier.py", "results_frontier.json", (), ("--quick",)),
+    Script("policy", "bench_policy.py", "results_policy.json", (), ("--quick",)),
 )  # fmt: skip
 
 
