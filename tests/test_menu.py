@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from contracts import PLAN_JSON_KEYS
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.cost import cost_rates, option_cost_usd_per_day
@@ -73,22 +74,7 @@ def test_menu_enumeration_and_plan_files(tmp_path) -> None:
     assert (free.cost_usd_per_day == 0).all()
     plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.2))
     d = json.loads(plan.to_json(tmp_path / "plan.json").read_text())
-    for key in (
-        "alpha",
-        "risk_measure",
-        "formulation",
-        "status",
-        "objective_usd_per_day",
-        "mip_gap",
-        "solve_seconds",
-        "in_sample_failure",
-        "out_of_sample_failure",
-        "out_of_sample_ci_high",
-        "meets_target",
-        "blocks",
-        "terminals",
-        "provenance",
-    ):
+    for key in PLAN_JSON_KEYS:
         assert key in d
     assert len(d["blocks"]) == 2
     csv = plan.to_csv(tmp_path / "plan.csv").read_text().splitlines()

@@ -14,6 +14,7 @@ import json
 
 import numpy as np
 import pytest
+from contracts import PLAN_JSON_KEYS
 from tiny_instance import write_tiny_instance
 
 from wrbus_opt.cli import main
@@ -113,22 +114,7 @@ def test_solve_cli_writes_contract_keys(tmp_path, capsys):
     code = main(["solve", str(folder), "--alpha", "0.2", "--model", "physics", "--out", str(out)])
     assert code == 0, capsys.readouterr().err
     doc = json.loads((out / "plan.json").read_text())
-    for key in (
-        "alpha",
-        "risk_measure",
-        "formulation",
-        "status",
-        "objective_usd_per_day",
-        "mip_gap",
-        "solve_seconds",
-        "in_sample_failure",
-        "out_of_sample_failure",
-        "out_of_sample_ci_high",
-        "meets_target",
-        "blocks",
-        "terminals",
-        "provenance",
-    ):
+    for key in PLAN_JSON_KEYS:
         assert key in doc, key
     assert {"block_id", "opportunity_charging", "heater", "buffer"} <= set(doc["blocks"][0])
     assert doc["provenance"]["instance_hash"] and doc["provenance"]["oos_seed"] != doc[
@@ -148,3 +134,25 @@ def test_solve_cli_writes_contract_keys(tmp_path, capsys):
 def test_bad_alpha_rejected(tmp_path, capsys):
     code = main(["solve", str(tmp_path), "--alpha", "1.5", "--out", str(tmp_path / "o")])
     assert code == 2 and "probability" in capsys.readouterr().err
+
+
+def test_frontier_cli_writes_contract_and_cost_never_falls_as_alpha_tightens(tmp_path, capsys):
+    import pandas as pd
+    from contracts import FRONTIER_COLUMNS
+
+    folder = write_tiny_instance(
+        tmp_path / "tiny", battery_usable_kwh=25.0, draws_per_day=10, oos_draws_per_day=100
+    )
+    out = tmp_path / "fr"
+    code = main(["frontier", str(folder), "--alphas", "0.6,0.3,0.1,0", "--model", "physics",
+                 "--out", str(out)])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    table = pd.read_csv(out / "frontier.csv")
+    assert set(FRONTIER_COLUMNS) <= set(table.columns)
+    assert sorted(table["alpha"]) == [0.0, 0.1, 0.3, 0.6]
+    ok = table[table["status"] == "optimal"].sort_values("alpha")
+    assert (ok["cost_usd_per_day"].diff().dropna() <= 1e-9).all()  # tighter alpha, higher cost
+    assert (ok["in_sample_failure"] <= ok["alpha"] + 1e-12).all()
+    for a in ("0.6", "0.3", "0.1", "0"):
+        assert (out / f"plan_alpha_{a}.json").is_file()
+    assert (out / "frontier.png").stat().st_size > 1000

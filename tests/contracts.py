@@ -1,0 +1,15 @@
+"""Keys and columns that issues promise users (a contract: add freely, rename none).
+
+Written out literally here, not imported from the code, so a rename in the code fails the tests.
+"""
+
+PLAN_JSON_KEYS = (
+    "alpha", "risk_measure", "formulation", "status", "objective_usd_per_day", "mip_gap",
+    "solve_seconds", "in_sample_failure", "out_of_sample_failure", "out_of_sample_ci_high",
+    "meets_target", "blocks", "terminals", "provenance",
+)  # fmt: skip
+PLAN_BLOCK_KEYS = ("block_id", "opportunity_charging", "heater", "buffer")
+FRONTIER_COLUMNS = (
+    "alpha", "cost_usd_per_day", "in_sample_failure", "out_of_sample_failure",
+    "out_of_sample_ci_high", "meets_target", "status",
+)  # fmt: skip
