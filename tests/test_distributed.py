@@ -35,3 +35,22 @@ def test_plan_and_figures_identical_in_process_and_on_a_cluster(tmp_path, worker
     assert plan0.objective_usd_per_day == plan2.objective_usd_per_day
     assert plan0.out_of_sample_failure == plan2.out_of_sample_failure
     assert plan0.out_of_sample_ci_high == plan2.out_of_sample_ci_high
+
+
+def test_solve_cli_on_two_workers_matches_in_process(tmp_path, capsys):
+    import json
+
+    from wrbus_opt.cli import main
+
+    folder = write_tiny_instance(
+        tmp_path / "tiny", battery_usable_kwh=25.0, draws_per_day=8, oos_draws_per_day=80
+    )
+    docs = []
+    for extra in ([], ["--workers", "2"]):
+        out = tmp_path / f"out{len(docs)}"
+        code = main(["solve", str(folder), "--alpha", "0.2", "--model", "physics", "--out",
+                     str(out), *extra])  # fmt: skip
+        assert code == 0, capsys.readouterr().err
+        doc = json.loads((out / "plan.json").read_text())
+        docs.append({k: v for k, v in doc.items() if k not in ("solve_seconds", "provenance")})
+    assert docs[0] == docs[1]

@@ -317,14 +317,15 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.api import prepare, solve_prepared
     from wrbus_opt.optimise.options import engine_map_fn
 
-    with _engine(args) as engine:
+    with _engine(args) as engine:  # open until the out-of-sample scoring is done
         prep = prepare(
             args.dir, args.model, site_chargers=args.site_chargers, map_fn=engine_map_fn(engine)
         )
-    plan = solve_prepared(
-        prep, args.alpha, args.risk, args.k if args.k is not None else prep.inst.params.joint_k,
-        args.formulation, args.site_chargers, _profile(args.solver), calibrate=args.calibrate,
-    )  # fmt: skip
+        k = args.k if args.k is not None else prep.inst.params.joint_k
+        plan = solve_prepared(
+            prep, args.alpha, args.risk, k, args.formulation, args.site_chargers,
+            _profile(args.solver), calibrate=args.calibrate,
+        )  # fmt: skip
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plan.to_json(out / "plan.json")
