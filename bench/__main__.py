@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -56,7 +55,11 @@ SCRIPTS = (
 
 
 def machine() -> dict:
-    return {"platform": platform.platform(), "cpu_count": os.cpu_count()}
+    """The machine record shared by every script (``bench/_common.py``)."""
+    sys.path.insert(0, str(BENCH))
+    from _common import machine as common_machine
+
+    return common_machine()
 
 
 def _accepts(path: Path, flag: str) -> bool:

@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from datetime import UTC, datetime
 from pathlib import Path
+
+from _common import machine, write_results
 
 OUT = Path(__file__).with_name("results_build.json")
 SIZES = ((10, 50), (20, 100), (40, 200), (80, 400), (160, 800))
@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=str(OUT))
     args = ap.parse_args(argv)
-    machine = {"platform": platform.platform(), "cpu_count": os.cpu_count()}
+    machine_info = machine()
     rows = []
     for nb, ns in QUICK_SIZES if args.quick else SIZES:
         r = measure_size(nb, ns)
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
             "value": total, "unit": "s", "baseline": r["solve_s"],
             "ratio": total / r["solve_s"] if r["solve_s"] > 0 else None,
             "baseline_is": "HiGHS solve of the same model (gap 1e-4, 1 thread)",
-            **r, "machine": machine, "date": date,
+            **r, "machine": machine_info, "date": date,
         })  # fmt: skip
     lo, hi = rows[0], rows[-1]
     per_lo = (lo["build_s"] + lo["handoff_s"]) / lo["nnz"] * 1e6
@@ -113,10 +113,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
         "baseline": per_lo, "ratio": per_hi / per_lo,
         "baseline_is": f"the same at the smallest size ({lo['nnz']} nonzeros); "
         f"value at {hi['nnz']} nonzeros; ratio ~1 = linear scaling",
-        "machine": machine, "date": date,
+        "machine": machine_info, "date": date,
     })  # fmt: skip
     text = json.dumps(out, indent=2)
-    Path(args.out).write_text(text + "\n", encoding="utf-8")
+    write_results(args.out, out)
     print(text)
     return out
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -30,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _common import machine, write_results
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).with_name("results_dask.json")
@@ -134,10 +134,6 @@ def parallel_capacity(n: int = 5_000_000) -> float:
     return 2.0 * alone / both
 
 
-def _machine() -> dict:
-    return {"platform": platform.platform(), "cpu_count": os.cpu_count()}
-
-
 def main(argv: list[str] | None = None) -> list[dict]:
     from wrbus_opt.engine import make_engine
 
@@ -179,7 +175,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         "input": f"durham replicated to {len(w.tt.block_ids)} blocks, L={w.leg_kwh[0].shape[0]}, "
         f"S={args.draws}, {len(w.charges)} options x {args.chunks} scenario chunks, "
         f"draws {mb:.0f} MB",
-        "machine": _machine(),
+        "machine": machine(),
         "free_cores_measured": capacity,
         "load_average_at_start": list(os.getloadavg()),
         "date": date,
@@ -215,7 +211,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         })  # fmt: skip
     text = json.dumps(out, indent=2)
     print(text)
-    Path(args.out).write_text(text + "\n", encoding="utf-8")
+    write_results(args.out, out)
     return out
 
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import tempfile
 import time
@@ -31,6 +30,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from _common import machine, write_results
 
 from wrbus_opt.optimise import api
 from wrbus_opt.optimise.oos import oos_bound, plan_policy, simulate_policy
@@ -56,11 +56,6 @@ class TimedMap:
             self.seconds[seed] = self.seconds.get(seed, 0.0) + time.perf_counter() - t0
             self.tasks[seed] = self.tasks.get(seed, 0) + 1
         return out
-
-
-def _machine() -> str:
-    return (f"{platform.processor() or platform.machine()} {platform.system()} "
-            f"py{platform.python_version()} numpy{np.__version__} cpus{os.cpu_count()}")  # fmt: skip
 
 
 def main() -> None:
@@ -93,7 +88,7 @@ def main() -> None:
     streamed = prep.oos.simulate_plan(plan.choice)  # the single-solve path (no lookup)
     streamed_s = time.perf_counter() - t2
     baseline_s = total_s - oos_s + n_checked * direct_s
-    common = {"machine": _machine(), "date": datetime.now(UTC).isoformat(timespec="seconds")}
+    common = {"machine": machine(), "date": datetime.now(UTC).isoformat(timespec="seconds")}
     records = [
         {
             "name": f"frontier_wall_s_{Path(args.instance).name}_{len(alphas)}_alphas",
@@ -129,7 +124,7 @@ def main() -> None:
         },
     ]  # fmt: skip
     out = REPO / "bench" / "results_frontier.json"
-    out.write_text(json.dumps(records, indent=2) + "\n")
+    write_results(out, records)
     print(json.dumps(records, indent=2))
 
 

@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from _common import machine, write_results
 
 from wrbus_opt.energy.legs import Timetable
 from wrbus_opt.parameters import make_parameters
@@ -132,8 +132,7 @@ def measure(name: str, label: str, tt: Timetable, draws: ScenarioDraws, charge: 
         "input": f"{label}; L={n_l}, S={n_s}",
         "baseline_is": "per-leg Python loop (simulate_loop) on the first 3 blocks x 20 scenarios",
         "threads": "1 (NumPy ufuncs are single-threaded)",
-        "machine": f"{platform.processor() or platform.machine()} {platform.system()} "
-        f"py{platform.python_version()} numpy{np.__version__}",
+        "machine": machine(),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
     }
 
@@ -165,7 +164,7 @@ def main() -> None:
                        ChargePlan(np.zeros(len(syn.trip_block))), params, args.repeat))  # fmt: skip
     text = json.dumps(out, indent=2)
     print(text)
-    Path(args.out).write_text(text + "\n", encoding="utf-8")
+    write_results(args.out, out)
 
 
 if __name__ == "__main__":

@@ -14,14 +14,12 @@ Usage: ``python bench/bench_leg_energy.py [INSTANCE_DIR] [--repeat 3]``
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import time
 from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from _common import machine, write_results
 
 from wrbus_opt.energy.legs import leg_energy, timetable_from_instance
 from wrbus_opt.energy.model import PhysicsModel
@@ -58,7 +56,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     n_calls = 2 * len(days)
     sciml_s = _time_all_days(tt, weather, inst.params, model, args.repeat)
     physics_s = _time_all_days(tt, weather, inst.params, PhysicsModel(), args.repeat)
-    machine = f"{platform.machine()} {platform.system()} py{platform.python_version()} cpus={os.cpu_count()}"
+    machine_info = machine()
     now = datetime.now(UTC).isoformat(timespec="seconds")
     n_legs = len(tt.leg_block)
     rows = [
@@ -71,16 +69,14 @@ def main(argv: list[str] | None = None) -> list[dict]:
             "input": f"{inst.name}: {n_legs} legs x {len(days)} days x (no heater, heater) "
             f"= {n_calls} calls, model {model.name}; baseline: physics model",
             "legs_per_s": n_legs * n_calls / sciml_s,
-            "machine": machine,
+            "machine": machine_info,
             "date": now,
         }
     ]
     for r in rows:
         print(f"{r['name']}: {r['value']:.3f} s (physics {r['baseline']:.3f} s, x{r['ratio']:.2f}); "
               f"{r['legs_per_s']:.3g} legs/s")  # fmt: skip
-    tmp = OUT.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(rows, indent=2) + "\n")
-    os.replace(tmp, OUT)
+    write_results(OUT, rows)
     return rows
 
 

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from datetime import UTC, datetime
 from pathlib import Path
+
+from _common import machine, write_results
 
 OUT = Path(__file__).with_name("results_menu_vs_extensive.json")
 CASES = (  # (seed, blocks, trips, scenarios)
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--alpha", type=float, default=0.1)
     ap.add_argument("--out", default=str(OUT))
     args = ap.parse_args(argv)
-    machine = {"platform": platform.platform(), "cpu_count": os.cpu_count()}
+    machine_info = machine()
     out = []
     for seed, nb, nt, ns in QUICK_CASES if args.quick else CASES:
         r = measure_case(seed, nb, nt, ns, args.alpha)
@@ -77,10 +77,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
             "meets_target": bool(ratio >= TARGET and r["same_optimum"]),
             "baseline_is": "menu formulation seconds (build + solve + read back); "
             "value = extensive seconds / menu seconds",
-            **r, "machine": machine, "date": datetime.now(UTC).isoformat(timespec="seconds"),
+            **r, "machine": machine_info, "date": datetime.now(UTC).isoformat(timespec="seconds"),
         })  # fmt: skip
     text = json.dumps(out, indent=2)
-    Path(args.out).write_text(text + "\n", encoding="utf-8")
+    write_results(args.out, out)
     print(text)
     return out
 

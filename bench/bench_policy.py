@@ -12,14 +12,12 @@ Usage: ``python bench/bench_policy.py [INSTANCE_DIR] [--draws 1000] [--quick]``
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import time
 from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from _common import machine, write_results
 
 from wrbus_opt.energy.legs import timetable_from_instance
 from wrbus_opt.energy.registry import load_energy_model
@@ -47,7 +45,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     model = load_energy_model(inst)
     policies = BENCHMARK_POLICIES[:1] if args.quick else BENCHMARK_POLICIES
     rows = []
-    machine = f"{platform.machine()} {platform.system()} py{platform.python_version()} cpus={os.cpu_count()}"
+    machine_info = machine()
     n_b = len(tt.block_ids)
     # baseline: per-draw path on one day, scaled
     spec_b = ScenarioSpec(days[:1], args.baseline_draws, int(p.seed), p.forecast_error_sd_c,
@@ -70,13 +68,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
             "input": f"{inst.name}: {len(tt.leg_block)} legs x {len(days)} days x {draws} draws, "
                      f"model {model.name}; baseline: per-draw path scaled from "
                      f"{args.baseline_draws} draws",
-            "machine": machine, "date": datetime.now(UTC).isoformat(timespec="seconds"),
+            "machine": machine_info, "date": datetime.now(UTC).isoformat(timespec="seconds"),
         })  # fmt: skip
         print(f"{rows[-1]['name']}: {sec:.1f} s (per-draw path ~{baseline:.0f} s, "
               f"x{baseline / sec:.1f}); failure {rows[-1]['failure_probability']:.3f}")  # fmt: skip
-    tmp = OUT.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(rows, indent=2) + "\n")
-    os.replace(tmp, OUT)
+    write_results(OUT, rows)
     return rows
 
 

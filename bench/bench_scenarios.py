@@ -24,13 +24,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from _common import machine, write_results
 
 import wrbus_opt.scenarios as scenarios
 from wrbus_opt.energy.legs import timetable_from_instance
@@ -51,8 +50,7 @@ def _record(name: str, seconds: float, baseline_s: float, n_scen: int, extra: di
         "ratio": baseline_s / seconds,
         "scenarios": n_scen,
         **extra,
-        "machine": f"{platform.processor() or platform.machine()} {platform.system()} "
-        f"py{platform.python_version()} numpy{np.__version__} cpus{os.cpu_count()}",
+        "machine": machine(),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
     }
 
@@ -139,7 +137,7 @@ def main() -> None:
     out.append(_record("realised", real, per_s * spec.n_scenarios, spec.n_scenarios, extra))
     text = json.dumps(out, indent=2)
     print(text)
-    Path(args.out).write_text(text + "\n", encoding="utf-8")
+    write_results(args.out, out)
 
 
 if __name__ == "__main__":
