@@ -210,12 +210,12 @@ def _replace_tree(src: Path, dst: Path) -> None:
 def _gzip_in_place(path: Path) -> Path:
     """Replace ``path`` by ``path.gz`` (atomically; deterministic bytes)."""
     import gzip
-    import os
 
-    target = path.with_name(path.name + ".gz")
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_bytes(gzip.compress(path.read_bytes(), 9, mtime=0))
-    os.replace(tmp, target)
+    from wrbus_opt.io import write_bytes_atomic
+
+    target = write_bytes_atomic(
+        path.with_name(path.name + ".gz"), gzip.compress(path.read_bytes(), 9, mtime=0)
+    )
     path.unlink()
     return target
 
@@ -348,8 +348,7 @@ def cmd_frontier(args: argparse.Namespace) -> int:
             args.site_chargers, _profile(args.solver), out_dir=args.out, model=args.model,
             map_fn=engine_map_fn(engine),
         )  # fmt: skip
-    with_pd_options = table.to_string(index=False)
-    print(with_pd_options)
+    print(table.to_string(index=False))
     print(fixed.to_string(index=False))
     print(f"wrote {args.out}/frontier.csv, frontier.png, frontier.json and one plan per alpha")
     return 0

@@ -47,11 +47,6 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _write_atomic(out: Path, data: bytes) -> None:
-    """Write ``data`` to ``out`` atomically (:func:`wrbus_opt.io.write_bytes_atomic`)."""
-    write_bytes_atomic(out, data)
-
-
 def sidecar_path(out: Path) -> Path:
     """``out.with_suffix(".source.json")``: where the provenance record goes."""
     return Path(out).with_suffix(".source.json")
@@ -59,7 +54,7 @@ def sidecar_path(out: Path) -> Path:
 
 def _write_sidecar(out: Path, record: dict[str, Any]) -> Path:
     side = sidecar_path(out)
-    _write_atomic(side, (json.dumps(record, indent=2, sort_keys=True) + "\n").encode())
+    write_bytes_atomic(side, (json.dumps(record, indent=2, sort_keys=True) + "\n").encode())
     return side
 
 
@@ -258,7 +253,7 @@ def fetch_nasa_power(
         data = _join_nasa_csv(bodies, urls, start, end)
     else:
         data = _join_nasa_json(bodies, urls, start, end)
-    _write_atomic(out, data)
+    write_bytes_atomic(out, data)
     _write_sidecar(
         out,
         {
@@ -365,7 +360,7 @@ def fetch_gtfs(
     out = Path(out)
     data = _download(url, opener, timeout_s)
     names = check_gtfs_zip(data, url)
-    _write_atomic(out, data)
+    write_bytes_atomic(out, data)
     _write_sidecar(
         out,
         {

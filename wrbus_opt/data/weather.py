@@ -30,9 +30,7 @@ import csv
 import gzip
 import json
 import math
-import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -44,6 +42,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_with
 
 VARIABLES: tuple[str, ...] = ("temp_c", "rh_pct", "wind_ms")
 """Weather variables every frame carries: air temperature [degC], relative humidity [%],
@@ -1009,15 +1008,7 @@ def save_weather(series: WeatherSeries, path: str | Path) -> Path:
     table = table.replace_schema_metadata(
         {**(table.schema.metadata or {}), _PARQUET_META_KEY: json.dumps(meta).encode()}
     )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".part")
-    os.close(fd)
-    try:
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_with(path, lambda tmp: pq.write_table(table, tmp))
     return path
 
 

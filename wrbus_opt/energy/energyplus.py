@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +44,7 @@ from wrbus_opt.energy.energyplus_run import (
     run_energyplus,
 )
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_with
 
 __all__ = [
     "ANNUAL",
@@ -156,15 +156,16 @@ def energyplus_reference(
     if len(hourly) != HOURS_PER_YEAR:
         raise EnergyPlusError(f"annual run gave {len(hourly)} hourly rows, expected 8760")
     csv_path = outdir / HOURLY_NAME
-    tmp = csv_path.with_name(f".{csv_path.name}.tmp-{os.getpid()}")
-    hourly.to_csv(
-        tmp,
-        index=False,
-        float_format="%.6g",
-        date_format="%Y-%m-%d %H:%M",
-        compression={"method": "gzip", "mtime": 0},
+    write_with(
+        csv_path,
+        lambda tmp: hourly.to_csv(
+            tmp,
+            index=False,
+            float_format="%.6g",
+            date_format="%Y-%m-%d %H:%M",
+            compression={"method": "gzip", "mtime": 0},
+        ),
     )
-    os.replace(tmp, csv_path)
     meta = {
         "year": int(year),
         "energyplus_version": result.energyplus_version,

@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from wrbus_opt.energy.energyplus_idf import write_text_atomic
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_text_atomic
 
 EPW_HEADER_KEYS = (
     "LOCATION",

@@ -13,11 +13,11 @@ from __future__ import annotations
 import calendar
 import dataclasses
 import datetime as dt
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_text_atomic
 
 ENERGYPLUS_IDF_VERSION = "25.2"
 ZONE_NAME = "BusCabin"
@@ -574,15 +574,6 @@ def bus_cabin_idf_text(spec: BusCabinSpec, run_period: RunPeriod, year: int) -> 
     outputs.append(_obj("Output:SQLite", "Simple"))
     body = head + _materials(spec) + _geometry(spec) + _loads(spec) + _hvac(spec) + outputs
     return "\n".join(body)
-
-
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-    return path
 
 
 def write_bus_cabin_idf(path: Path, spec: BusCabinSpec, run_period: RunPeriod, year: int) -> Path:

@@ -496,7 +496,9 @@ class SciMLEnsemble:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         for m, net in enumerate(self.nets):
-            _atomic(folder / f"member_{m}.pt", lambda p, net=net: torch.save(net.state_dict(), p))
+            write_with(
+                folder / f"member_{m}.pt", lambda p, net=net: torch.save(net.state_dict(), p)
+            )
         record = {
             "config": dataclasses.asdict(self.config),
             "scaling": self.scaling.to_dict(),
@@ -505,7 +507,7 @@ class SciMLEnsemble:
             "provenance": dict(self.provenance),
         }
         text = json.dumps(record, indent=2, sort_keys=True, default=_json_default)
-        _atomic(folder / MODEL_JSON, lambda p: Path(p).write_text(text, encoding="utf-8"))
+        write_with(folder / MODEL_JSON, lambda p: Path(p).write_text(text, encoding="utf-8"))
         return folder / MODEL_JSON
 
 
@@ -515,10 +517,6 @@ def _json_default(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     raise TypeError(f"not JSON serialisable: {type(obj)}")
-
-
-def _atomic(path: Path, write: Any) -> None:
-    write_with(path, write)
 
 
 def load_sciml(folder: Path) -> SciMLEnsemble:

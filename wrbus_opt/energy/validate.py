@@ -365,11 +365,6 @@ def _versions() -> dict[str, str]:
     }
 
 
-def write_atomic(path: Path, write: Callable[[str], Any]) -> Path:
-    """Call ``write(tmp_path)`` then move it onto ``path`` (:func:`wrbus_opt.io.write_with`)."""
-    return write_with(path, write)
-
-
 def _finite_or_none(x: Any) -> Any:
     if isinstance(x, float) and not np.isfinite(x):
         return None
@@ -534,10 +529,10 @@ def validate_energy(
             "sciml_pi90_high": hi90[sp.cold],
         }
     )
-    csv_path = write_atomic(
+    csv_path = write_with(
         out / CSV_NAME, lambda p: table.to_csv(p, index=False, float_format="%.6g")
     )
-    cold_path = write_atomic(
+    cold_path = write_with(
         out / COLD_CSV_NAME, lambda p: cold.to_csv(p, index=False, float_format="%.6g")
     )
     fig_path = None
@@ -600,7 +595,7 @@ def validate_energy(
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
     }
     text = json.dumps(_jsonable(summary), indent=2, sort_keys=False)
-    json_path = write_atomic(out / JSON_NAME, lambda p: Path(p).write_text(text, encoding="utf-8"))
+    json_path = write_with(out / JSON_NAME, lambda p: Path(p).write_text(text, encoding="utf-8"))
     return ValidationResult(table, summary, csv_path, json_path, fig_path, cold_path)
 
 

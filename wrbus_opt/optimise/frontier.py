@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -16,6 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wrbus_opt.io import save_figure_atomic, write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
@@ -113,12 +113,6 @@ def run_frontier(
     return table, plans, fixed
 
 
-def _atomic_csv(frame: pd.DataFrame, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    frame.to_csv(tmp, index=False)
-    os.replace(tmp, path)
-
-
 def write_frontier(
     out: Path,
     table: pd.DataFrame,
@@ -134,8 +128,8 @@ def write_frontier(
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    _atomic_csv(table, out / "frontier.csv")
-    _atomic_csv(fixed, out / "fixed_policies.csv")
+    write_csv_atomic(table, out / "frontier.csv")
+    write_csv_atomic(fixed, out / "fixed_policies.csv")
     for p in plans:
         p.to_json(out / f"plan_alpha_{p.alpha:g}.json")
         p.to_csv(out / f"plan_alpha_{p.alpha:g}.csv")
@@ -144,9 +138,7 @@ def write_frontier(
         "fixed_policies": fixed.to_dict(orient="records"),
         "provenance": provenance or {},
     }
-    tmp = out / "frontier.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=2, default=str))
-    os.replace(tmp, out / "frontier.json")
+    write_text_atomic(out / "frontier.json", json.dumps(doc, indent=2, default=str))
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     ok = table[table["status"].isin(["optimal", "time_limit"])]
     have_oos = ok["out_of_sample_failure"].notna()
@@ -165,7 +157,7 @@ def write_frontier(
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    tmp_png = out / "frontier.png.tmp"
-    fig.savefig(tmp_png, dpi=120, format="png")
-    plt.close(fig)
-    os.replace(tmp_png, out / "frontier.png")
+    try:
+        save_figure_atomic(fig, out / "frontier.png", dpi=120)
+    finally:
+        plt.close(fig)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -13,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pyomo.environ as pyo
 
+from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise import extensive
 from wrbus_opt.optimise import menu as menu_mod
 from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options
@@ -62,19 +62,13 @@ class Plan:
 
     def to_json(self, path: str | Path) -> Path:
         """Write ``plan.json`` atomically (temporary file, then rename)."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2, default=_jsonable) + "\n")
-        os.replace(tmp, path)
-        return path
+        return write_text_atomic(
+            path, json.dumps(self.to_dict(), indent=2, default=_jsonable) + "\n"
+        )
 
     def to_csv(self, path: str | Path) -> Path:
         """One row per block, written atomically."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        pd.DataFrame(self.blocks).to_csv(tmp, index=False)
-        os.replace(tmp, path)
-        return path
+        return write_csv_atomic(pd.DataFrame(self.blocks), path)
 
 
 def _jsonable(v: Any) -> Any:

@@ -38,14 +38,10 @@ from wrbus_opt.data.coldwaves import coldest_cold_wave_days, daily_minima, detec
 from wrbus_opt.energy.legs import DayWeather, day_weather, timetable_from_instance
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.scenarios import ScenarioSpec
 from wrbus_opt.simulate.policies import Policy, plan_policy, policy_arrays
-from wrbus_opt.simulate.results import (
-    PolicyResult,
-    evaluate_plan,
-    heater_ranking_demand,
-    write_atomic,
-)
+from wrbus_opt.simulate.results import PolicyResult, evaluate_plan, heater_ranking_demand
 
 BENCHMARK_POLICIES = (
     Policy("weather-blind seasonal no-deploy", 0.0, 1.0, False),
@@ -123,10 +119,6 @@ def _policy_row(pol: Policy, res: PolicyResult) -> dict:
         "fuel_l": res.fleet["fuel_l_per_day"],
         "co2_kg": res.fleet["co2_kg_per_day"],
     }
-
-
-def _write_csv(frame: pd.DataFrame, path: Path) -> None:
-    write_atomic(path, frame.to_csv(index=False))
 
 
 def run_benchmark(
@@ -215,15 +207,15 @@ def run_benchmark(
     bar.close()
 
     out.mkdir(parents=True, exist_ok=True)
-    _write_csv(policies, out / "policies.csv")
-    _write_csv(ablation, out / "ablation.csv")
-    _write_csv(envelope, out / "envelope.csv")
+    write_csv_atomic(policies, out / "policies.csv")
+    write_csv_atomic(ablation, out / "ablation.csv")
+    write_csv_atomic(envelope, out / "envelope.csv")
     meta = {"instance": inst.name, "model": getattr(model, "name", type(model).__name__),
             "days": [d.isoformat() for d in days], "draws_per_day": draws, "seed": seed,
             "n_blocks": len(tt.block_ids), "realised": True}  # fmt: skip
-    write_atomic(out / "benchmark.json", json.dumps(meta, indent=2))
+    write_text_atomic(out / "benchmark.json", json.dumps(meta, indent=2))
     write_figures(policies, ablation, envelope, out)
-    write_atomic(out / "summary.md", summary_markdown(policies, ablation, meta, dm, envelope))
+    write_text_atomic(out / "summary.md", summary_markdown(policies, ablation, meta, dm, envelope))
     return {"policies": policies, "ablation": ablation, "envelope": envelope}
 
 
@@ -370,7 +362,7 @@ def run_simulate(
     res = evaluate_plan(tt, weather, p, model, bp, spec)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    _write_csv(res.blocks, out / "blocks.csv")
-    _write_csv(res.days, out / "days.csv")
-    write_atomic(out / "fleet.json", res.to_json())
+    write_csv_atomic(res.blocks, out / "blocks.csv")
+    write_csv_atomic(res.days, out / "days.csv")
+    write_text_atomic(out / "fleet.json", res.to_json())
     return res

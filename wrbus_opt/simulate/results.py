@@ -21,7 +21,6 @@ import dataclasses
 import json
 from dataclasses import dataclass, field
 from datetime import date
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,7 +29,6 @@ from scipy.stats import beta, norm
 
 from wrbus_opt.energy.legs import Timetable, day_weather, leg_energy, timetable_from_instance
 from wrbus_opt.errors import InputError
-from wrbus_opt.io import write_text_atomic
 from wrbus_opt.parameters import daily_capital_usd
 from wrbus_opt.scenarios import COMPONENTS, ScenarioDraws, ScenarioSpec, draw_scenarios
 from wrbus_opt.simulate.kernel import SimResult, charge_plan, simulate
@@ -367,8 +365,3 @@ def simulate_policy(
     else:
         plan = policy
     return evaluate_plan(tt, weather_by_day, p, model, plan, spec)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (:func:`wrbus_opt.io.write_text_atomic`)."""
-    write_text_atomic(path, text)
