@@ -8,8 +8,6 @@ from collections.abc import Sequence
 from datetime import UTC, date, datetime
 from pathlib import Path
 
-import pandas as pd
-
 from wrbus_opt import __version__
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import write_instance
@@ -141,13 +139,3 @@ def _source_markdown(meta: dict, attribution: Sequence[str | Path], series) -> s
         lines += ["", "---", "", f"## Attribution copied from `{Path(path).parent.name}/SOURCE.md`"]
         lines += ["", text]
     return "\n".join(lines) + "\n"
-
-
-def weather_summary(weather: pd.DataFrame) -> dict:
-    """Hours with temperature, first and last hour (UTC, ISO)."""
-    valid = weather.dropna(subset=["temp_c"])
-    return {
-        "weather_hours": int(len(valid)),
-        "weather_first": None if valid.empty else valid["time_utc"].min().isoformat(),
-        "weather_last": None if valid.empty else valid["time_utc"].max().isoformat(),
-    }

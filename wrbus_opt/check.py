@@ -5,11 +5,21 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
-from wrbus_opt.build import weather_summary
 from wrbus_opt.instance import Instance
 
 IMPUTED_METHODS = ("haversine", "deadhead_estimate")
+
+
+def weather_summary(weather: pd.DataFrame) -> dict:
+    """Hours with temperature, first and last hour (UTC, ISO)."""
+    valid = weather.dropna(subset=["temp_c"])
+    return {
+        "weather_hours": int(len(valid)),
+        "weather_first": None if valid.empty else valid["time_utc"].min().isoformat(),
+        "weather_last": None if valid.empty else valid["time_utc"].max().isoformat(),
+    }
 
 
 def instance_summary(inst: Instance) -> dict[str, Any]:
