@@ -350,7 +350,7 @@ def test_affine_form_equals_elementwise_batch(tt):
 
     w = _weather(-12.0 + 6.0 * np.sin(np.arange(36) / 3.0))
     offsets = np.array([-3.0, -1.0, 0.0, 0.5, 2.5, 4.0])
-    seen = {"above": 0, "below": 0, "fallback": 0}
+    seen = {"above": 0, "below": 0, "fallback": 0, "heater_sd_affine": 0}
     one, fa = AFFINE_TABLES.index("one"), AFFINE_TABLES.index("fa")
     cases = [(PhysicsModel(), np.zeros(6, int)), (_Ensemble(), np.array([0, 1, 2, -1, 0, 2]))]
     for thermal_kw in (5.0, 12.0, 16.0, 60.0):
@@ -372,5 +372,8 @@ def test_affine_form_equals_elementwise_batch(tt):
             seen["above"] += int(np.count_nonzero(fuel[:, one]))
             seen["below"] += int(np.count_nonzero(fuel[:, fa]))
             seen["fallback"] += int(af.fallback.size)
+            if isinstance(model, _Ensemble):  # factor sd: saturated heater legs stay affine
+                heat_legs = np.flatnonzero(heater[tt.leg_block])
+                seen["heater_sd_affine"] += int(np.setdiff1d(heat_legs, af.fallback).size)
     # the cases exercise both heater regimes and the elementwise fallback
     assert all(v > 0 for v in seen.values()), seen

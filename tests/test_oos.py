@@ -60,22 +60,25 @@ def tiny_prepared(tmp_path_factory):
 
 def _direct_failed(prep, choice):
     """Independent re-simulation: draw the plan's mixed per-block policy on the whole
-    out-of-sample set (unchunked, scenario module's own random numbers), leg-level kernel."""
+    out-of-sample set (unchunked, weather tables and random numbers of the trip-level scenario
+    module), kernel on the whole timetable."""
     from wrbus_opt.energy.legs import day_weather
     from wrbus_opt.optimise.options import masked_plan
-    from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+    from wrbus_opt.optimise.scoring import as_trip_draws, trip_timetable
+    from wrbus_opt.scenarios import ScenarioSpec
     from wrbus_opt.simulate.kernel import charge_plan, simulate
+    from wrbus_opt.trip_scenarios import draw_trip_scenarios
 
     m, p, tt = prep.menu, prep.inst.params, prep.tt
     o = np.asarray(choice)
     weather = {d: day_weather(prep.inst.model_weather, d) for d in prep.days}
     spec = ScenarioSpec(prep.days, int(p.oos_draws_per_day), prep.oos_seed,
                         p.forecast_error_sd_c, p.leg_noise_scale, realised=False)  # fmt: skip
-    draws = draw_scenarios(tt, weather, p, prep.model, spec, m.heater[o], m.buffer[o])
+    draws = draw_trip_scenarios(tt, weather, p, prep.model, spec, m.heater[o], m.buffer[o])
     oc = m.opportunity_charging[o]
     terms = [m.option_terminals[oi] if oc[b] else None for b, oi in enumerate(o)]
     plan = masked_plan(tt, charge_plan(tt, p, oc, m.buffer[o]), terms)
-    return simulate(tt, draws, plan, p).failed
+    return simulate(trip_timetable(tt), as_trip_draws(tt, draws), plan, p).failed
 
 
 def test_oos_lookup_equals_direct_resimulation_of_mixed_plans(tiny_prepared) -> None:

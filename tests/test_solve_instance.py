@@ -21,10 +21,12 @@ from wrbus_opt.cli import main
 from wrbus_opt.energy.legs import day_weather
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.optimise.api import prepare, solve_prepared
-from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+from wrbus_opt.optimise.scoring import as_trip_draws, trip_timetable
+from wrbus_opt.scenarios import ScenarioSpec
 from wrbus_opt.simulate.kernel import charge_plan, simulate
 from wrbus_opt.simulate.policies import BlockPlan
 from wrbus_opt.simulate.results import daily_cost_usd
+from wrbus_opt.trip_scenarios import draw_trip_scenarios
 
 LEVELS = (1.0, 1.1)
 TOL_USD = 1e-6
@@ -46,8 +48,10 @@ def brute_force(prep, alpha: float) -> float:
     spec = ScenarioSpec(prep.days, int(p.draws_per_day), prep.seed, p.forecast_error_sd_c,
                         p.leg_noise_scale, realised=False)  # fmt: skip
 
-    def draw_fn(heater, buffer):
-        return draw_scenarios(tt, weather, p, prep.model, spec, heater, buffer)
+    def draw_fn(heater, buffer):  # the optimiser's scenarios: trip-level draws
+        return draw_trip_scenarios(tt, weather, p, prep.model, spec, heater, buffer)
+
+    ttrip = trip_timetable(tt)
 
     n_b = len(tt.block_ids)
     best = np.inf
@@ -56,7 +60,8 @@ def brute_force(prep, alpha: float) -> float:
         heater = np.array([c[0] for c in combo])
         buffer = np.array([c[1] for c in combo])
         oc = np.array([c[2] for c in combo])
-        res = simulate(tt, draw_fn(heater, buffer), charge_plan(tt, p, oc, buffer, None), p)
+        draws = as_trip_draws(tt, draw_fn(heater, buffer))
+        res = simulate(ttrip, draws, charge_plan(tt, p, oc, buffer, None), p)
         fail = float(res.failed.mean())
         fuel = float(res.fuel_l.sum(axis=0).mean())
         cost = daily_cost_usd(tt, BlockPlan("bf", heater, buffer, oc), fuel, p)

@@ -315,11 +315,12 @@ def _engine(args: argparse.Namespace):
 
 def cmd_solve(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.api import prepare, solve_prepared
-    from wrbus_opt.optimise.options import engine_map_fn
+    from wrbus_opt.optimise.scoring import engine_map_fn
 
     with _engine(args) as engine:  # open until the out-of-sample scoring is done
         prep = prepare(
-            args.dir, args.model, site_chargers=args.site_chargers, map_fn=engine_map_fn(engine)
+            args.dir, args.model, site_chargers=args.site_chargers, map_fn=engine_map_fn(engine),
+            keep_energies=args.formulation == "extensive",
         )
         k = args.k if args.k is not None else prep.inst.params.joint_k
         plan = solve_prepared(
@@ -340,7 +341,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 def cmd_frontier(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.api import DEFAULT_ALPHAS, frontier_instance
-    from wrbus_opt.optimise.options import engine_map_fn
+    from wrbus_opt.optimise.scoring import engine_map_fn
 
     with _engine(args) as engine:
         table, _, fixed = frontier_instance(

@@ -912,9 +912,11 @@ def leg_energy_affine(
     for any realisation of the day: the demand stays positive, a heater leg stays entirely
     above (``cab = t (g a + g b V - g c - cap / COP + P_par)``, fuel ``cap t_f``) or entirely
     below its capacity (``cab = t P_par``, fuel ``t_f f (a + b V - c)``), traction is
-    drag-linear and the total stays positive; heater legs under a model with factor sd (the
-    smoothed slope ``Phi``) and legs that fail a test (checked with bounds over the day's
-    realisations and margin :data:`AFFINE_MARGIN`) are evaluated elementwise. Values agree
+    drag-linear and the total stays positive. Under a model with factor sd a heater leg's sd
+    carries the slope ``Phi((q - cap) / sd_q)``; it is affine where ``|z| >=``
+    :data:`NDTR_SATURATION` for every realisation (slope exactly 1: the non-heater sd; or 0).
+    Legs that fail a test (checked with bounds over the day's realisations and margin
+    :data:`AFFINE_MARGIN`) are evaluated elementwise. Values agree
     with :func:`leg_energy_batch` within float32 rounding.
     """
     heater, buffer = check_policy(tt, heater, buffer)
@@ -934,10 +936,18 @@ def leg_energy_affine(
     pos = qn_lo > AFFINE_MARGIN * np.abs(a_hi + b_hi * vol) + 1e-9
     above = heat_leg & (f_lo >= 0.0) & (f_lo * qn_lo > cap * (1.0 + AFFINE_MARGIN))
     below = heat_leg & (f_lo >= 0.0) & (f_hi * qn_hi < cap * (1.0 - AFFINE_MARGIN))
+    # with a factor sd the heater leg's sd carries the slope Phi(z), z = (q - cap) / sd_q:
+    # affine where |z| >= NDTR_SATURATION for every realisation (slope exactly 1 or 0)
+    sat = NDTR_SATURATION * (1.0 + AFFINE_MARGIN)
+    g_lo = (tabs64["f"] - sat * tabs64["sd"]).min(axis=0)[h]  # z >= sat <=> q_nom g >= cap
+    g_hi = (tabs64["f"] + sat * tabs64["sd"]).max(axis=0)[h]  # z <= -sat <=> q_nom g <= cap
+    sat_above = above & (g_lo >= 0.0) & (g_lo * qn_lo > cap * (1.0 + AFFINE_MARGIN))
+    sat_below = below & (g_hi * qn_hi < cap * (1.0 - AFFINE_MARGIN))
     k_lo = tabs64["k"].min(axis=0)[h]
     base_lo = pl["alpha"] + pl["beta"] * k_lo  # beta = tb - rd >= 0: a lower bound of the total
+    heat_ok = (above | below) if not with_sd else (sat_above | sat_below)
     affine = (
-        const["lin"].linear & pos & (~heat_leg | ((above | below) & (not with_sd)))
+        const["lin"].linear & pos & (~heat_leg | heat_ok)
         & (base_lo > AFFINE_MARGIN * np.abs(pl["alpha"]) + 1e-12)
     )  # fmt: skip
     j = {name: i for i, name in enumerate(AFFINE_TABLES)}
@@ -960,9 +970,10 @@ def leg_energy_affine(
     fuel[below, j["f"]] = -(tf * c)[below]
     if with_sd:
         sd = coef["cabin_sd_kwh"]
-        sd[~heat_leg, j["sa"]] = t[~heat_leg]
-        sd[~heat_leg, j["sb"]] = (t * vol)[~heat_leg]
-        sd[~heat_leg, j["sdf"]] = -(t * c)[~heat_leg]
+        lin_sd = ~heat_leg | sat_above  # slope 1; saturated-below heater legs: sd = 0
+        sd[lin_sd, j["sa"]] = t[lin_sd]
+        sd[lin_sd, j["sb"]] = (t * vol)[lin_sd]
+        sd[lin_sd, j["sdf"]] = -(t * c)[lin_sd]
     tot = coef["traction_kwh"] - coef["regen_kwh"] + coef["cabin_kwh"]
     tot[:, j["one"]] += const["aux"]
     coef["total_kwh"] = tot

@@ -227,3 +227,44 @@ def timetable_from_instance(inst: Any) -> Timetable:
     return timetable_from_tables(
         inst.blocks, inst.trips, inst.legs, inst.layovers, inst.terminals, source=inst.path
     )
+
+
+def block_trip_range(tt: Timetable, b0: int, b1: int) -> tuple[int, int]:
+    """``(k0, k1)``: the trips of blocks ``b0 .. b1 - 1`` are ``k0 .. k1 - 1``."""
+    first, n = np.asarray(tt.block_first_trip), np.asarray(tt.block_n_trips)
+    return int(first[b0]), int(first[b1 - 1] + n[b1 - 1])
+
+
+def timetable_blocks(tt: Timetable, b0: int, b1: int) -> Timetable:
+    """The timetable of blocks ``b0 .. b1 - 1`` (``0 <= b0 < b1 <= B``), re-indexed from 0.
+
+    Legs and trips are contiguous per block, so every array is a slice (offsets shifted);
+    terminals keep the full ``terminal_ids`` and their indices.
+    """
+    n_b = len(tt.block_ids)
+    if not (0 <= b0 < b1 <= n_b):
+        raise InputError("timetable", "blocks", f"expected 0 <= b0 < b1 <= {n_b}, got {b0}, {b1}")
+    k0, k1 = block_trip_range(tt, b0, b1)
+    l0, l1 = int(tt.trip_first_leg[k0]), int(tt.trip_last_leg[k1 - 1]) + 1
+    legs, trips = slice(l0, l1), slice(k0, k1)
+    return Timetable(
+        block_ids=tt.block_ids[b0:b1],
+        leg_block=tt.leg_block[legs] - b0,
+        leg_trip=tt.leg_trip[legs] - k0,
+        trip_block=tt.trip_block[trips] - b0,
+        trip_first_leg=tt.trip_first_leg[trips] - l0,
+        trip_last_leg=tt.trip_last_leg[trips] - l0,
+        block_first_trip=tt.block_first_trip[b0:b1] - k0,
+        block_n_trips=tt.block_n_trips[b0:b1],
+        leg_distance_km=tt.leg_distance_km[legs],
+        leg_duration_s=tt.leg_duration_s[legs],
+        leg_dwell_s=tt.leg_dwell_s[legs],
+        leg_depart_s=tt.leg_depart_s[legs],
+        leg_is_deadhead=tt.leg_is_deadhead[legs],
+        lay_after_trip=tt.lay_after_trip[trips],
+        lay_duration_s=tt.lay_duration_s[trips],
+        lay_start_s=tt.lay_start_s[trips],
+        lay_terminal=tt.lay_terminal[trips],
+        terminal_ids=tt.terminal_ids,
+        trip_running_s=tt.trip_running_s[trips],
+    )

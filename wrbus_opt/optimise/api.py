@@ -26,9 +26,10 @@ import pandas as pd
 
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.oos import OosScorer, oos_bound
-from wrbus_opt.optimise.options import MapFn, OptionSpace, build_menu_streamed
+from wrbus_opt.optimise.options import OptionSpace, build_menu_streamed
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.risk import RiskSpec
+from wrbus_opt.optimise.scoring import MapFn
 
 CALIBRATE_MAX_ITER = 5
 CALIBRATE_SHRINK = 0.7
@@ -67,9 +68,10 @@ def _spec(params: Any, days: Sequence[date], draws: int, seed: int) -> Any:
 
 def _draw_fn(tt: Any, weather: dict, params: Any, model: Any, spec: Any
              ) -> Callable[[np.ndarray, np.ndarray], Any]:  # fmt: skip
-    from wrbus_opt.scenarios import draw_scenarios
+    """Trip-level draws of a per-block policy on ``spec`` (the optimiser's scenarios)."""
+    from wrbus_opt.trip_scenarios import draw_trip_scenarios
 
-    return lambda h, b: draw_scenarios(tt, weather, params, model, spec, h, b)
+    return lambda h, b: draw_trip_scenarios(tt, weather, params, model, spec, h, b)
 
 
 def prepare(
@@ -81,6 +83,7 @@ def prepare(
     draws_per_day: int | None = None,
     oos_draws_per_day: int | None = None,
     map_fn: MapFn | None = None,
+    keep_energies: bool = True,
 ) -> Prepared:
     """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel.
 
@@ -88,6 +91,8 @@ def prepare(
     ``n_cold_days`` coldest cold-wave days with complete weather; ``map_fn`` runs the scoring
     tasks (default builtin :func:`map`; results do not depend on it). Out-of-sample options
     are scored when first needed (:class:`~wrbus_opt.optimise.oos.OosScorer`).
+    ``keep_energies=False`` skips the per-option trip energies that only the extensive
+    formulation reads (options x trips x scenarios: 10 GB on a 6,600-block fleet).
     """
     from wrbus_opt.energy.legs import day_weather
     from wrbus_opt.energy.registry import load_energy_model
@@ -114,7 +119,8 @@ def prepare(
     spec_in, spec_oos = _spec(params, days, draws, seed), _spec(params, days, oos_draws, seed + 1)
     space = OptionSpace(buffer_levels=buffer_levels, site_chargers=site_chargers)
     menu, energies, layout = build_menu_streamed(
-        tt, weather, params, model, spec_in, buffer_base_hours(tt), space, map_fn
+        tt, weather, params, model, spec_in, buffer_base_hours(tt), space, map_fn,
+        keep_energies=keep_energies,
     )
     oos = OosScorer(layout, tt, weather, params, model, spec_oos, map_fn)
     draw_oos = _draw_fn(tt, weather, params, model, spec_oos)
@@ -203,7 +209,8 @@ def solve_instance(
     calibrate: bool = False,
 ) -> Plan:
     """Prepare ``folder`` and solve it for ``alpha`` (default: the instance's ``alpha``)."""
-    prep = prepare(folder, model, days, site_chargers, buffer_levels)
+    prep = prepare(folder, model, days, site_chargers, buffer_levels,
+                   keep_energies=formulation == "extensive")  # fmt: skip
     p = prep.inst.params
     return solve_prepared(
         prep, float(p.alpha if alpha is None else alpha), measure,
@@ -229,7 +236,8 @@ def frontier_instance(
     option scored once on them up front, then looked up per plan)."""
     from wrbus_opt.optimise.frontier import run_frontier
 
-    prep = prepare(folder, model, None, site_chargers, map_fn=map_fn)
+    prep = prepare(folder, model, None, site_chargers, map_fn=map_fn,
+                   keep_energies=formulation == "extensive")  # fmt: skip
     if prep.oos is not None:
         prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)

@@ -1,11 +1,12 @@
 """Out-of-sample check of a plan on fresh draws (formulations/risk.md, "Out of sample").
 
 The plan's per-block policy is re-simulated by the kernel on a fresh scenario set (different
-seed, >= 10x the in-sample count). Since blocks are independent given the scenario and the
-draws use common random numbers keyed by ``(seed, day, draw)`` and leg, block ``b``'s failure
+seed, >= 10x the in-sample count) of trip-level draws (:mod:`wrbus_opt.trip_scenarios`).
+Since blocks are independent given the scenario and the draws use common random numbers keyed
+by ``(seed, day, draw)`` and trip group, block ``b``'s failure
 row under a plan is the row of its option scored on the fresh scenarios exactly as the
 in-sample menu is scored: :class:`OosScorer` scores every needed option once (streamed
-:class:`~wrbus_opt.optimise.options.ScoringTask` s, failure bits packed) and any plan's
+:class:`~wrbus_opt.optimise.scoring.ScoringTask` s, failure bits packed) and any plan's
 ``(B, S_oos)`` failure matrix is a row lookup (equal to a direct re-simulation of the plan:
 ``tests/test_oos.py``). Bounds (one-sided, level ``conf``):
 
@@ -75,8 +76,10 @@ def simulate_policy(
     heater: np.ndarray, buffer: np.ndarray, opportunity_charging: np.ndarray,
     block_terminals: list[tuple[int, ...] | None],
 ) -> Any:  # fmt: skip
-    """Kernel result of one per-block policy on the scenarios of ``draw_fn``."""
+    """Kernel result of one per-block policy on the scenarios of ``draw_fn`` (trip-level
+    draws run on the timetable's :class:`~wrbus_opt.optimise.scoring.TripTimetable`)."""
     from wrbus_opt.optimise.options import masked_plan
+    from wrbus_opt.optimise.scoring import as_trip_draws, trip_timetable
     from wrbus_opt.simulate.kernel import charge_plan, simulate
 
     draws = draw_fn(np.asarray(heater, bool), np.asarray(buffer, float))
@@ -84,6 +87,8 @@ def simulate_policy(
         tt, charge_plan(tt, params, np.asarray(opportunity_charging, bool), buffer),
         block_terminals,
     )  # fmt: skip
+    if hasattr(draws, "trip_kwh"):
+        return simulate(trip_timetable(tt), as_trip_draws(tt, draws), plan, params)
     return simulate(tt, draws, plan, params)
 
 
@@ -109,7 +114,7 @@ class OosScorer:
     map_fn : MapFn or None
         Executor of the scoring tasks (default builtin :func:`map`).
     task_bytes : int or None
-        Memory budget of one task (default :data:`~wrbus_opt.optimise.options.SCORING_TASK_BYTES`).
+        Memory budget of one task (default :data:`~wrbus_opt.optimise.scoring.SCORING_TASK_BYTES`).
 
     Notes
     -----
@@ -126,6 +131,22 @@ class OosScorer:
         self.params, self.model, self.spec = params, model, spec
         self.map_fn, self.task_bytes = map_fn, task_bytes
         self._bits: dict[int, np.ndarray] = {}
+        self._tables: dict[date, Any] | None = None
+
+    @property
+    def tables(self) -> dict[date, Any]:
+        """Weather tables of the fresh scenarios' realisations (computed once)."""
+        if self._tables is None:
+            from wrbus_opt.trip_scenarios import spec_day_tables
+
+            self._tables = spec_day_tables(self.spec, self.weather_by_day, self.params,
+                                           self.model)  # fmt: skip
+        return self._tables
+
+    def _budget(self) -> int:
+        from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES
+
+        return SCORING_TASK_BYTES if self.task_bytes is None else int(self.task_bytes)
 
     @property
     def n_scenarios(self) -> int:
@@ -134,7 +155,8 @@ class OosScorer:
     def ensure(self, policies: Iterable[int] | None = None) -> None:
         """Score the policies (indices into ``layout.policies``; default all) not yet scored,
         together (one pass over the scenario chunks)."""
-        from wrbus_opt.optimise.options import SCORING_TASK_BYTES, score_policies, scoring_tasks
+        from wrbus_opt.optimise.options import scoring_tasks
+        from wrbus_opt.optimise.scoring import score_policies
 
         todo = range(len(self.layout.policies)) if policies is None else policies
         todo = sorted({int(p) for p in todo} - set(self._bits))
@@ -142,7 +164,7 @@ class OosScorer:
             return
         tasks = scoring_tasks(
             self.tt, self.weather_by_day, self.params, self.model, self.spec, self.layout,
-            todo, False, SCORING_TASK_BYTES if self.task_bytes is None else self.task_bytes,
+            todo, False, self._budget(), self.tables,
         )  # fmt: skip
         scores = score_policies(tasks, self.map_fn)
         for p in todo:
@@ -170,8 +192,8 @@ class OosScorer:
 
     def simulate_plan(self, choice: Iterable[int]) -> np.ndarray:
         """``(B, S_oos)`` failures of one plan by re-simulating its mixed per-block policy
-        (streamed :class:`~wrbus_opt.optimise.options.ScoringTask` s, no lookup)."""
-        from wrbus_opt.optimise.options import SCORING_TASK_BYTES, chunk_tasks, score_policies
+        (streamed :class:`~wrbus_opt.optimise.scoring.ScoringTask` s, no lookup)."""
+        from wrbus_opt.optimise.scoring import chunk_tasks, score_policies
 
         o = self._choice(choice)
         lay = self.layout
@@ -183,7 +205,6 @@ class OosScorer:
         policy = (tuple(bool(h) for h in lay.heater[o]), tuple(float(u) for u in lay.buffer[o]))
         tasks = chunk_tasks(
             self.tt, self.weather_by_day, self.params, self.model, self.spec, [policy],
-            [charge[None, :]], False,  # one policy: two days' budget, days in threads
-            2 * SCORING_TASK_BYTES if self.task_bytes is None else self.task_bytes,
+            [charge[None, :]], False, self._budget(), self.tables,
         )  # fmt: skip
         return score_policies(tasks, self.map_fn).fail[policy][0]

@@ -1,28 +1,19 @@
-"""Option enumeration and scoring with the simulator kernel (formulations/menu.md, "Options").
+"""Option enumeration and menu assembly (formulations/menu.md, "Options").
 
-Every option of a block is scored by :func:`wrbus_opt.simulate.kernel.simulate` on the
-scenario draws of its (heater, buffer) policy applied to every block (blocks are independent
-and the draws use common random numbers, so block ``b``'s energies depend only on its own
-heater and buffer), once per charging variant (no charging; charging at every eligible
-terminal; or, with siting, the ``j``-th terminal subset of every block). The optimiser never
-re-implements the SoC recursion.
-
-Streaming (:func:`scoring_tasks`, :func:`score_task`, :func:`reduce_parts`): the scenarios are
-cut into chunks of whole days (random streams are keyed by ``(seed, day, draw)``, so a chunk's
-draws are exactly its columns of the full set); a :class:`ScoringTask` generates its chunk's
-random numbers once, draws the legs once per heater choice (leg energies do not depend on the
-buffer), the layovers of the other buffer levels (:func:`~wrbus_opt.scenarios.draw_layovers`),
-and runs
-the kernel on per-trip energies (:func:`trip_timetable`: the kernel's trip sums, one "leg" per
-trip, so its failure flags are those of the leg-level run). It returns only the packed failure
-bits and per-block fuel; no ``(L, S)`` array of the whole scenario set is ever held. Tasks are
-pure and picklable and are run by a ``map_fn`` (builtin :func:`map` by default).
+Every option of a block is scored by the simulator kernel on the scenario draws of its
+(heater, buffer) policy applied to every block (blocks are independent and the draws use
+common random numbers, so block ``b``'s energies depend only on its own heater and buffer),
+once per charging variant (no charging; charging at every eligible terminal; or, with siting,
+the ``j``-th terminal subset of every block). The optimiser never re-implements the SoC
+recursion. The scoring itself -- streamed, chunked by day and block, on trip-level draws --
+lives in :mod:`wrbus_opt.optimise.scoring`; :func:`score_draw_fn` scores explicit draws in
+process (synthetic cases, tests).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import date
 from itertools import combinations
 from typing import Any
@@ -32,20 +23,22 @@ import numpy as np
 from wrbus_opt.optimise.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.optimise.extensive import OptionEnergies
 from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, simulate, trip_sums
+from wrbus_opt.optimise.scoring import (
+    SCORING_TASK_BYTES,
+    MapFn,
+    PolicyScores,
+    as_trip_draws,
+    chunk_tasks,
+    score_policies,
+    score_trip_draws,
+    trip_timetable,
+)
+from wrbus_opt.simulate.kernel import ChargePlan, charge_plan
 
 DrawFn = Callable[[np.ndarray, np.ndarray], Any]
-"""``draw_fn(heater (B,) bool, buffer (B,) float) -> ScenarioDraws`` on fixed scenarios."""
-
-MapFn = Callable[[Callable[[Any], Any], Iterable[Any]], Iterable[Any]]
-"""``map_fn(score_task, tasks)``: results in task order (builtin :func:`map`, a thread pool's
-``map``, a Dask client's ``map`` + ``gather``)."""
-
-SCORING_TASK_BYTES = 3 << 28
-"""Memory budget of one :class:`ScoringTask` [bytes] (random numbers, one heater's leg draws
-and their trip sums; see :func:`task_bytes_per_day`): 768 MiB, one Durham out-of-sample day
-(0.57 GB) or all eight in-sample days (0.46 GB). Larger tasks run days in threads, which on
-Durham with the Sci-ML model gains nothing measurable on 2 cores."""
+"""``draw_fn(heater (B,) bool, buffer (B,) float)`` -> draws on fixed scenarios: trip-level
+(:class:`~wrbus_opt.trip_scenarios.TripScenarioDraws`) or leg-level
+(:class:`~wrbus_opt.scenarios.ScenarioDraws`)."""
 
 
 @dataclass(frozen=True)
@@ -126,13 +119,6 @@ def option_intervals(
             out.append((t, start, start + float(tt.lay_duration_s[k]) + extra))
         shift += extra
     return out
-
-
-def _trip_energy(tt: Any, draws: Any) -> np.ndarray:
-    """``(K, S)`` float64 per-trip energy: ``reduceat`` of the leg draws (extensive model)."""
-    return np.add.reduceat(
-        np.asarray(draws.leg_kwh), np.asarray(tt.trip_first_leg), axis=0, dtype=np.float64
-    )
 
 
 @dataclass(frozen=True)
@@ -229,320 +215,20 @@ def menu_layout(tt: Any, params: Any, space: OptionSpace = OptionSpace()) -> Men
     )
 
 
-@dataclass(frozen=True)
-class TripTimetable:
-    """The kernel's view of a timetable with one "leg" per trip (leg ``k`` = trip ``k``).
-
-    With per-trip energies as leg draws, the kernel's SoC recursion (which reads only trip
-    sums) and hence its failure flags, first failing trips, SoC and fuel are those of the
-    leg-level run; deficit kilometres and first failing legs are trip-level (unused here).
-    """
-
-    block_ids: np.ndarray
-    leg_block: np.ndarray
-    trip_block: np.ndarray
-    trip_first_leg: np.ndarray
-    trip_last_leg: np.ndarray
-    block_first_trip: np.ndarray
-    block_n_trips: np.ndarray
-    leg_distance_km: np.ndarray
-    lay_after_trip: np.ndarray
-
-
-def trip_timetable(tt: Any) -> TripTimetable:
-    """:class:`TripTimetable` of ``tt`` (trip distances summed over legs)."""
-    n_k = len(tt.trip_block)
-    trips = np.arange(n_k, dtype=np.int64)
-    km = np.add.reduceat(np.asarray(tt.leg_distance_km, dtype=np.float64),
-                         np.asarray(tt.trip_first_leg))  # fmt: skip
-    return TripTimetable(
-        block_ids=np.asarray(tt.block_ids), leg_block=np.asarray(tt.trip_block),
-        trip_block=np.asarray(tt.trip_block), trip_first_leg=trips, trip_last_leg=trips,
-        block_first_trip=np.asarray(tt.block_first_trip),
-        block_n_trips=np.asarray(tt.block_n_trips), leg_distance_km=km,
-        lay_after_trip=np.asarray(tt.lay_after_trip, dtype=bool),
-    )  # fmt: skip
-
-
-@dataclass(frozen=True, eq=False)
-class TripDraws:
-    """Per-trip draws in the :class:`~wrbus_opt.scenarios.ScenarioDraws` layout.
-
-    ``leg_kwh`` ``(K, S)`` float64: the kernel's trip sums of the leg draws; ``lay_kwh``
-    ``(K, S)`` float32; ``leg_fuel_l``, ``lay_fuel_l`` ``(B, S)`` [L].
-    """
-
-    leg_kwh: np.ndarray
-    lay_kwh: np.ndarray
-    leg_fuel_l: np.ndarray
-    lay_fuel_l: np.ndarray
-
-
-def kernel_trip_kwh(tt: Any, leg_kwh: np.ndarray) -> np.ndarray:
-    """``(K, S)`` float64 trip energies exactly as the kernel sums them (``trip_sums``)."""
-    first, last = np.asarray(tt.trip_first_leg), np.asarray(tt.trip_last_leg)
-    return trip_sums(leg_kwh, first, last, 0, len(first))
-
-
-def score_trip_draws(
-    ttrip: TripTimetable, draws: TripDraws, charge_kwh: np.ndarray, params: Any
-) -> tuple[np.ndarray, np.ndarray]:
-    """Kernel failure flags ``(V, B, S)`` bool under each charging variant (rows of
-    ``charge_kwh``, ``(V, K)``) and per-block fuel ``(B, S)`` [L] of one policy's draws."""
-    fails = []
-    fuel = None
-    for row in np.atleast_2d(charge_kwh):
-        res = simulate(ttrip, draws, ChargePlan(charge_kwh=np.asarray(row, float)), params)
-        fails.append(res.failed)
-        fuel = res.fuel_l
-    return np.stack(fails), fuel
-
-
-@dataclass(frozen=True, eq=False)
-class ScoringTask:
-    """One pure unit of menu scoring: a chunk of whole days x a set of policies.
-
-    Attributes
-    ----------
-    tt : Timetable
-    weather_by_day : dict of date to DayWeather
-        At least the days of ``spec``.
-    params : Parameters
-    model : EnergyModel
-    spec : ScenarioSpec
-        The chunk: a subset of the full spec's days, same seed, draws and noise settings
-        (streams keyed by ``(seed, day, draw)``: its draws are the full set's columns).
-    column0 : int
-        Column of the chunk's first scenario in the full scenario set.
-    policies : tuple of (heater, buffer)
-        ``(bool, float)``: applied to every block; or ``(tuple of B bool, tuple of B float)``:
-        a per-block (mixed) policy, e.g. one plan's.
-    charge_kwh : tuple of numpy.ndarray
-        Per policy ``(V, K)`` charging variants (:attr:`MenuLayout.charge_kwh`).
-    keep_energies : bool
-        Also return trip and layover energies (extensive formulation).
-    """
-
-    tt: Any
-    weather_by_day: dict[date, Any]
-    params: Any
-    model: Any
-    spec: Any
-    column0: int
-    policies: tuple[tuple[bool, float], ...]
-    charge_kwh: tuple[np.ndarray, ...]
-    keep_energies: bool = False
-
-
-@dataclass(frozen=True, eq=False)
-class ScoringPart:
-    """Result of one :class:`ScoringTask`, per policy (same order as the task's).
-
-    Attributes
-    ----------
-    column0, n_scenarios : int
-        The chunk's columns ``column0 .. column0 + n_scenarios - 1``.
-    policies : tuple of (bool, float)
-    fail_bits : tuple of numpy.ndarray
-        ``(V, B, ceil(S_c / 8))`` uint8, :func:`numpy.packbits` of the kernel's ``failed``
-        along scenarios.
-    fuel_l : tuple of numpy.ndarray
-        ``(B, S_c)`` float64 [L], the kernel's per-block fuel.
-    trip_kwh, lay_kwh : tuple of numpy.ndarray or None
-        ``(K, S_c)`` float64 [kWh] (``keep_energies`` only).
-    """
-
-    column0: int
-    n_scenarios: int
-    policies: tuple[tuple[bool, float], ...]
-    fail_bits: tuple[np.ndarray, ...]
-    fuel_l: tuple[np.ndarray, ...]
-    trip_kwh: tuple[np.ndarray, ...] | None = None
-    lay_kwh: tuple[np.ndarray, ...] | None = None
-
-
-def score_task(task: ScoringTask) -> ScoringPart:
-    """Run one :class:`ScoringTask` (pure; importable for remote executors).
-
-    Random numbers of the chunk are generated once; legs are drawn once per heater choice
-    (they do not depend on the buffer) and reduced to the kernel's trip sums at once; the
-    layovers of the other policies with that heater come from
-    :func:`~wrbus_opt.scenarios.draw_layovers` (equal to their own full draws).
-    """
-    from wrbus_opt.scenarios import draw_layovers, draw_scenarios, scenario_noise
-
-    tt, spec, params = task.tt, task.spec, task.params
-    n_b, n_legs, n_trips = len(tt.block_ids), len(tt.leg_block), len(tt.trip_block)
-    noise = scenario_noise(spec, n_legs, n_trips)
-    vecs = [policy_vectors(pol, n_b) for pol in task.policies]
-    ttrip = trip_timetable(tt)
-    by_heater: dict[bytes, list[int]] = {}  # legs depend on the heater vector only
-    for i, (h, _) in enumerate(vecs):
-        by_heater.setdefault(h.tobytes(), []).append(i)
-    # the first policy of each heater group takes its layovers from its own full draw
-    rest = [i for idx in by_heater.values() for i in idx[1:]]
-    lays: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    if rest:
-        got = draw_layovers(tt, task.weather_by_day, params, task.model, spec,
-                            [vecs[i] for i in rest], noise)  # fmt: skip
-        lays = dict(zip(rest, got, strict=True))
-    n_p = len(task.policies)
-    bits: list[Any] = [None] * n_p
-    fuel: list[Any] = [None] * n_p
-    trips: list[Any] = [None] * n_p
-    for idx in by_heater.values():
-        d = draw_scenarios(tt, task.weather_by_day, params, task.model, spec, *vecs[idx[0]],
-                           noise=noise)  # fmt: skip
-        trip = kernel_trip_kwh(tt, d.leg_kwh)
-        ext = _trip_energy(tt, d) if task.keep_energies else None
-        leg_fuel = d.leg_fuel_l
-        lays[idx[0]] = (d.lay_kwh, d.lay_fuel_l)
-        del d
-        for i in idx:
-            draws = TripDraws(trip, lays[i][0], leg_fuel, lays[i][1])
-            fail, fuel[i] = score_trip_draws(ttrip, draws, task.charge_kwh[i], params)
-            bits[i] = np.packbits(fail, axis=-1)
-            trips[i] = ext
-    keep = task.keep_energies
-    return ScoringPart(
-        column0=int(task.column0), n_scenarios=spec.n_scenarios, policies=task.policies,
-        fail_bits=tuple(bits), fuel_l=tuple(fuel),
-        trip_kwh=tuple(trips) if keep else None,
-        lay_kwh=tuple(np.asarray(lays[i][0], dtype=np.float64) for i in range(n_p))
-        if keep else None,
-    )  # fmt: skip
-
-
-def policy_vectors(policy: tuple[Any, Any], n_blocks: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(heater (B,) bool, buffer (B,) float)`` of a policy (scalars apply to every block)."""
-    h, b = policy
-    return (np.broadcast_to(np.asarray(h, dtype=bool), (n_blocks,)).copy(),
-            np.broadcast_to(np.asarray(b, dtype=float), (n_blocks,)).copy())  # fmt: skip
-
-
-def task_bytes_per_day(tt: Any, draws_per_day: int) -> int:
-    """Memory of one day in a :class:`ScoringTask` [bytes]: random numbers ``R (2L + K)``
-    float32, one heater's leg draws ``R L`` float32 and trip sums ``R K`` float64."""
-    n_legs, n_trips = len(tt.leg_block), len(tt.trip_block)
-    return int(draws_per_day) * (12 * n_legs + 12 * n_trips)
-
-
-def scoring_tasks(
-    tt: Any,
-    weather_by_day: dict[date, Any],
-    params: Any,
-    model: Any,
-    spec: Any,
-    layout: MenuLayout,
-    policies: Sequence[int] | None = None,
-    keep_energies: bool = False,
-    task_bytes: int = SCORING_TASK_BYTES,
-) -> list[ScoringTask]:
-    """Cut ``spec`` into chunks of whole days within ``task_bytes`` (at least one day each)
-    and make one task per chunk for the ``policies`` (indices into ``layout.policies``;
-    default all)."""
-    pol = range(len(layout.policies)) if policies is None else list(policies)
-    return chunk_tasks(
-        tt, weather_by_day, params, model, spec, [layout.policies[p] for p in pol],
-        [layout.charge_kwh[p] for p in pol], keep_energies, task_bytes,
-    )  # fmt: skip
-
-
-def chunk_tasks(
-    tt: Any,
-    weather_by_day: dict[date, Any],
-    params: Any,
-    model: Any,
-    spec: Any,
-    policies: Sequence[tuple[Any, Any]],
-    charge_kwh: Sequence[np.ndarray],
-    keep_energies: bool = False,
-    task_bytes: int = SCORING_TASK_BYTES,
-) -> list[ScoringTask]:
-    """:class:`ScoringTask` s of explicit policies (see :attr:`ScoringTask.policies`) and their
-    ``(V, K)`` charging variants, one per chunk of whole days within ``task_bytes``."""
-    import dataclasses
-
-    per_task = max(1, int(task_bytes) // max(1, task_bytes_per_day(tt, spec.draws_per_day)))
-    tasks = []
-    for d0 in range(0, len(spec.days), per_task):
-        days = tuple(spec.days[d0 : d0 + per_task])
-        tasks.append(ScoringTask(
-            tt=tt, weather_by_day={d: weather_by_day[d] for d in days}, params=params,
-            model=model, spec=dataclasses.replace(spec, days=days),
-            column0=d0 * spec.draws_per_day,
-            policies=tuple(policies), charge_kwh=tuple(np.atleast_2d(c) for c in charge_kwh),
-            keep_energies=keep_energies,
-        ))  # fmt: skip
-    return tasks
-
-
-@dataclass(frozen=True, eq=False)
-class PolicyScores:
-    """Reduced scores of every scored policy on the whole scenario set.
-
-    ``fail`` per policy ``(V, B, S)`` bool; ``fuel_l`` ``(B, S)``; ``trip_kwh``/``lay_kwh``
-    ``(K, S)`` float64 or None; all keyed by the policy ``(heater, buffer)``.
-    """
-
-    n_scenarios: int
-    fail: dict[tuple[bool, float], np.ndarray]
-    fuel_l: dict[tuple[bool, float], np.ndarray]
-    trip_kwh: dict[tuple[bool, float], np.ndarray] | None = None
-    lay_kwh: dict[tuple[bool, float], np.ndarray] | None = None
-
-
-def reduce_parts(parts: Iterable[ScoringPart]) -> PolicyScores:
-    """Deterministic reduction: parts ordered by column, concatenated along scenarios.
-
-    Raises ``ValueError`` unless the parts cover columns ``0 .. S - 1`` exactly once with the
-    same policies.
-    """
-    parts = sorted(parts, key=lambda p: p.column0)
-    if not parts:
-        raise ValueError("no scoring parts")
-    pol = parts[0].policies
-    col = 0
-    for p in parts:
-        if p.column0 != col or p.policies != pol:
-            raise ValueError("scoring parts do not tile the scenario set")
-        col += p.n_scenarios
-
-    def cat(get: Callable[[ScoringPart, int], np.ndarray], axis: int) -> dict:
-        return {key: np.concatenate([get(p, i) for p in parts], axis=axis)
-                for i, key in enumerate(pol)}  # fmt: skip
-
-    fail = cat(lambda p, i: np.unpackbits(p.fail_bits[i], axis=-1, count=p.n_scenarios)
-               .astype(bool), 2)  # fmt: skip
-    keep = parts[0].trip_kwh is not None
-    return PolicyScores(
-        n_scenarios=col, fail=fail, fuel_l=cat(lambda p, i: p.fuel_l[i], 1),
-        trip_kwh=cat(lambda p, i: p.trip_kwh[i], 1) if keep else None,
-        lay_kwh=cat(lambda p, i: p.lay_kwh[i], 1) if keep else None,
-    )  # fmt: skip
-
-
-def score_policies(tasks: Sequence[ScoringTask], map_fn: MapFn | None = None) -> PolicyScores:
-    """Run ``tasks`` with ``map_fn`` (default builtin :func:`map`) and reduce them."""
-    run = map if map_fn is None else map_fn
-    return reduce_parts(list(run(score_task, list(tasks))))
-
-
 def score_draw_fn(
     tt: Any, draw_fn: DrawFn, params: Any, layout: MenuLayout, keep_energies: bool = True
 ) -> PolicyScores:
-    """Scores from a ``draw_fn`` on fixed scenarios (in process; synthetic cases)."""
+    """Scores from a ``draw_fn`` on fixed scenarios (in process; synthetic cases, tests)."""
     ttrip = trip_timetable(tt)
     n_b = len(tt.block_ids)
     fail, fuel, trip, lay = {}, {}, {}, {}
     n_s = 0
     for i, (h, buf) in enumerate(layout.policies):
-        d = draw_fn(np.full(n_b, h), np.full(n_b, float(buf)))
-        tds = TripDraws(kernel_trip_kwh(tt, d.leg_kwh), d.lay_kwh, d.leg_fuel_l, d.lay_fuel_l)
+        tds = as_trip_draws(tt, draw_fn(np.full(n_b, h), np.full(n_b, float(buf))))
         fail[(h, buf)], fuel[(h, buf)] = score_trip_draws(ttrip, tds, layout.charge_kwh[i], params)
         if keep_energies:
-            trip[(h, buf)] = _trip_energy(tt, d)
-            lay[(h, buf)] = np.asarray(d.lay_kwh, dtype=np.float64)
+            trip[(h, buf)] = tds.leg_kwh
+            lay[(h, buf)] = np.asarray(tds.lay_kwh, dtype=np.float64)
         n_s = fail[(h, buf)].shape[2]
     return PolicyScores(n_s, fail, fuel, trip if keep_energies else None,
                         lay if keep_energies else None)  # fmt: skip
@@ -590,6 +276,27 @@ def build_menu(
     return assemble_menu(tt, params, layout, scores, buffer_base_h, weights, day_index)
 
 
+def scoring_tasks(
+    tt: Any,
+    weather_by_day: dict[date, Any],
+    params: Any,
+    model: Any,
+    spec: Any,
+    layout: MenuLayout,
+    policies: list[int] | None = None,
+    keep_energies: bool = False,
+    task_bytes: int = SCORING_TASK_BYTES,
+    tables: dict[date, Any] | None = None,
+) -> list:
+    """:func:`~wrbus_opt.optimise.scoring.chunk_tasks` of the ``policies`` of ``layout``
+    (indices into ``layout.policies``; default all) and their charging variants."""
+    pol = range(len(layout.policies)) if policies is None else list(policies)
+    return chunk_tasks(
+        tt, weather_by_day, params, model, spec, [layout.policies[p] for p in pol],
+        [layout.charge_kwh[p] for p in pol], keep_energies, task_bytes, tables,
+    )  # fmt: skip
+
+
 def build_menu_streamed(
     tt: Any,
     weather_by_day: dict[date, Any],
@@ -600,11 +307,16 @@ def build_menu_streamed(
     space: OptionSpace = OptionSpace(),
     map_fn: MapFn | None = None,
     task_bytes: int = SCORING_TASK_BYTES,
+    keep_energies: bool = True,
 ) -> tuple[Menu, OptionEnergies, MenuLayout]:
-    """:func:`build_menu` on the scenarios of ``spec`` by streamed :class:`ScoringTask` s
-    (same menu as ``build_menu`` with ``draw_fn = draw_scenarios(..., spec, ...)``)."""
+    """:func:`build_menu` on the scenarios of ``spec`` by streamed scoring tasks (same menu
+    as ``build_menu`` with ``draw_fn = draw_trip_scenarios(..., spec, ...)``).
+
+    ``keep_energies=False`` drops the trip and layover energies (``(options, trips, S)``:
+    needed by the extensive formulation only); the energies returned are then empty.
+    """
     layout = menu_layout(tt, params, space)
-    tasks = scoring_tasks(tt, weather_by_day, params, model, spec, layout, None, True,
+    tasks = scoring_tasks(tt, weather_by_day, params, model, spec, layout, None, keep_energies,
                           task_bytes)  # fmt: skip
     scores = score_policies(tasks, map_fn)
     day_index = np.repeat(np.arange(len(spec.days)), spec.draws_per_day)
@@ -642,8 +354,8 @@ def assemble_menu(
     else:  # energies not kept: the extensive formulation is unavailable
         trip = lay = np.zeros((n, 0, n_s))
         p_max = 0
-    chg = np.zeros((n, int(n_trips.max())))
-    for o in range(n):
+    chg = np.zeros((n, p_max))
+    for o in range(n if p_max else 0):
         b = int(ob[o])
         k0, nk = int(first_trip[b]), int(n_trips[b])
         has_lay = has_lay_all[k0 : k0 + nk]
@@ -685,55 +397,3 @@ def assemble_menu(
         soc_max=float(params.soc_max),
     )
     return menu, energies
-
-
-@dataclass(frozen=True, eq=False)
-class ScoringContext:
-    """The large, read-only inputs every :class:`ScoringTask` of one solve shares."""
-
-    tt: Any
-    weather_by_day: dict[date, Any]
-    params: Any
-    model: Any
-
-
-def _light(task: ScoringTask) -> ScoringTask:
-    """``task`` without its shared inputs (what travels per task to a worker)."""
-    return replace(task, tt=None, weather_by_day={}, params=None, model=None)
-
-
-def score_light_task(task: ScoringTask, ctx: ScoringContext) -> ScoringPart:
-    """:func:`score_task` of a light task with the shared context put back (worker side)."""
-    days = {d: ctx.weather_by_day[d] for d in task.spec.days}
-    return score_task(
-        replace(task, tt=ctx.tt, weather_by_day=days, params=ctx.params, model=ctx.model)
-    )
-
-
-def engine_map_fn(engine: Any) -> MapFn:
-    """A ``map_fn`` running scoring tasks on ``engine`` (:mod:`wrbus_opt.engine`).
-
-    The timetable, weather, parameters and energy model are uploaded to every worker once per
-    call (they are the same objects for every task of a solve); each task then carries only its
-    day chunk, policies and their small charging variants. Results come back in task order, so the
-    reduction -- and the plan -- is identical to the in-process path.
-    """
-
-    def map_fn(fn: Callable, tasks: Any) -> list[Any]:
-        tasks = list(tasks)
-        if fn is not score_task or not tasks or getattr(engine, "client", None) is None:
-            return list(engine.map(fn, tasks))
-        first = tasks[0]
-        same = all(
-            t.tt is first.tt and t.params is first.params and t.model is first.model
-            for t in tasks
-        )  # fmt: skip
-        if not same:
-            return list(engine.map(fn, tasks))
-        weather: dict[date, Any] = {}
-        for t in tasks:
-            weather.update(t.weather_by_day)
-        ctx = ScoringContext(first.tt, weather, first.params, first.model)
-        return list(engine.map(score_light_task, [_light(t) for t in tasks], shared=ctx))
-
-    return map_fn

@@ -86,8 +86,9 @@ def build_formulation(
     if formulation == "menu":
         return menu_mod.build_model(menu, opts), "x"
     if formulation == "extensive":
-        if en is None:
-            raise ValueError("the extensive formulation needs OptionEnergies")
+        if en is None or (en.trip_kwh.shape[1] == 0 and en.n_trips.max(initial=0) > 0):
+            raise ValueError("the extensive formulation needs OptionEnergies (score the menu "
+                             "with keep_energies=True)")  # fmt: skip
         return extensive.build_model(menu, en, opts), "w"
     raise ValueError(f"formulation must be one of {FORMULATIONS}")
 

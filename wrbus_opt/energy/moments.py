@@ -1,0 +1,227 @@
+"""Trip moments of the leg-energy draws: the kernel's sufficient statistic (formulations/trips.md).
+
+The scenario generator draws leg ``i`` of a scenario as ``E_i = max(0, mu_i + k sd_i z_i +
+cv T_i y_i)`` with ``z_i, y_i`` independent standard normals (``wrbus_opt.scenarios``). The
+kernel's failure test reads only trip sums ``E_k = sum_{i in k} E_i``; without the truncation
+at zero that sum is exactly normal with
+
+    M_k = sum_i mu_i                      (eq. trip_mean)
+    V_k = sum_i (k sd_i)^2 + (cv T_i)^2    (eq. trip_var)
+
+given the scenario's forecast offset and ensemble member. :func:`trip_moments` computes
+``(M_k, V_k)`` and each block's heater fuel for ``R`` weather realisations of one day in one
+fused pass over (leg, realisation) pairs (``numba``; float64, the arithmetic of
+:func:`~wrbus_opt.energy.legs.leg_energy`) without forming any ``(L, R)`` array.
+:func:`truncation_mass_kwh` bounds what the truncation at zero adds to a trip.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from wrbus_opt.energy.legs import (
+    NDTR_SATURATION,
+    DayWeather,
+    _batch_core,
+    _leg_constants,
+    check_policy,
+)
+
+_SQRT1_2 = 1.0 / math.sqrt(2.0)
+
+
+@dataclass(frozen=True, eq=False)
+class DayTables:
+    """Per (hour, realisation) tables of one day (:func:`~wrbus_opt.energy.legs.day_tables`).
+
+    Attributes
+    ----------
+    temp_offset_c : numpy.ndarray (R,) [K]
+    member : numpy.ndarray (R,) int
+    temp_rh : numpy.ndarray (R, H) [degC]
+    tabs : dict of str to numpy.ndarray (R, H) float64
+        ``k, a, b, f, icop, g, sd, sdf`` (see ``day_tables``).
+    with_sd : bool
+        Any factor sd is positive.
+    """
+
+    temp_offset_c: np.ndarray
+    member: np.ndarray
+    temp_rh: np.ndarray
+    tabs: dict[str, np.ndarray]
+    with_sd: bool
+
+    @property
+    def n_realisations(self) -> int:
+        return len(self.temp_offset_c)
+
+    def rows(self, r0: int, r1: int) -> DayTables:
+        """The tables of realisations ``r0 .. r1 - 1``."""
+        return DayTables(self.temp_offset_c[r0:r1], self.member[r0:r1], self.temp_rh[r0:r1],
+                         {k: v[r0:r1] for k, v in self.tabs.items()}, self.with_sd)  # fmt: skip
+
+
+def make_day_tables(
+    weather: DayWeather, params: Any, model: Any, temp_offset_c: np.ndarray, member: np.ndarray
+) -> DayTables:
+    """:class:`DayTables` of the realisations ``(temp_offset_c[r], member[r])``."""
+    from wrbus_opt.energy.legs import check_realisations, day_tables
+
+    offs, members = check_realisations(temp_offset_c, member)
+    temp_rh, tabs, with_sd = day_tables(weather, params, model, offs, members)
+    return DayTables(offs, members, temp_rh, tabs, with_sd)
+
+
+@dataclass(frozen=True, eq=False)
+class TripMoments:
+    """Moments of the trip energies of ``R`` realisations of one day.
+
+    Attributes
+    ----------
+    mean_kwh : numpy.ndarray (K, R) float64 [kWh]
+        ``M_k`` (eq. trip_mean): sum of the trip's leg means ``mu_i`` (each ``>= 0``).
+    var_kwh2 : numpy.ndarray (K, R) float64 [kWh^2]
+        ``V_k`` (eq. trip_var).
+    fuel_l : numpy.ndarray (B, R) float64 [L]
+        Heater fuel of each block's legs (not noised).
+    """
+
+    mean_kwh: np.ndarray
+    var_kwh2: np.ndarray
+    fuel_l: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _moments_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
+    tk, ta_, tb_, tf_, ticop, tg, tsd, tsdf,  # (H, R) tables
+    hour, heat, use, c_ta, c_tb, c_alpha, c_beta, vol, occ_kw, t_h, tf,
+    leg_trip, leg_block, cap, par, with_sd, k2, cv2, sat,
+    mean, var, fuel,
+):  # fmt: skip
+    n_r = tk.shape[1]
+    for i in range(hour.shape[0]):
+        if not use[i]:
+            continue
+        h = hour[i]
+        j = leg_trip[i]
+        b = leg_block[i]
+        is_heat = heat[i]
+        for r in range(n_r):
+            k = tk[h, r]
+            qn = ta_[h, r] + tb_[h, r] * vol[i] - occ_kw[i]  # eq. hvac_demand, [.]_+
+            if qn < 0.0:
+                qn = 0.0
+            q = tf_[h, r] * qn
+            if is_heat:
+                d = q if q < cap else cap
+                cab = (q - d) * ticop[h, r]
+                if q > 0.0:
+                    cab += par
+                fuel[b, r] += d * tf[i]
+            else:
+                cab = qn * tg[h, r]
+            tot = c_alpha[i] + c_beta[i] * k + cab * t_h[i]
+            if tot < 0.0:
+                tot = 0.0
+            trac = c_ta[i] + c_tb[i] * k
+            s2 = cv2 * trac * trac
+            if with_sd:
+                s = tsdf[h, r] * qn
+                if is_heat:  # times the smoothed slope Phi((q - cap) / sd_q)
+                    sdq = tsd[h, r] * qn
+                    if sdq > 0.0:
+                        z = (q - cap) / sdq
+                        if z <= -sat:
+                            s = 0.0
+                        elif z < sat:
+                            s *= 0.5 * math.erfc(-z * _SQRT1_2)
+                    elif q < cap:
+                        s = 0.0
+                s *= t_h[i]
+                s2 += k2 * s * s
+            mean[j, r] += tot
+            var[j, r] += s2
+
+
+def trip_moments(
+    tt: Any,
+    weather: DayWeather,
+    params: Any,
+    heater: np.ndarray,
+    tables: DayTables,
+    leg_noise_scale: float,
+    traction_cv: float,
+) -> TripMoments:
+    """``(M_k, V_k)`` of every trip and each block's fuel at the realisations of ``tables``.
+
+    Parameters
+    ----------
+    tt : Timetable
+    weather : DayWeather
+    params : Parameters
+    heater : numpy.ndarray (B,) bool
+    tables : DayTables
+        Of the day's realisations (:func:`make_day_tables`).
+    leg_noise_scale, traction_cv : float [1]
+        ``k`` and ``cv`` of the leg noise (``ScenarioSpec.leg_noise_scale``,
+        ``params.traction_cv``).
+
+    Notes
+    -----
+    Legs whose traction is drag-linear (nearly all) go through the compiled loop; the others
+    through the elementwise batch path (float32, general traction formula), summed into the
+    same trips. The result does not depend on how the timetable's blocks are chunked.
+    """
+    heater, _ = check_policy(tt, heater, np.ones(len(tt.block_ids)))
+    tabs = tables.tabs
+    const = _leg_constants(tt, weather, params, heater, float(tabs["k"].max()))
+    pl = const["per_leg"]
+    lin = np.asarray(const["lin"].linear, dtype=bool)
+    n_r, n_k, n_b = tables.n_realisations, len(tt.trip_block), len(tt.block_ids)
+    mean = np.zeros((n_k, n_r))
+    var = np.zeros((n_k, n_r))
+    fuel = np.zeros((n_b, n_r))
+    k2, cv2 = float(leg_noise_scale) ** 2, float(traction_cv) ** 2
+    ht = {name: np.ascontiguousarray(tabs[name].T) for name in
+          ("k", "a", "b", "f", "icop", "g", "sd", "sdf")}  # fmt: skip
+    _moments_kernel(
+        ht["k"], ht["a"], ht["b"], ht["f"], ht["icop"], ht["g"], ht["sd"], ht["sdf"],
+        np.asarray(const["h"], np.int64), np.asarray(const["heater"], bool), lin,
+        pl["ta"], pl["tb"], pl["alpha"], pl["beta"], pl["vol"], pl["c"], pl["t"], pl["tf"],
+        np.asarray(tt.leg_trip, np.int64), np.asarray(tt.leg_block, np.int64),
+        float(params.ffh_efficiency * params.ffh_thermal_kw), float(params.ffh_parasitic_kw),
+        bool(tables.with_sd), k2, cv2, float(NDTR_SATURATION), mean, var, fuel,
+    )  # fmt: skip
+    nonlin = np.flatnonzero(~lin)
+    if nonlin.size:
+        be = _batch_core(tt, weather, params, heater, np.ones(n_b), tables.temp_offset_c,
+                         tables.member, tables.temp_rh, tabs, tables.with_sd, const, nonlin)  # fmt: skip
+        trips = np.asarray(tt.leg_trip)[nonlin]
+        s2 = k2 * be.cabin_sd_kwh.astype(float) ** 2 + cv2 * be.traction_kwh.astype(float) ** 2
+        np.add.at(mean, trips, be.total_kwh.T.astype(float))
+        np.add.at(var, trips, s2.T)
+        np.add.at(fuel, np.asarray(tt.leg_block)[nonlin], be.fuel_l.T.astype(float))
+    return TripMoments(mean_kwh=mean, var_kwh2=var, fuel_l=fuel)
+
+
+def truncation_mass_kwh(mu_kwh: np.ndarray, sd_kwh: np.ndarray) -> np.ndarray:
+    """``E[max(0, -X)]`` of ``X ~ N(mu, sd^2)`` per leg [kWh]: what ``max(0, .)`` adds to it.
+
+    ``sd phi(mu / sd) - mu Phi(-mu / sd)`` (0 where ``sd = 0`` and ``mu >= 0``). Summed over a
+    trip's legs it bounds the difference between the mean of the leg-level trip sum and
+    ``M_k`` of eq. trip_mean.
+    """
+    from scipy.special import ndtr
+
+    mu = np.asarray(mu_kwh, dtype=float)
+    sd = np.asarray(sd_kwh, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(sd > 0.0, mu / sd, np.inf)
+    phi = np.exp(-0.5 * np.minimum(ratio, 40.0) ** 2) / math.sqrt(2.0 * math.pi)
+    out = np.where(sd > 0.0, sd * phi - mu * ndtr(-ratio), np.maximum(-mu, 0.0))
+    return np.maximum(out, 0.0)

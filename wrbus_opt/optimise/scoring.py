@@ -1,0 +1,441 @@
+"""Streamed kernel scoring of option policies on trip-level draws (formulations/menu.md,
+"Scoring"; formulations/trips.md).
+
+A :class:`ScoringTask` is one pure, picklable unit: one service day x one contiguous chunk of
+blocks x a set of policies. It draws its trips' energies once per heater choice
+(:func:`~wrbus_opt.energy.moments.trip_moments` then
+:func:`~wrbus_opt.trip_scenarios.trip_energy`; trip energies do not depend on the buffer),
+the layovers of every policy, runs the simulator kernel on per-trip energies
+(:class:`TripTimetable`: one "leg" per trip, so its failure flags are the kernel's) and returns
+only packed failure bits and per-block fuel (and, for the extensive formulation, the trip and
+layover energies). Random numbers are keyed by (seed, day, draw, trip group), so a task's draws
+are exactly its rows and columns of the whole scenario set whatever the chunking, and
+:func:`reduce_parts` reassembles them deterministically.
+
+Memory of a task: about :data:`TASK_BYTES_PER_TRIP_DRAW` bytes per (trip, draw) of its day
+and chunk; chunks are cut so that this stays within the task budget (default
+:data:`SCORING_TASK_BYTES`), independently of the number of workers. No ``(L, S)`` array of
+legs x scenarios exists anywhere.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, replace
+from datetime import date
+from typing import Any
+
+import numpy as np
+
+from wrbus_opt.simulate.kernel import ChargePlan, simulate
+
+MapFn = Callable[[Callable[[Any], Any], Iterable[Any]], Iterable[Any]]
+"""``map_fn(score_task, tasks)``: results in task order (builtin :func:`map`, a thread pool's
+``map``, a Dask client's ``map`` + ``gather``)."""
+
+SCORING_TASK_BYTES = 3 << 28
+"""Memory budget of one :class:`ScoringTask` [bytes] (768 MiB)."""
+
+TASK_BYTES_PER_TRIP_DRAW = 96
+"""Working memory of a task per (trip, draw) of its day [bytes]: trip moments, trip and
+layover energies, normals and kernel temporaries (float64)."""
+
+
+@dataclass(frozen=True)
+class TripTimetable:
+    """The kernel's view of a timetable with one "leg" per trip (leg ``k`` = trip ``k``).
+
+    With per-trip energies as leg draws, the kernel's SoC recursion (which reads only trip
+    sums) and hence its failure flags, first failing trips, SoC and fuel are those of a
+    leg-level run with these trip sums; deficit kilometres are trip-level (unused here).
+    """
+
+    block_ids: np.ndarray
+    leg_block: np.ndarray
+    trip_block: np.ndarray
+    trip_first_leg: np.ndarray
+    trip_last_leg: np.ndarray
+    block_first_trip: np.ndarray
+    block_n_trips: np.ndarray
+    leg_distance_km: np.ndarray
+    lay_after_trip: np.ndarray
+
+
+def trip_timetable(tt: Any) -> TripTimetable:
+    """:class:`TripTimetable` of ``tt`` (trip distances summed over legs)."""
+    n_k = len(tt.trip_block)
+    trips = np.arange(n_k, dtype=np.int64)
+    km = np.add.reduceat(np.asarray(tt.leg_distance_km, dtype=np.float64),
+                         np.asarray(tt.trip_first_leg))  # fmt: skip
+    return TripTimetable(
+        block_ids=np.asarray(tt.block_ids), leg_block=np.asarray(tt.trip_block),
+        trip_block=np.asarray(tt.trip_block), trip_first_leg=trips, trip_last_leg=trips,
+        block_first_trip=np.asarray(tt.block_first_trip),
+        block_n_trips=np.asarray(tt.block_n_trips), leg_distance_km=km,
+        lay_after_trip=np.asarray(tt.lay_after_trip, dtype=bool),
+    )  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class TripDraws:
+    """Per-trip draws in the layout the kernel reads.
+
+    ``leg_kwh`` ``(K, S)`` float64: trip energies; ``lay_kwh`` ``(K, S)``; ``leg_fuel_l``,
+    ``lay_fuel_l`` ``(B, S)`` [L].
+    """
+
+    leg_kwh: np.ndarray
+    lay_kwh: np.ndarray
+    leg_fuel_l: np.ndarray
+    lay_fuel_l: np.ndarray
+
+
+def kernel_trip_kwh(tt: Any, leg_kwh: np.ndarray) -> np.ndarray:
+    """``(K, S)`` float64 trip energies of leg-level draws exactly as the kernel sums them."""
+    from wrbus_opt.simulate.kernel import trip_sums
+
+    first, last = np.asarray(tt.trip_first_leg), np.asarray(tt.trip_last_leg)
+    return trip_sums(leg_kwh, first, last, 0, len(first))
+
+
+def as_trip_draws(tt: Any, draws: Any) -> TripDraws:
+    """:class:`TripDraws` of trip-level draws (``trip_kwh``) or of leg-level ones
+    (``leg_kwh`` ``(L, S)``, summed as the kernel sums them)."""
+    trip = getattr(draws, "trip_kwh", None)
+    if trip is None:
+        trip = kernel_trip_kwh(tt, draws.leg_kwh)
+    return TripDraws(np.asarray(trip, dtype=np.float64), draws.lay_kwh, draws.leg_fuel_l,
+                     draws.lay_fuel_l)  # fmt: skip
+
+
+def score_trip_draws(
+    ttrip: TripTimetable, draws: TripDraws, charge_kwh: np.ndarray, params: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """Kernel failure flags ``(V, B, S)`` bool under each charging variant (rows of
+    ``charge_kwh``, ``(V, K)``) and per-block fuel ``(B, S)`` [L] of one policy's draws."""
+    fails = []
+    fuel = None
+    for row in np.atleast_2d(charge_kwh):
+        res = simulate(ttrip, draws, ChargePlan(charge_kwh=np.asarray(row, float)), params)
+        fails.append(res.failed)
+        fuel = res.fuel_l
+    return np.stack(fails), fuel
+
+
+def policy_vectors(policy: tuple[Any, Any], n_blocks: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(heater (B,) bool, buffer (B,) float)`` of a policy (scalars apply to every block)."""
+    h, b = policy
+    return (np.broadcast_to(np.asarray(h, dtype=bool), (n_blocks,)).copy(),
+            np.broadcast_to(np.asarray(b, dtype=float), (n_blocks,)).copy())  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class ScoringTask:
+    """One pure unit of scoring: one day x one block chunk x a set of policies.
+
+    Attributes
+    ----------
+    tt : Timetable
+        The whole timetable (the task slices its blocks).
+    weather_by_day : dict of date to DayWeather
+        At least the task's day.
+    params : Parameters
+    model : EnergyModel
+        Only used when ``tables`` is None.
+    spec : ScenarioSpec
+        The task's day (a one-day restriction of the full spec: same seed, draws and noise).
+    column0 : int
+        Column of the task's first scenario in the full scenario set.
+    blocks : (int, int)
+        Block chunk ``b0 .. b1 - 1``.
+    policies : tuple of (heater, buffer)
+        ``(bool, float)``: applied to every block; or ``(tuple of B bool, tuple of B float)``:
+        a per-block (mixed) policy, e.g. one plan's.
+    charge_kwh : tuple of numpy.ndarray
+        Per policy ``(V, K_c)`` charging variants of the chunk's trips.
+    keep_energies : bool
+        Also return trip and layover energies (extensive formulation).
+    tables : dict of date to DayTables or None
+        Precomputed weather tables of the day's realisations (computed here if None).
+    """
+
+    tt: Any
+    weather_by_day: dict[date, Any]
+    params: Any
+    model: Any
+    spec: Any
+    column0: int
+    blocks: tuple[int, int]
+    policies: tuple[tuple[Any, Any], ...]
+    charge_kwh: tuple[np.ndarray, ...]
+    keep_energies: bool = False
+    tables: dict[date, Any] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class ScoringPart:
+    """Result of one :class:`ScoringTask`, per policy (same order as the task's).
+
+    Attributes
+    ----------
+    column0, n_scenarios : int
+        The task's columns ``column0 .. column0 + n_scenarios - 1``.
+    block0, n_blocks : int
+        The task's blocks.
+    policies : tuple
+    fail_bits : tuple of numpy.ndarray
+        ``(V, B_c, ceil(S_c / 8))`` uint8, :func:`numpy.packbits` of the kernel's ``failed``
+        along scenarios.
+    fuel_l : tuple of numpy.ndarray
+        ``(B_c, S_c)`` float64 [L], the kernel's per-block fuel.
+    trip_kwh, lay_kwh : tuple of numpy.ndarray or None
+        ``(K_c, S_c)`` float64 [kWh] (``keep_energies`` only).
+    """
+
+    column0: int
+    n_scenarios: int
+    block0: int
+    n_blocks: int
+    policies: tuple[tuple[Any, Any], ...]
+    fail_bits: tuple[np.ndarray, ...]
+    fuel_l: tuple[np.ndarray, ...]
+    trip_kwh: tuple[np.ndarray, ...] | None = None
+    lay_kwh: tuple[np.ndarray, ...] | None = None
+
+
+def score_task(task: ScoringTask) -> ScoringPart:
+    """Run one :class:`ScoringTask` (pure; importable for remote executors)."""
+    from wrbus_opt.energy.moments import trip_moments
+    from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
+    from wrbus_opt.trip_scenarios import (
+        layover_energy,
+        spec_day_tables,
+        traction_cv,
+        trip_energy,
+        trip_normals,
+    )
+
+    spec, params = task.spec, task.params
+    n_b_all = len(task.tt.block_ids)
+    b0, b1 = task.blocks
+    k0, k1 = block_trip_range(task.tt, b0, b1)
+    tt = task.tt if (b0, b1) == (0, n_b_all) else timetable_blocks(task.tt, b0, b1)
+    tables = task.tables
+    if tables is None:
+        tables = spec_day_tables(spec, task.weather_by_day, params, task.model)
+    vecs = [tuple(v[b0:b1] for v in policy_vectors(pol, n_b_all)) for pol in task.policies]
+    charges = [np.atleast_2d(c) for c in task.charge_kwh]
+    ttrip = trip_timetable(tt)
+    by_heater: dict[bytes, list[int]] = {}  # trip energies depend on the heater vector only
+    for i, (h, _) in enumerate(vecs):
+        by_heater.setdefault(h.tobytes(), []).append(i)
+    n_p, n_s, n_r = len(vecs), spec.n_scenarios, spec.draws_per_day
+    n_k, n_bc = k1 - k0, b1 - b0
+    fail = [np.empty((c.shape[0], n_bc, n_s), dtype=bool) for c in charges]
+    fuel = [np.empty((n_bc, n_s)) for _ in range(n_p)]
+    keep = task.keep_energies
+    trips = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else None
+    lays = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else None
+    k, cv = float(spec.leg_noise_scale), traction_cv(params)
+    for d, day in enumerate(spec.days):
+        cols = slice(d * n_r, (d + 1) * n_r)
+        w, tab = task.weather_by_day[day], tables[day]
+        z, wz = trip_normals(spec.seed, day, range(n_r), k0, n_k)
+        for idx in by_heater.values():
+            mom = trip_moments(tt, w, params, vecs[idx[0]][0], tab, k, cv)
+            trip = trip_energy(mom, z)
+            for i in idx:
+                lay, lay_fuel = layover_energy(tt, w, params, *vecs[i], tab, k, wz)
+                f, fu = score_trip_draws(ttrip, TripDraws(trip, lay, mom.fuel_l, lay_fuel),
+                                         charges[i], params)  # fmt: skip
+                fail[i][:, :, cols], fuel[i][:, cols] = f, fu
+                if keep:
+                    trips[i][:, cols], lays[i][:, cols] = trip, lay
+    return ScoringPart(
+        column0=int(task.column0), n_scenarios=n_s, block0=b0, n_blocks=n_bc,
+        policies=task.policies, fail_bits=tuple(np.packbits(f, axis=-1) for f in fail),
+        fuel_l=tuple(fuel), trip_kwh=tuple(trips) if keep else None,
+        lay_kwh=tuple(lays) if keep else None,
+    )  # fmt: skip
+
+
+def block_chunks(tt: Any, draws_per_day: int, task_bytes: int) -> list[tuple[int, int]]:
+    """Contiguous block ranges whose trips x draws fit ``task_bytes`` (at least one block).
+
+    Depends only on the timetable, the draws per day and the budget (not on the workers).
+    """
+    n_trips = np.asarray(tt.block_n_trips, dtype=np.int64)
+    per_chunk = max(1, int(task_bytes) // (TASK_BYTES_PER_TRIP_DRAW * max(1, draws_per_day)))
+    chunks: list[tuple[int, int]] = []
+    start, acc = 0, 0
+    for b, n in enumerate(n_trips):
+        if acc and acc + int(n) > per_chunk:
+            chunks.append((start, b))
+            start, acc = b, 0
+        acc += int(n)
+    if start < len(n_trips):
+        chunks.append((start, len(n_trips)))
+    return chunks
+
+
+def chunk_tasks(
+    tt: Any,
+    weather_by_day: dict[date, Any],
+    params: Any,
+    model: Any,
+    spec: Any,
+    policies: Sequence[tuple[Any, Any]],
+    charge_kwh: Sequence[np.ndarray],
+    keep_energies: bool = False,
+    task_bytes: int = SCORING_TASK_BYTES,
+    tables: dict[date, Any] | None = None,
+) -> list[ScoringTask]:
+    """:class:`ScoringTask` s of explicit policies (see :attr:`ScoringTask.policies`) and their
+    ``(V, K)`` charging variants: one per (day, block chunk of :func:`block_chunks`).
+
+    ``tables``: the spec's :func:`~wrbus_opt.trip_scenarios.spec_day_tables` (computed here
+    once, in the caller's process, and shared by the tasks of each day).
+    """
+    from wrbus_opt.trip_scenarios import spec_day_tables
+
+    if tables is None:
+        tables = spec_day_tables(spec, weather_by_day, params, model)
+    from wrbus_opt.energy.timetable import block_trip_range
+
+    chunks = block_chunks(tt, spec.draws_per_day, task_bytes)
+    full = [np.atleast_2d(c) for c in charge_kwh]
+    sliced = {}
+    for b0, b1 in chunks:
+        k0, k1 = block_trip_range(tt, b0, b1)
+        sliced[(b0, b1)] = tuple(np.ascontiguousarray(c[:, k0:k1]) for c in full)
+    tasks = []
+    for d, day in enumerate(spec.days):
+        one_day = dataclasses.replace(spec, days=(day,))
+        for blocks in chunks:
+            charges = sliced[blocks]
+            tasks.append(ScoringTask(
+                tt=tt, weather_by_day={day: weather_by_day[day]}, params=params, model=model,
+                spec=one_day, column0=d * spec.draws_per_day, blocks=blocks,
+                policies=tuple(policies), charge_kwh=charges, keep_energies=keep_energies,
+                tables={day: tables[day]},
+            ))  # fmt: skip
+    return tasks
+
+
+@dataclass(frozen=True, eq=False)
+class PolicyScores:
+    """Reduced scores of every scored policy on the whole scenario set.
+
+    ``fail`` per policy ``(V, B, S)`` bool; ``fuel_l`` ``(B, S)``; ``trip_kwh``/``lay_kwh``
+    ``(K, S)`` float64 or None; all keyed by the policy.
+    """
+
+    n_scenarios: int
+    fail: dict[Any, np.ndarray]
+    fuel_l: dict[Any, np.ndarray]
+    trip_kwh: dict[Any, np.ndarray] | None = None
+    lay_kwh: dict[Any, np.ndarray] | None = None
+
+
+def reduce_parts(parts: Iterable[ScoringPart]) -> PolicyScores:
+    """Deterministic reduction: parts ordered by (column, block), concatenated along blocks
+    within a column range and then along scenarios.
+
+    Raises ``ValueError`` unless the parts tile (scenarios x blocks) exactly once with the
+    same policies.
+    """
+    parts = sorted(parts, key=lambda p: (p.column0, p.block0))
+    if not parts:
+        raise ValueError("no scoring parts")
+    pol = parts[0].policies
+    rows: list[list[ScoringPart]] = []
+    col = 0
+    for p in parts:
+        if p.policies != pol:
+            raise ValueError("scoring parts do not tile the scenario set")
+        if rows and p.column0 == rows[-1][0].column0:
+            last = rows[-1][-1]
+            if p.block0 != last.block0 + last.n_blocks or p.n_scenarios != last.n_scenarios:
+                raise ValueError("scoring parts do not tile the blocks")
+            rows[-1].append(p)
+            continue
+        if p.column0 != col or p.block0 != 0:
+            raise ValueError("scoring parts do not tile the scenario set")
+        rows.append([p])
+        col += p.n_scenarios
+    n_blocks = {sum(p.n_blocks for p in r) for r in rows}
+    if len(n_blocks) != 1:
+        raise ValueError("scoring parts do not tile the blocks")
+
+    def cat(get: Callable[[ScoringPart, int], np.ndarray], block_axis: int, s_axis: int) -> dict:
+        return {key: np.concatenate([np.concatenate([get(p, i) for p in r], axis=block_axis)
+                                     for r in rows], axis=s_axis)
+                for i, key in enumerate(pol)}  # fmt: skip
+
+    fail = cat(lambda p, i: np.unpackbits(p.fail_bits[i], axis=-1, count=p.n_scenarios)
+               .astype(bool), 1, 2)  # fmt: skip
+    keep = parts[0].trip_kwh is not None
+    return PolicyScores(
+        n_scenarios=col, fail=fail, fuel_l=cat(lambda p, i: p.fuel_l[i], 0, 1),
+        trip_kwh=cat(lambda p, i: p.trip_kwh[i], 0, 1) if keep else None,
+        lay_kwh=cat(lambda p, i: p.lay_kwh[i], 0, 1) if keep else None,
+    )  # fmt: skip
+
+
+def score_policies(tasks: Sequence[ScoringTask], map_fn: MapFn | None = None) -> PolicyScores:
+    """Run ``tasks`` with ``map_fn`` (default builtin :func:`map`) and reduce them."""
+    run = map if map_fn is None else map_fn
+    return reduce_parts(list(run(score_task, list(tasks))))
+
+
+@dataclass(frozen=True, eq=False)
+class ScoringContext:
+    """The large, read-only inputs every :class:`ScoringTask` of one solve shares."""
+
+    tt: Any
+    weather_by_day: dict[date, Any]
+    params: Any
+    model: Any
+
+
+def _light(task: ScoringTask) -> ScoringTask:
+    """``task`` without its shared inputs (what travels per task to a worker)."""
+    return replace(task, tt=None, weather_by_day={}, params=None, model=None)
+
+
+def score_light_task(task: ScoringTask, ctx: ScoringContext) -> ScoringPart:
+    """:func:`score_task` of a light task with the shared context put back (worker side)."""
+    days = {d: ctx.weather_by_day[d] for d in task.spec.days}
+    return score_task(
+        replace(task, tt=ctx.tt, weather_by_day=days, params=ctx.params, model=ctx.model)
+    )
+
+
+def engine_map_fn(engine: Any) -> MapFn:
+    """A ``map_fn`` running scoring tasks on ``engine`` (:mod:`wrbus_opt.engine`).
+
+    The timetable, weather, parameters and energy model are uploaded to every worker once per
+    call (they are the same objects for every task of a solve); each task then carries only its
+    day, block chunk, weather tables, policies and their charging variants. Results come back
+    in task order, so the reduction -- and the plan -- is identical to the in-process path.
+    """
+
+    def map_fn(fn: Callable, tasks: Any) -> list[Any]:
+        tasks = list(tasks)
+        if fn is not score_task or not tasks or getattr(engine, "client", None) is None:
+            return list(engine.map(fn, tasks))
+        first = tasks[0]
+        same = all(
+            t.tt is first.tt and t.params is first.params and t.model is first.model
+            for t in tasks
+        )  # fmt: skip
+        if not same:
+            return list(engine.map(fn, tasks))
+        weather: dict[date, Any] = {}
+        for t in tasks:
+            weather.update(t.weather_by_day)
+        ctx = ScoringContext(first.tt, weather, first.params, first.model)
+        return list(engine.map(score_light_task, [_light(t) for t in tasks], shared=ctx))
+
+    return map_fn
