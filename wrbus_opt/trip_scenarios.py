@@ -33,14 +33,20 @@ from typing import Any
 
 import numpy as np
 
-from wrbus_opt.energy.moments import DayTables, TripMoments, make_day_tables, trip_moments
+from wrbus_opt.energy.moments import (
+    DayTables,
+    TripMoments,
+    layover_draws,
+    make_day_tables,
+    trip_moments,
+)
 from wrbus_opt.errors import InputError
 from wrbus_opt.scenarios import DEFAULT_TRACTION_CV, ScenarioSpec, _member_index
 
 TRIP_STREAM = 1
 """Third spawn-key entry of the trip streams (the leg-level streams have two entries)."""
 
-TRIP_GROUP = 256
+TRIP_GROUP = 4096
 """Trips per random stream [trips]."""
 
 
@@ -120,18 +126,9 @@ def layover_energy(
     tables: DayTables, leg_noise_scale: float, w: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """``(lay_kwh (K, R), lay_fuel_l (B, R))`` float64: ``max(0, mu + k sd W)`` per layover
-    (the leg-level generator's formula) and each block's layover fuel; ``w`` ``(R, K)``."""
-    from wrbus_opt.energy.legs import check_policy, layover_batch
-
-    heater, buffer = check_policy(tt, heater, buffer)
-    mu, sd, fuel = layover_batch(tt, weather, params, heater, buffer, tables.temp_rh,
-                                 tables.tabs)  # fmt: skip
-    e = mu + float(leg_noise_scale) * sd * w
-    np.maximum(e, 0.0, out=e)
-    n_b = len(tt.block_ids)
-    trip_block = np.asarray(tt.trip_block)
-    lay_fuel = np.stack([np.bincount(trip_block, weights=f, minlength=n_b) for f in fuel], 1)
-    return np.ascontiguousarray(e.T), lay_fuel
+    (the leg-level generator's formula) and each block's layover fuel; ``w`` ``(R, K)``
+    (:func:`~wrbus_opt.energy.moments.layover_draws`)."""
+    return layover_draws(tt, weather, params, heater, buffer, tables, leg_noise_scale, w.T)
 
 
 @dataclass(frozen=True, eq=False)

@@ -5,8 +5,9 @@ A :class:`ScoringTask` is one pure, picklable unit: one service day x one contig
 blocks x a set of policies. It draws its trips' energies once per heater choice
 (:func:`~wrbus_opt.energy.moments.trip_moments` then
 :func:`~wrbus_opt.trip_scenarios.trip_energy`; trip energies do not depend on the buffer),
-the layovers of every policy, runs the simulator kernel on per-trip energies
-(:class:`TripTimetable`: one "leg" per trip, so its failure flags are the kernel's) and returns
+the layovers of every policy (:func:`~wrbus_opt.energy.moments.layover_draws`), runs the
+simulator kernel's SoC recursion on the per-trip energies
+(:func:`~wrbus_opt.simulate.kernel.failures`: the flags of ``simulate``, bit for bit) and returns
 only packed failure bits and per-block fuel (and, for the extensive formulation, the trip and
 layover energies). Random numbers are keyed by (seed, day, draw, trip group), so a task's draws
 are exactly its rows and columns of the whole scenario set whatever the chunking, and
@@ -28,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from wrbus_opt.simulate.kernel import ChargePlan, simulate
+from wrbus_opt.simulate.kernel import ChargePlan, failures, simulate
 
 MapFn = Callable[[Callable[[Any], Any], Iterable[Any]], Iterable[Any]]
 """``map_fn(score_task, tasks)``: results in task order (builtin :func:`map`, a thread pool's
@@ -206,15 +207,9 @@ class ScoringPart:
 
 def score_task(task: ScoringTask) -> ScoringPart:
     """Run one :class:`ScoringTask` (pure; importable for remote executors)."""
-    from wrbus_opt.energy.moments import trip_moments
+    from wrbus_opt.energy.moments import layover_draws, trip_moments
     from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
-    from wrbus_opt.trip_scenarios import (
-        layover_energy,
-        spec_day_tables,
-        traction_cv,
-        trip_energy,
-        trip_normals,
-    )
+    from wrbus_opt.trip_scenarios import spec_day_tables, traction_cv, trip_energy, trip_normals
 
     spec, params = task.spec, task.params
     n_b_all = len(task.tt.block_ids)
@@ -226,7 +221,6 @@ def score_task(task: ScoringTask) -> ScoringPart:
         tables = spec_day_tables(spec, task.weather_by_day, params, task.model)
     vecs = [tuple(v[b0:b1] for v in policy_vectors(pol, n_b_all)) for pol in task.policies]
     charges = [np.atleast_2d(c) for c in task.charge_kwh]
-    ttrip = trip_timetable(tt)
     by_heater: dict[bytes, list[int]] = {}  # trip energies depend on the heater vector only
     for i, (h, _) in enumerate(vecs):
         by_heater.setdefault(h.tobytes(), []).append(i)
@@ -242,14 +236,14 @@ def score_task(task: ScoringTask) -> ScoringPart:
         cols = slice(d * n_r, (d + 1) * n_r)
         w, tab = task.weather_by_day[day], tables[day]
         z, wz = trip_normals(spec.seed, day, range(n_r), k0, n_k)
+        wz = np.ascontiguousarray(wz.T)  # (K_c, R), once for every policy
         for idx in by_heater.values():
             mom = trip_moments(tt, w, params, vecs[idx[0]][0], tab, k, cv)
             trip = trip_energy(mom, z)
             for i in idx:
-                lay, lay_fuel = layover_energy(tt, w, params, *vecs[i], tab, k, wz)
-                f, fu = score_trip_draws(ttrip, TripDraws(trip, lay, mom.fuel_l, lay_fuel),
-                                         charges[i], params)  # fmt: skip
-                fail[i][:, :, cols], fuel[i][:, cols] = f, fu
+                lay, lay_fuel = layover_draws(tt, w, params, *vecs[i], tab, k, wz)
+                fail[i][:, :, cols] = failures(tt, trip, lay, charges[i], params)
+                fuel[i][:, cols] = (0.0 + mom.fuel_l) + lay_fuel  # the kernel's fuel_l
                 if keep:
                     trips[i][:, cols], lays[i][:, cols] = trip, lay
     return ScoringPart(
@@ -383,9 +377,28 @@ def reduce_parts(parts: Iterable[ScoringPart]) -> PolicyScores:
     )  # fmt: skip
 
 
+def thread_map_fn(n_threads: int | None = None) -> MapFn:
+    """A ``map_fn`` running tasks on ``n_threads`` threads of this process (default: one per
+    CPU). The compiled kernels release the GIL; results come back in task order, so they are
+    those of the builtin :func:`map`."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    n = int(n_threads or os.cpu_count() or 1)
+
+    def map_fn(fn: Callable, tasks: Iterable[Any]) -> list[Any]:
+        tasks = list(tasks)
+        if n <= 1 or len(tasks) <= 1:
+            return [fn(t) for t in tasks]
+        with ThreadPoolExecutor(min(n, len(tasks))) as ex:
+            return list(ex.map(fn, tasks))
+
+    return map_fn
+
+
 def score_policies(tasks: Sequence[ScoringTask], map_fn: MapFn | None = None) -> PolicyScores:
-    """Run ``tasks`` with ``map_fn`` (default builtin :func:`map`) and reduce them."""
-    run = map if map_fn is None else map_fn
+    """Run ``tasks`` with ``map_fn`` (default :func:`thread_map_fn`) and reduce them."""
+    run = thread_map_fn() if map_fn is None else map_fn
     return reduce_parts(list(run(score_task, list(tasks))))
 
 

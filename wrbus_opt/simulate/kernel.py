@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from wrbus_opt.errors import InputError
 
@@ -339,6 +340,68 @@ def _soc_recursion(
         last = n_trips[act] == p + 1
         out["soc_end"][act[last]] = soc[act[last]]
     return soc_start, soc_after
+
+
+@njit(cache=True, nogil=True)
+def _failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, cap, s_max, s_min,
+                    out):  # fmt: skip
+    n_s = trip_kwh.shape[1]
+    soc = np.empty(n_s)
+    for v in range(chg.shape[0]):
+        for b in range(first_trip.shape[0]):
+            soc[:] = s_max
+            out[v, b, :] = False
+            for p in range(n_trips[b]):
+                k = first_trip[b] + p
+                lay = has_lay[k]
+                for s in range(n_s):
+                    x = soc[s] - trip_kwh[k, s] / cap
+                    if x < s_min:
+                        out[v, b, s] = True
+                    if lay:
+                        x = x - lay_kwh[k, s] / cap
+                        x = x + chg[v, k] / cap
+                        if x > s_max:
+                            x = s_max
+                    soc[s] = x
+
+
+def failures(
+    tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray, params: Any
+) -> np.ndarray:
+    """The kernel's failure flags from per-trip energies only: ``(V, B, S)`` bool.
+
+    Parameters
+    ----------
+    tt : Timetable
+        ``block_first_trip``, ``block_n_trips``, ``lay_after_trip`` are read.
+    trip_kwh, lay_kwh : numpy.ndarray (K, S) [kWh]
+        Trip energies (sums of their legs) and layover energies.
+    charge_kwh : numpy.ndarray (V, K) [kWh]
+        Charging variants (each a :class:`ChargePlan`'s ``charge_kwh``).
+    params : Parameters
+
+    Notes
+    -----
+    The SoC recursion of :func:`simulate` (paper eqs. soc, fail_prob) with the same float64
+    operations in the same order (``s - E/C``; layover ``min(s_max, s - E_lay/C + E_chg/C)``),
+    compiled and without the SoC, deficit and first-failure outputs: the flags equal
+    ``simulate(...).failed`` bit for bit (``tests/test_kernel.py``).
+    """
+    trip = np.ascontiguousarray(trip_kwh, dtype=np.float64)
+    lay = np.ascontiguousarray(lay_kwh, dtype=np.float64)
+    chg = np.ascontiguousarray(np.atleast_2d(charge_kwh), dtype=np.float64)
+    n_k = len(tt.lay_after_trip)
+    if trip.shape[0] != n_k or lay.shape != trip.shape or chg.shape[1] != n_k:
+        raise InputError("failures", "trip_kwh/lay_kwh/charge_kwh",
+                         f"expected (K, S), (K, S), (V, K) with K = {n_k}")  # fmt: skip
+    out = np.empty((chg.shape[0], len(tt.block_first_trip), trip.shape[1]), dtype=bool)
+    _failure_kernel(
+        np.asarray(tt.block_first_trip, np.int64), np.asarray(tt.block_n_trips, np.int64),
+        trip, lay, chg, np.asarray(tt.lay_after_trip, bool), float(params.battery_usable_kwh),
+        float(params.soc_max), float(params.soc_min), out,
+    )  # fmt: skip
+    return out
 
 
 def trip_sums(

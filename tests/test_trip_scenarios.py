@@ -1,0 +1,289 @@
+"""Trip-level scenario draws (eq. trip_draw): keying shared with the leg-level generator,
+independence of block chunking and day subsets, and statistical agreement with the leg-level
+draws' trip sums."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from datetime import date, datetime
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import wrbus_opt.trip_scenarios as trip_scenarios
+from wrbus_opt.energy.legs import DayWeather, leg_energy, leg_energy_batch, timetable_from_tables
+from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.moments import make_day_tables, trip_moments, truncation_mass_kwh
+from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
+from wrbus_opt.parameters import make_parameters
+from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+from wrbus_opt.trip_scenarios import (
+    draw_trip_scenarios,
+    scenario_realisations,
+    spec_day_tables,
+    trip_normals,
+)
+
+DAY1, DAY2, DAY3 = date(2019, 1, 21), date(2019, 1, 22), date(2019, 2, 3)
+PARAMS = make_parameters({"ffh_thermal_kw": 12.0})  # heater capacity inside the demand range
+
+
+@dataclass(frozen=True)
+class ThreeMembers:
+    """Test ensemble: member factors 0.7, 1.0, 1.4 with factor sd 0.1 each."""
+
+    name: str = "three"
+
+    @property
+    def n_members(self) -> int:
+        return 3
+
+    def cabin_factor(self, temp_c, rh_pct, wind_ms, hour_local):
+        h = np.asarray(temp_c).shape[-1]
+        mean = np.repeat(np.array([[0.7], [1.0], [1.4]]), h, axis=1)
+        return mean, np.full((3, h), 0.1**2)
+
+
+def weather(day, temp_c=-15.0):
+    t0 = np.datetime64(datetime(day.year, day.month, day.day), "h")
+    temp = temp_c + 2.0 * np.sin(np.arange(36) / 5.0)
+    return DayWeather(day, t0 + np.arange(36), temp, np.full(36, 70.0), np.full(36, 3.0))
+
+
+WEATHER = {DAY1: weather(DAY1), DAY2: weather(DAY2, -8.0), DAY3: weather(DAY3, -22.0)}
+
+
+def fleet_tables(n_blocks: int, n_trips: int, n_legs: int, seed: int = 3):
+    """``n_blocks`` blocks of ``n_trips`` trips of ``n_legs`` legs (the last leg of every second
+    trip a deadhead), layovers between trips (copied from tests/test_moments.py)."""
+    rng = np.random.default_rng(seed)
+    legs, trips, lays = [], [], []
+    for b in range(n_blocks):
+        bid = f"B{b:03d}"
+        t = 5 * 3600.0 + 1500.0 * b % (6 * 3600)
+        seq = 0
+        for k in range(n_trips):
+            start = t
+            for i in range(n_legs):
+                dur, dwell = float(rng.integers(90, 600)), float(rng.integers(0, 40))
+                kind = "deadhead" if (i == n_legs - 1 and k % 2 == 1) else "revenue"
+                legs.append((bid, seq, k, kind, t, dur, dwell, float(rng.uniform(0.4, 3.0))))
+                t += dur + dwell
+                seq += 1
+            trips.append((bid, f"{bid}t{k}", k, start, t))
+            if k < n_trips - 1:
+                lay_s = float(rng.integers(300, 1800))
+                lays.append((bid, k, f"T{k % 2}", t, t + lay_s, lay_s))
+                t += lay_s
+    legs = pd.DataFrame(legs, columns=["block_id", "leg_seq", "trip_seq", "kind", "depart_s",
+                                       "duration_s", "dwell_s", "distance_km"])  # fmt: skip
+    trips = pd.DataFrame(trips, columns=["block_id", "trip_id", "trip_seq", "start_s", "end_s"])
+    lays = pd.DataFrame(lays, columns=["block_id", "after_trip_seq", "terminal_id", "start_s",
+                                       "end_s", "duration_s"])  # fmt: skip
+    blocks = pd.DataFrame({"block_id": [f"B{b:03d}" for b in range(n_blocks)]})
+    terminals = pd.DataFrame({"terminal_id": ["T0", "T1"]})
+    return blocks, trips, legs, lays, terminals
+
+
+def spec(days=(DAY1,), draws=6, seed=7, realised=False, noise=1.5, sd_c=1.5):
+    return ScenarioSpec(tuple(days), draws, seed, sd_c, noise, realised)
+
+
+def policy(n_b):
+    heater = np.arange(n_b) % 3 != 1
+    return heater, np.where(heater, 1.1, 1.0)
+
+
+FIELDS = ("trip_kwh", "lay_kwh", "leg_fuel_l", "lay_fuel_l", "day_index", "temp_offset_c",
+          "member")  # fmt: skip
+
+
+# keying ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("realised", [False, True])
+def test_realisations_equal_leg_level_offsets_and_members(realised):
+    tt = timetable_from_tables(*fleet_tables(2, 2, 2))
+    sp = spec(days=(DAY1, DAY2, DAY3), draws=40, realised=realised)
+    model = ThreeMembers()
+    d = draw_scenarios(tt, WEATHER, PARAMS, model, sp, *policy(tt.n_blocks))
+    offs, mems = scenario_realisations(sp, model.n_members)
+    np.testing.assert_array_equal(offs, d.temp_offset_c)
+    np.testing.assert_array_equal(mems, d.member)
+    assert mems.dtype.kind == "i" and set(np.unique(mems)) == {0, 1, 2}
+    if realised:
+        assert np.all(offs == 0.0)
+    else:
+        assert np.std(offs) > 0.5
+    for di in range(3):
+        o, m = scenario_realisations(sp, model.n_members, di)
+        np.testing.assert_array_equal(o, d.temp_offset_c[d.day_index == di])
+        np.testing.assert_array_equal(m, d.member[d.day_index == di])
+    # the trip-level draws carry the same realisations
+    t = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, *policy(tt.n_blocks))
+    np.testing.assert_array_equal(t.temp_offset_c, d.temp_offset_c)
+    np.testing.assert_array_equal(t.member, d.member)
+    np.testing.assert_array_equal(t.day_index, d.day_index)
+
+
+# chunking and subsets ----------------------------------------------------------------------
+
+
+def _assert_rows(part, whole, k0, k1, b0, b1, cols=slice(None)):
+    np.testing.assert_array_equal(part.trip_kwh, whole.trip_kwh[k0:k1, cols])
+    np.testing.assert_array_equal(part.lay_kwh, whole.lay_kwh[k0:k1, cols])
+    np.testing.assert_array_equal(part.leg_fuel_l, whole.leg_fuel_l[b0:b1, cols])
+    np.testing.assert_array_equal(part.lay_fuel_l, whole.lay_fuel_l[b0:b1, cols])
+    np.testing.assert_array_equal(part.temp_offset_c, whole.temp_offset_c[cols])
+    np.testing.assert_array_equal(part.member, whole.member[cols])
+
+
+def test_block_chunk_equals_rows_of_whole_small_groups(monkeypatch):
+    monkeypatch.setattr(trip_scenarios, "TRIP_GROUP", 2)
+    tt = timetable_from_tables(*fleet_tables(7, 3, 2))
+    sp = spec(days=(DAY1, DAY2), draws=5)
+    model = ThreeMembers()
+    heater, buffer = policy(tt.n_blocks)
+    whole = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, heater, buffer)
+    tables = spec_day_tables(sp, WEATHER, PARAMS, model)
+    for b0, b1 in ((1, 3), (2, 7), (0, 1), (5, 6), (0, 7)):
+        k0, k1 = block_trip_range(tt, b0, b1)
+        assert k0 % 2 == 1 or k1 % 2 == 1 or (b0, b1) in ((0, 7), (0, 1))  # odd edges
+        part_tt = timetable_blocks(tt, b0, b1)
+        for tabs in (None, tables):
+            part = draw_trip_scenarios(part_tt, WEATHER, PARAMS, model, sp, heater[b0:b1],
+                                       buffer[b0:b1], tables=tabs, trip0=k0)  # fmt: skip
+            _assert_rows(part, whole, k0, k1, b0, b1)
+    # the whole timetable with precomputed tables is the same as without
+    again = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, heater, buffer, tables=tables)
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(again, f), getattr(whole, f), err_msg=f)
+    # a chunk drawn with the wrong trip0 is not the same (the keying really is by global trip)
+    k0, k1 = block_trip_range(tt, 2, 7)
+    wrong = draw_trip_scenarios(timetable_blocks(tt, 2, 7), WEATHER, PARAMS, model, sp,
+                                heater[2:7], buffer[2:7], trip0=0)  # fmt: skip
+    assert not np.array_equal(wrong.trip_kwh, whole.trip_kwh[k0:k1])
+
+
+def test_block_chunk_straddling_default_trip_group():
+    g = trip_scenarios.TRIP_GROUP  # the shipped group size, whatever it is
+    b_mid = g // 5
+    tt = timetable_from_tables(*fleet_tables(b_mid + 3, 5, 2))
+    sp = spec(days=(DAY1, DAY3), draws=3)
+    model = PhysicsModel(gain=1.1)
+    heater, buffer = policy(tt.n_blocks)
+    whole = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, heater, buffer)
+    b0, b1 = b_mid - 1, b_mid + 2
+    k0, k1 = block_trip_range(tt, b0, b1)
+    assert k0 < g < k1
+    part = draw_trip_scenarios(timetable_blocks(tt, b0, b1), WEATHER, PARAMS, model, sp,
+                               heater[b0:b1], buffer[b0:b1], trip0=k0)  # fmt: skip
+    _assert_rows(part, whole, k0, k1, b0, b1)
+
+
+def test_day_and_draw_subsets_equal_columns():
+    tt = timetable_from_tables(*fleet_tables(4, 3, 2))
+    model = ThreeMembers()
+    pol = policy(tt.n_blocks)
+    n_k, n_b = tt.n_trips, tt.n_blocks
+    whole = draw_trip_scenarios(tt, WEATHER, PARAMS, model, spec(days=(DAY1, DAY2, DAY3)), *pol)
+    sub = draw_trip_scenarios(tt, WEATHER, PARAMS, model, spec(days=(DAY3, DAY1)), *pol)
+    _assert_rows(sub, whole, 0, n_k, 0, n_b, cols=np.r_[12:18, 0:6])
+    np.testing.assert_array_equal(sub.day_index, np.repeat([0, 1], 6))
+    fewer = draw_trip_scenarios(tt, WEATHER, PARAMS, model, spec(days=(DAY2,), draws=4), *pol)
+    _assert_rows(fewer, whole, 0, n_k, 0, n_b, cols=slice(6, 10))
+
+
+def test_same_seed_same_draws_other_seed_different():
+    tt = timetable_from_tables(*fleet_tables(3, 3, 2))
+    model = ThreeMembers()
+    pol = policy(tt.n_blocks)
+    sp = spec(days=(DAY1, DAY2), draws=8)
+    a = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, *pol)
+    b = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, *pol)
+    c = draw_trip_scenarios(tt, WEATHER, PARAMS, model, spec(days=(DAY1, DAY2), draws=8,
+                                                             seed=8), *pol)  # fmt: skip
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    assert not np.array_equal(a.trip_kwh, c.trip_kwh)
+    assert not np.array_equal(a.lay_kwh, c.lay_kwh)
+    assert not np.array_equal(a.temp_offset_c, c.temp_offset_c)
+    # within a seed every (scenario, trip) gets its own normal
+    assert len(np.unique(a.trip_kwh)) == a.trip_kwh.size
+
+
+# statistics --------------------------------------------------------------------------------
+
+
+def test_trip_draws_agree_with_leg_level_trip_sums():
+    tt = timetable_from_tables(*fleet_tables(6, 4, 3, seed=9))
+    n_k, n_b, r = tt.n_trips, tt.n_blocks, 150
+    sp = spec(days=(DAY1, DAY3), draws=r, seed=21)
+    model = ThreeMembers()
+    heater, buffer = policy(n_b)
+    legs = draw_scenarios(tt, WEATHER, PARAMS, model, sp, heater, buffer)
+    trips = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, heater, buffer)
+    np.testing.assert_array_equal(trips.temp_offset_c, legs.temp_offset_c)
+    np.testing.assert_array_equal(trips.member, legs.member)
+    e_leg = np.add.reduceat(legs.leg_kwh, tt.trip_first_leg, axis=0, dtype=np.float64)
+    mean, var = np.empty((n_k, sp.n_scenarios)), np.empty((n_k, sp.n_scenarios))
+    lay_mu, lay_sd = np.ones_like(mean), np.ones_like(mean)
+    for d, day in enumerate(sp.days):
+        cols = slice(d * r, (d + 1) * r)
+        offs, mems = legs.temp_offset_c[cols], legs.member[cols]
+        tab = make_day_tables(WEATHER[day], PARAMS, model, offs, mems)
+        mom = trip_moments(tt, WEATHER[day], PARAMS, heater, tab, sp.leg_noise_scale,
+                           PARAMS.traction_cv)  # fmt: skip
+        mean[:, cols], var[:, cols] = mom.mean_kwh, mom.var_kwh2
+        # truncation at zero is negligible here: what it adds to a trip's standardized
+        # residual is far below the Monte Carlo error of the checks below
+        be = leg_energy_batch(tt, WEATHER[day], PARAMS, model, heater, buffer, offs, mems)
+        sd_leg = np.hypot(sp.leg_noise_scale * be.cabin_sd_kwh.astype(float),
+                          PARAMS.traction_cv * be.traction_kwh.astype(float))  # fmt: skip
+        trunc = truncation_mass_kwh(be.total_kwh.astype(float), sd_leg)  # (R, L)
+        trunc_trip = np.add.reduceat(trunc, tt.trip_first_leg, axis=1).T
+        assert np.max(trunc_trip / np.sqrt(mom.var_kwh2)) < 1e-3 / math.sqrt(n_k * sp.n_scenarios)
+        # the trip-level draws are eq. trip_draw with the trip_normals of the keying
+        z, w = trip_normals(sp.seed, day, range(r), 0, n_k)
+        np.testing.assert_allclose(trips.trip_kwh[:, cols], mom.mean_kwh + np.sqrt(
+            mom.var_kwh2) * z.T, rtol=1e-13)  # fmt: skip
+        lay = np.maximum(be.lay_kwh + sp.leg_noise_scale * be.lay_sd_kwh * w, 0.0)
+        lay_mu[:, cols], lay_sd[:, cols] = be.lay_kwh.T, sp.leg_noise_scale * be.lay_sd_kwh.T
+        np.testing.assert_allclose(trips.lay_kwh[:, cols], lay.T, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(trips.leg_fuel_l[:, cols], mom.fuel_l, rtol=1e-12)
+    assert np.all(var > 0) and np.all(np.unique(legs.member) == [0, 1, 2])
+    n = n_k * sp.n_scenarios
+    assert n >= 5000
+    for e in (e_leg, trips.trip_kwh):
+        res = ((e - mean) / np.sqrt(var)).ravel()
+        assert abs(res.mean()) < 4.0 / math.sqrt(n)
+        # sample variance of n iid N(0, 1): sd sqrt(2 / (n - 1))
+        assert abs(res.var(ddof=1) - 1.0) < 4.0 * math.sqrt(2.0 / (n - 1))
+        # and normal tails: fraction beyond 2 sd (p = 0.0455, binomial sd)
+        p2 = math.erfc(2.0 / math.sqrt(2.0))
+        assert abs(np.mean(np.abs(res) > 2.0) - p2) < 4.0 * math.sqrt(p2 * (1 - p2) / n)
+    # per-trip means: paired by scenario (same offset, member), the difference has mean 0 and
+    # variance 2 V_ks per scenario
+    diff = (e_leg - trips.trip_kwh).mean(axis=1)
+    se = np.sqrt(2.0 * var.sum(axis=1)) / sp.n_scenarios
+    np.testing.assert_array_less(np.abs(diff), 4.0 * se)
+    # the shared offset/member spread dominates the per-trip means' sampling error unpaired
+    assert np.all(e_leg.std(axis=1) > 2.0 * np.sqrt(var.mean(axis=1)))
+    # heater fuel: means at (o, m) on both paths; layover fuel from the same float64 code
+    np.testing.assert_allclose(trips.leg_fuel_l, legs.leg_fuel_l, rtol=1e-5)
+    np.testing.assert_allclose(trips.lay_fuel_l, legs.lay_fuel_l, rtol=1e-12)
+    assert trips.leg_fuel_l[heater].min() > 0 and np.all(trips.leg_fuel_l[~heater] == 0)
+    # layovers: same formula, different normals: both standardized residuals ~ N(0, 1)
+    lay = tt.lay_after_trip
+    # selected on (mu, sd) only, not on the draws: sd > 0 (heater layovers far below capacity
+    # have none) and the truncation at zero negligible
+    noisy = lay[:, None] & (lay_sd > 0.0) & (lay_mu > 6.0 * lay_sd)
+    n_lay = int(noisy.sum())
+    assert n_lay > 2000
+    for e in (legs.lay_kwh, trips.lay_kwh):
+        res = (e[noisy] - lay_mu[noisy]) / lay_sd[noisy]
+        assert abs(res.mean()) < 4.0 / math.sqrt(n_lay)
+        assert abs(res.var(ddof=1) - 1.0) < 4.0 * math.sqrt(2.0 / (n_lay - 1))
+    assert np.all(trips.lay_kwh[~lay] == 0.0)
