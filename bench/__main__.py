@@ -51,6 +51,7 @@ SCRIPTS = (
            ("--blocks", "400", "--draws", "100", "--options", "8", "--chunks", "4")),
     Script("frontier", "bench_frontier.py", "results_frontier.json", (), ("--quick",)),
     Script("policy", "bench_policy.py", "results_policy.json", (), ("--quick",)),
+    Script("trip_draws", "bench_trip_draws.py", "results_trip_draws.json", (), ("--quick",)),
 )  # fmt: skip
 
 

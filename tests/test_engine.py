@@ -72,15 +72,36 @@ def data() -> Counted:
     return Counted(np.random.default_rng(1).standard_normal((4000, 64)))
 
 
-def test_in_process_is_builtin_map(data: Counted) -> None:
-    eng = make_engine()
+@pytest.mark.parametrize("threads", [1, 3])
+def test_in_process_equals_builtin_map(data: Counted, threads: int) -> None:
+    eng = make_engine(threads=threads)
     assert eng.n_workers == 1 and eng.kind == "in-process" and eng.client is None
+    assert eng.threads == threads
     tasks = _tasks(4000, 5)
     got = eng.map(score, tasks, shared=data)
     want = [score(t, data) for t in tasks]
     for (a, _), (b, _) in zip(got, want, strict=True):
         np.testing.assert_array_equal(a, b)
     assert eng.map(abs, [-1, 2, -3]) == [1, 2, 3]
+
+
+def test_in_process_threads_run_concurrently_in_task_order() -> None:
+    import threading
+    import time
+
+    barrier = threading.Barrier(3, timeout=10)  # deadlocks (BrokenBarrierError) unless 3 run at once
+
+    def wait_then_return(i: int) -> tuple[int, int]:
+        time.sleep(0.01 * (3 - i))  # later tasks finish first
+        barrier.wait()
+        return i, threading.get_ident()
+
+    got = make_engine(threads=3).map(wait_then_return, [0, 1, 2])
+    assert [i for i, _ in got] == [0, 1, 2]
+    assert len({t for _, t in got}) == 3
+    assert make_engine().threads == (os.cpu_count() or 1)
+    with pytest.raises(InputError, match="threads"):
+        make_engine(threads=0)
 
 
 def test_cluster_identical_to_in_process(cluster: Engine, data: Counted) -> None:
@@ -124,9 +145,9 @@ def test_single_thread_env_on_workers(cluster: Engine) -> None:
     assert set(env.values()) == {"1"}
 
 
-@pytest.mark.parametrize("where", ["in-process", "cluster"])
+@pytest.mark.parametrize("where", ["in-process", "threads", "cluster"])
 def test_task_error_carries_index(where: str, cluster: Engine) -> None:
-    eng = cluster if where == "cluster" else make_engine()
+    eng = {"cluster": cluster, "threads": make_engine(threads=2)}.get(where, make_engine(threads=1))
     with pytest.raises(TaskError) as info:
         eng.map(fail_at_three, range(6))
     assert info.value.index == 3

@@ -260,8 +260,11 @@ def test_truncation_mass_closed_forms():
     from scipy import integrate
 
     for m, s in ((0.3, 0.4), (-0.2, 1.5), (1.0, 0.5)):
-        pdf = lambda x, m=m, s=s: math.exp(-0.5 * ((x - m) / s) ** 2) / (s * math.sqrt(2 * math.pi))  # noqa: E731, E501
-        ref, _ = integrate.quad(lambda x, pdf=pdf: -x * pdf(x), -np.inf, 0.0, epsabs=1e-14)
+
+        def neg_part(x, m=m, s=s):
+            return -x * math.exp(-0.5 * ((x - m) / s) ** 2) / (s * math.sqrt(2 * math.pi))
+
+        ref, _ = integrate.quad(neg_part, -np.inf, 0.0, epsabs=1e-14)
         assert truncation_mass_kwh(np.array([m]), np.array([s]))[0] == pytest.approx(ref, 1e-9)
 
 

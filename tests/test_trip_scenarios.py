@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 import wrbus_opt.trip_scenarios as trip_scenarios
-from wrbus_opt.energy.legs import DayWeather, leg_energy, leg_energy_batch, timetable_from_tables
+from wrbus_opt.energy.legs import DayWeather, leg_energy_batch, timetable_from_tables
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.energy.moments import make_day_tables, trip_moments, truncation_mass_kwh
 from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks

@@ -2,7 +2,8 @@
 
 ``make_engine(workers, scheduler)`` picks where tasks run:
 
-- neither: in-process, the builtin ``map`` (today's path, no Dask import);
+- neither: in-process (no Dask import), tasks on ``threads`` threads of this process (default
+  one per CPU; the scoring kernels are compiled and release the GIL), results in task order;
 - ``workers=N``: a ``dask.distributed.LocalCluster`` of N single-threaded worker processes on
   loopback (dashboard off, logs silenced);
 - ``scheduler="tcp://HOST:PORT"``: an existing Dask cluster.
@@ -139,16 +140,21 @@ class Engine:
     ----------
     n_workers : int
         Worker processes (1 in-process).
+    threads : int
+        Threads running in-process tasks (ignored on a cluster).
     kind : str
         ``in-process``, ``local-cluster`` or ``scheduler``.
     uploads : int
         Number of shared-data uploads (scatters) made so far.
     """
 
-    def __init__(self, client: Any = None, cluster: Any = None, progress: bool = False) -> None:
+    def __init__(
+        self, client: Any = None, cluster: Any = None, progress: bool = False, threads: int = 1
+    ) -> None:
         self.client = client
         self.cluster = cluster
         self.progress = progress
+        self.threads = max(1, int(threads))
         self.uploads = 0
         if client is None:
             self.kind = "in-process"
@@ -212,22 +218,48 @@ class Engine:
         InputError
             A task raised InputError (message ends with ``(task i)``).
         """
-        from tqdm.auto import tqdm
 
         tasks = list(tasks)
         if self.client is None:
             value = shared.value if isinstance(shared, Shared) else shared
-            out = []
-            for i, task in enumerate(tqdm(tasks, desc=desc, disable=not self.progress)):
-                try:
-                    out.append(fn(task) if value is _NO_SHARED else fn(task, value))
-                except Exception as exc:
-                    raise _as_task_error(i, exc) from exc
-            return out
+            return self._map_local(fn, tasks, value, desc)
         handle = None
         if shared is not _NO_SHARED:
             handle = shared if isinstance(shared, Shared) else self.share(shared)
         return self._map_remote(fn, tasks, handle, desc, owned=not isinstance(shared, Shared))
+
+    def _map_local(self, fn: Callable, tasks: list, value: Any, desc: str | None) -> list[Any]:
+        from concurrent.futures import ThreadPoolExecutor
+
+        from tqdm.auto import tqdm
+
+        def call(task: Any) -> Any:
+            return fn(task) if value is _NO_SHARED else fn(task, value)
+
+        out: list[Any] = []
+        bar = tqdm(total=len(tasks), desc=desc, disable=not self.progress)
+        try:
+            if self.threads <= 1 or len(tasks) <= 1:
+                for i, task in enumerate(tasks):
+                    try:
+                        out.append(call(task))
+                    except Exception as exc:
+                        raise _as_task_error(i, exc) from exc
+                    bar.update(1)
+                return out
+            with ThreadPoolExecutor(min(self.threads, len(tasks))) as ex:
+                futures = [ex.submit(call, t) for t in tasks]
+                for i, fut in enumerate(futures):  # in task order
+                    try:
+                        out.append(fut.result())
+                    except Exception as exc:
+                        for f in futures[i + 1 :]:
+                            f.cancel()
+                        raise _as_task_error(i, exc) from exc
+                    bar.update(1)
+            return out
+        finally:
+            bar.close()
 
     def _map_remote(
         self, fn: Callable, tasks: list, handle: Shared | None, desc: str | None, owned: bool
@@ -319,8 +351,10 @@ def make_engine(
     scheduler: str | None = None,
     progress: bool = False,
     connect_timeout_s: float = 10.0,
+    threads: int | None = None,
 ) -> Engine:
-    """The engine for ``--workers N`` / ``--scheduler tcp://HOST:PORT`` (neither: in-process).
+    """The engine for ``--workers N`` / ``--scheduler tcp://HOST:PORT`` (neither: in-process
+    on ``threads`` threads, default one per CPU).
 
     Raises
     ------
@@ -332,7 +366,10 @@ def make_engine(
     if scheduler is not None:
         return Engine(client=_connect(str(scheduler), connect_timeout_s), progress=progress)
     if workers is None:
-        return Engine(progress=progress)
+        n = (os.cpu_count() or 1) if threads is None else threads
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise InputError("--threads", None, f"expected an integer >= 1, got {threads!r}")
+        return Engine(progress=progress, threads=n)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError("--workers", None, f"expected an integer >= 1, got {workers!r}")
     cluster, client = _local_cluster(workers)

@@ -66,6 +66,16 @@ class DayTables:
                          {k: v[r0:r1] for k, v in self.tabs.items()}, self.with_sd)  # fmt: skip
 
 
+def _check_tables(tables: DayTables, weather: DayWeather, what: str) -> None:
+    """The compiled loops index the tables by the weather's hours: their shapes must agree."""
+    from wrbus_opt.errors import InputError
+
+    shape = np.shape(tables.tabs["k"])
+    if len(shape) != 2 or shape[1] != weather.hours or shape[0] != tables.n_realisations:
+        raise InputError(what, "tables", f"expected (R, {weather.hours}) tables of this day's "
+                         f"weather, got {shape}")  # fmt: skip
+
+
 def make_day_tables(
     weather: DayWeather, params: Any, model: Any, temp_offset_c: np.ndarray, member: np.ndarray
 ) -> DayTables:
@@ -178,6 +188,7 @@ def trip_moments(
     same trips. The result does not depend on how the timetable's blocks are chunked.
     """
     heater, _ = check_policy(tt, heater, np.ones(len(tt.block_ids)))
+    _check_tables(tables, weather, "trip_moments")
     tabs = tables.tabs
     const = _leg_constants(tt, weather, params, heater, float(tabs["k"].max()))
     pl = const["per_leg"]
@@ -296,6 +307,7 @@ def layover_draws(
     from wrbus_opt.energy.legs import _hour_index
 
     heater, buffer = check_policy(tt, heater, buffer)
+    _check_tables(tables, weather, "layover_draws")
     occ_lay = getattr(params, "layover_occupants", LAYOVER_OCCUPANTS)
     lay = np.asarray(tt.lay_after_trip, dtype=bool)
     trip_block = np.asarray(tt.trip_block, dtype=np.int64)

@@ -231,6 +231,9 @@ def timetable_from_instance(inst: Any) -> Timetable:
 
 def block_trip_range(tt: Timetable, b0: int, b1: int) -> tuple[int, int]:
     """``(k0, k1)``: the trips of blocks ``b0 .. b1 - 1`` are ``k0 .. k1 - 1``."""
+    n_b = len(tt.block_ids)
+    if not (0 <= b0 < b1 <= n_b):
+        raise InputError("timetable", "blocks", f"expected 0 <= b0 < b1 <= {n_b}, got {b0}, {b1}")
     first, n = np.asarray(tt.block_first_trip), np.asarray(tt.block_n_trips)
     return int(first[b0]), int(first[b1 - 1] + n[b1 - 1])
 
@@ -241,9 +244,6 @@ def timetable_blocks(tt: Timetable, b0: int, b1: int) -> Timetable:
     Legs and trips are contiguous per block, so every array is a slice (offsets shifted);
     terminals keep the full ``terminal_ids`` and their indices.
     """
-    n_b = len(tt.block_ids)
-    if not (0 <= b0 < b1 <= n_b):
-        raise InputError("timetable", "blocks", f"expected 0 <= b0 < b1 <= {n_b}, got {b0}, {b1}")
     k0, k1 = block_trip_range(tt, b0, b1)
     l0, l1 = int(tt.trip_first_leg[k0]), int(tt.trip_last_leg[k1 - 1]) + 1
     legs, trips = slice(l0, l1), slice(k0, k1)
