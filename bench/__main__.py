@@ -48,7 +48,7 @@ SCRIPTS = (
     Script("menu_vs_extensive", "bench_menu_vs_extensive.py", "results_menu_vs_extensive.json",
            (), ("--quick",)),
     Script("dask", "bench_dask.py", "results_dask.json", (),
-           ("--blocks", "400", "--draws", "100", "--options", "8", "--chunks", "4")),
+           ("--blocks", "300", "--days", "1", "--draws", "60")),
     Script("frontier", "bench_frontier.py", "results_frontier.json", (), ("--quick",)),
     Script("policy", "bench_policy.py", "results_policy.json", (), ("--quick",)),
     Script("trip_draws", "bench_trip_draws.py", "results_trip_draws.json", (), ("--quick",)),

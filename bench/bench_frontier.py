@@ -2,8 +2,15 @@
 
 Runs ``wrbus_opt.optimise.api.frontier_instance(INSTANCE, out_dir=tmp)`` (10 alphas, default
 energy model and scenario settings) and records its wall time and the process's peak RSS. The
-scoring tasks are run through a timing ``map_fn`` (builtin :func:`map` inside), so the time of
-the in-sample and out-of-sample scoring is reported too.
+scoring tasks are run through a timing ``map_fn`` (the default in-process path inside: one
+thread per CPU; or ``--workers N``: a LocalCluster), so the time of the in-sample and
+out-of-sample scoring is reported too.
+
+``--replicate N``: the frontier of a scale-test instance of ``N`` blocks resampled from
+INSTANCE (``wrbus instance replicate INSTANCE --blocks N --seed 7``, built in a temporary
+folder; issue 6's 6,600-block figure, target < 15 min and peak memory < 8 GB). Its baseline is
+the streamed re-simulation of one plan (the whole-fleet direct re-draw would hold every
+scenario's trips at once), checked equal to the frontier's lookup.
 
 Baseline (same run): the previous implementation re-drew and re-simulated every checked plan
 and fixed policy on the whole out-of-sample set (``simulate_policy`` on ``draw_oos``). One such
@@ -29,7 +36,6 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-import numpy as np
 from _common import machine, write_results
 
 from wrbus_opt.optimise import api
@@ -41,91 +47,131 @@ TARGET_S = 180.0
 
 
 class TimedMap:
-    """``map_fn`` that runs tasks in process and sums their wall time by scenario seed."""
+    """``map_fn`` around another one that sums the wall time of its calls by scenario seed."""
 
-    def __init__(self) -> None:
+    def __init__(self, inner) -> None:
+        self.inner = inner
         self.seconds: dict[int, float] = {}
         self.tasks: dict[int, int] = {}
 
     def __call__(self, fn, tasks):
-        out = []
-        for t in tasks:
-            t0 = time.perf_counter()
-            out.append(fn(t))
-            seed = int(t.spec.seed)
+        tasks = list(tasks)
+        t0 = time.perf_counter()
+        out = list(self.inner(fn, tasks))
+        if tasks:
+            seed = int(tasks[0].spec.seed)
             self.seconds[seed] = self.seconds.get(seed, 0.0) + time.perf_counter() - t0
-            self.tasks[seed] = self.tasks.get(seed, 0) + 1
+            self.tasks[seed] = self.tasks.get(seed, 0) + len(tasks)
         return out
 
 
+def _peak_rss_mb(engine) -> tuple[float, float]:
+    """(this process's peak RSS, the sum of the workers' peak RSS) [MB] (ru_maxrss)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if getattr(engine, "client", None) is None:
+        return own, 0.0
+    peaks = engine.client.run(
+        lambda: __import__("resource").getrusage(__import__("resource").RUSAGE_SELF).ru_maxrss)
+    return own, sum(peaks.values()) / 1024.0
+
+
 def main() -> None:
+    from wrbus_opt.data.replicate import replicate_instance
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("instance", nargs="?", default=str(REPO / "instances" / "durham"))
     ap.add_argument("--quick", action="store_true", help="two alphas (0.1, 0) instead of 10")
+    ap.add_argument("--replicate", type=int, default=None, metavar="N",
+                    help="frontier of INSTANCE replicated to N blocks (seed 7)")
+    ap.add_argument("--workers", type=int, default=None, help="LocalCluster of N workers")
+    ap.add_argument("--out", default=None, help="results JSON (default bench/results_frontier"
+                    ".json, with --replicate bench/results_frontier_scale.json)")
     args = ap.parse_args()
     alphas = (0.1, 0.0) if args.quick else api.DEFAULT_ALPHAS
-    timed = TimedMap()
-    with tempfile.TemporaryDirectory() as tmp:
+    default_out = "results_frontier_scale.json" if args.replicate else "results_frontier.json"
+    out = Path(args.out) if args.out else REPO / "bench" / default_out
+    with tempfile.TemporaryDirectory(prefix="wrbus-bench-") as tmp:
+        instance = Path(args.instance)
+        if args.replicate:
+            t0 = time.perf_counter()
+            instance = replicate_instance(instance, args.replicate, 7, Path(tmp) / "replica")
+            print(f"replicated to {args.replicate} blocks in {time.perf_counter() - t0:.1f} s",
+                  flush=True)  # fmt: skip
+        records = run(instance, alphas, args, Path(tmp) / "out")
+    write_results(out, records)
+    print(json.dumps(records, indent=2))
+
+
+def run(instance: Path, alphas, args, out_dir: Path) -> list[dict]:
+    from wrbus_opt.engine import make_engine
+    from wrbus_opt.optimise.scoring import engine_map_fn
+
+    label = f"rep{args.replicate}" if args.replicate else instance.name
+    with make_engine(workers=args.workers) as engine:
+        timed = TimedMap(engine_map_fn(engine))
         t0 = time.perf_counter()
-        table, plans, fixed = api.frontier_instance(args.instance, alphas, out_dir=tmp,
+        table, plans, fixed = api.frontier_instance(instance, alphas, out_dir=out_dir,
                                                     progress=False, map_fn=timed)  # fmt: skip
         total_s = time.perf_counter() - t0
-        written = sorted(os.listdir(tmp))
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        own_mb, workers_mb = _peak_rss_mb(engine)
+    written = sorted(os.listdir(out_dir))
     seeds = sorted(timed.seconds)
     in_s, oos_s = timed.seconds[seeds[0]], timed.seconds[seeds[-1]]
     n_checked = int(sum(p.choice is not None for p in plans)) + len(fixed)
-
-    # baseline: one direct re-simulation of a plan on the whole out-of-sample set
-    prep = api.prepare(args.instance)
-    plan = min((p for p in plans if p.choice is not None and p.alpha > 0), key=lambda p: p.alpha)
-    t1 = time.perf_counter()
-    h, b, oc, terms = plan_policy(prep.menu, plan.choice)
-    direct = simulate_policy(prep.tt, prep.draw_oos, prep.inst.params, h, b, oc, terms).failed
-    direct_s = time.perf_counter() - t1
-    bound = oos_bound(direct, RiskSpec(plan.risk_measure, plan.alpha, plan.joint_k))
-    t2 = time.perf_counter()
-    streamed = prep.oos.simulate_plan(plan.choice)  # the single-solve path (no lookup)
-    streamed_s = time.perf_counter() - t2
-    baseline_s = total_s - oos_s + n_checked * direct_s
     common = {"machine": machine(), "date": datetime.now(UTC).isoformat(timespec="seconds")}
-    records = [
+    target_s, target_mb = (900.0, 8192.0) if args.replicate else (TARGET_S, None)
+
+    # baseline: one re-simulation of a plan on the whole out-of-sample set
+    prep = api.prepare(instance, keep_energies=False)
+    plan = min((p for p in plans if p.choice is not None and p.alpha > 0), key=lambda p: p.alpha)
+    spec = RiskSpec(plan.risk_measure, plan.alpha, plan.joint_k)
+    t1 = time.perf_counter()
+    if args.replicate:
+        direct = prep.oos.simulate_plan(plan.choice)  # streamed, chunked by day x block
+    else:
+        h, b, oc, terms = plan_policy(prep.menu, plan.choice)
+        direct = simulate_policy(prep.tt, prep.draw_oos, prep.inst.params, h, b, oc, terms).failed
+    direct_s = time.perf_counter() - t1
+    bound = oos_bound(direct, spec)
+    baseline_s = total_s - oos_s + n_checked * direct_s
+    peak_mb = own_mb + workers_mb
+    return [
         {
-            "name": f"frontier_wall_s_{Path(args.instance).name}_{len(alphas)}_alphas",
+            "name": f"frontier_wall_s_{label}_{len(alphas)}_alphas",
             "value": total_s, "unit": "s",
-            "baseline": baseline_s, "ratio": baseline_s / total_s, "target_s": TARGET_S,
-            "meets_target": total_s < TARGET_S,
+            "baseline": baseline_s, "ratio": baseline_s / total_s, "target_s": target_s,
+            "meets_target": total_s < target_s,
             "in_sample_scoring_s": in_s, "oos_scoring_s": oos_s,
             "scoring_tasks": {"in_sample": timed.tasks[seeds[0]], "oos": timed.tasks[seeds[-1]]},
-            "plans_checked_oos": n_checked,
+            "plans_checked_oos": n_checked, "engine": engine.kind, "workers": args.workers,
+            "blocks": len(prep.tt.block_ids), "legs": len(prep.tt.leg_block),
             "n_scenarios_oos": int(prep.oos.n_scenarios), "n_options": int(prep.menu.fail.shape[0]),
             "statuses": list(table["status"]),
             "files_written": len(written),
-            "baseline_is": "same run: frontier minus its OOS scoring + one direct OOS "
-                           "re-simulation (draw_oos + kernel) per checked plan/fixed policy",
+            "baseline_is": "same run: frontier minus its OOS scoring + one re-simulation of a plan "
+                           "on the whole OOS set per checked plan/fixed policy",
             **common,
         },
         {
-            "name": "frontier_peak_rss_mb", "value": peak_mb, "unit": "MB",
-            "baseline": None, "ratio": None,
-            "note": "ru_maxrss of the process after the frontier (before the baseline run)",
+            "name": f"frontier_peak_rss_mb_{label}", "value": peak_mb, "unit": "MB",
+            "baseline": None, "ratio": None, "target_mb": target_mb,
+            "meets_target": None if target_mb is None else peak_mb < target_mb,
+            "process_mb": own_mb, "workers_mb": workers_mb,
+            "note": "ru_maxrss of the process (plus its Dask workers) after the frontier",
             **common,
         },
         {
-            "name": "oos_direct_resimulation_one_plan_s", "value": direct_s, "unit": "s",
+            "name": f"oos_resimulation_one_plan_s_{label}", "value": direct_s, "unit": "s",
             "baseline": None, "ratio": None,
-            "frontier_bound_equals_direct": bool(
+            "frontier_bound_equals_resimulation": bool(
                 bound.failure == plan.out_of_sample_failure
                 and bound.ci_high == plan.out_of_sample_ci_high),
-            "direct_failure": bound.failure, "frontier_failure": plan.out_of_sample_failure,
+            "resimulated_failure": bound.failure, "frontier_failure": plan.out_of_sample_failure,
             "flags": int(direct.size), "plan_alpha": plan.alpha,
-            "streamed_plan_resimulation_s": streamed_s,
-            "streamed_equals_direct": bool(np.array_equal(streamed, direct)), **common,
+            "resimulation": "streamed" if args.replicate else "direct draw_oos + kernel",
+            **common,
         },
     ]  # fmt: skip
-    out = REPO / "bench" / "results_frontier.json"
-    write_results(out, records)
-    print(json.dumps(records, indent=2))
 
 
 if __name__ == "__main__":

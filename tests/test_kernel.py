@@ -254,3 +254,25 @@ def test_kernel_matches_reference_in_all_three_trip_regimes(seed):
         np.testing.assert_array_equal(getattr(r, key), ref[key], err_msg=key)
     for key in ("deficit_km", "min_soc", "soc_end"):
         np.testing.assert_allclose(getattr(r, key), ref[key], atol=1e-9, err_msg=key)
+
+
+@pytest.mark.parametrize("seed", [4, 5, 6])
+def test_failures_equal_simulate_bit_for_bit(seed):
+    """The compiled failure-only recursion gives simulate()'s flags under every variant."""
+    from wrbus_opt.optimise.scoring import kernel_trip_kwh
+    from wrbus_opt.simulate.kernel import failures
+
+    rng = np.random.default_rng(seed)
+    tt, draws = random_case(rng, n_blocks=8, n_scen=40)
+    n_k = len(tt.trip_block)
+    variants = np.stack([np.zeros(n_k), rng.uniform(0, 40, n_k), np.full(n_k, 1e3)])
+    trip = kernel_trip_kwh(tt, draws.leg_kwh)
+    got = failures(tt, trip, draws.lay_kwh, variants, PARAMS)
+    assert got.shape == (3, 8, 40)
+    for v, row in enumerate(variants):
+        want = simulate(tt, draws, ChargePlan(row), PARAMS).failed
+        np.testing.assert_array_equal(got[v], want)
+    assert got.any() and not got.all()
+    assert (got[2] <= got[0]).all()  # more charging never adds a failure
+    with pytest.raises(InputError):
+        failures(tt, trip[:-1], draws.lay_kwh, variants, PARAMS)

@@ -30,7 +30,7 @@ class OptionEnergies:
         ``(B,)`` int trips per block.
     trip_kwh : numpy.ndarray
         ``(N, P, S)`` float64 [kWh], energy of the block's trip at position ``p`` under option
-        ``o`` (the kernel's per-trip ``reduceat`` of the drawn leg energies); 0 past the end.
+        ``o`` (the trip-level draws, formulations/trips.md); 0 past the end.
     lay_kwh : numpy.ndarray
         ``(N, P, S)`` float64 [kWh], electric energy drawn in the layover after trip ``p``.
     charge_kwh : numpy.ndarray

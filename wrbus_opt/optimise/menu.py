@@ -4,7 +4,8 @@
 :class:`Menu` is pure data (no Pyomo): every block's enumerated options, the simulator kernel's
 failure indicator of every (option, scenario) and the option costs. :func:`build_model` turns a
 menu into a Pyomo model by calling, in order, :func:`add_block_options`,
-:func:`~wrbus_opt.optimise.risk.add_risk_target`,
+:func:`~wrbus_opt.optimise.risk.add_option_risk_target` (fleet-mean, per-block) or
+:func:`~wrbus_opt.optimise.risk.add_risk_target` (joint),
 :func:`~wrbus_opt.optimise.chargers.add_terminal_chargers` (siting on) and
 :func:`~wrbus_opt.optimise.cost.add_cost`.
 """
@@ -19,7 +20,7 @@ import pyomo.environ as pyo
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.chargers import add_terminal_chargers, terminal_cliques
-from wrbus_opt.optimise.risk import RiskSpec, add_risk_target
+from wrbus_opt.optimise.risk import RiskSpec, add_option_risk_target, add_risk_target
 
 
 @dataclass(frozen=True)
@@ -207,9 +208,15 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
 
     m = pyo.ConcreteModel(name="wrbus_menu")
     add_block_options(m, menu, "x")
-    add_risk_target(
-        m, failure_expressions(m, menu), menu.weights, menu.n_blocks, opts.risk, opts.min_risk
-    )
+    if opts.risk.measure in ("fleet-mean", "per-block"):  # linear in x: one term per option
+        prob = np.asarray(menu.fail, dtype=float) @ np.asarray(menu.weights, dtype=float)
+        add_option_risk_target(m, m.x, menu.option_block, prob, menu.n_blocks, opts.risk,
+                               opts.min_risk)  # fmt: skip
+    else:
+        add_risk_target(
+            m, failure_expressions(m, menu), menu.weights, menu.n_blocks, opts.risk,
+            opts.min_risk,
+        )  # fmt: skip
     if opts.site_chargers:
         add_menu_chargers(m, menu, "x")
     add_cost(m, np.asarray(menu.cost_usd_per_day, float), "x")

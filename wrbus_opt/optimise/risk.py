@@ -123,6 +123,55 @@ def add_risk_target(
         m.joint_target = pyo.Constraint(expr=_le(m, sum(p[s] * m.y[s] for s in m.S_joint), rhs))
 
 
+def add_option_risk_target(
+    m: pyo.ConcreteModel,
+    x: Any,
+    option_block: np.ndarray,
+    option_prob: np.ndarray,
+    n_blocks: int,
+    spec: RiskSpec,
+    min_risk: bool = False,
+) -> None:
+    """Fleet-mean and per-block rows on the option variables directly (menu formulation).
+
+    With exactly one option per block (``one_option``), ``sum_s p_s f[b,s] = sum_o pi_o
+    x[b,o]`` where ``pi_o = sum_s p_s fail[o,s]`` (the option's failure probability), so
+    ``risk_fleet_mean``: ``(1/|B|) sum_(b,o) pi_o x[b,o] <= alpha + tol`` and
+    ``risk_per_block[b]``: ``sum_o pi_o x[b,o] <= alpha + tol`` are the rows of
+    :func:`add_risk_target` with one term per option instead of one per (block, scenario)
+    (risk.md). The joint measure needs ``f[b,s]`` itself: use :func:`add_risk_target`.
+    """
+    if spec.measure not in ("fleet-mean", "per-block"):
+        raise ValueError("add_option_risk_target: fleet-mean or per-block only")
+    from pyomo.core.expr.numeric_expr import LinearExpression
+
+    prob = np.asarray(option_prob, dtype=float)
+    blocks = np.asarray(option_block, dtype=np.int64)
+    if min_risk:
+        m.risk_level = pyo.Var(bounds=(0.0, 1.0))
+        rhs: Any = m.risk_level
+    else:
+        rhs = spec.alpha + RISK_RHS_TOL
+    if spec.measure == "fleet-mean":
+        lhs = LinearExpression(
+            constant=0.0, linear_coefs=list(prob / n_blocks),
+            linear_vars=[x[int(b), o] for o, b in enumerate(blocks)],
+        )  # fmt: skip
+        m.risk_fleet_mean = pyo.Constraint(expr=lhs <= rhs)
+        return
+    by_block: list[list[int]] = [[] for _ in range(n_blocks)]
+    for o, b in enumerate(blocks):
+        by_block[int(b)].append(o)
+
+    def row(_m: pyo.ConcreteModel, b: int) -> Any:
+        opts = by_block[b]
+        lhs = LinearExpression(constant=0.0, linear_coefs=[float(prob[o]) for o in opts],
+                               linear_vars=[x[b, o] for o in opts])  # fmt: skip
+        return lhs <= rhs
+
+    m.risk_per_block = pyo.Constraint(range(n_blocks), rule=row)
+
+
 def _is_zero(v: Any) -> bool:
     return isinstance(v, int | float) and v == 0
 
