@@ -50,6 +50,8 @@ SCRIPTS = (
     Script("dask", "bench_dask.py", "results_dask.json", (),
            ("--blocks", "300", "--days", "1", "--draws", "60")),
     Script("frontier", "bench_frontier.py", "results_frontier.json", (), ("--quick",)),
+    Script("frontier_scale", "bench_frontier.py", "results_frontier_scale.json",
+           ("--replicate", "6600"), None),
     Script("policy", "bench_policy.py", "results_policy.json", (), ("--quick",)),
     Script("trip_draws", "bench_trip_draws.py", "results_trip_draws.json", (), ("--quick",)),
 )  # fmt: skip

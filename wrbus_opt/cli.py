@@ -310,7 +310,11 @@ def _profile(value: str | None):
 def _engine(args: argparse.Namespace):
     from wrbus_opt.engine import make_engine
 
-    return make_engine(workers=args.workers, scheduler=args.scheduler, progress=True)
+    if args.threads is not None and (args.workers is not None or args.scheduler is not None):
+        raise InputError("--threads", None, "applies in process only (not with --workers or "
+                         "--scheduler)")  # fmt: skip
+    return make_engine(workers=args.workers, scheduler=args.scheduler, progress=True,
+                       threads=args.threads)
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
@@ -380,6 +384,9 @@ def _add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None)
     _add_model_arg(p)
     p.add_argument("--workers", type=int, help="start a local Dask cluster of N workers")
     p.add_argument("--scheduler", help="join an existing Dask cluster at tcp://HOST:PORT")
+    p.add_argument("--threads", type=int,
+                   help="in process (no --workers/--scheduler): scoring threads (default: one "
+                        "per CPU; results do not depend on it)")  # fmt: skip
     if default_out is None:
         p.add_argument("--out", required=True, type=_dir)
     else:
