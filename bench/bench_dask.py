@@ -17,7 +17,7 @@ Figures: ``dask_speedup_1_to_2_workers`` (value = 1-worker seconds / 2-worker se
 baseline = 1-worker seconds; target >= 1.6x) and ``in_process_threads_speedup_1_to_2`` (the
 default in-process path on 1 vs 2 threads, for reference).
 
-Usage: ``python bench/bench_dask.py [--blocks 1650] [--days 2] [--draws 200] [--out FILE]``
+Usage: ``python bench/bench_dask.py [--blocks 1650] [--days 4] [--draws 250] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -96,8 +96,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--blocks", type=int, default=1650)
-    ap.add_argument("--days", type=int, default=2)
-    ap.add_argument("--draws", type=int, default=200)
+    ap.add_argument("--days", type=int, default=4)
+    ap.add_argument("--draws", type=int, default=250)
     ap.add_argument("--out", default=str(OUT))
     args = ap.parse_args(argv)
     capacity = parallel_capacity()
