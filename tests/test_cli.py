@@ -126,3 +126,11 @@ def test_fetch_commands_report_network_failure_as_one_line(tmp_path, capsys, mon
     code, _, err = run(["gtfs", "fetch", "https://example.invalid/feed.zip"], capsys)
     assert code == 2 and err.count("\n") == 1, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_threads_flag_is_in_process_only(tmp_path, capsys):
+    folder = write_tiny_instance(tmp_path / "tiny")
+    for bad in (["--threads", "2", "--workers", "1"], ["--threads", "0"]):
+        code, _, err = run(["solve", folder, "--alpha", "0.2", "--model", "physics", "--out",
+                            tmp_path / "o", *bad], capsys)  # fmt: skip
+        assert code == 2 and "--threads" in err and "Traceback" not in err, err

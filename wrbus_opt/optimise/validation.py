@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wrbus_opt.energy.timetable import Timetable
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.optimise.extensive import OptionEnergies
@@ -34,27 +35,6 @@ from wrbus_opt.optimise.risk import RiskSpec, risk_value
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.simulate.kernel import charge_plan, simulate
 from wrbus_opt.simulate.results import buffer_base_hours
-
-
-@dataclass(frozen=True)
-class SyntheticTimetable:
-    """The :class:`~wrbus_opt.energy.legs.Timetable` fields the kernel and options read."""
-
-    block_ids: np.ndarray
-    leg_block: np.ndarray
-    leg_trip: np.ndarray
-    trip_block: np.ndarray
-    trip_first_leg: np.ndarray
-    trip_last_leg: np.ndarray
-    block_first_trip: np.ndarray
-    block_n_trips: np.ndarray
-    leg_distance_km: np.ndarray
-    lay_after_trip: np.ndarray
-    lay_duration_s: np.ndarray
-    lay_start_s: np.ndarray
-    lay_terminal: np.ndarray
-    terminal_ids: np.ndarray
-    trip_running_s: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -74,7 +54,8 @@ class SyntheticCase:
 
     Attributes
     ----------
-    tt : SyntheticTimetable
+    tt : Timetable
+        Leg durations, dwells and departures are 0 (the synthetic energies do not use them).
     leg_base_kwh : numpy.ndarray
         ``(L,)`` [kWh] traction + aux energy of each leg.
     leg_cabin_kwh : numpy.ndarray
@@ -95,7 +76,7 @@ class SyntheticCase:
     """
 
     name: str
-    tt: SyntheticTimetable
+    tt: Timetable
     leg_base_kwh: np.ndarray
     leg_cabin_kwh: np.ndarray
     lay_kw: float
@@ -167,7 +148,7 @@ def random_case(seed: int, n_blocks: int = 2, n_trips: int = 3, n_terminals: int
             t_s += d
             k += 1
     n_legs = len(leg_block)
-    tt = SyntheticTimetable(
+    tt = Timetable(
         block_ids=np.array([f"B{b}" for b in range(n_blocks)]),
         leg_block=np.array(leg_block), leg_trip=np.array(leg_trip),
         trip_block=np.array(trip_block), trip_first_leg=np.array(first),
@@ -175,6 +156,8 @@ def random_case(seed: int, n_blocks: int = 2, n_trips: int = 3, n_terminals: int
         block_first_trip=np.arange(n_blocks) * n_trips,
         block_n_trips=np.full(n_blocks, n_trips),
         leg_distance_km=rng.uniform(3, 8, n_legs),
+        leg_duration_s=np.zeros(n_legs), leg_dwell_s=np.zeros(n_legs),
+        leg_depart_s=np.zeros(n_legs), leg_is_deadhead=np.zeros(n_legs, dtype=bool),
         lay_after_trip=np.array(lay_after), lay_duration_s=np.array(lay_dur),
         lay_start_s=np.array(lay_start), lay_terminal=np.array(lay_term),
         terminal_ids=np.array([f"T{t}" for t in range(n_terminals)]),
