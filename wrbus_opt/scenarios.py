@@ -257,7 +257,7 @@ def scenario_noise(
 
 NOISE_CACHE_BYTES = 1 << 30
 """Largest :class:`ScenarioNoise` that :func:`draw_scenarios` keeps between calls (one entry;
-the optimiser draws the same spec for every policy)."""
+the benchmark draws the same spec for every policy)."""
 
 _NOISE_CACHE: dict[tuple, ScenarioNoise] = {}
 

@@ -1,8 +1,9 @@
 """Library entry points behind ``wrbus solve`` and ``wrbus frontier``.
 
 Pipeline: instance -> Timetable -> scenarios (the ``n_cold_days`` coldest cold-wave days with
-complete weather x ``draws_per_day``, forecast error on) per (heater, buffer) -> kernel-scored
-menu (streamed scoring tasks, :mod:`wrbus_opt.optimise.options`) -> MILP -> plan ->
+complete weather x ``draws_per_day``, forecast error on; trip-level draws,
+:mod:`wrbus_opt.trip_scenarios`) per (heater, buffer) -> kernel-scored menu (streamed scoring
+tasks by day x block chunk, :mod:`wrbus_opt.optimise.scoring`) -> MILP -> plan ->
 out-of-sample re-simulation by the same kernel on fresh draws of the same distribution
 (seed + 1, ``oos_draws_per_day`` >= 10x in-sample): every needed option is scored once on the
 fresh draws (:class:`~wrbus_opt.optimise.oos.OosScorer`) and a plan's failure matrix is a row
