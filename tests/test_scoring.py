@@ -128,3 +128,25 @@ def test_streamed_menu_equals_build_menu_on_whole_draws(setup) -> None:
         h, buf = layout.policies[layout.option_policy[o]]
         assert (h, buf) == (bool(menu.heater[o]), float(menu.buffer[o]))
         assert (layout.option_variant[o] > 0) == bool(menu.opportunity_charging[o])
+
+
+def test_light_tasks_carry_no_shared_data_and_score_the_same(setup) -> None:
+    from wrbus_opt.optimise.scoring import _light, _shared_context, score_light_task
+
+    tt, weather, p, model, spec = setup
+    layout = menu_layout(tt, p, SPACE)
+    tasks = scoring_tasks(tt, weather, p, model, spec, layout, None, False, 1)
+    ctx = _shared_context(tasks)
+    assert ctx is not None and set(ctx.tables) == set(DAYS)
+    for t in tasks:
+        light = _light(t)
+        assert light.tt is None and light.tables is None and light.charge_kwh == ()
+        assert len(pickle.dumps(light)) < 4096  # day, block chunk and policies only
+        a, b = score_task(t), score_light_task(light, ctx)
+        for i in range(len(layout.policies)):
+            assert np.array_equal(a.fail_bits[i], b.fail_bits[i])
+            assert np.array_equal(a.fuel_l[i], b.fuel_l[i])
+    # out-of-sample style tasks keep no fuel
+    lean = scoring_tasks(tt, weather, p, model, spec, layout, [0], False, 1 << 40, keep_fuel=False)
+    scores = score_policies(lean)
+    assert scores.fuel_l is None and scores.fail[layout.policies[0]].shape[1] == len(tt.block_ids)

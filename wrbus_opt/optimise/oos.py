@@ -164,7 +164,7 @@ class OosScorer:
             return
         tasks = scoring_tasks(
             self.tt, self.weather_by_day, self.params, self.model, self.spec, self.layout,
-            todo, False, self._budget(), self.tables,
+            todo, False, self._budget(), self.tables, keep_fuel=False,
         )  # fmt: skip
         scores = score_policies(tasks, self.map_fn)
         for p in todo:
@@ -205,6 +205,6 @@ class OosScorer:
         policy = (tuple(bool(h) for h in lay.heater[o]), tuple(float(u) for u in lay.buffer[o]))
         tasks = chunk_tasks(
             self.tt, self.weather_by_day, self.params, self.model, self.spec, [policy],
-            [charge[None, :]], False, self._budget(), self.tables,
+            [charge[None, :]], False, self._budget(), self.tables, keep_fuel=False,
         )  # fmt: skip
         return score_policies(tasks, self.map_fn).fail[policy][0]

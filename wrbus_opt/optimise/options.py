@@ -287,13 +287,14 @@ def scoring_tasks(
     keep_energies: bool = False,
     task_bytes: int = SCORING_TASK_BYTES,
     tables: dict[date, Any] | None = None,
+    keep_fuel: bool = True,
 ) -> list:
     """:func:`~wrbus_opt.optimise.scoring.chunk_tasks` of the ``policies`` of ``layout``
     (indices into ``layout.policies``; default all) and their charging variants."""
     pol = range(len(layout.policies)) if policies is None else list(policies)
     return chunk_tasks(
         tt, weather_by_day, params, model, spec, [layout.policies[p] for p in pol],
-        [layout.charge_kwh[p] for p in pol], keep_energies, task_bytes, tables,
+        [layout.charge_kwh[p] for p in pol], keep_energies, task_bytes, tables, keep_fuel,
     )  # fmt: skip
 
 

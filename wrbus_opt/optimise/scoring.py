@@ -154,9 +154,13 @@ class ScoringTask:
         ``(bool, float)``: applied to every block; or ``(tuple of B bool, tuple of B float)``:
         a per-block (mixed) policy, e.g. one plan's.
     charge_kwh : tuple of numpy.ndarray
-        Per policy ``(V, K_c)`` charging variants of the chunk's trips.
+        Per policy ``(V, K)`` charging variants of the whole timetable (the same objects for
+        every task of a call; the task reads its chunk's columns).
     keep_energies : bool
         Also return trip and layover energies (extensive formulation).
+    keep_fuel : bool
+        Return per-block fuel (the in-sample menu's fuel cost; the out-of-sample check needs
+        failures only: ``(B, S)`` float64 per policy is 1.7 GB at 6,600 blocks x 4,000).
     tables : dict of date to DayTables or None
         Precomputed weather tables of the day's realisations (computed here if None).
     """
@@ -172,6 +176,7 @@ class ScoringTask:
     charge_kwh: tuple[np.ndarray, ...]
     keep_energies: bool = False
     tables: dict[date, Any] | None = None
+    keep_fuel: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,8 +193,8 @@ class ScoringPart:
     fail_bits : tuple of numpy.ndarray
         ``(V, B_c, ceil(S_c / 8))`` uint8, :func:`numpy.packbits` of the kernel's ``failed``
         along scenarios.
-    fuel_l : tuple of numpy.ndarray
-        ``(B_c, S_c)`` float64 [L], the kernel's per-block fuel.
+    fuel_l : tuple of numpy.ndarray or None
+        ``(B_c, S_c)`` float64 [L], the kernel's per-block fuel (None unless ``keep_fuel``).
     trip_kwh, lay_kwh : tuple of numpy.ndarray or None
         ``(K_c, S_c)`` float64 [kWh] (``keep_energies`` only).
     """
@@ -200,7 +205,7 @@ class ScoringPart:
     n_blocks: int
     policies: tuple[tuple[Any, Any], ...]
     fail_bits: tuple[np.ndarray, ...]
-    fuel_l: tuple[np.ndarray, ...]
+    fuel_l: tuple[np.ndarray, ...] | None
     trip_kwh: tuple[np.ndarray, ...] | None = None
     lay_kwh: tuple[np.ndarray, ...] | None = None
 
@@ -220,14 +225,14 @@ def score_task(task: ScoringTask) -> ScoringPart:
     if tables is None:
         tables = spec_day_tables(spec, task.weather_by_day, params, task.model)
     vecs = [tuple(v[b0:b1] for v in policy_vectors(pol, n_b_all)) for pol in task.policies]
-    charges = [np.atleast_2d(c) for c in task.charge_kwh]
+    charges = [np.ascontiguousarray(np.atleast_2d(c)[:, k0:k1]) for c in task.charge_kwh]
     by_heater: dict[bytes, list[int]] = {}  # trip energies depend on the heater vector only
     for i, (h, _) in enumerate(vecs):
         by_heater.setdefault(h.tobytes(), []).append(i)
     n_p, n_s, n_r = len(vecs), spec.n_scenarios, spec.draws_per_day
     n_k, n_bc = k1 - k0, b1 - b0
     fail = [np.empty((c.shape[0], n_bc, n_s), dtype=bool) for c in charges]
-    fuel = [np.empty((n_bc, n_s)) for _ in range(n_p)]
+    fuel = [np.empty((n_bc, n_s)) for _ in range(n_p)] if task.keep_fuel else None
     keep = task.keep_energies
     trips = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else None
     lays = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else None
@@ -243,13 +248,14 @@ def score_task(task: ScoringTask) -> ScoringPart:
             for i in idx:
                 lay, lay_fuel = layover_draws(tt, w, params, *vecs[i], tab, k, wz)
                 fail[i][:, :, cols] = failures(tt, trip, lay, charges[i], params)
-                fuel[i][:, cols] = (0.0 + mom.fuel_l) + lay_fuel  # the kernel's fuel_l
+                if fuel is not None:
+                    fuel[i][:, cols] = (0.0 + mom.fuel_l) + lay_fuel  # the kernel's fuel_l
                 if keep:
                     trips[i][:, cols], lays[i][:, cols] = trip, lay
     return ScoringPart(
         column0=int(task.column0), n_scenarios=n_s, block0=b0, n_blocks=n_bc,
         policies=task.policies, fail_bits=tuple(np.packbits(f, axis=-1) for f in fail),
-        fuel_l=tuple(fuel), trip_kwh=tuple(trips) if keep else None,
+        fuel_l=None if fuel is None else tuple(fuel), trip_kwh=tuple(trips) if keep else None,
         lay_kwh=tuple(lays) if keep else None,
     )  # fmt: skip
 
@@ -284,6 +290,7 @@ def chunk_tasks(
     keep_energies: bool = False,
     task_bytes: int = SCORING_TASK_BYTES,
     tables: dict[date, Any] | None = None,
+    keep_fuel: bool = True,
 ) -> list[ScoringTask]:
     """:class:`ScoringTask` s of explicit policies (see :attr:`ScoringTask.policies`) and their
     ``(V, K)`` charging variants: one per (day, block chunk of :func:`block_chunks`).
@@ -295,24 +302,17 @@ def chunk_tasks(
 
     if tables is None:
         tables = spec_day_tables(spec, weather_by_day, params, model)
-    from wrbus_opt.energy.timetable import block_trip_range
-
     chunks = block_chunks(tt, spec.draws_per_day, task_bytes)
-    full = [np.atleast_2d(c) for c in charge_kwh]
-    sliced = {}
-    for b0, b1 in chunks:
-        k0, k1 = block_trip_range(tt, b0, b1)
-        sliced[(b0, b1)] = tuple(np.ascontiguousarray(c[:, k0:k1]) for c in full)
+    charges = tuple(np.atleast_2d(np.asarray(c, dtype=np.float64)) for c in charge_kwh)
     tasks = []
     for d, day in enumerate(spec.days):
         one_day = dataclasses.replace(spec, days=(day,))
         for blocks in chunks:
-            charges = sliced[blocks]
             tasks.append(ScoringTask(
                 tt=tt, weather_by_day={day: weather_by_day[day]}, params=params, model=model,
                 spec=one_day, column0=d * spec.draws_per_day, blocks=blocks,
                 policies=tuple(policies), charge_kwh=charges, keep_energies=keep_energies,
-                tables={day: tables[day]},
+                tables={day: tables[day]}, keep_fuel=keep_fuel,
             ))  # fmt: skip
     return tasks
 
@@ -321,13 +321,13 @@ def chunk_tasks(
 class PolicyScores:
     """Reduced scores of every scored policy on the whole scenario set.
 
-    ``fail`` per policy ``(V, B, S)`` bool; ``fuel_l`` ``(B, S)``; ``trip_kwh``/``lay_kwh``
-    ``(K, S)`` float64 or None; all keyed by the policy.
+    ``fail`` per policy ``(V, B, S)`` bool; ``fuel_l`` ``(B, S)`` (None when the tasks kept no
+    fuel); ``trip_kwh``/``lay_kwh`` ``(K, S)`` float64 or None; all keyed by the policy.
     """
 
     n_scenarios: int
     fail: dict[Any, np.ndarray]
-    fuel_l: dict[Any, np.ndarray]
+    fuel_l: dict[Any, np.ndarray] | None
     trip_kwh: dict[Any, np.ndarray] | None = None
     lay_kwh: dict[Any, np.ndarray] | None = None
 
@@ -370,8 +370,10 @@ def reduce_parts(parts: Iterable[ScoringPart]) -> PolicyScores:
     fail = cat(lambda p, i: np.unpackbits(p.fail_bits[i], axis=-1, count=p.n_scenarios)
                .astype(bool), 1, 2)  # fmt: skip
     keep = parts[0].trip_kwh is not None
+    with_fuel = parts[0].fuel_l is not None
     return PolicyScores(
-        n_scenarios=col, fail=fail, fuel_l=cat(lambda p, i: p.fuel_l[i], 0, 1),
+        n_scenarios=col, fail=fail,
+        fuel_l=cat(lambda p, i: p.fuel_l[i], 0, 1) if with_fuel else None,
         trip_kwh=cat(lambda p, i: p.trip_kwh[i], 0, 1) if keep else None,
         lay_kwh=cat(lambda p, i: p.lay_kwh[i], 0, 1) if keep else None,
     )  # fmt: skip
@@ -404,51 +406,68 @@ def score_policies(tasks: Sequence[ScoringTask], map_fn: MapFn | None = None) ->
 
 @dataclass(frozen=True, eq=False)
 class ScoringContext:
-    """The large, read-only inputs every :class:`ScoringTask` of one solve shares."""
+    """The read-only inputs every :class:`ScoringTask` of one call shares (uploaded once)."""
 
     tt: Any
     weather_by_day: dict[date, Any]
     params: Any
     model: Any
+    tables: dict[date, Any]
+    charge_kwh: tuple[np.ndarray, ...]
 
 
 def _light(task: ScoringTask) -> ScoringTask:
-    """``task`` without its shared inputs (what travels per task to a worker)."""
-    return replace(task, tt=None, weather_by_day={}, params=None, model=None)
+    """``task`` without its shared inputs (what travels per task to a worker: its day, block
+    chunk, policies and flags)."""
+    return replace(task, tt=None, weather_by_day={}, params=None, model=None, tables=None,
+                   charge_kwh=())  # fmt: skip
 
 
 def score_light_task(task: ScoringTask, ctx: ScoringContext) -> ScoringPart:
     """:func:`score_task` of a light task with the shared context put back (worker side)."""
-    days = {d: ctx.weather_by_day[d] for d in task.spec.days}
-    return score_task(
-        replace(task, tt=ctx.tt, weather_by_day=days, params=ctx.params, model=ctx.model)
-    )
+    days = task.spec.days
+    return score_task(replace(
+        task, tt=ctx.tt, weather_by_day={d: ctx.weather_by_day[d] for d in days},
+        params=ctx.params, model=ctx.model, tables={d: ctx.tables[d] for d in days},
+        charge_kwh=ctx.charge_kwh,
+    ))  # fmt: skip
+
+
+def _shared_context(tasks: list[ScoringTask]) -> ScoringContext | None:
+    """The context of ``tasks`` when they share it (same objects), else None."""
+    first = tasks[0]
+    same = all(
+        t.tt is first.tt and t.params is first.params and t.model is first.model
+        and t.charge_kwh is first.charge_kwh and t.tables is not None
+        for t in tasks
+    )  # fmt: skip
+    if not same:
+        return None
+    weather: dict[date, Any] = {}
+    tables: dict[date, Any] = {}
+    for t in tasks:
+        weather.update(t.weather_by_day)
+        tables.update(t.tables)
+    return ScoringContext(first.tt, weather, first.params, first.model, tables,
+                          first.charge_kwh)  # fmt: skip
 
 
 def engine_map_fn(engine: Any) -> MapFn:
     """A ``map_fn`` running scoring tasks on ``engine`` (:mod:`wrbus_opt.engine`).
 
-    The timetable, weather, parameters and energy model are uploaded to every worker once per
-    call (they are the same objects for every task of a solve); each task then carries only its
-    day, block chunk, weather tables, policies and their charging variants. Results come back
-    in task order, so the reduction -- and the plan -- is identical to the in-process path.
+    On a cluster the timetable, weather, its tables, parameters, energy model and charging
+    variants go to every worker once per call (they are the same objects for every task of a
+    call); each task then carries only its day, block chunk and policies. Results come back in
+    task order, so the reduction -- and the plan -- is identical to the in-process path.
     """
 
     def map_fn(fn: Callable, tasks: Any) -> list[Any]:
         tasks = list(tasks)
         if fn is not score_task or not tasks or getattr(engine, "client", None) is None:
             return list(engine.map(fn, tasks))
-        first = tasks[0]
-        same = all(
-            t.tt is first.tt and t.params is first.params and t.model is first.model
-            for t in tasks
-        )  # fmt: skip
-        if not same:
+        ctx = _shared_context(tasks)
+        if ctx is None:
             return list(engine.map(fn, tasks))
-        weather: dict[date, Any] = {}
-        for t in tasks:
-            weather.update(t.weather_by_day)
-        ctx = ScoringContext(first.tt, weather, first.params, first.model)
         return list(engine.map(score_light_task, [_light(t) for t in tasks], shared=ctx))
 
     return map_fn
