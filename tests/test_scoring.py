@@ -150,3 +150,16 @@ def test_light_tasks_carry_no_shared_data_and_score_the_same(setup) -> None:
     lean = scoring_tasks(tt, weather, p, model, spec, layout, [0], False, 1 << 40, keep_fuel=False)
     scores = score_policies(lean)
     assert scores.fuel_l is None and scores.fail[layout.policies[0]].shape[1] == len(tt.block_ids)
+
+
+def test_extensive_energies_too_large_is_a_clear_error(setup, monkeypatch) -> None:
+    import wrbus_opt.optimise.options as options
+    from wrbus_opt.errors import InputError
+
+    tt, weather, p, model, spec = setup
+    monkeypatch.setattr(options, "EXTENSIVE_MAX_BYTES", 1000)
+    with pytest.raises(InputError, match="menu formulation"):
+        build_menu_streamed(tt, weather, p, model, spec, buffer_base_hours(tt), SPACE)
+    menu, en, _ = build_menu_streamed(tt, weather, p, model, spec, buffer_base_hours(tt), SPACE,
+                                      keep_energies=False)  # fmt: skip
+    assert en.trip_kwh.shape[1] == 0 and menu.fail.shape[1] == spec.n_scenarios

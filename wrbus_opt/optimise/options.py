@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.optimise.extensive import OptionEnergies
 from wrbus_opt.optimise.menu import Menu
@@ -34,6 +35,9 @@ from wrbus_opt.optimise.scoring import (
     trip_timetable,
 )
 from wrbus_opt.simulate.kernel import ChargePlan, charge_plan
+
+EXTENSIVE_MAX_BYTES = 4 << 30
+"""Largest per-option trip-energy store the extensive formulation may ask for [bytes]."""
 
 DrawFn = Callable[[np.ndarray, np.ndarray], Any]
 """``draw_fn(heater (B,) bool, buffer (B,) float)`` -> draws on fixed scenarios: trip-level
@@ -317,6 +321,15 @@ def build_menu_streamed(
     needed by the extensive formulation only); the energies returned are then empty.
     """
     layout = menu_layout(tt, params, space)
+    if keep_energies:
+        need = 16 * layout.n_options * int(np.max(tt.block_n_trips)) * spec.n_scenarios
+        if need > EXTENSIVE_MAX_BYTES:
+            raise InputError(
+                "--formulation", "extensive",
+                f"needs {need / 2**30:.1f} GiB of per-option trip energies for "
+                f"{layout.n_options} options x {spec.n_scenarios} scenarios (limit "
+                f"{EXTENSIVE_MAX_BYTES / 2**30:.0f} GiB); use the menu formulation",
+            )  # fmt: skip
     tasks = scoring_tasks(tt, weather_by_day, params, model, spec, layout, None, keep_energies,
                           task_bytes)  # fmt: skip
     scores = score_policies(tasks, map_fn)
