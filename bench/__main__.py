@@ -5,7 +5,8 @@ threads never disturb the next one's timing), reads the JSON each writes, and me
 records into ``bench/results.json`` -- a list of entries with ``name, value, unit, baseline,
 ratio, machine {platform, cpu_count}, date`` (plus each script's own details and ``source``).
 ``--quick`` runs a fast subset (smaller sizes) into ``bench/results_quick.json``; ``--only``
-picks scripts by name. A script that fails gets an entry ``<script>_failed`` and the exit
+picks scripts by name (their entries replace theirs in the existing results file, the others
+stay). A script that fails gets an entry ``<script>_failed`` and the exit
 status is 1.
 """
 
@@ -114,13 +115,14 @@ def run_script(s: Script, quick: bool, out_dir: Path) -> list[dict]:
     if res.returncode != 0 or not target.is_file():
         tail = (res.stderr or res.stdout)[-2000:]
         print(f"   FAILED after {seconds:.0f} s:\n{tail}", flush=True)
-        return [normalise({"name": f"{s.name}_failed", "value": None, "unit": None,
-                           "baseline": None, "ratio": None, "error": tail}, s.file)]  # fmt: skip
+        return [{**normalise({"name": f"{s.name}_failed", "value": None, "unit": None,
+                              "baseline": None, "ratio": None, "error": tail}, s.file),
+                 "script": s.name}]  # fmt: skip
     records = json.loads(target.read_text(encoding="utf-8"))
     if isinstance(records, dict):
         records = [records]
     print(f"   {len(records)} figures in {seconds:.0f} s", flush=True)
-    return [normalise(r, s.file) for r in records]
+    return [{**normalise(r, s.file), "script": s.name} for r in records]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -152,6 +154,10 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             out_dir = Path(tmp) if args.quick else BENCH
             entries += run_script(s, args.quick, out_dir)
+    if args.only and not args.out and out_path.is_file():  # keep the other scripts' entries
+        kept = [e for e in json.loads(out_path.read_text(encoding="utf-8"))
+                if e.get("script") not in wanted]  # fmt: skip
+        entries = kept + entries
     tmp_out = out_path.with_name(out_path.name + ".tmp")
     tmp_out.write_text(json.dumps(entries, indent=2, default=str) + "\n", encoding="utf-8")
     os.replace(tmp_out, out_path)
