@@ -131,10 +131,11 @@ def prepare(
         "instance": str(folder), "instance_hash": instance_hash(folder),
         "energy_model": getattr(model, "name", type(model).__name__),
         "seed": seed, "oos_seed": seed + 1, "days": [d.isoformat() for d in days],
-        "draws_per_day": draws, "oos_draws_per_day": oos_draws,
+        "draws_per_day": draws, "oos_draws_per_day": oos_draws, "scenario_draws": "trip-level",
         "buffer_levels": list(buffer_levels), "wrbus_opt": version("wrbus_opt"),
         "pyomo": pyomo.__version__, "highspy": version("highspy"), "numpy": np.__version__,
-        "torch": version("torch"), "python": platform.python_version(),
+        "torch": version("torch"), "numba": version("numba"),
+        "python": platform.python_version(),
     }  # fmt: skip
     return Prepared(folder, inst, tt, model, tuple(days), menu, energies, draw_oos, seed,
                     seed + 1, prov, oos)  # fmt: skip
