@@ -49,7 +49,7 @@ SCRIPTS = (
     Script("menu_vs_extensive", "bench_menu_vs_extensive.py", "results_menu_vs_extensive.json",
            (), ("--quick",)),
     Script("dask", "bench_dask.py", "results_dask.json", (),
-           ("--blocks", "300", "--days", "1", "--draws", "60")),
+           ("--blocks", "300", "--days", "4", "--draws", "60")),
     Script("frontier", "bench_frontier.py", "results_frontier.json", (), ("--quick",)),
     Script("frontier_scale", "bench_frontier.py", "results_frontier_scale.json",
            ("--replicate", "6600"), None),
