@@ -134,3 +134,13 @@ def test_threads_flag_is_in_process_only(tmp_path, capsys):
         code, _, err = run(["solve", folder, "--alpha", "0.2", "--model", "physics", "--out",
                             tmp_path / "o", *bad], capsys)  # fmt: skip
         assert code == 2 and "--threads" in err and "Traceback" not in err, err
+
+
+def test_default_instance_found_outside_the_checkout(tmp_path, monkeypatch):
+    from wrbus_opt.cli import _default_instance
+
+    monkeypatch.chdir(tmp_path)  # no instances/ here: the checkout's Durham instance
+    assert _default_instance() == REPO / "instances" / "durham"
+    (tmp_path / "instances" / "durham").mkdir(parents=True)
+    (tmp_path / "instances" / "durham" / "instance.toml").write_text("")
+    assert _default_instance() == Path("instances/durham")  # the working directory's wins

@@ -17,7 +17,18 @@ from pathlib import Path
 from wrbus_opt import __version__
 from wrbus_opt.errors import InputError
 
-DEFAULT_INSTANCE = Path("instances/durham")
+
+def _default_instance() -> Path:
+    """``instances/durham`` of the working directory if there is one, else of the checkout this
+    package runs from (an editable install), else the relative path (a clear error later)."""
+    here = Path("instances/durham")
+    if (here / "instance.toml").is_file():
+        return here
+    repo = Path(__file__).resolve().parents[1] / "instances" / "durham"
+    return repo if (repo / "instance.toml").is_file() else here
+
+
+DEFAULT_INSTANCE = _default_instance()
 
 
 class _Parser(argparse.ArgumentParser):
