@@ -82,3 +82,25 @@ def test_menu_enumeration_and_plan_files(tmp_path) -> None:
     assert len(csv) == 3
     total = sum(b["cost_usd_per_day"] for b in d["blocks"])
     assert total == pytest.approx(d["objective_usd_per_day"])
+
+
+def test_masked_plan_equals_per_block_loop():
+    """Charging kept exactly at each block's own layovers at a terminal of its subset."""
+    from types import SimpleNamespace
+
+    from wrbus_opt.optimise.options import masked_plan
+    from wrbus_opt.simulate.kernel import ChargePlan
+
+    rng = np.random.default_rng(3)
+    n_b, n_k, n_t = 12, 200, 5
+    tt = SimpleNamespace(trip_block=np.sort(rng.integers(0, n_b, n_k)),
+                         lay_terminal=rng.integers(-1, n_t, n_k))  # fmt: skip
+    plan = ChargePlan(rng.uniform(0, 50, n_k))
+    subsets = [None if b % 4 == 0 else tuple(sorted(set(rng.integers(0, n_t, 2).tolist())))
+               for b in range(n_b)]  # fmt: skip
+    got = masked_plan(tt, plan, subsets).charge_kwh
+    want = np.array([plan.charge_kwh[k] if subsets[tt.trip_block[k]]
+                     and tt.lay_terminal[k] in subsets[tt.trip_block[k]] else 0.0
+                     for k in range(n_k)])  # fmt: skip
+    np.testing.assert_array_equal(got, want)
+    assert 0 < np.count_nonzero(got) < n_k

@@ -94,12 +94,13 @@ def masked_plan(
 ) -> ChargePlan:
     """The kernel's plan with each block's layovers outside its terminal subset zeroed
     (``None``: the block does not charge)."""
-    term = np.asarray(tt.lay_terminal)
-    trip_block = np.asarray(tt.trip_block)
-    keep = np.zeros(len(term), dtype=bool)
-    for b, ts in enumerate(block_terminals):
-        if ts:
-            keep |= (trip_block == b) & np.isin(term, list(ts))
+    term = np.asarray(tt.lay_terminal, dtype=np.int64)
+    trip_block = np.asarray(tt.trip_block, dtype=np.int64)
+    width = int(max(term.max(initial=0), max((max(ts) for ts in block_terminals if ts),
+                                             default=0))) + 2  # fmt: skip
+    allowed = np.array([b * width + t for b, ts in enumerate(block_terminals) if ts for t in ts],
+                       dtype=np.int64)  # fmt: skip
+    keep = (term >= 0) & np.isin(trip_block * width + term, allowed)
     return ChargePlan(charge_kwh=np.where(keep, plan.charge_kwh, 0.0))
 
 
@@ -112,6 +113,8 @@ def option_intervals(
     The layover after trip ``k`` lasts ``duration + (buffer-1) running_k``; later trips slide
     by the extensions of the earlier layovers; the bus holds the charger the whole layover.
     """
+    if not terminals:  # the option does not charge: no occupancy
+        return []
     k0, n_k = int(tt.block_first_trip[b]), int(tt.block_n_trips[b])
     out: list[tuple[int, float, float]] = []
     shift = 0.0
