@@ -7,9 +7,12 @@ from datetime import date
 import numpy as np
 import pandas as pd
 import pytest
+from synthetic import DAY
+from synthetic import ToyEnsemble as _Ensemble
+from synthetic import const_weather as _weather
+from synthetic import leg_tables as _tables
 
 from wrbus_opt.energy.legs import (
-    DayWeather,
     day_weather,
     leg_energy,
     timetable_from_tables,
@@ -19,50 +22,6 @@ from wrbus_opt.energy.traction import traction_energy
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import make_parameters
 
-DAY = date(2019, 1, 21)
-
-
-def _tables():
-    """Block A: trip 0 (2 legs) + deadhead, layover, trip 1 (1 leg). Block B: one trip past
-    midnight (departs 24:30)."""
-    legs = pd.DataFrame(
-        [
-            ("A", 0, 0, "revenue", 6 * 3600, 120, 30, 0.8),
-            ("A", 1, 0, "revenue", 6 * 3600 + 150, 90, 0, 0.5),
-            ("A", 2, 0, "deadhead", 6 * 3600 + 240, 300, 0, 2.0),
-            ("A", 3, 1, "revenue", 7 * 3600 + 600, 0, 20, 0.3),
-            ("B", 0, 0, "revenue", 24 * 3600 + 1800, 100, 0, 0.6),
-        ],
-        columns=["block_id", "leg_seq", "trip_seq", "kind", "depart_s", "duration_s",
-                 "dwell_s", "distance_km"],
-    )  # fmt: skip
-    trips = pd.DataFrame(
-        [
-            ("A", "a0", 0, 6 * 3600, 6 * 3600 + 240),
-            ("A", "a1", 1, 7 * 3600 + 600, 7 * 3600 + 620),
-            ("B", "b0", 0, 24 * 3600 + 1800, 24 * 3600 + 1900),
-        ],
-        columns=["block_id", "trip_id", "trip_seq", "start_s", "end_s"],
-    )
-    lay = pd.DataFrame(
-        [("A", 0, "T1", 6 * 3600 + 540, 7 * 3600 + 600, 3660)],
-        columns=["block_id", "after_trip_seq", "terminal_id", "start_s", "end_s", "duration_s"],
-    )
-    blocks = pd.DataFrame({"block_id": ["B", "A"]})
-    terminals = pd.DataFrame({"terminal_id": ["T0", "T1"]})
-    return blocks, trips, legs, lay, terminals
-
-
-def _weather(temp_c: float | np.ndarray = -15.0, hours: int = 36) -> DayWeather:
-    temp = np.broadcast_to(np.asarray(temp_c, dtype=float), (hours,)).copy()
-    return DayWeather(
-        day=DAY,
-        hour_start_local=np.datetime64("2019-01-21T00", "h") + np.arange(hours),
-        temp_c=temp,
-        rh_pct=np.full(hours, 70.0),
-        wind_ms=np.full(hours, 3.0),
-    )
-
 
 @pytest.fixture
 def tt():
@@ -71,19 +30,6 @@ def tt():
 
 def _policy(tt, heater=False, buffer=1.0):
     return np.full(tt.n_blocks, heater, dtype=bool), np.full(tt.n_blocks, buffer)
-
-
-class _Ensemble:
-    """Three members with constant factors and variance (a stand-in for the Sci-ML model)."""
-
-    name = "toy-ensemble"
-    n_members = 3
-    means = np.array([0.9, 1.0, 1.1])
-    var = 0.01
-
-    def cabin_factor(self, temp_c, rh_pct, wind_ms, hour_local):
-        h = len(temp_c)
-        return np.repeat(self.means[:, None], h, axis=1), np.full((3, h), self.var)
 
 
 def test_timetable_arrays(tt):

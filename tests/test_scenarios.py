@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from datetime import date, datetime
+from datetime import date
 
 import numpy as np
 import pytest
+from synthetic import ThreeMembers
+from synthetic import sine_weather as weather
 from test_kernel import make_timetable
 
-from wrbus_opt.energy.legs import DayWeather, leg_energy
+from wrbus_opt.energy.legs import leg_energy
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import make_parameters
@@ -17,29 +18,6 @@ from wrbus_opt.scenarios import DEFAULT_TRACTION_CV, ScenarioSpec, draw_scenario
 
 DAY1, DAY2 = date(2019, 1, 21), date(2019, 1, 22)
 PARAMS = make_parameters({})
-
-
-@dataclass(frozen=True)
-class ThreeMembers:
-    """Test ensemble: member factors 0.7, 1.0, 1.4 with factor sd 0.1 each."""
-
-    name: str = "three"
-
-    @property
-    def n_members(self) -> int:
-        return 3
-
-    def cabin_factor(self, temp_c, rh_pct, wind_ms, hour_local):
-        h = np.asarray(temp_c).shape[-1]
-        mean = np.repeat(np.array([[0.7], [1.0], [1.4]]), h, axis=1)
-        return mean, np.full((3, h), 0.1**2)
-
-
-def weather(day, temp_c=-15.0):
-    t0 = np.datetime64(datetime(day.year, day.month, day.day), "h")
-    hours = t0 + np.arange(36)
-    temp = temp_c + 2.0 * np.sin(np.arange(36) / 5.0)
-    return DayWeather(day, hours, temp, np.full(36, 70.0), np.full(36, 3.0))
 
 
 def timetable():

@@ -5,15 +5,15 @@ draws' trip sums."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from datetime import date, datetime
+from datetime import date
 
 import numpy as np
-import pandas as pd
 import pytest
+from synthetic import ThreeMembers, fleet_tables
+from synthetic import sine_weather as weather
 
 import wrbus_opt.trip_scenarios as trip_scenarios
-from wrbus_opt.energy.legs import DayWeather, leg_energy_batch, timetable_from_tables
+from wrbus_opt.energy.legs import leg_energy_batch, timetable_from_tables
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.energy.moments import make_day_tables, trip_moments, truncation_mass_kwh
 from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
@@ -30,61 +30,7 @@ DAY1, DAY2, DAY3 = date(2019, 1, 21), date(2019, 1, 22), date(2019, 2, 3)
 PARAMS = make_parameters({"ffh_thermal_kw": 12.0})  # heater capacity inside the demand range
 
 
-@dataclass(frozen=True)
-class ThreeMembers:
-    """Test ensemble: member factors 0.7, 1.0, 1.4 with factor sd 0.1 each."""
-
-    name: str = "three"
-
-    @property
-    def n_members(self) -> int:
-        return 3
-
-    def cabin_factor(self, temp_c, rh_pct, wind_ms, hour_local):
-        h = np.asarray(temp_c).shape[-1]
-        mean = np.repeat(np.array([[0.7], [1.0], [1.4]]), h, axis=1)
-        return mean, np.full((3, h), 0.1**2)
-
-
-def weather(day, temp_c=-15.0):
-    t0 = np.datetime64(datetime(day.year, day.month, day.day), "h")
-    temp = temp_c + 2.0 * np.sin(np.arange(36) / 5.0)
-    return DayWeather(day, t0 + np.arange(36), temp, np.full(36, 70.0), np.full(36, 3.0))
-
-
 WEATHER = {DAY1: weather(DAY1), DAY2: weather(DAY2, -8.0), DAY3: weather(DAY3, -22.0)}
-
-
-def fleet_tables(n_blocks: int, n_trips: int, n_legs: int, seed: int = 3):
-    """``n_blocks`` blocks of ``n_trips`` trips of ``n_legs`` legs (the last leg of every second
-    trip a deadhead), layovers between trips (copied from tests/test_moments.py)."""
-    rng = np.random.default_rng(seed)
-    legs, trips, lays = [], [], []
-    for b in range(n_blocks):
-        bid = f"B{b:03d}"
-        t = 5 * 3600.0 + 1500.0 * b % (6 * 3600)
-        seq = 0
-        for k in range(n_trips):
-            start = t
-            for i in range(n_legs):
-                dur, dwell = float(rng.integers(90, 600)), float(rng.integers(0, 40))
-                kind = "deadhead" if (i == n_legs - 1 and k % 2 == 1) else "revenue"
-                legs.append((bid, seq, k, kind, t, dur, dwell, float(rng.uniform(0.4, 3.0))))
-                t += dur + dwell
-                seq += 1
-            trips.append((bid, f"{bid}t{k}", k, start, t))
-            if k < n_trips - 1:
-                lay_s = float(rng.integers(300, 1800))
-                lays.append((bid, k, f"T{k % 2}", t, t + lay_s, lay_s))
-                t += lay_s
-    legs = pd.DataFrame(legs, columns=["block_id", "leg_seq", "trip_seq", "kind", "depart_s",
-                                       "duration_s", "dwell_s", "distance_km"])  # fmt: skip
-    trips = pd.DataFrame(trips, columns=["block_id", "trip_id", "trip_seq", "start_s", "end_s"])
-    lays = pd.DataFrame(lays, columns=["block_id", "after_trip_seq", "terminal_id", "start_s",
-                                       "end_s", "duration_s"])  # fmt: skip
-    blocks = pd.DataFrame({"block_id": [f"B{b:03d}" for b in range(n_blocks)]})
-    terminals = pd.DataFrame({"terminal_id": ["T0", "T1"]})
-    return blocks, trips, legs, lays, terminals
 
 
 def spec(days=(DAY1,), draws=6, seed=7, realised=False, noise=1.5, sd_c=1.5):

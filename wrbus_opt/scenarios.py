@@ -54,6 +54,11 @@ DEFAULT_TRACTION_CV = 0.05
 """Per-leg coefficient of variation of traction energy (traffic, driver, load) [1]; proposed
 catalogue row ``traction_cv`` (scenario group, 0..1)."""
 
+def traction_cv(params: Any) -> float:
+    """``params.traction_cv`` or :data:`DEFAULT_TRACTION_CV` [1]."""
+    return float(getattr(params, "traction_cv", DEFAULT_TRACTION_CV))
+
+
 COMPONENTS = ("traction", "regen", "aux", "cabin", "layover")
 """Energy components reported per block (means at the scenario's offset and member)."""
 
@@ -416,7 +421,7 @@ def _draw_batched(
     noise: ScenarioNoise | None,
     workers: int | None,
 ) -> ScenarioDraws:
-    cv = float(getattr(params, "traction_cv", DEFAULT_TRACTION_CV))
+    cv = traction_cv(params)
     k = float(spec.leg_noise_scale)
     n_legs, n_trips, n_blocks = len(tt.leg_block), len(tt.trip_block), len(tt.block_ids)
     n_members = int(model.n_members)
@@ -584,7 +589,7 @@ def _draw_per_draw(
     buffer: np.ndarray,
 ) -> ScenarioDraws:
     """Reference path: one :func:`leg_energy` per scenario (cached per member if realised)."""
-    cv = float(getattr(params, "traction_cv", DEFAULT_TRACTION_CV))
+    cv = traction_cv(params)
     n_legs, n_trips, n_blocks = len(tt.leg_block), len(tt.trip_block), len(tt.block_ids)
     n_members = int(model.n_members)
     n_scen = spec.n_scenarios

@@ -41,18 +41,13 @@ from wrbus_opt.energy.moments import (
     trip_moments,
 )
 from wrbus_opt.errors import InputError
-from wrbus_opt.scenarios import DEFAULT_TRACTION_CV, ScenarioSpec, _member_index
+from wrbus_opt.scenarios import ScenarioSpec, _member_index, traction_cv
 
 TRIP_STREAM = 1
 """Third spawn-key entry of the trip streams (the leg-level streams have two entries)."""
 
 TRIP_GROUP = 4096
 """Trips per random stream [trips]."""
-
-
-def traction_cv(params: Any) -> float:
-    """``params.traction_cv`` or :data:`~wrbus_opt.scenarios.DEFAULT_TRACTION_CV`."""
-    return float(getattr(params, "traction_cv", DEFAULT_TRACTION_CV))
 
 
 def scenario_realisations(
@@ -121,16 +116,6 @@ def trip_energy(moments: TripMoments, z: np.ndarray) -> np.ndarray:
     return e
 
 
-def layover_energy(
-    tt: Any, weather: Any, params: Any, heater: np.ndarray, buffer: np.ndarray,
-    tables: DayTables, leg_noise_scale: float, w: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """``(lay_kwh (K, R), lay_fuel_l (B, R))`` float64: ``max(0, mu + k sd W)`` per layover
-    (the leg-level generator's formula) and each block's layover fuel; ``w`` ``(R, K)``
-    (:func:`~wrbus_opt.energy.moments.layover_draws`)."""
-    return layover_draws(tt, weather, params, heater, buffer, tables, leg_noise_scale, w.T)
-
-
 @dataclass(frozen=True, eq=False)
 class TripScenarioDraws:
     """Trip-level draws of ONE policy on every scenario of a spec.
@@ -187,8 +172,8 @@ def draw_trip_scenarios(
         mom = trip_moments(tt, w, params, heater, tab, k, cv)
         out["trip"][:, cols] = trip_energy(mom, z)
         out["leg_fuel"][:, cols] = mom.fuel_l
-        out["lay"][:, cols], out["lay_fuel"][:, cols] = layover_energy(
-            tt, w, params, heater, buffer, tab, k, wz
+        out["lay"][:, cols], out["lay_fuel"][:, cols] = layover_draws(
+            tt, w, params, heater, buffer, tab, k, np.ascontiguousarray(wz.T)
         )  # fmt: skip
         offs[cols], mems[cols] = tab.temp_offset_c, tab.member
     return TripScenarioDraws(

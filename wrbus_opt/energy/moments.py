@@ -106,6 +106,41 @@ class TripMoments:
     fuel_l: np.ndarray
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _cabin_point(qn, f, icop, g, sd, sdf, is_heat, cap, par, with_sd, sat):
+    """Electric cabin power, heater-delivered heat and the power's sd at one (hour,
+    realisation) for a nominal demand ``qn`` [kW] (``_cabin`` of legs.py, per unit time).
+
+    Returns ``(electric_kw, delivered_kw, sd_kw)``: with a heater ``D = min(Q, cap)``,
+    electric ``(Q - D) / COP + P_par [Q > 0]``; without, ``Q / COP``; sd ``sd_f Q_nom / COP``,
+    times the smoothed slope ``Phi((Q - cap) / sd_Q)`` with a heater (0 or 1 beyond
+    ``|z| >= sat``).
+    """
+    q = f * qn
+    if is_heat:
+        d = q if q < cap else cap
+        e = (q - d) * icop
+        if q > 0.0:
+            e += par
+    else:
+        d = 0.0
+        e = qn * g
+    s = 0.0
+    if with_sd:
+        s = sdf * qn
+        if is_heat:
+            sdq = sd * qn
+            if sdq > 0.0:
+                z = (q - cap) / sdq
+                if z <= -sat:
+                    s = 0.0
+                elif z < sat:
+                    s *= 0.5 * math.erfc(-z * _SQRT1_2)
+            elif q < cap:
+                s = 0.0
+    return e, d, s
+
+
 @njit(cache=True, nogil=True)
 def _moments_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
     tk, ta_, tb_, tf_, ticop, tg, tsd, tsdf,  # (H, R) tables
@@ -126,32 +161,16 @@ def _moments_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
             qn = ta_[h, r] + tb_[h, r] * vol[i] - occ_kw[i]  # eq. hvac_demand, [.]_+
             if qn < 0.0:
                 qn = 0.0
-            q = tf_[h, r] * qn
+            cab, d, s = _cabin_point(qn, tf_[h, r], ticop[h, r], tg[h, r], tsd[h, r],
+                                     tsdf[h, r], is_heat, cap, par, with_sd, sat)  # fmt: skip
             if is_heat:
-                d = q if q < cap else cap
-                cab = (q - d) * ticop[h, r]
-                if q > 0.0:
-                    cab += par
                 fuel[b, r] += d * tf[i]
-            else:
-                cab = qn * tg[h, r]
             tot = c_alpha[i] + c_beta[i] * k + cab * t_h[i]
             if tot < 0.0:
                 tot = 0.0
             trac = c_ta[i] + c_tb[i] * k
             s2 = cv2 * trac * trac
             if with_sd:
-                s = tsdf[h, r] * qn
-                if is_heat:  # times the smoothed slope Phi((q - cap) / sd_q)
-                    sdq = tsd[h, r] * qn
-                    if sdq > 0.0:
-                        z = (q - cap) / sdq
-                        if z <= -sat:
-                            s = 0.0
-                        elif z < sat:
-                            s *= 0.5 * math.erfc(-z * _SQRT1_2)
-                    elif q < cap:
-                        s = 0.0
                 s *= t_h[i]
                 s2 += k2 * s * s
             mean[j, r] += tot
@@ -258,31 +277,12 @@ def _layover_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
             qn = ta_[h, r] + tb_[h, r] * vol - occ_kw  # eq. hvac_demand, doors closed
             if qn < 0.0:
                 qn = 0.0
-            q = tf_[h, r] * qn
+            e, d, s = _cabin_point(qn, tf_[h, r], ticop[h, r], tg[h, r], tsd[h, r],
+                                   tsdf[h, r], is_heat, cap, par, with_sd, sat)  # fmt: skip
             if is_heat:
-                d = q if q < cap else cap
-                e = (q - d) * ticop[h, r]
-                if q > 0.0:
-                    e += par
                 fuel[b, r] += d * inv_eff_lhv * hrs
-            else:
-                e = qn * tg[h, r]
             mu = e * hrs + aux_kw * hrs
-            s = 0.0
-            if with_sd:
-                s = tsdf[h, r] * qn
-                if is_heat:
-                    sdq = tsd[h, r] * qn
-                    if sdq > 0.0:
-                        z = (q - cap) / sdq
-                        if z <= -sat:
-                            s = 0.0
-                        elif z < sat:
-                            s *= 0.5 * math.erfc(-z * _SQRT1_2)
-                    elif q < cap:
-                        s = 0.0
-                s *= hrs
-            x = mu + k * s * w[j, r]
+            x = mu + k * (s * hrs) * w[j, r]
             out[j, r] = x if x > 0.0 else 0.0
 
 

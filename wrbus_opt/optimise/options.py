@@ -32,7 +32,6 @@ from wrbus_opt.optimise.scoring import (
     chunk_tasks,
     score_policies,
     score_trip_draws,
-    trip_timetable,
 )
 from wrbus_opt.simulate.kernel import ChargePlan, charge_plan
 
@@ -226,13 +225,12 @@ def score_draw_fn(
     tt: Any, draw_fn: DrawFn, params: Any, layout: MenuLayout, keep_energies: bool = True
 ) -> PolicyScores:
     """Scores from a ``draw_fn`` on fixed scenarios (in process; synthetic cases, tests)."""
-    ttrip = trip_timetable(tt)
     n_b = len(tt.block_ids)
     fail, fuel, trip, lay = {}, {}, {}, {}
     n_s = 0
     for i, (h, buf) in enumerate(layout.policies):
         tds = as_trip_draws(tt, draw_fn(np.full(n_b, h), np.full(n_b, float(buf))))
-        fail[(h, buf)], fuel[(h, buf)] = score_trip_draws(ttrip, tds, layout.charge_kwh[i], params)
+        fail[(h, buf)], fuel[(h, buf)] = score_trip_draws(tt, tds, layout.charge_kwh[i], params)
         if keep_energies:
             trip[(h, buf)] = tds.leg_kwh
             lay[(h, buf)] = np.asarray(tds.lay_kwh, dtype=np.float64)

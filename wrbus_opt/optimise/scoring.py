@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from wrbus_opt.simulate.kernel import ChargePlan, failures, simulate
+from wrbus_opt.simulate.kernel import contiguous_chunks, failures, fuel_by_block
 
 MapFn = Callable[[Callable[[Any], Any], Iterable[Any]], Iterable[Any]]
 """``map_fn(score_task, tasks)``: results in task order (builtin :func:`map`, a thread pool's
@@ -111,17 +111,14 @@ def as_trip_draws(tt: Any, draws: Any) -> TripDraws:
 
 
 def score_trip_draws(
-    ttrip: TripTimetable, draws: TripDraws, charge_kwh: np.ndarray, params: Any
+    tt: Any, draws: TripDraws, charge_kwh: np.ndarray, params: Any
 ) -> tuple[np.ndarray, np.ndarray]:
     """Kernel failure flags ``(V, B, S)`` bool under each charging variant (rows of
-    ``charge_kwh``, ``(V, K)``) and per-block fuel ``(B, S)`` [L] of one policy's draws."""
-    fails = []
-    fuel = None
-    for row in np.atleast_2d(charge_kwh):
-        res = simulate(ttrip, draws, ChargePlan(charge_kwh=np.asarray(row, float)), params)
-        fails.append(res.failed)
-        fuel = res.fuel_l
-    return np.stack(fails), fuel
+    ``charge_kwh``, ``(V, K)``; :func:`~wrbus_opt.simulate.kernel.failures`, the flags of
+    ``simulate``) and per-block fuel ``(B, S)`` [L] of one policy's trip draws."""
+    n_b, n_s = len(tt.block_first_trip), draws.leg_kwh.shape[1]
+    return (failures(tt, draws.leg_kwh, draws.lay_kwh, charge_kwh, params),
+            fuel_by_block(draws, n_b, n_s))  # fmt: skip
 
 
 def policy_vectors(policy: tuple[Any, Any], n_blocks: int) -> tuple[np.ndarray, np.ndarray]:
@@ -247,9 +244,11 @@ def score_task(task: ScoringTask) -> ScoringPart:
             trip = trip_energy(mom, z)
             for i in idx:
                 lay, lay_fuel = layover_draws(tt, w, params, *vecs[i], tab, k, wz)
-                fail[i][:, :, cols] = failures(tt, trip, lay, charges[i], params)
+                f, fu = score_trip_draws(tt, TripDraws(trip, lay, mom.fuel_l, lay_fuel),
+                                         charges[i], params)  # fmt: skip
+                fail[i][:, :, cols] = f
                 if fuel is not None:
-                    fuel[i][:, cols] = (0.0 + mom.fuel_l) + lay_fuel  # the kernel's fuel_l
+                    fuel[i][:, cols] = fu
                 if keep:
                     trips[i][:, cols], lays[i][:, cols] = trip, lay
     return ScoringPart(
@@ -265,18 +264,8 @@ def block_chunks(tt: Any, draws_per_day: int, task_bytes: int) -> list[tuple[int
 
     Depends only on the timetable, the draws per day and the budget (not on the workers).
     """
-    n_trips = np.asarray(tt.block_n_trips, dtype=np.int64)
     per_chunk = max(1, int(task_bytes) // (TASK_BYTES_PER_TRIP_DRAW * max(1, draws_per_day)))
-    chunks: list[tuple[int, int]] = []
-    start, acc = 0, 0
-    for b, n in enumerate(n_trips):
-        if acc and acc + int(n) > per_chunk:
-            chunks.append((start, b))
-            start, acc = b, 0
-        acc += int(n)
-    if start < len(n_trips):
-        chunks.append((start, len(n_trips)))
-    return chunks
+    return contiguous_chunks(np.asarray(tt.block_n_trips), per_chunk)
 
 
 def chunk_tasks(
@@ -379,29 +368,14 @@ def reduce_parts(parts: Iterable[ScoringPart]) -> PolicyScores:
     )  # fmt: skip
 
 
-def thread_map_fn(n_threads: int | None = None) -> MapFn:
-    """A ``map_fn`` running tasks on ``n_threads`` threads of this process (default: one per
-    CPU). The compiled kernels release the GIL; results come back in task order, so they are
-    those of the builtin :func:`map`."""
-    import os
-    from concurrent.futures import ThreadPoolExecutor
-
-    n = int(n_threads or os.cpu_count() or 1)
-
-    def map_fn(fn: Callable, tasks: Iterable[Any]) -> list[Any]:
-        tasks = list(tasks)
-        if n <= 1 or len(tasks) <= 1:
-            return [fn(t) for t in tasks]
-        with ThreadPoolExecutor(min(n, len(tasks))) as ex:
-            return list(ex.map(fn, tasks))
-
-    return map_fn
-
-
 def score_policies(tasks: Sequence[ScoringTask], map_fn: MapFn | None = None) -> PolicyScores:
-    """Run ``tasks`` with ``map_fn`` (default :func:`thread_map_fn`) and reduce them."""
-    run = thread_map_fn() if map_fn is None else map_fn
-    return reduce_parts(list(run(score_task, list(tasks))))
+    """Run ``tasks`` with ``map_fn`` and reduce them (default: the in-process engine, one
+    thread per CPU, :func:`wrbus_opt.engine.make_engine`)."""
+    if map_fn is None:
+        from wrbus_opt.engine import make_engine
+
+        map_fn = make_engine().map
+    return reduce_parts(list(map_fn(score_task, list(tasks))))
 
 
 @dataclass(frozen=True, eq=False)

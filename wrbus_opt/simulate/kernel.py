@@ -168,6 +168,21 @@ def charge_plan(
     return ChargePlan(charge_kwh=np.where(eligible, kwh, 0.0))
 
 
+def contiguous_chunks(sizes: np.ndarray, per_chunk: int) -> list[tuple[int, int]]:
+    """Greedy ranges ``(b0, b1)`` of consecutive items whose ``sizes`` sum to at most
+    ``per_chunk`` (an item larger than that gets a range of its own)."""
+    chunks: list[tuple[int, int]] = []
+    start, acc = 0, 0
+    for b, n in enumerate(np.asarray(sizes, dtype=np.int64)):
+        if acc and acc + int(n) > per_chunk:
+            chunks.append((start, b))
+            start, acc = b, 0
+        acc += int(n)
+    if start < len(sizes):
+        chunks.append((start, len(sizes)))
+    return chunks
+
+
 def _block_chunks(tt: Any, n_scen: int, chunk_bytes: int) -> list[tuple[int, int]]:
     """Contiguous block ranges whose legs x scenarios float64 stay below ``chunk_bytes``."""
     n_blocks = len(tt.block_ids)
@@ -180,17 +195,7 @@ def _block_chunks(tt: Any, n_scen: int, chunk_bytes: int) -> list[tuple[int, int
     legs_per_block[has] = (
         last_leg[first_trip[has] + n_trips[has] - 1] - first_leg[first_trip[has]] + 1
     )
-    per_chunk = max(1, chunk_bytes // (8 * max(n_scen, 1)))
-    chunks: list[tuple[int, int]] = []
-    start, acc = 0, 0
-    for b in range(n_blocks):
-        if acc and acc + legs_per_block[b] > per_chunk:
-            chunks.append((start, b))
-            start, acc = b, 0
-        acc += int(legs_per_block[b])
-    if start < n_blocks:
-        chunks.append((start, n_blocks))
-    return chunks
+    return contiguous_chunks(legs_per_block, max(1, chunk_bytes // (8 * max(n_scen, 1))))
 
 
 def _check_inputs(tt: Any, draws: Any, charge: ChargePlan) -> None:
@@ -216,7 +221,7 @@ def _check_inputs(tt: Any, draws: Any, charge: ChargePlan) -> None:
         raise InputError("simulate", "timetable", "every block needs at least one trip")
 
 
-def _fuel_by_block(draws: Any, n_blocks: int, n_scen: int) -> np.ndarray:
+def fuel_by_block(draws: Any, n_blocks: int, n_scen: int) -> np.ndarray:
     """Per-block fuel ``(B, S)`` from the draws' leg and layover fuel (zeros if absent)."""
     fuel = np.zeros((n_blocks, n_scen))
     for name in ("leg_fuel_l", "lay_fuel_l"):
@@ -290,7 +295,7 @@ def simulate(tt: Any, draws: Any, charge: ChargePlan, params: Any) -> SimResult:
             tt, draws.leg_kwh, soc_start, soc_after, k0, cap, s_min, trip_km,
             out["deficit_km"], out["first_fail_trip"], out["first_fail_leg"],
         )  # fmt: skip
-    return SimResult(**out, fuel_l=_fuel_by_block(draws, n_blocks, n_scen))
+    return SimResult(**out, fuel_l=fuel_by_block(draws, n_blocks, n_scen))
 
 
 def _soc_recursion(
