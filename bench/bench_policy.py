@@ -23,8 +23,9 @@ from wrbus_opt.energy.legs import timetable_from_instance
 from wrbus_opt.energy.registry import load_energy_model
 from wrbus_opt.instance import load_instance
 from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
-from wrbus_opt.simulate.experiments import BENCHMARK_POLICIES, complete_cold_days
+from wrbus_opt.simulate.experiments import complete_cold_days
 from wrbus_opt.simulate.kernel import charge_plan, simulate
+from wrbus_opt.simulate.policies import SEED_POLICIES
 from wrbus_opt.simulate.results import simulate_policy
 
 OUT = Path(__file__).with_name("results_policy.json")
@@ -43,7 +44,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p = inst.params
     days, weather, _ = complete_cold_days(inst, int(p.n_cold_days))
     model = load_energy_model(inst)
-    policies = BENCHMARK_POLICIES[:1] if args.quick else BENCHMARK_POLICIES
+    policies = SEED_POLICIES[:1] if args.quick else SEED_POLICIES
     rows = []
     machine_info = machine()
     n_b = len(tt.block_ids)

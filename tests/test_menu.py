@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from contracts import PLAN_JSON_KEYS
 
+from wrbus_opt.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.optimise.options import OptionSpace, terminal_subsets
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.risk import RiskSpec
@@ -88,8 +88,7 @@ def test_masked_plan_equals_per_block_loop():
     """Charging kept exactly at each block's own layovers at a terminal of its subset."""
     from types import SimpleNamespace
 
-    from wrbus_opt.optimise.options import masked_plan
-    from wrbus_opt.simulate.kernel import ChargePlan
+    from wrbus_opt.simulate.kernel import ChargePlan, masked_plan
 
     rng = np.random.default_rng(3)
     n_b, n_k, n_t = 12, 200, 5

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wrbus_opt.optimise.oos import clopper_pearson_upper, oos_bound, plan_policy, simulate_policy
+from wrbus_opt.optimise.oos import oos_bound, plan_policy, simulate_policy
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.optimise.validation import case_menu, random_case, synthetic_draws
+from wrbus_opt.simulate.bounds import clopper_pearson_upper
 
 
 def test_clopper_pearson_closed_forms() -> None:
@@ -63,10 +64,9 @@ def _direct_failed(prep, choice):
     out-of-sample set (unchunked, weather tables and random numbers of the trip-level scenario
     module), kernel on the whole timetable."""
     from wrbus_opt.energy.legs import day_weather
-    from wrbus_opt.optimise.options import masked_plan
     from wrbus_opt.optimise.scoring import as_trip_draws, trip_timetable
     from wrbus_opt.scenarios import ScenarioSpec
-    from wrbus_opt.simulate.kernel import charge_plan, simulate
+    from wrbus_opt.simulate.kernel import charge_plan, masked_plan, simulate
     from wrbus_opt.trip_scenarios import draw_trip_scenarios
 
     m, p, tt = prep.menu, prep.inst.params, prep.tt

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 from scipy.stats import binom
@@ -11,8 +9,9 @@ from test_kernel import make_timetable
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import daily_capital_usd, make_parameters
-from wrbus_opt.simulate.policies import BlockPlan, Policy, plan_policy, policy_arrays
-from wrbus_opt.simulate.results import added_hours, clopper_pearson, daily_cost_usd
+from wrbus_opt.simulate.bounds import clopper_pearson
+from wrbus_opt.simulate.policies import BlockPlan, Policy, policy_arrays
+from wrbus_opt.simulate.results import added_hours, daily_cost_usd
 
 
 @pytest.mark.parametrize(
@@ -32,20 +31,6 @@ def test_heaters_on_highest_demand_blocks():
     assert plan.heater.tolist() == [False, True, False, True]
     assert plan.buffer.tolist() == [1.1] * 4 and plan.opportunity_charging.all()
     assert policy_arrays(Policy("p", 0.0, 1, False), np.ones(3)).heater.sum() == 0
-
-
-def test_plan_json_read_and_unknown_block_named(tmp_path):
-    doc = {"blocks": [{"block_id": "b1", "opportunity_charging": True, "heater": True,
-                       "buffer": 1.2}], "terminals": [{"terminal_id": "T1", "open": True}]}  # fmt: skip
-    path = tmp_path / "plan.json"
-    path.write_text(json.dumps(doc))
-    plan = plan_policy(path, np.array(["b0", "b1"]), np.array(["T0", "T1"]))
-    assert plan.heater.tolist() == [False, True] and plan.buffer.tolist() == [1.0, 1.2]
-    assert plan.terminal_open.tolist() == [False, True]
-    doc["blocks"][0]["block_id"] = "nope"
-    path.write_text(json.dumps(doc))
-    with pytest.raises(InputError, match="plan.json.*nope"):
-        plan_policy(path, np.array(["b0", "b1"]), np.array(["T0", "T1"]))
 
 
 def test_clopper_pearson_coverage_definition():
@@ -80,7 +65,7 @@ def _failed():
 
 
 def test_fleet_ci_is_clustered_by_scenario():
-    from wrbus_opt.simulate.results import fleet_failure_ci
+    from wrbus_opt.simulate.bounds import fleet_failure_ci
 
     mean, lo, hi = fleet_failure_ci(_failed())
     # f = (1/3, 0, 2/3, 1/3): mean 1/3, deviations (0, -1/3, 1/3, 0), var = (2/9)/3
@@ -98,7 +83,7 @@ def test_fleet_ci_is_clustered_by_scenario():
 
 
 def test_fleet_mean_upper_bound_by_hand():
-    from wrbus_opt.simulate.results import fleet_mean_upper_bound
+    from wrbus_opt.simulate.bounds import fleet_mean_upper_bound
 
     ub = fleet_mean_upper_bound(_failed(), level=0.95)
     assert ub == pytest.approx(1 / 3 + Z95 * np.sqrt(2.0 / 27.0) / 2.0)
@@ -107,7 +92,7 @@ def test_fleet_mean_upper_bound_by_hand():
 
 
 def test_block_upper_bound_clopper_pearson_one_sided():
-    from wrbus_opt.simulate.results import block_upper_bound
+    from wrbus_opt.simulate.bounds import block_upper_bound
 
     ub = block_upper_bound(_failed(), level=0.9)
     # k = 0 of n = 4: (1 - p)^4 = 0.1 -> p = 1 - 0.1^(1/4)
@@ -118,7 +103,7 @@ def test_block_upper_bound_clopper_pearson_one_sided():
 
 
 def test_joint_upper_bound_counts_scenarios_with_more_than_k_failures():
-    from wrbus_opt.simulate.results import joint_upper_bound
+    from wrbus_opt.simulate.bounds import joint_upper_bound
 
     failed = _failed()  # failed blocks per scenario: 1, 0, 2, 1
     # k = 1: only scenario 2 has more than one failed block -> x = 1 of 4

@@ -252,9 +252,19 @@ def _model(inst, name: str):
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from wrbus_opt.energy.registry import DEFAULT_MODEL
     from wrbus_opt.instance import load_instance
     from wrbus_opt.simulate.experiments import run_simulate
 
+    if (args.replay_oos or args.forecast_error) and args.plan is None:
+        raise InputError("--replay-oos/--forecast-error", None, "needs --plan PLAN.json")
+    if args.replay_oos and args.forecast_error:
+        raise InputError("--replay-oos", None, "choose one of --replay-oos and --forecast-error")
+    if args.replay_oos or args.forecast_error:
+        if args.day is not None or args.ffh or args.buffer != 1.0 or args.opportunity_charging:
+            raise InputError("--day/--ffh/--buffer/--opportunity-charging", None,
+                             "the plan's own days and levers are simulated; drop these flags")  # fmt: skip
+        return _simulate_plan_check(args)
     inst = load_instance(args.dir)
     res = run_simulate(
         args.dir,
@@ -265,11 +275,31 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         buffer=args.buffer,
         opportunity_charging=args.opportunity_charging,
         plan=args.plan,
-        model=_model(inst, args.model),
+        model=_model(inst, args.model or DEFAULT_MODEL),
         seed=args.seed,
     )
     fleet = res.fleet
     print(json.dumps(fleet, indent=2, default=str) if isinstance(fleet, dict) else fleet)
+    print(f"wrote {args.out}/blocks.csv, days.csv, fleet.json")
+    return 0
+
+
+def _simulate_plan_check(args: argparse.Namespace) -> int:
+    from wrbus_opt.simulate.plan_check import replay_out_of_sample, simulate_forecast_error
+
+    if args.replay_oos:
+        if args.draws is not None or args.seed is not None:
+            raise InputError("--replay-oos", None, "replays the plan's own draws and seed; drop "
+                             "--draws/--seed (or use --forecast-error for fresh draws)")  # fmt: skip
+        fleet = replay_out_of_sample(args.dir, args.plan, args.out, model=args.model)
+    else:
+        fleet = simulate_forecast_error(args.dir, args.plan, args.out, draws=args.draws,
+                                        seed=args.seed, model=args.model)  # fmt: skip
+    keys = ("mode", "n_scenarios", "failure_probability", "failure_ci_low", "failure_ci_high",
+            "risk_measure", "alpha", "risk_value", "risk_ci_high", "meets_target",
+            "plan_out_of_sample_failure", "plan_out_of_sample_ci_high", "plan_meets_target",
+            "reproduces_plan", "difference_from_plan", "agrees_with_plan")  # fmt: skip
+    print(json.dumps({k: fleet[k] for k in keys if k in fleet}, indent=2, default=str))
     print(f"wrote {args.out}/blocks.csv, days.csv, fleet.json")
     return 0
 
@@ -287,16 +317,16 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_model_arg(p: argparse.ArgumentParser) -> None:
+def _add_model_arg(p: argparse.ArgumentParser, default: str | None = "") -> None:
     from wrbus_opt.energy.registry import DEFAULT_MODEL, MODEL_NAMES
 
-    p.add_argument("--model", choices=MODEL_NAMES, default=DEFAULT_MODEL, help="energy model")
+    if default == "":
+        default = DEFAULT_MODEL
+    note = f"default {DEFAULT_MODEL}" if default else f"default {DEFAULT_MODEL}, or the plan's"
+    p.add_argument("--model", choices=MODEL_NAMES, default=default, help=f"energy model ({note})")
 
 
 # --- optimisation --------------------------------------------------------------------------
-
-RISK_MEASURES = ("fleet-mean", "per-block", "joint")
-
 
 def _alpha(value: str) -> float:
     try:
@@ -387,6 +417,8 @@ def cmd_validate_solver(args: argparse.Namespace) -> int:
 
 def _add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None) -> None:
     p.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)
+    from wrbus_opt.simulate.bounds import RISK_MEASURES
+
     p.add_argument("--risk", choices=RISK_MEASURES, default="fleet-mean", help="risk measure")
     p.add_argument("--k", type=int, help="joint risk: P(more than k blocks fail) <= alpha")
     p.add_argument("--formulation", choices=("menu", "extensive"), default="menu")
@@ -486,8 +518,14 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--buffer", type=float, default=1.0, help="schedule buffer factor >= 1")
     sim.add_argument("--opportunity-charging", action="store_true")
     sim.add_argument("--plan", help="plan.json from wrbus solve (overrides the policy flags)")
+    sim.add_argument("--replay-oos", action="store_true",
+                     help="with --plan: replay the plan's own out-of-sample scenarios (its "
+                          "out_of_sample_failure, exactly)")  # fmt: skip
+    sim.add_argument("--forecast-error", action="store_true",
+                     help="with --plan: leg-level draws on the plan's days with forecast error, "
+                          "fresh seed (--draws N per day, --seed S)")  # fmt: skip
     sim.add_argument("--seed", type=int)
-    _add_model_arg(sim)
+    _add_model_arg(sim, default=None)
     sim.add_argument("--out", required=True, type=_dir)
     sim.set_defaults(func=cmd_simulate)
 

@@ -31,6 +31,7 @@ from wrbus_opt.optimise.options import OptionSpace, build_menu_streamed
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.optimise.scoring import MapFn
+from wrbus_opt.plan_schema import ScenarioRecord, scenario_record
 
 CALIBRATE_MAX_ITER = 5
 CALIBRATE_SHRINK = 0.7
@@ -57,6 +58,15 @@ class Prepared:
     oos_seed: int
     provenance: dict[str, Any]
     oos: OosScorer | None = None
+    spec_in: Any = None
+    spec_oos: Any = None
+    weather: dict[date, Any] | None = None
+
+    def scenario_records(self) -> dict[str, ScenarioRecord | None]:
+        """The plan file's ``scenarios``: the in-sample and out-of-sample specs."""
+        name = model_name(self.model)
+        return {"in_sample": scenario_record(self.spec_in, name),
+                "out_of_sample": scenario_record(self.spec_oos, name)}  # fmt: skip
 
 
 def _spec(params: Any, days: Sequence[date], draws: int, seed: int) -> Any:
@@ -129,7 +139,7 @@ def prepare(
 
     prov = {
         "instance": str(folder), "instance_hash": instance_hash(folder),
-        "energy_model": getattr(model, "name", type(model).__name__),
+        "energy_model": model_name(model),
         "seed": seed, "oos_seed": seed + 1, "days": [d.isoformat() for d in days],
         "draws_per_day": draws, "oos_draws_per_day": oos_draws, "scenario_draws": "trip-level",
         "buffer_levels": list(buffer_levels), "wrbus_opt": version("wrbus_opt"),
@@ -138,7 +148,7 @@ def prepare(
         "python": platform.python_version(),
     }  # fmt: skip
     return Prepared(folder, inst, tt, model, tuple(days), menu, energies, draw_oos, seed,
-                    seed + 1, prov, oos)  # fmt: skip
+                    seed + 1, prov, oos, spec_in, spec_oos, weather)  # fmt: skip
 
 
 def oos_check(prep: Prepared, plan: Plan, spec: RiskSpec) -> Plan:
@@ -158,7 +168,15 @@ def _oos_failed(prep: Prepared, choice: tuple[int, ...]) -> np.ndarray:
 
 
 def _with_provenance(prep: Prepared, plan: Plan, **extra: Any) -> Plan:
-    return dataclasses.replace(plan, provenance={**plan.provenance, **prep.provenance, **extra})
+    return dataclasses.replace(
+        plan, provenance={**plan.provenance, **prep.provenance, **extra},
+        instance_hash=prep.provenance["instance_hash"], scenarios=prep.scenario_records(),
+    )  # fmt: skip
+
+
+def model_name(model: Any) -> str:
+    """The ``--model`` name of an energy model object."""
+    return str(getattr(model, "name", type(model).__name__))
 
 
 def solve_prepared(
@@ -243,13 +261,13 @@ def frontier_instance(
     if prep.oos is not None:
         prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)
-    spec = RiskSpec(measure, 1.0, kk)
     table, plans, fixed = run_frontier(
         prep.menu, prep.energies, alphas, measure, kk, formulation, site_chargers, profile,
-        out_dir=None, oos=lambda plan: oos_check(prep, plan, spec), progress=progress,
+        out_dir=None, progress=progress,
+        oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)),
     )  # fmt: skip
     plans = [_with_provenance(prep, p) for p in plans]
-    fixed = _fixed_out_of_sample(prep, fixed, spec)
+    fixed = _fixed_out_of_sample(prep, fixed, RiskSpec(measure, 1.0, kk))
     if out_dir is not None:
         from wrbus_opt.optimise.frontier import write_frontier
 
@@ -258,12 +276,13 @@ def frontier_instance(
 
 
 def _fixed_out_of_sample(prep: Prepared, fixed: pd.DataFrame, spec: RiskSpec) -> pd.DataFrame:
-    from wrbus_opt.optimise.frontier import FIXED_POLICIES, fixed_policy_choice
+    from wrbus_opt.optimise.frontier import fixed_policy_choice
+    from wrbus_opt.simulate.policies import SEED_POLICIES
 
+    by_name = {p.name: p for p in SEED_POLICIES}
     rows = []
     for _, r in fixed.iterrows():
-        oc, h, buf = FIXED_POLICIES[r["policy"]]
-        choice = fixed_policy_choice(prep.menu, oc, h, buf)
+        choice = fixed_policy_choice(prep.menu, by_name[r["policy"]])
         o = oos_bound(_oos_failed(prep, choice), spec)
         rows.append({**r.to_dict(), "out_of_sample_failure": o.failure,
                      "out_of_sample_ci_high": o.ci_high})  # fmt: skip

@@ -19,26 +19,21 @@ from wrbus_opt.io import save_figure_atomic, write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
+from wrbus_opt.simulate.policies import SEED_POLICIES, Policy
 
 FRONTIER_COLUMNS = (
     "alpha", "cost_usd_per_day", "in_sample_failure", "out_of_sample_failure",
     "out_of_sample_ci_high", "meets_target", "status",
 )  # fmt: skip
 
-FIXED_POLICIES = {
-    "no-deploy": (False, False, 1.0),
-    "10% buffer": (False, False, 1.1),
-    "FFH-only": (False, True, 1.0),
-    "OC+FFH+10% buffer": (True, True, 1.1),
-}
-"""Seed paper Table 'decision': (opportunity_charging, heater, buffer) for every block."""
-
-
-def fixed_policy_choice(
-    menu: Menu, oc: bool, heater: bool, buffer: float
-) -> tuple[int, ...] | None:
-    """Per block, the option matching a fixed policy (charging at every eligible terminal:
-    the option with the most terminals); None if some block has no such option."""
+def fixed_policy_choice(menu: Menu, policy: Policy) -> tuple[int, ...] | None:
+    """Per block, the option matching one of the seed's fixed policies
+    (:data:`~wrbus_opt.simulate.policies.SEED_POLICIES`: heaters on all or no blocks; charging
+    at every eligible terminal: the option with the most terminals); None if some block has no
+    such option."""
+    if policy.ffh_fraction not in (0.0, 1.0):
+        raise ValueError(f"{policy.name}: a fixed menu policy puts heaters on all or no blocks")
+    oc, heater, buffer = policy.opportunity_charging, policy.ffh_fraction == 1.0, policy.buffer
     out = []
     for b in range(menu.n_blocks):
         cand = [
@@ -97,8 +92,9 @@ def run_frontier(
     } for p in plans], columns=list(FRONTIER_COLUMNS))  # fmt: skip
     spec = RiskSpec(measure, 1.0, k)
     fixed_rows = []
-    for name, (oc, h, buf) in FIXED_POLICIES.items():
-        choice = fixed_policy_choice(menu, oc, h, buf)
+    for pol in SEED_POLICIES:
+        name = pol.name
+        choice = fixed_policy_choice(menu, pol)
         if choice is None:
             continue
         o = np.asarray(choice)

@@ -28,9 +28,9 @@ from datetime import date
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from wrbus_opt.optimise.risk import RiskSpec
+from wrbus_opt.simulate.bounds import DEFAULT_LEVEL, measure_bound
 
 
 @dataclass(frozen=True)
@@ -43,32 +43,12 @@ class OosResult:
     n_scenarios: int
 
 
-def clopper_pearson_upper(k: int, n: int, conf: float = 0.95) -> float:
-    """One-sided Clopper-Pearson upper bound ``Beta^-1(conf; k+1, n-k)`` (1 when k = n)."""
-    if n <= 0:
-        return 1.0
-    if k >= n:
-        return 1.0
-    return float(stats.beta.ppf(conf, k + 1, n - k))
-
-
-def oos_bound(failed: np.ndarray, spec: RiskSpec, conf: float = 0.95) -> OosResult:
-    """Bound of ``spec``'s measure from a ``(B, S)`` failure matrix of iid scenarios."""
-    failed = np.asarray(failed, dtype=bool)
-    n_b, n_s = failed.shape
-    if spec.measure == "per-block":
-        counts = failed.sum(axis=1)
-        point = float(counts.max() / n_s)
-        high = max(clopper_pearson_upper(int(c), n_s, conf) for c in counts)
-    elif spec.measure == "joint":
-        k = int((failed.sum(axis=0) > spec.k).sum())
-        point, high = k / n_s, clopper_pearson_upper(k, n_s, conf)
-    else:
-        frac = failed.mean(axis=0)
-        point = float(frac.mean())
-        sd = float(frac.std(ddof=1)) if n_s > 1 else 0.0
-        high = point + float(stats.norm.ppf(conf)) * sd / np.sqrt(n_s)
-    return OosResult(point, float(high), bool(high <= spec.alpha + 1e-12), n_s)
+def oos_bound(failed: np.ndarray, spec: RiskSpec, conf: float = DEFAULT_LEVEL) -> OosResult:
+    """Bound of ``spec``'s measure from a ``(B, S)`` failure matrix of iid scenarios
+    (:func:`~wrbus_opt.simulate.bounds.measure_bound`); the verdict is exactly
+    ``ci_high <= spec.alpha``."""
+    r = measure_bound(failed, spec.measure, spec.k, conf)
+    return OosResult(r.failure, r.ci_high, r.meets(spec.alpha), r.n_scenarios)
 
 
 def simulate_policy(
@@ -78,9 +58,8 @@ def simulate_policy(
 ) -> Any:  # fmt: skip
     """Kernel result of one per-block policy on the scenarios of ``draw_fn`` (trip-level
     draws run on the timetable's :class:`~wrbus_opt.optimise.scoring.TripTimetable`)."""
-    from wrbus_opt.optimise.options import masked_plan
     from wrbus_opt.optimise.scoring import as_trip_draws, trip_timetable
-    from wrbus_opt.simulate.kernel import charge_plan, simulate
+    from wrbus_opt.simulate.kernel import charge_plan, masked_plan, simulate
 
     draws = draw_fn(np.asarray(heater, bool), np.asarray(buffer, float))
     plan = masked_plan(
@@ -192,9 +171,7 @@ class OosScorer:
 
     def simulate_plan(self, choice: Iterable[int]) -> np.ndarray:
         """``(B, S_oos)`` failures of one plan by re-simulating its mixed per-block policy
-        (streamed :class:`~wrbus_opt.optimise.scoring.ScoringTask` s, no lookup)."""
-        from wrbus_opt.optimise.scoring import chunk_tasks, score_policies
-
+        (:func:`plan_failures`, no lookup)."""
         o = self._choice(choice)
         lay = self.layout
         trip_block = np.asarray(self.tt.trip_block)
@@ -202,9 +179,30 @@ class OosScorer:
         for b, oi in enumerate(o):  # the option's charging on its own block's layovers
             own = trip_block == b
             charge[own] = lay.charge_kwh[lay.option_policy[oi]][lay.option_variant[oi], own]
-        policy = (tuple(bool(h) for h in lay.heater[o]), tuple(float(u) for u in lay.buffer[o]))
-        tasks = chunk_tasks(
-            self.tt, self.weather_by_day, self.params, self.model, self.spec, [policy],
-            [charge[None, :]], False, self._budget(), self.tables, keep_fuel=False,
-        )  # fmt: skip
-        return score_policies(tasks, self.map_fn).fail[policy][0]
+        return plan_failures(self.tt, self.weather_by_day, self.params, self.model, self.spec,
+                             lay.heater[o], lay.buffer[o], charge, self.map_fn,
+                             self._budget(), self.tables)  # fmt: skip
+
+
+def plan_failures(
+    tt: Any, weather_by_day: dict[date, Any], params: Any, model: Any, spec: Any,
+    heater: np.ndarray, buffer: np.ndarray, charge_kwh: np.ndarray, map_fn: Any = None,
+    task_bytes: int | None = None, tables: dict[date, Any] | None = None,
+) -> np.ndarray:  # fmt: skip
+    """``(B, S)`` kernel failures of one per-block plan on ``spec``'s trip-level scenarios.
+
+    The plan's (heater, buffer) per block is drawn as one mixed policy and scored on its
+    charger energy per layover ``charge_kwh`` ``(K,)`` [kWh], in streamed
+    :class:`~wrbus_opt.optimise.scoring.ScoringTask` s: the same tasks the out-of-sample
+    check runs, so ``wrbus simulate --replay-oos`` reproduces a plan's
+    ``out_of_sample_failure`` bit for bit.
+    """
+    from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES, chunk_tasks, score_policies
+
+    policy = (tuple(bool(h) for h in heater), tuple(float(u) for u in buffer))
+    tasks = chunk_tasks(
+        tt, weather_by_day, params, model, spec, [policy],
+        [np.asarray(charge_kwh, dtype=np.float64)[None, :]], False,
+        SCORING_TASK_BYTES if task_bytes is None else int(task_bytes), tables, keep_fuel=False,
+    )  # fmt: skip
+    return score_policies(tasks, map_fn).fail[policy][0]

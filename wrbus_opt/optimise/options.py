@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from wrbus_opt.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.optimise.extensive import OptionEnergies
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.scoring import (
@@ -33,7 +33,7 @@ from wrbus_opt.optimise.scoring import (
     score_policies,
     score_trip_draws,
 )
-from wrbus_opt.simulate.kernel import ChargePlan, charge_plan
+from wrbus_opt.simulate.kernel import charge_plan, masked_plan
 
 EXTENSIVE_MAX_BYTES = 4 << 30
 """Largest per-option trip-energy store the extensive formulation may ask for [bytes]."""
@@ -86,21 +86,6 @@ def terminal_subsets(terminals: tuple[int, ...], cap: int) -> list[tuple[int, ..
         if len(out) >= cap:
             break
     return out
-
-
-def masked_plan(
-    tt: Any, plan: ChargePlan, block_terminals: list[tuple[int, ...] | None]
-) -> ChargePlan:
-    """The kernel's plan with each block's layovers outside its terminal subset zeroed
-    (``None``: the block does not charge)."""
-    term = np.asarray(tt.lay_terminal, dtype=np.int64)
-    trip_block = np.asarray(tt.trip_block, dtype=np.int64)
-    width = int(max(term.max(initial=0), max((max(ts) for ts in block_terminals if ts),
-                                             default=0))) + 2  # fmt: skip
-    allowed = np.array([b * width + t for b, ts in enumerate(block_terminals) if ts for t in ts],
-                       dtype=np.int64)  # fmt: skip
-    keep = (term >= 0) & np.isin(trip_block * width + term, allowed)
-    return ChargePlan(charge_kwh=np.where(keep, plan.charge_kwh, 0.0))
 
 
 def option_intervals(

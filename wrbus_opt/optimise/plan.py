@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +17,12 @@ from wrbus_opt.optimise import menu as menu_mod
 from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
 from wrbus_opt.optimise.solve import Deadline, SolverProfile, load_profile, solve_model
+from wrbus_opt.plan_schema import (
+    ScenarioRecord,
+    block_terminals_text,
+    plan_document,
+    plan_json_text,
+)
 
 FORMULATIONS = ("menu", "extensive")
 
@@ -48,6 +53,9 @@ class Plan:
     out_of_sample_ci_high: float | None = None
     meets_target: bool | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
+    site_chargers: bool = False
+    instance_hash: str | None = None
+    scenarios: dict[str, ScenarioRecord | None] = field(default_factory=dict)
 
     def with_oos(self, failure: float, ci_high: float, meets: bool) -> Plan:
         return replace(
@@ -55,28 +63,22 @@ class Plan:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
+        """The ``plan.json`` object (:func:`wrbus_opt.plan_schema.plan_document`)."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)
+             if f.name not in ("instance_hash", "scenarios")}  # fmt: skip
+        d["provenance"] = dict(self.provenance)
+        d["blocks"] = [dict(b) for b in self.blocks]
+        d["terminals"] = [dict(t) for t in self.terminals]
         d["choice"] = None if self.choice is None else list(self.choice)
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                for k, v in d.items()}  # fmt: skip
+        return plan_document(d, self.instance_hash, self.scenarios)
 
     def to_json(self, path: str | Path) -> Path:
         """Write ``plan.json`` atomically (temporary file, then rename)."""
-        return write_text_atomic(
-            path, json.dumps(self.to_dict(), indent=2, default=_jsonable) + "\n"
-        )
+        return write_text_atomic(path, plan_json_text(self.to_dict()))
 
     def to_csv(self, path: str | Path) -> Path:
         """One row per block, written atomically."""
         return write_csv_atomic(pd.DataFrame(self.blocks), path)
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    return str(v)
 
 
 def build_formulation(
@@ -150,7 +152,9 @@ def _plan(
                 "block_id": menu.block_ids[b], "option": int(o),
                 "opportunity_charging": bool(menu.opportunity_charging[o]),
                 "heater": bool(menu.heater[o]), "buffer": float(menu.buffer[o]),
-                "terminals": ";".join(menu.terminal_ids[t] for t in menu.option_terminals[o]),
+                "terminals": block_terminals_text(
+                    menu.terminal_ids[t] for t in menu.option_terminals[o]
+                ),
                 "in_sample_failure": float(fail[b] @ menu.weights),
                 "fuel_l": float(menu.fuel_l[o]),
                 "cost_usd_per_day": float(menu.cost_usd_per_day[o]),
@@ -166,4 +170,5 @@ def _plan(
         in_sample_failure=in_sample, min_achievable_risk=min_risk, blocks=blocks,
         terminals=terminals, choice=None if choice is None else tuple(int(c) for c in choice),
         provenance={"solver_profile": asdict(prof), "n_scenarios": menu.n_scenarios},
+        site_chargers=bool(hasattr(m, "chargers")),
     )  # fmt: skip

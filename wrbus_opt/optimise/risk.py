@@ -15,8 +15,8 @@ import numpy as np
 import pyomo.environ as pyo
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.simulate.bounds import RISK_MEASURES
 
-RISK_MEASURES = ("fleet-mean", "per-block", "joint")
 RISK_RHS_TOL = 1e-9
 """Slack on the rhs of the risk rows so that a target met exactly by counts is not lost to
 floating-point rounding of ``p_s`` [1]."""
@@ -44,11 +44,11 @@ class RiskSpec:
 
     def __post_init__(self) -> None:
         if self.measure not in RISK_MEASURES:
-            raise InputError("--risk-measure", None, f"expected one of {RISK_MEASURES}")
+            raise InputError("--risk", None, f"expected one of {RISK_MEASURES}, got {self.measure!r}")
         if not 0.0 <= self.alpha <= 1.0:
             raise InputError("--alpha", None, f"expected 0 <= alpha <= 1, got {self.alpha}")
         if self.k < 0:
-            raise InputError("--joint-k", None, "expected k >= 0")
+            raise InputError("--k", None, f"expected an integer k >= 0, got {self.k!r}")
 
 
 def risk_value(failed: np.ndarray, weights: np.ndarray, spec: RiskSpec) -> float:

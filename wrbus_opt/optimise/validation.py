@@ -20,20 +20,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wrbus_opt.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.energy.timetable import Timetable
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.optimise.extensive import OptionEnergies
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.options import (
     OptionSpace,
     build_menu,
-    masked_plan,
     option_intervals,
 )
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
 from wrbus_opt.parameters import make_parameters
-from wrbus_opt.simulate.kernel import charge_plan, simulate
+from wrbus_opt.simulate.kernel import charge_plan, masked_plan, simulate
 from wrbus_opt.simulate.results import buffer_base_hours
 
 

@@ -23,6 +23,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import sys
@@ -40,15 +41,9 @@ from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.scenarios import ScenarioSpec
-from wrbus_opt.simulate.policies import Policy, plan_policy, policy_arrays
+from wrbus_opt.simulate.policies import SEED_POLICIES, Policy, policy_arrays
 from wrbus_opt.simulate.results import PolicyResult, evaluate_plan, heater_ranking_demand
 
-BENCHMARK_POLICIES = (
-    Policy("weather-blind seasonal no-deploy", 0.0, 1.0, False),
-    Policy("fixed 10% buffer", 0.0, 1.1, False),
-    Policy("industry FFH-only", 1.0, 1.0, False),
-    Policy("full robust", 1.0, 1.1, True),
-)
 POLICY_COLUMNS = (
     "policy", "ffh_fraction", "buffer", "opportunity_charging", "failure_probability_mean",
     "failure_probability_sd", "deficit_km_total", "deficit_km_sd", "cost_usd_per_day",
@@ -162,9 +157,9 @@ def run_benchmark(
     days, weather, dm = complete_cold_days(inst, n_days)
     demand = heater_ranking_demand(tt, weather, p, model)
     spec = _spec(inst, days, draws, seed)
-    bar = tqdm(total=len(BENCHMARK_POLICIES) + 8 + 1, file=sys.stderr, desc="benchmark")
+    bar = tqdm(total=len(SEED_POLICIES) + 8 + 1, file=sys.stderr, desc="benchmark")
     rows, results = [], {}
-    for pol in BENCHMARK_POLICIES:
+    for pol in SEED_POLICIES:
         res = evaluate_plan(tt, weather, p, model, policy_arrays(pol, demand), spec)
         rows.append(_policy_row(pol, res))
         results[pol.name] = res
@@ -354,12 +349,19 @@ def run_simulate(
         days, weather = [day], {day: day_weather(inst.model_weather, day)}
     spec = _spec(inst, days, int(p.draws_per_day if draws is None else draws),
                  int(p.seed if seed is None else seed))  # fmt: skip
+    extra: dict[str, Any] = {}
     if plan is not None:
-        bp = plan_policy(plan, tt.block_ids, tt.terminal_ids)
+        from wrbus_opt.simulate.plan_check import load_plan_context
+
+        ctx = load_plan_context(folder, plan)
+        bp, tt = ctx.block_plan, ctx.tt
+        extra = {"mode": "realised-plant", "plan": str(ctx.plan.path),
+                 "instance_hash": ctx.instance_hash}  # fmt: skip
     else:
         pol = Policy("cli", float(ffh), float(buffer), bool(opportunity_charging))
         bp = policy_arrays(pol, heater_ranking_demand(tt, weather, p, model))
     res = evaluate_plan(tt, weather, p, model, bp, spec)
+    res = dataclasses.replace(res, fleet={**res.fleet, **extra})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_csv_atomic(res.blocks, out / "blocks.csv")

@@ -168,6 +168,21 @@ def charge_plan(
     return ChargePlan(charge_kwh=np.where(eligible, kwh, 0.0))
 
 
+def masked_plan(
+    tt: Any, plan: ChargePlan, block_terminals: list[tuple[int, ...] | None]
+) -> ChargePlan:
+    """The kernel's plan with each block's layovers outside its terminal subset zeroed
+    (``None``: the block does not charge)."""
+    term = np.asarray(tt.lay_terminal, dtype=np.int64)
+    trip_block = np.asarray(tt.trip_block, dtype=np.int64)
+    width = int(max(term.max(initial=0), max((max(ts) for ts in block_terminals if ts),
+                                             default=0))) + 2  # fmt: skip
+    allowed = np.array([b * width + t for b, ts in enumerate(block_terminals) if ts for t in ts],
+                       dtype=np.int64)  # fmt: skip
+    keep = (term >= 0) & np.isin(trip_block * width + term, allowed)
+    return ChargePlan(charge_kwh=np.where(keep, plan.charge_kwh, 0.0))
+
+
 def contiguous_chunks(sizes: np.ndarray, per_chunk: int) -> list[tuple[int, int]]:
     """Greedy ranges ``(b0, b1)`` of consecutive items whose ``sizes`` sum to at most
     ``per_chunk`` (an item larger than that gets a range of its own)."""

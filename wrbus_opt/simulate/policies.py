@@ -1,22 +1,25 @@
 """Intervention policies: fleet-level levers turned into per-block arrays, or a per-block plan.
 
 A :class:`Policy` is the seed paper's intervention vector ``u = (u_ffh, u_opp, b_buf)``
-(section "Block-feasibility simulation and interventions"). :func:`policy_arrays` turns it
-into the per-block heater / buffer / opportunity-charging arrays the scenario generator and the
-kernel consume; :func:`plan_policy` reads the same arrays from an optimiser ``plan.json``.
+(section "Block-feasibility simulation and interventions"); :data:`SEED_POLICIES` are the
+seed's four fixed policies (Table "decision"), used by ``wrbus benchmark`` and by the frontier.
+:func:`policy_arrays` turns a policy into the per-block heater / buffer / opportunity-charging
+arrays the scenario generator and the kernel consume; :func:`block_plan_of` reads the same
+arrays from an optimiser ``plan.json`` (:mod:`wrbus_opt.plan_schema`), and
+:func:`block_plan_charge` gives the kernel the charger energy of either.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.plan_schema import PlanRecord, check_plan_instance
+from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, masked_plan
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,16 @@ class Policy:
             )
 
 
+SEED_POLICIES: tuple[Policy, ...] = (
+    Policy("weather-blind seasonal no-deploy", 0.0, 1.0, False),
+    Policy("fixed 10% buffer", 0.0, 1.1, False),
+    Policy("industry FFH-only", 1.0, 1.0, False),
+    Policy("full robust", 1.0, 1.1, True),
+)
+"""The seed paper's four fixed policies (Table "decision"): ``(name, ffh_fraction, buffer,
+opportunity_charging)``, every block alike."""
+
+
 @dataclass(frozen=True, eq=False)
 class BlockPlan:
     """Per-block lever arrays of one policy.
@@ -72,6 +85,11 @@ class BlockPlan:
     opportunity_charging : numpy.ndarray (B,) bool
     terminal_open : numpy.ndarray (T,) bool or None
         Terminals with a charger (None = all terminals).
+    block_terminals : tuple of (tuple of int or None) or None
+        Per block, the terminal indices it may charge at (None: it does not charge); None for
+        the whole field = every open terminal (a fleet policy).
+    terminal_chargers : numpy.ndarray (T,) int or None
+        Chargers per terminal of a sited plan (None: not sited, no siting cost).
     """
 
     name: str
@@ -79,6 +97,8 @@ class BlockPlan:
     buffer: np.ndarray
     opportunity_charging: np.ndarray
     terminal_open: np.ndarray | None = None
+    block_terminals: tuple[tuple[int, ...] | None, ...] | None = None
+    terminal_chargers: np.ndarray | None = None
 
 
 def policy_arrays(policy: Policy, block_demand_kwh: np.ndarray) -> BlockPlan:
@@ -114,88 +134,50 @@ def policy_arrays(policy: Policy, block_demand_kwh: np.ndarray) -> BlockPlan:
     )
 
 
-def _field(entry: Any, key: str, path: Path, where: str) -> Any:
-    if not isinstance(entry, dict) or key not in entry:
-        raise InputError(path, where, f"missing key {key!r}")
-    return entry[key]
+def block_plan_of(plan: PlanRecord, tt: Any, instance_hash: str) -> BlockPlan:
+    """The per-block arrays of a ``plan.json`` record (:func:`wrbus_opt.plan_schema.read_plan`),
+    indexed by the timetable's blocks and terminals.
 
-
-def plan_policy(
-    plan_json: str | Path, block_ids: np.ndarray, terminal_ids: np.ndarray
-) -> BlockPlan:
-    """Read a per-block plan (``plan.json`` written by the optimiser).
-
-    Parameters
-    ----------
-    plan_json : str or Path
-        JSON with ``blocks[]`` (``block_id``, ``opportunity_charging``, ``heater``, ``buffer``)
-        and optional ``terminals[]`` (``terminal_id``, ``open``); optional ``name``.
-    block_ids, terminal_ids : numpy.ndarray of str
-        The timetable's blocks and terminals, to index the plan by.
-
-    Returns
-    -------
-    BlockPlan
-        Blocks missing from the plan get no heater, buffer 1 and no charging; without
-        ``terminals`` every terminal is open.
+    Each block charges only at its own ``terminals`` (the option the optimiser chose); a sited
+    plan opens only its ``terminals`` (with their charger counts, priced by
+    :func:`~wrbus_opt.simulate.results.daily_cost_usd`).
 
     Raises
     ------
     InputError
-        Unreadable JSON, unknown or duplicate block/terminal ids, bad values (naming the file
-        and the entry).
+        The plan belongs to another instance or does not name each block once
+        (:func:`wrbus_opt.plan_schema.check_plan_instance`).
     """
-    path = Path(plan_json)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(path, None, f"cannot read plan JSON: {exc}") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("blocks"), list):
-        raise InputError(path, "blocks", "expected an object with a 'blocks' list")
-    index = {str(b): i for i, b in enumerate(block_ids)}
+    block_ids = [str(b) for b in tt.block_ids]
+    terminal_ids = [str(t) for t in tt.terminal_ids]
+    check_plan_instance(plan, instance_hash, block_ids, terminal_ids)
+    bindex = {b: i for i, b in enumerate(block_ids)}
+    tindex = {t: i for i, t in enumerate(terminal_ids)}
     n = len(block_ids)
     heater, oc = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     buffer = np.ones(n)
-    seen: set[str] = set()
-    for j, entry in enumerate(doc["blocks"]):
-        where = f"blocks[{j}]"
-        bid = str(_field(entry, "block_id", path, where))
-        if bid not in index:
-            raise InputError(path, f"{where}.block_id", f"unknown block id {bid!r}")
-        if bid in seen:
-            raise InputError(path, f"{where}.block_id", f"duplicate block id {bid!r}")
-        seen.add(bid)
-        i = index[bid]
-        for key, arr in (("heater", heater), ("opportunity_charging", oc)):
-            value = _field(entry, key, path, where)
-            if not isinstance(value, bool):
-                raise InputError(path, f"{where}.{key}", f"expected true/false, got {value!r}")
-            arr[i] = value
-        b = _field(entry, "buffer", path, where)
-        if (
-            isinstance(b, bool)
-            or not isinstance(b, int | float)
-            or not (math.isfinite(b) and b >= 1)
-        ):
-            raise InputError(path, f"{where}.buffer", f"expected a number >= 1, got {b!r}")
-        buffer[i] = float(b)
-    terminal_open = None
-    if doc.get("terminals") is not None:
-        tindex = {str(t): i for i, t in enumerate(terminal_ids)}
+    terms: list[tuple[int, ...] | None] = [None] * n
+    for d in plan.blocks:
+        i = bindex[d.block_id]
+        heater[i], oc[i], buffer[i] = d.heater, d.opportunity_charging, d.buffer
+        terms[i] = tuple(sorted(tindex[t] for t in d.terminals)) if d.opportunity_charging else None
+    terminal_open = chargers = None
+    if plan.site_chargers:
         terminal_open = np.zeros(len(terminal_ids), dtype=bool)
-        for j, entry in enumerate(doc["terminals"]):
-            where = f"terminals[{j}]"
-            tid = str(_field(entry, "terminal_id", path, where))
-            if tid not in tindex:
-                raise InputError(path, f"{where}.terminal_id", f"unknown terminal id {tid!r}")
-            value = _field(entry, "open", path, where)
-            if not isinstance(value, bool):
-                raise InputError(path, f"{where}.open", f"expected true/false, got {value!r}")
-            terminal_open[tindex[tid]] = value
-    return BlockPlan(
-        name=str(doc.get("name", path.stem)),
-        heater=heater,
-        buffer=buffer,
-        opportunity_charging=oc,
-        terminal_open=terminal_open,
-    )
+        chargers = np.zeros(len(terminal_ids), dtype=int)
+        for t in plan.terminals:
+            terminal_open[tindex[t.terminal_id]] = True
+            chargers[tindex[t.terminal_id]] = t.chargers
+    return BlockPlan(name=plan.name, heater=heater, buffer=buffer, opportunity_charging=oc,
+                     terminal_open=terminal_open, block_terminals=tuple(terms),
+                     terminal_chargers=chargers)  # fmt: skip
+
+
+def block_plan_charge(tt: Any, params: Any, plan: BlockPlan) -> ChargePlan:
+    """The kernel's charger energy per layover under ``plan``: eq. soc's charging of every
+    eligible layover of a charging block, at open terminals, restricted to the block's own
+    terminal subset when the plan names one (:func:`~wrbus_opt.simulate.kernel.masked_plan`)."""
+    charge = charge_plan(tt, params, plan.opportunity_charging, plan.buffer, plan.terminal_open)
+    if plan.block_terminals is None:
+        return charge
+    return masked_plan(tt, charge, list(plan.block_terminals))

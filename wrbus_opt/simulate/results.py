@@ -9,10 +9,9 @@ Summaries (paper eqs. fail_prob, deficit, cost):
   not the block-scenario, is the independent unit;
 - deficit km: per day, the sum over blocks of the mean over draws (fleet total per day);
 - energy by component (means at the drawn offset and member), fuel, CO2;
-- daily cost ``C = N_ffh c_ffh,day + c_fuel L_fuel + c_opp N_opp + c_buf H_add`` with the heater
-  capital dailyised by the annuity (:func:`wrbus_opt.parameters.daily_capital_usd`),
-  ``N_opp`` the blocks with opportunity charging and ``H_add = sum over layovers of
-  (b - 1) * trip_running_s / 3600`` the added vehicle hours.
+- daily cost ``C = N_ffh c_ffh,day + c_fuel L_fuel + c_opp N_opp + c_buf H_add`` (+ siting
+  capital for a sited plan), term by term as the optimiser prices an option
+  (:mod:`wrbus_opt.cost`).
 """
 
 from __future__ import annotations
@@ -25,24 +24,13 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.stats import beta, norm
 
+from wrbus_opt.cost import cost_rates, cost_terms_usd_per_day, siting_cost_usd_per_day
 from wrbus_opt.energy.legs import Timetable, day_weather, leg_energy, timetable_from_instance
-from wrbus_opt.errors import InputError
-from wrbus_opt.parameters import daily_capital_usd
 from wrbus_opt.scenarios import COMPONENTS, ScenarioDraws, ScenarioSpec, draw_scenarios
-from wrbus_opt.simulate.kernel import SimResult, charge_plan, simulate
-from wrbus_opt.simulate.policies import BlockPlan, Policy, policy_arrays
-
-
-def clopper_pearson(k: np.ndarray, n: np.ndarray | int, level: float = 0.95) -> tuple:
-    """Exact binomial interval for ``k`` successes out of ``n`` (arrays broadcast)."""
-    k = np.asarray(k, dtype=float)
-    n = np.asarray(n, dtype=float)
-    a = (1.0 - level) / 2.0
-    lo = np.where(k > 0, beta.ppf(a, np.maximum(k, 1e-300), n - k + 1), 0.0)
-    hi = np.where(k < n, beta.ppf(1 - a, k + 1, np.maximum(n - k, 1e-300)), 1.0)
-    return lo, hi
+from wrbus_opt.simulate.bounds import clopper_pearson, fleet_failure, fleet_failure_ci
+from wrbus_opt.simulate.kernel import SimResult, simulate
+from wrbus_opt.simulate.policies import BlockPlan, Policy, block_plan_charge, policy_arrays
 
 
 def buffer_base_hours(tt: Timetable) -> np.ndarray:
@@ -57,107 +45,26 @@ def buffer_base_hours(tt: Timetable) -> np.ndarray:
     return np.bincount(np.asarray(tt.trip_block), weights=running, minlength=len(tt.block_ids))
 
 
-def _check_failed(failed: np.ndarray) -> np.ndarray:
-    f = np.asarray(failed)
-    if f.ndim != 2 or f.shape[1] < 1:
-        raise InputError("failed", None, f"expected a (B, S) array with S >= 1, got {f.shape}")
-    return f.astype(bool)
-
-
-def _check_level(level: float) -> float:
-    if not (0.0 < float(level) < 1.0):
-        raise InputError("level", None, f"expected 0 < level < 1, got {level!r}")
-    return float(level)
-
-
-def _fleet_fractions(failed: np.ndarray) -> tuple[float, float, int]:
-    """Mean and sample sd (ddof=1; 0 when S = 1) of ``f_s = mean_b I_bs`` over scenarios."""
-    f_s = failed.mean(axis=0)
-    n = len(f_s)
-    sd = float(f_s.std(ddof=1)) if n > 1 else 0.0
-    return float(f_s.mean()), sd, n
-
-
-def fleet_failure_ci(failed: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
-    """Scenario-clustered two-sided CI of the fleet failure probability.
-
-    Parameters
-    ----------
-    failed : numpy.ndarray (B, S) bool
-    level : float
-        Two-sided confidence level.
-
-    Returns
-    -------
-    (mean, low, high) : tuple of float [1]
-        ``mean = mean_s f_s`` with ``f_s = mean_b I_bs`` the fleet fraction failing in scenario
-        ``s``; ``mean -/+ z_{(1+level)/2} sd_s(f) / sqrt(S)`` (normal / CLT over scenarios,
-        ``sd`` with ddof=1), clipped to ``[0, 1]``.
-
-    Notes
-    -----
-    Paper eq. fail_prob. Blocks within one scenario are dependent (shared offset, member and
-    day), scenarios are independent draws; the days are fixed strata, so treating the ``S``
-    fractions as iid is conservative when days differ.
-    """
-    mean, sd, n = _fleet_fractions(_check_failed(failed))
-    half = float(norm.ppf(0.5 + _check_level(level) / 2.0)) * sd / np.sqrt(n)
-    return mean, max(0.0, mean - half), min(1.0, mean + half)
-
-
-def fleet_mean_upper_bound(failed: np.ndarray, level: float = 0.95) -> float:
-    """One-sided upper confidence bound of the fleet failure probability (scenario-clustered).
-
-    ``min(1, mean_s f_s + z_level sd_s(f) / sqrt(S))`` with ``f_s = mean_b I_bs`` (see
-    :func:`fleet_failure_ci`); the optimiser's out-of-sample check.
-    """
-    mean, sd, n = _fleet_fractions(_check_failed(failed))
-    return min(1.0, mean + float(norm.ppf(_check_level(level))) * sd / np.sqrt(n))
-
-
-def _cp_upper(k: np.ndarray, n: int, level: float) -> np.ndarray:
-    """One-sided Clopper-Pearson upper bound: ``P(X <= k | p_up) = 1 - level``; 1 at k = n."""
-    k = np.asarray(k, dtype=float)
-    return np.where(k < n, beta.ppf(level, k + 1.0, np.maximum(n - k, 1e-300)), 1.0)
-
-
-def block_upper_bound(failed: np.ndarray, level: float = 0.95) -> np.ndarray:
-    """Per-block one-sided Clopper-Pearson upper bound ``(B,)`` of ``p_b`` over the S
-    scenarios (k = failing scenarios of block b)."""
-    f = _check_failed(failed)
-    return _cp_upper(f.sum(axis=1), f.shape[1], _check_level(level))
-
-
-def joint_upper_bound(failed: np.ndarray, k: int, level: float = 0.95) -> float:
-    """One-sided Clopper-Pearson upper bound of ``P(#failed blocks > k)`` over scenarios.
-
-    The event of scenario ``s`` is ``1[sum_b I_bs > k]``; scenarios are independent trials.
-    """
-    f = _check_failed(failed)
-    if not (isinstance(k, int | np.integer) and k >= 0):
-        raise InputError("k", None, f"expected an integer >= 0, got {k!r}")
-    x = int(np.sum(f.sum(axis=0) > k))
-    return float(_cp_upper(x, f.shape[1], _check_level(level)))
-
-
 def added_hours(tt: Timetable, buffer: np.ndarray) -> float:
     """Added vehicle hours of a buffer: ``sum_b (b_b - 1) H_b`` [h] (:func:`buffer_base_hours`)."""
     return float(np.sum((np.asarray(buffer, dtype=float) - 1.0) * buffer_base_hours(tt)))
 
 
 def daily_cost_usd(tt: Timetable, plan: BlockPlan, fuel_l_per_day: float, params: Any) -> dict:
-    """Paper eq. cost, split by term [USD/day]."""
-    heater_day = daily_capital_usd(
-        params.heater_capital_usd, params.discount_rate, params.heater_lifetime_years,
-        params.service_days_per_year,
-    )  # fmt: skip
-    terms = {
-        "cost_heater_usd": heater_day * int(np.sum(plan.heater)),
-        "cost_fuel_usd": params.fuel_price_usd_per_l * fuel_l_per_day,
-        "cost_opp_usd": params.opp_charging_usd_per_block_day
-        * int(np.sum(plan.opportunity_charging)),
-        "cost_buffer_usd": params.buffer_usd_per_hour * added_hours(tt, plan.buffer),
-    }
+    """Paper eq. cost of a per-block plan, split by term [USD/day]: the sums over blocks of
+    :func:`wrbus_opt.cost.cost_terms_usd_per_day` (the optimiser's ``c_o``, term by term),
+    with the fleet's fuel, plus ``cost_siting_usd`` (site and charger capital) when the plan
+    sites chargers (``plan.terminal_chargers``)."""
+    rates = cost_rates(params)
+    t = cost_terms_usd_per_day(rates, plan.heater, plan.opportunity_charging, plan.buffer,
+                               0.0, buffer_base_hours(tt))  # fmt: skip
+    terms = {name: float(np.sum(v)) for name, v in t.items()}
+    terms["cost_fuel_usd"] = float(rates.fuel_usd_per_l * fuel_l_per_day)
+    if plan.terminal_chargers is not None:
+        chargers = np.asarray(plan.terminal_chargers, dtype=int)
+        terms["cost_siting_usd"] = siting_cost_usd_per_day(
+            rates, int(np.count_nonzero(chargers)), int(chargers.sum())
+        )
     terms["cost_usd_per_day"] = sum(terms.values())
     return terms
 
@@ -190,12 +97,15 @@ class PolicyResult:
         energy_kwh, charged_kwh``.
     fleet : dict
         Fleet summary (levers, failure probability and CI, deficit, fuel, CO2, cost terms).
+    failed : numpy.ndarray (B, S) bool or None
+        The kernel's failure matrix (for the measures of :mod:`wrbus_opt.simulate.bounds`).
     """
 
     name: str
     blocks: pd.DataFrame
     days: pd.DataFrame
     fleet: dict = field(default_factory=dict)
+    failed: np.ndarray | None = None
 
     def to_frame(self) -> pd.DataFrame:
         """The per-block frame."""
@@ -293,7 +203,7 @@ def evaluate_plan(
     result equals drawing every day at once), keeping only the ``(B, S)`` kernel outputs: memory
     is that of one day's ``(legs x draws)`` draws, not of the whole scenario set.
     """
-    charge = charge_plan(tt, params, plan.opportunity_charging, plan.buffer, plan.terminal_open)
+    charge = block_plan_charge(tt, params, plan)
     sims, comps, day_idx = [], [], []
     for i, day in enumerate(spec.days):
         one = dataclasses.replace(spec, days=(day,))
@@ -324,7 +234,7 @@ def evaluate_plan(
         "ffh_fraction": float(np.mean(plan.heater)),
         "mean_buffer": float(np.mean(plan.buffer)),
         "oc_fraction": float(np.mean(plan.opportunity_charging)),
-        "failure_probability": float(sim.failed.mean()),
+        "failure_probability": fleet_failure(sim.failed),
         "failure_ci_low": float(lo),  # scenario-clustered (fleet_failure_ci)
         "failure_ci_high": float(hi),
         "failure_probability_sd_days": float(days["failure_probability"].std(ddof=1))
@@ -335,7 +245,7 @@ def evaluate_plan(
         "added_hours": added_hours(tt, plan.buffer),
         **daily_cost_usd(tt, plan, fuel_day, params),
     }  # fmt: skip
-    return PolicyResult(name=plan.name, blocks=blocks, days=days, fleet=fleet)
+    return PolicyResult(name=plan.name, blocks=blocks, days=days, fleet=fleet, failed=sim.failed)
 
 
 def simulate_policy(

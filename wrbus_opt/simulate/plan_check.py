@@ -1,0 +1,257 @@
+"""``wrbus simulate --plan``: a plan replayed by the simulator, three ways (formulations/plan.md).
+
+* :func:`simulate_plan_realised` (default): the plan under one realised plant (observed
+  weather of ``--day``, leg-level draws) -- the seed's "same realised plant" view;
+* :func:`replay_out_of_sample` (``--replay-oos``): the plan's own out-of-sample scenarios,
+  redrawn from the plan's scenario record and scored by the same trip-level tasks as the
+  optimiser's check, so ``failure_probability`` equals the plan's ``out_of_sample_failure``
+  exactly (and ``risk_value`` / ``risk_ci_high`` / ``meets_target`` its own measure's);
+* :func:`simulate_forecast_error` (``--forecast-error``): the plan at leg level on the
+  optimiser's scenario distribution (the plan's days, forecast error on, a fresh seed): an
+  independent check that agrees with ``out_of_sample_failure`` within its interval.
+
+Every mode writes ``blocks.csv``, ``days.csv`` and ``fleet.json`` into ``out`` (atomically).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from datetime import date
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy.stats import norm
+
+from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_csv_atomic, write_text_atomic
+from wrbus_opt.plan_schema import PlanRecord, ScenarioRecord, read_plan
+from wrbus_opt.simulate.bounds import (
+    DEFAULT_LEVEL,
+    MeasureBound,
+    clopper_pearson,
+    fleet_failure,
+    fleet_failure_ci,
+    fleet_failure_se,
+    measure_bound,
+)
+from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge, block_plan_of
+
+FRESH_SEED_OFFSET = 1000
+"""``--forecast-error`` default seed: the plan's out-of-sample seed plus this offset (fresh
+streams, reproducible)."""
+
+
+@dataclass(frozen=True, eq=False)
+class PlanContext:
+    """An instance and a plan read against it.
+
+    Attributes
+    ----------
+    inst : Instance
+    tt : Timetable
+    plan : PlanRecord
+    block_plan : BlockPlan
+    instance_hash : str
+    """
+
+    inst: Any
+    tt: Any
+    plan: PlanRecord
+    block_plan: BlockPlan
+    instance_hash: str
+
+
+def load_plan_context(folder: str | Path, plan_json: str | Path) -> PlanContext:
+    """Load ``folder`` and the plan, refusing a plan of another instance or a malformed one."""
+    from wrbus_opt.energy.timetable import timetable_from_instance
+    from wrbus_opt.instance import instance_hash, load_instance
+
+    inst = load_instance(folder)
+    plan = read_plan(plan_json)
+    tt = timetable_from_instance(inst)
+    h = instance_hash(folder)
+    return PlanContext(inst, tt, plan, block_plan_of(plan, tt, h), h)
+
+
+def _scenarios(ctx: PlanContext, flag: str) -> ScenarioRecord:
+    rec = ctx.plan.out_of_sample
+    if rec is None:
+        raise InputError(ctx.plan.path, "scenarios.out_of_sample",
+                         f"{flag} needs the plan's out-of-sample scenarios; this plan has none")  # fmt: skip
+    return rec
+
+
+def plan_model(ctx: PlanContext, rec: ScenarioRecord, model: Any = None) -> Any:
+    """The plan's energy model (``rec.energy_model``); an explicit ``model`` must match it."""
+    from wrbus_opt.energy.registry import load_energy_model
+
+    if model is not None:
+        name = model if isinstance(model, str) else getattr(model, "name", None)
+        if name != rec.energy_model:
+            raise InputError("--model", None, f"the plan was checked with model "
+                             f"{rec.energy_model!r}; drop --model or pass --model "
+                             f"{rec.energy_model}")  # fmt: skip
+        if not isinstance(model, str):
+            return model
+    return load_energy_model(ctx.inst, rec.energy_model)
+
+
+def _weather(inst: Any, days: tuple[date, ...]) -> dict[date, Any]:
+    from wrbus_opt.energy.legs import day_weather
+
+    return {d: day_weather(inst.model_weather, d) for d in days}
+
+
+def _verdict(ctx: PlanContext, failed: np.ndarray) -> tuple[MeasureBound, dict[str, Any]]:
+    p = ctx.plan
+    r = measure_bound(failed, p.risk_measure, p.joint_k, DEFAULT_LEVEL)
+    return r, {
+        "risk_measure": p.risk_measure, "alpha": p.alpha, "joint_k": p.joint_k,
+        "risk_value": r.failure, "risk_ci_high": r.ci_high, "meets_target": r.meets(p.alpha),
+        "confidence_level": r.level,
+    }  # fmt: skip
+
+
+def _block_rows(ctx: PlanContext, failed: np.ndarray) -> pd.DataFrame:
+    bp, tt = ctx.block_plan, ctx.tt
+    k = failed.sum(axis=1)
+    lo, hi = clopper_pearson(k, failed.shape[1])
+    terms = [";".join(str(tt.terminal_ids[t]) for t in ts) if ts else ""
+             for ts in (bp.block_terminals or [None] * len(bp.heater))]  # fmt: skip
+    return pd.DataFrame({
+        "block_id": np.asarray(tt.block_ids).astype(str), "heater": bp.heater,
+        "buffer": bp.buffer, "opportunity_charging": bp.opportunity_charging, "terminals": terms,
+        "failure_probability": k / failed.shape[1], "failure_ci_low": lo, "failure_ci_high": hi,
+    })  # fmt: skip
+
+
+def _day_rows(days: tuple[date, ...], draws_per_day: int, failed: np.ndarray) -> pd.DataFrame:
+    rows = []
+    for i, d in enumerate(days):
+        cols = failed[:, i * draws_per_day:(i + 1) * draws_per_day]
+        rows.append({"day": d.isoformat(), "failure_probability": fleet_failure(cols)})
+    return pd.DataFrame(rows)
+
+
+def _write(out: Path, blocks: pd.DataFrame, days: pd.DataFrame, fleet: dict[str, Any]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv_atomic(blocks, out / "blocks.csv")
+    write_csv_atomic(days, out / "days.csv")
+    headline = {k: fleet[k] for k in ("failure_probability", "risk_value", "risk_ci_high",
+                                      "meets_target") if k in fleet}  # fmt: skip
+    doc = {**headline, "fleet": fleet, "days": days.to_dict(orient="records")}
+    write_text_atomic(out / "fleet.json", json.dumps(doc, indent=2, default=_jsonable) + "\n")
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, date):
+        return v.isoformat()
+    return str(v)
+
+
+def _plan_fields(ctx: PlanContext) -> dict[str, Any]:
+    p = ctx.plan
+    return {"plan": str(p.path), "plan_name": p.name, "instance_hash": ctx.instance_hash,
+            "plan_out_of_sample_failure": p.out_of_sample_failure,
+            "plan_out_of_sample_ci_high": p.out_of_sample_ci_high,
+            "plan_meets_target": p.meets_target}  # fmt: skip
+
+
+def replay_out_of_sample(
+    folder: str | Path, plan_json: str | Path, out: str | Path, model: Any = None,
+    map_fn: Any = None,
+) -> dict[str, Any]:  # fmt: skip
+    """Replay the plan on its own out-of-sample scenarios; write and return ``fleet``.
+
+    ``fleet["failure_probability"]`` is the fleet failure on those scenarios; for a
+    fleet-mean plan it equals ``out_of_sample_failure`` exactly (``reproduces_plan``).
+    """
+    from wrbus_opt.optimise.oos import plan_failures
+
+    ctx = load_plan_context(folder, plan_json)
+    rec = _scenarios(ctx, "--replay-oos")
+    mdl = plan_model(ctx, rec, model)
+    spec = rec.to_spec()
+    bp = ctx.block_plan
+    charge = block_plan_charge(ctx.tt, ctx.inst.params, bp).charge_kwh
+    failed = plan_failures(ctx.tt, _weather(ctx.inst, rec.days), ctx.inst.params, mdl, spec,
+                           bp.heater, bp.buffer, charge, map_fn)  # fmt: skip
+    r, verdict = _verdict(ctx, failed)
+    _, lo, hi = fleet_failure_ci(failed)
+    p = ctx.plan
+    fleet = {
+        "mode": "replay-oos", **_plan_fields(ctx), "scenarios": rec.to_dict(),
+        "n_blocks": int(failed.shape[0]), "n_scenarios": int(failed.shape[1]),
+        "failure_probability": fleet_failure(failed), "failure_ci_low": lo,
+        "failure_ci_high": hi, **verdict,
+        "reproduces_plan": bool(p.out_of_sample_failure is not None
+                                and r.failure == p.out_of_sample_failure
+                                and r.ci_high == p.out_of_sample_ci_high
+                                and r.meets(p.alpha) == p.meets_target),
+    }  # fmt: skip
+    _write(Path(out), _block_rows(ctx, failed), _day_rows(rec.days, rec.draws_per_day, failed),
+           fleet)  # fmt: skip
+    return fleet
+
+
+def simulate_forecast_error(
+    folder: str | Path, plan_json: str | Path, out: str | Path, draws: int | None = None,
+    seed: int | None = None, model: Any = None,
+) -> dict[str, Any]:  # fmt: skip
+    """The plan at leg level on the optimiser's scenario distribution (the plan's
+    out-of-sample days, forecast error on, fresh seed); write and return ``fleet``.
+
+    ``agrees_with_plan``: the difference from the plan's ``out_of_sample_failure`` lies within
+    the two-sided 95 % interval of a difference of two independent estimates (both
+    scenario-clustered CLT standard errors; the plan's from its one-sided bound).
+    """
+    from wrbus_opt.simulate.results import evaluate_plan
+
+    ctx = load_plan_context(folder, plan_json)
+    rec = _scenarios(ctx, "--forecast-error")
+    mdl = plan_model(ctx, rec, model)
+    n_draws = int(rec.draws_per_day if draws is None else draws)
+    fresh = int(rec.seed + FRESH_SEED_OFFSET if seed is None else seed)
+    spec = dataclasses.replace(rec.to_spec(), draws_per_day=n_draws, seed=fresh, realised=False)
+    res = evaluate_plan(ctx.tt, _weather(ctx.inst, rec.days), ctx.inst.params, mdl,
+                        ctx.block_plan, spec)  # fmt: skip
+    failed = res.failed
+    _, verdict = _verdict(ctx, failed)
+    fleet = {**res.fleet, "mode": "forecast-error", **_plan_fields(ctx),
+             "scenarios": dataclasses.replace(rec, draws_per_day=n_draws, seed=fresh,
+                                              draws="leg-level").to_dict(), **verdict}  # fmt: skip
+    fleet.update(_agreement(ctx.plan, failed))
+    _write(Path(out), res.blocks, res.days.assign(day=res.days["day"].astype(str)), fleet)
+    return fleet
+
+
+def _agreement(plan: PlanRecord, failed: np.ndarray) -> dict[str, Any]:
+    """Two-sample check of this run's fleet failure against the plan's out-of-sample one."""
+    if plan.out_of_sample_failure is None or plan.out_of_sample_ci_high is None:
+        return {"agrees_with_plan": None}
+    z1 = float(norm.ppf(DEFAULT_LEVEL))
+    se_plan = (plan.out_of_sample_ci_high - plan.out_of_sample_failure) / z1
+    se_here = fleet_failure_se(failed)
+    diff = fleet_failure(failed) - plan.out_of_sample_failure
+    half = float(norm.ppf(0.975)) * math.hypot(se_plan, se_here)
+    return {"difference_from_plan": diff, "difference_ci_half_width": half,
+            "agrees_with_plan": bool(abs(diff) <= half)}  # fmt: skip
+
+
+def simulate_plan_realised(
+    folder: str | Path, plan_json: str | Path, spec: Any, model: Any
+) -> tuple[PlanContext, Any]:
+    """The plan under a realised plant ``spec`` (leg-level draws): ``(context, PolicyResult)``."""
+    from wrbus_opt.simulate.results import evaluate_plan
+
+    ctx = load_plan_context(folder, plan_json)
+    res = evaluate_plan(ctx.tt, _weather(ctx.inst, tuple(spec.days)), ctx.inst.params, model,
+                        ctx.block_plan, spec)  # fmt: skip
+    return ctx, res
