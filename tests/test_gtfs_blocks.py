@@ -228,6 +228,16 @@ def test_rejected_blocks_with_reasons(tmp_path: Path) -> None:
     assert "fewer than 2 stops" in rej["ONESTOP"] and "P1" in rej["ONESTOP"]
     assert "no stop_times" in rej["NOST"] and "N2" in rej["NOST"]
     assert "decrease" in rej["BACK"] and "K1" in rej["BACK"]
+    kinds = dict(zip(bt.rejected["block_id"], bt.rejected["kind"], strict=True))
+    assert kinds == {
+        "": "no block_id",
+        "SINGLE": "single trip",
+        "OVER": "overlapping trips",
+        "ONESTOP": "trip with fewer than 2 stops",
+        "NOST": "trip without stop_times",
+        "BACK": "stop times decrease or stop_sequence repeats",
+    }
+    assert (bt.n_active_trips, bt.n_trips_without_block, bt.n_usable_blocks) == (14, 2, 1)
     assert bt.blocks["block_id"].tolist() == ["BLK1"]
     assert set(bt.legs["trip_id"]) == {"T1", "T2", "T3", ""}
 
@@ -267,7 +277,7 @@ def test_sampling(tmp_path: Path) -> None:
     again = build_block_tables(feed, WED, n_blocks=5, seed=7)
     assert again.blocks["block_id"].tolist() == expected
     assert len(build_block_tables(feed, WED).blocks) == 13
-    with pytest.raises(InputError, match="n_blocks"):
+    with pytest.raises(InputError, match="--blocks"):
         build_block_tables(feed, WED, n_blocks=14, seed=1)
 
 

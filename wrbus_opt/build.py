@@ -9,6 +9,12 @@ from datetime import UTC, date, datetime
 from pathlib import Path
 
 from wrbus_opt import __version__
+from wrbus_opt.build_report import (
+    BUILD_REPORT_FILE,
+    BuildReport,
+    make_build_report,
+    require_usable_blocks,
+)
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import write_instance
 from wrbus_opt.parameters import make_parameters
@@ -38,7 +44,7 @@ def build_instance(
     attribution: Sequence[str | Path] = (),
     tz: str = "America/Toronto",
     epw_template: str | Path | None = None,
-) -> Path:
+) -> BuildReport:
     """Build ``out`` from ``gtfs`` (zip or folder) and ``weather_files`` (merged in order).
 
     Parameters
@@ -59,8 +65,22 @@ def build_instance(
         Typical-year EPW (``.epw`` or ``.epw.gz``) of the place, copied into the instance as
         ``template.epw.gz``: the EnergyPlus reference and the energy models take the fields the
         record lacks from it.
+
+    Returns
+    -------
+    BuildReport
+        What was built (``report.path`` is ``out``): blocks built and rejected with the
+        reasons, orphan stop_times rows and dangling references; also written into the
+        instance as ``build_report.json``.
+
+    Raises
+    ------
+    InputError
+        Bad arguments or feed (one line naming file, row or field); no usable block on
+        ``service_date`` or no block_id in the feed (nothing is written then).
     """
     from wrbus_opt.data.gtfs import build_block_tables, read_feed
+    from wrbus_opt.data.gtfs_integrity import check_feed
     from wrbus_opt.data.weather import merge_weather, read_weather
 
     if n_blocks is not None and seed is None:
@@ -72,6 +92,9 @@ def build_instance(
         raise InputError("--weather", None, "at least one weather file is required")
     feed = read_feed(gtfs)
     tables = build_block_tables(feed, service_date, n_blocks=n_blocks, seed=seed)
+    out = Path(out)
+    report = make_build_report(out, tables, check_feed(feed), None if n_blocks is None else seed)
+    require_usable_blocks(report, gtfs)
     records = []
     for wf in weather_files:
         if not Path(wf).is_file():
@@ -79,7 +102,6 @@ def build_instance(
         records.append(read_weather(wf, tz=tz))
     series = merge_weather(records, tz=tz)
     weather = series.frame
-    out = Path(out)
     meta = {
         "name": name or out.name,
         "service_date": service_date.isoformat(),
@@ -94,7 +116,7 @@ def build_instance(
         "weather_interpolated_hours": int(sum(series.interpolated_hours.values())),
         "weather_long_gaps": len(series.long_gaps),
     }
-    extra: dict[str, bytes] = {}
+    extra: dict[str, bytes] = {BUILD_REPORT_FILE: report.to_json().encode("utf-8")}
     if epw_template is not None:
         raw = Path(epw_template).read_bytes()
         extra[EPW_TEMPLATE_FILE] = raw if raw[:2] == b"\x1f\x8b" else gzip.compress(raw, 9, mtime=0)
@@ -109,9 +131,10 @@ def build_instance(
         "terminals": tables.terminals,
         "weather": weather,
     }
-    return write_instance(
+    write_instance(
         out, meta, make_parameters(), tabs, tables.rejected, source_md, extra_files=extra
     )
+    return report
 
 
 def _source_markdown(meta: dict, attribution: Sequence[str | Path], series) -> str:

@@ -55,7 +55,7 @@ def _dir(value: str) -> Path:
 def cmd_instance_build(args: argparse.Namespace) -> int:
     from wrbus_opt.build import build_instance
 
-    out = build_instance(
+    report = build_instance(
         gtfs=args.gtfs,
         weather_files=args.weather,
         service_date=args.service_date,
@@ -66,7 +66,7 @@ def cmd_instance_build(args: argparse.Namespace) -> int:
         attribution=args.attribution or (),
         epw_template=args.epw_template,
     )
-    print(f"wrote instance {out}")
+    print("\n".join(report.summary_lines()))
     return 0
 
 
@@ -237,7 +237,8 @@ def _epw_template(inst) -> Path:
         raise InputError(
             inst.path / "instance.toml",
             "instance.epw_template",
-            "missing: rebuild the instance with --epw-template FILE",
+            "missing (built without a typical-year EPW); rebuild the instance with "
+            "`wrbus instance build ... --epw-template EPW`",
         )
     return Path(inst.path) / str(name)
 

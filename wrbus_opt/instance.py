@@ -10,6 +10,8 @@ Layout of an instance folder::
     terminals.parquet    merged layover stops: the candidate charger sites
     weather.parquet      merged hourly weather (UTC and local civil time)
     rejected_blocks.csv  blocks of the service day that could not be used, with the reason
+    build_report.json    what the build did: blocks built and rejected (counts per reason),
+                         orphan stop_times rows and dangling references (built instances only)
     SOURCE.md            attribution of the real data the instance was built from
     energyplus/          cached EnergyPlus cabin reference (optional)
 

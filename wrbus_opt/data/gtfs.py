@@ -3,6 +3,7 @@
 The work is split by concern:
 
 - :mod:`wrbus_opt.data.gtfs_feed` -- read a feed, parse times, active services of a date;
+- :mod:`wrbus_opt.data.gtfs_integrity` -- orphan rows and dangling references, counted;
 - :mod:`wrbus_opt.data.gtfs_distance` -- stop distances along trips (three methods);
 - :mod:`wrbus_opt.data.terminals` -- group layover stops into terminals;
 - :mod:`wrbus_opt.data.gtfs_blocks` -- build the block tables of one service day.
@@ -30,6 +31,7 @@ from wrbus_opt.data.gtfs_feed import (
     parse_gtfs_times,
     read_feed,
 )
+from wrbus_opt.data.gtfs_integrity import DanglingReference, FeedIntegrity, check_feed
 from wrbus_opt.data.terminals import DEFAULT_TERMINAL_RADIUS_M
 
 __all__ = [
@@ -38,10 +40,13 @@ __all__ = [
     "DEFAULT_TERMINAL_RADIUS_M",
     "METHODS",
     "BlockTables",
+    "DanglingReference",
     "DistanceReport",
+    "FeedIntegrity",
     "GtfsFeed",
     "active_service_ids",
     "build_block_tables",
+    "check_feed",
     "haversine_km",
     "parse_gtfs_time",
     "parse_gtfs_times",

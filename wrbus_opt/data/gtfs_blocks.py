@@ -10,7 +10,8 @@ inserted right after trip k (estimated with :data:`DEADHEAD_DETOUR_FACTOR` and
 
 Times are integer seconds after the service day's midnight (they may exceed 86 400). A trip of
 another service day that runs past midnight into ``service_date`` is not included.
-Blocks that cannot be used are listed in ``rejected`` with the reason, never dropped silently.
+Blocks that cannot be used are listed in ``rejected`` with the reason and its kind (one of
+:data:`REJECTION_KINDS`), never dropped silently.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from wrbus_opt.data.gtfs_distance import DistanceReport, haversine_km, stop_distances_km
-from wrbus_opt.data.gtfs_feed import GtfsFeed, active_service_ids, parse_gtfs_times
+from wrbus_opt.data.gtfs_feed import NO_BLOCK_ID, GtfsFeed, active_service_ids, parse_gtfs_times
 from wrbus_opt.data.terminals import (
     DEFAULT_TERMINAL_RADIUS_M,
     group_terminal_stops,
@@ -87,7 +88,24 @@ LAYOVER_COLUMNS = (
     "deadhead",
 )
 TERMINAL_COLUMNS = ("terminal_id", "name", "lat", "lon", "stop_ids", "n_layovers")
-REJECTED_COLUMNS = ("block_id", "reason")
+REJECTED_COLUMNS = ("block_id", "reason", "kind")
+
+#: Why a block is rejected: the countable ``kind`` of ``rejected`` (a block with several trip
+#: problems has their kinds joined by ``"; "``). ``no block_id`` is the row (``block_id ""``)
+#: counting active trips without a block_id.
+KIND_TIMES_DECREASE = "stop times decrease or stop_sequence repeats"
+KIND_ZERO_DURATION = "trip ends when it starts"
+KIND_NO_TIMES = "stop_times without times"
+KIND_UNKNOWN_STOP = "stop_id not in stops.txt"
+KIND_ONE_STOP = "trip with fewer than 2 stops"
+KIND_NO_STOP_TIMES = "trip without stop_times"
+KIND_SINGLE_TRIP = "single trip"
+KIND_OVERLAP = "overlapping trips"
+KIND_NO_BLOCK_ID = "no block_id"
+REJECTION_KINDS = (
+    KIND_TIMES_DECREASE, KIND_ZERO_DURATION, KIND_NO_TIMES, KIND_UNKNOWN_STOP, KIND_ONE_STOP,
+    KIND_NO_STOP_TIMES, KIND_SINGLE_TRIP, KIND_OVERLAP, KIND_NO_BLOCK_ID,
+)  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,7 +134,8 @@ class BlockTables:
     terminals : pandas.DataFrame
         ``terminal_id, name, lat, lon`` [deg], ``stop_ids`` (``;``-joined), ``n_layovers``.
     rejected : pandas.DataFrame
-        ``block_id, reason``; ``block_id == ""`` counts active trips without a block_id.
+        ``block_id, reason, kind`` (kinds in :data:`REJECTION_KINDS`); ``block_id == ""``
+        counts active trips without a block_id.
     unit_report : DistanceReport
         How leg distances were obtained (unit of ``shape_dist_traveled``, trips per method).
     legs_per_method : dict of str to int
@@ -124,6 +143,12 @@ class BlockTables:
     service_date : datetime.date
     service_ids : frozenset of str
         Services active on ``service_date``.
+    n_active_trips : int
+        Trips of the active services (with or without a block_id).
+    n_trips_without_block : int
+        Active trips with an empty block_id (in no block).
+    n_usable_blocks : int
+        Blocks that passed every check, before sampling (``len(blocks)`` when not sampled).
     """
 
     blocks: pd.DataFrame
@@ -136,6 +161,9 @@ class BlockTables:
     legs_per_method: dict[str, int] = field(default_factory=dict)
     service_date: dt.date | None = None
     service_ids: frozenset[str] = frozenset()
+    n_active_trips: int = 0
+    n_trips_without_block: int = 0
+    n_usable_blocks: int = 0
 
 
 def _stop_coordinates(feed: GtfsFeed) -> pd.DataFrame:
@@ -206,40 +234,49 @@ def _trip_stop_rows(feed: GtfsFeed, trip_ids: pd.Index) -> pd.DataFrame:
     return rows.sort_values(["trip_id", "seq"], kind="stable").reset_index(drop=True)
 
 
-def _trip_problems(rows: pd.DataFrame, known_stops: set[str]) -> pd.Series:
-    """Reason a trip cannot be used (index trip_id), for trips with a problem only."""
+def _trip_problems(rows: pd.DataFrame, known_stops: set[str]) -> pd.DataFrame:
+    """``problem`` (text) and ``kind`` of each trip that cannot be used (index trip_id).
+
+    Where a trip has several problems, a later check below overrides an earlier one.
+    """
     g = rows.groupby("trip_id", sort=False)
     n = g.size()
     same = rows["trip_id"].eq(rows["trip_id"].shift())
     back = same & ((rows["arr_s"] < rows["dep_s"].shift()) | (rows["seq"] == rows["seq"].shift()))
     back |= rows["dep_s"] < rows["arr_s"]
-    problems: dict[str, str] = {}
+    problems: dict[str, tuple[str, str]] = {}
     for tid in rows.loc[back, "trip_id"].unique():
-        problems[tid] = f"trip {tid}: stop times decrease or stop_sequence repeats"
+        problems[tid] = (f"trip {tid}: stop times decrease or stop_sequence repeats",
+                         KIND_TIMES_DECREASE)  # fmt: skip
     start = g["dep_s"].first()
     end = g["arr_s"].last()
     for tid in n.index[(end <= start).to_numpy()]:
-        problems.setdefault(tid, f"trip {tid}: non-increasing times (ends when it starts)")
+        problems.setdefault(
+            tid, (f"trip {tid}: non-increasing times (ends when it starts)", KIND_ZERO_DURATION)
+        )
     for tid in rows.loc[rows["no_time"], "trip_id"].unique():
         problems[tid] = (
             f"trip {tid}: stop_times without arrival/departure times (interpolation of "
-            "non-timepoint times is not supported)"
+            "non-timepoint times is not supported)",
+            KIND_NO_TIMES,
         )
     unknown = ~rows["stop_id"].isin(known_stops)
     for tid, sid in rows.loc[unknown, ["trip_id", "stop_id"]].drop_duplicates("trip_id").values:
-        problems[tid] = f"trip {tid}: stop_id {sid!r} not in stops.txt"
+        problems[tid] = (f"trip {tid}: stop_id {sid!r} not in stops.txt", KIND_UNKNOWN_STOP)
     for tid in n.index[(n < 2).to_numpy()]:
-        problems[tid] = f"trip {tid}: fewer than 2 stops"
-    return pd.Series(problems, dtype=object)
+        problems[tid] = (f"trip {tid}: fewer than 2 stops", KIND_ONE_STOP)
+    return pd.DataFrame.from_dict(
+        problems, orient="index", columns=["problem", "problem_kind"], dtype=object
+    )
 
 
 def _sample_blocks(usable: list[str], n_blocks: int | None, seed: int | None) -> list[str]:
     usable = sorted(usable)
-    if n_blocks is None:
+    if n_blocks is None or not usable:  # none usable: the caller reports why
         return usable
     if n_blocks < 1 or n_blocks > len(usable):
         raise InputError(
-            "n_blocks",
+            "--blocks",
             None,
             f"asked for {n_blocks} blocks; expected 1..{len(usable)} (usable multi-trip blocks)",
         )
@@ -248,25 +285,26 @@ def _sample_blocks(usable: list[str], n_blocks: int | None, seed: int | None) ->
     return sorted(usable[i] for i in pick)
 
 
-def _check_blocks(tt: pd.DataFrame) -> tuple[list[str], list[tuple[str, str]]]:
-    """Split blocks (``tt``: one row per trip, index trip_id) into usable and rejected."""
+def _check_blocks(tt: pd.DataFrame) -> tuple[list[str], list[tuple[str, str, str]]]:
+    """Split blocks (``tt``: one row per trip, index trip_id) into usable and rejected
+    ``(block_id, reason, kind)``."""
     usable: list[str] = []
-    rejected: list[tuple[str, str]] = []
+    rejected: list[tuple[str, str, str]] = []
     for bid, b in tt.groupby("block_id", sort=True):
-        bad = b["problem"].dropna()
-        if len(bad):
-            rejected.append((bid, "; ".join(sorted(bad))))
+        bad = b["problem"].notna()
+        if bad.any():
+            kinds = "; ".join(sorted(set(b.loc[bad, "problem_kind"])))
+            rejected.append((bid, "; ".join(sorted(b.loc[bad, "problem"])), kinds))
             continue
         if len(b) < 2:
-            rejected.append((bid, f"single trip ({b.index[0]})"))
+            rejected.append((bid, f"single trip ({b.index[0]})", KIND_SINGLE_TRIP))
             continue
         b = b.sort_values(["start_s", "end_s"])
         overlap = b["start_s"].to_numpy()[1:] < b["end_s"].to_numpy()[:-1]
         if overlap.any():
             k = int(np.argmax(overlap))
-            rejected.append(
-                (bid, f"overlapping trips: {b.index[k + 1]} starts before {b.index[k]} ends")
-            )
+            reason = f"overlapping trips: {b.index[k + 1]} starts before {b.index[k]} ends"
+            rejected.append((bid, reason, KIND_OVERLAP))
             continue
         usable.append(bid)
     return usable, rejected
@@ -287,9 +325,12 @@ def _trip_table(feed: GtfsFeed, trips: pd.DataFrame, rows: pd.DataFrame, stops: 
     tt = trips.set_index("trip_id").join(span, how="left")
     if "shape_id" not in tt.columns:
         tt["shape_id"] = ""
-    tt["problem"] = problems.reindex(tt.index)
+    problems = problems.reindex(tt.index)
+    tt["problem"] = problems["problem"]
+    tt["problem_kind"] = problems["problem_kind"]
     missing = tt["start_s"].isna()
     tt.loc[missing, "problem"] = [f"trip {t}: no stop_times" for t in tt.index[missing]]
+    tt.loc[missing, "problem_kind"] = KIND_NO_STOP_TIMES
     return tt
 
 
@@ -449,7 +490,9 @@ def build_block_tables(
     ------
     InputError
         Bad times, sequences or coordinates in the feed; ``n_blocks`` out of range; no
-        active trip on ``service_date``.
+        active trip on ``service_date``; no active trip with a block_id. No usable block is
+        not an error here (the tables are empty; :func:`wrbus_opt.build.build_instance`
+        refuses to write such an instance).
 
     Notes
     -----
@@ -473,10 +516,17 @@ def build_block_tables(
             f"(active services: {sorted(services) or 'none'})",
         )
     trips["block_id"] = trips["block_id"].str.strip()
-    rejected: list[tuple[str, str]] = []
+    n_active = int(len(trips))
+    rejected: list[tuple[str, str, str]] = []
     n_no_block = int((trips["block_id"] == "").sum())
+    if n_no_block == n_active:
+        raise InputError(
+            feed.source("trips.txt"),
+            "column 'block_id'",
+            f"empty on all {n_active} active trips of {service_date.isoformat()}: {NO_BLOCK_ID}",
+        )
     if n_no_block:
-        rejected.append(("", f"{n_no_block} active trips have no block_id"))
+        rejected.append(("", f"{n_no_block} active trips have no block_id", KIND_NO_BLOCK_ID))
     trips = trips[trips["block_id"] != ""]
 
     stops = _stop_coordinates(feed)
@@ -526,4 +576,7 @@ def build_block_tables(
         legs_per_method={str(k): int(v) for k, v in counts.items()},
         service_date=service_date,
         service_ids=services,
+        n_active_trips=n_active,
+        n_trips_without_block=n_no_block,
+        n_usable_blocks=len(usable),
     )

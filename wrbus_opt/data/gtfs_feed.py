@@ -2,7 +2,8 @@
 
 Only the files the block builder needs are read: ``trips.txt``, ``stop_times.txt``,
 ``stops.txt``, ``calendar.txt`` and/or ``calendar_dates.txt`` and, when present,
-``shapes.txt``. Every value is read as text (``dtype=str``) with encoding ``utf-8-sig`` (a
+``routes.txt`` and ``shapes.txt`` (their keys are checked by
+:mod:`wrbus_opt.data.gtfs_integrity`). Every value is read as text (``dtype=str``) with encoding ``utf-8-sig`` (a
 UTF-8 byte-order mark is accepted); empty fields stay empty strings, so identifiers such as
 ``"NA"`` are never turned into missing values.
 """
@@ -40,7 +41,14 @@ REQUIRED_COLUMNS: dict[str, tuple[str, ...]] = {
     ),
     "calendar_dates.txt": ("service_id", "date", "exception_type"),
     "shapes.txt": ("shape_id", "shape_pt_lat", "shape_pt_lon", "shape_pt_sequence"),
+    "routes.txt": ("route_id",),
 }
+
+#: Why a feed without ``block_id`` cannot be built (one line, the end of an InputError).
+NO_BLOCK_ID = (
+    "this feed publishes no block_id, so vehicle blocks cannot be read; "
+    "`--infer-blocks` (issue 12) is not yet available"
+)
 
 _WEEKDAYS = ("monday", "tuesday", "wednesday", "thursday", "friday", "saturday", "sunday")
 _TIME_PATTERN = r"^\s*(\d{1,3}):([0-5]\d):([0-5]\d)\s*$"
@@ -57,7 +65,7 @@ class GtfsFeed:
         The zip file or directory the feed was read from.
     trips, stop_times, stops : pandas.DataFrame
         The files of the same name (all columns, ``dtype=str``; index = data row, 0-based).
-    calendar, calendar_dates, shapes : pandas.DataFrame or None
+    calendar, calendar_dates, shapes, routes : pandas.DataFrame or None
         The files of the same name, or None when the feed has no such file.
     """
 
@@ -68,6 +76,7 @@ class GtfsFeed:
     calendar: pd.DataFrame | None
     calendar_dates: pd.DataFrame | None
     shapes: pd.DataFrame | None
+    routes: pd.DataFrame | None = None
 
     def source(self, file_name: str) -> str:
         """The name of ``file_name`` inside this feed, for error messages."""
@@ -90,6 +99,8 @@ def _read_table(raw: bytes, source: str) -> pd.DataFrame:
 
 def _check_columns(df: pd.DataFrame, file_name: str, source: str) -> None:
     for column in REQUIRED_COLUMNS[file_name]:
+        if column not in df.columns and (file_name, column) == ("trips.txt", "block_id"):
+            raise InputError(source, "column 'block_id'", f"missing: {NO_BLOCK_ID}")
         if column not in df.columns:
             raise InputError(
                 source,
@@ -136,8 +147,8 @@ def read_feed(path: str | Path) -> GtfsFeed:
     InputError
         The path does not exist, a required file is missing (``trips.txt``,
         ``stop_times.txt``, ``stops.txt`` and at least one of ``calendar.txt`` /
-        ``calendar_dates.txt``) or a required column is missing (e.g. ``trips.txt`` without
-        ``block_id``).
+        ``calendar_dates.txt``) or a required column is missing (``trips.txt`` without
+        ``block_id``: the message says the feed publishes no block_id).
     """
     path = Path(path)
     if not path.exists():
@@ -172,6 +183,7 @@ def read_feed(path: str | Path) -> GtfsFeed:
         calendar=tables["calendar.txt"],
         calendar_dates=tables["calendar_dates.txt"],
         shapes=tables["shapes.txt"],
+        routes=tables["routes.txt"],
     )
 
 

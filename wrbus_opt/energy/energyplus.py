@@ -185,6 +185,13 @@ def energyplus_reference(
     return dataclasses.replace(result, hourly=hourly)
 
 
+def _energyplus_command(outdir: Path) -> str:
+    """The ``wrbus`` command that writes the reference cached in ``outdir``."""
+    outdir = Path(outdir)
+    instance = outdir.parent if outdir.name == "energyplus" else "DIR"
+    return f"wrbus energyplus run {instance}"
+
+
 def load_energyplus_reference(outdir: Path) -> pd.DataFrame:
     """Read the cached hourly reference written by :func:`energyplus_reference`.
 
@@ -203,7 +210,9 @@ def load_energyplus_reference(outdir: Path) -> pd.DataFrame:
     """
     path = Path(outdir) / HOURLY_NAME
     if not path.is_file():
-        raise InputError(path, None, "no cached EnergyPlus reference; run energyplus_reference")
+        raise InputError(
+            path, None, f"no cached EnergyPlus reference; run `{_energyplus_command(outdir)}`"
+        )
     frame = pd.read_csv(path, compression="gzip")
     missing = [c for c in HOURLY_COLUMNS if c not in frame.columns]
     if missing:

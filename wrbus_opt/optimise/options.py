@@ -329,7 +329,7 @@ def build_menu_streamed(
                 "--formulation", "extensive",
                 f"needs {need / 2**30:.1f} GiB of per-option trip energies for "
                 f"{layout.n_options} options x {spec.n_scenarios} scenarios (limit "
-                f"{EXTENSIVE_MAX_BYTES / 2**30:.0f} GiB); use the menu formulation",
+                f"{EXTENSIVE_MAX_BYTES / 2**30:.0f} GiB); use `--formulation menu` (the default)",
             )  # fmt: skip
     tasks = scoring_tasks(tt, weather_by_day, params, model, spec, layout, None, keep_energies,
                           task_bytes)  # fmt: skip
