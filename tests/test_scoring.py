@@ -158,7 +158,7 @@ def test_extensive_energies_too_large_is_a_clear_error(setup, monkeypatch) -> No
 
     tt, weather, p, model, spec = setup
     monkeypatch.setattr(options, "EXTENSIVE_MAX_BYTES", 1000)
-    with pytest.raises(InputError, match="menu formulation"):
+    with pytest.raises(InputError, match="use `--formulation menu`"):
         build_menu_streamed(tt, weather, p, model, spec, buffer_base_hours(tt), SPACE)
     menu, en, _ = build_menu_streamed(tt, weather, p, model, spec, buffer_base_hours(tt), SPACE,
                                       keep_energies=False)  # fmt: skip
