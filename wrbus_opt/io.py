@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -65,3 +65,37 @@ def save_figure_atomic(fig: Any, path: str | Path, **savefig_kwargs: Any) -> Pat
     """Save a matplotlib figure as PNG atomically (format fixed: the temp name has no .png)."""
     kwargs = {"format": "png", **savefig_kwargs}
     return write_with(path, lambda tmp: fig.savefig(tmp, **kwargs))
+
+
+#: Zip entry time stamp of :func:`npz_bytes` (the earliest a zip can hold): fixed, so equal
+#: arrays give equal bytes.
+NPZ_DATE_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+def npz_bytes(arrays: Mapping[str, Any]) -> bytes:
+    """A numpy ``.npz`` archive of ``arrays`` (uncompressed) with deterministic bytes.
+
+    Entries are ``<name>.npy`` in the mapping's order, with a fixed time stamp, permissions
+    and host system; :func:`numpy.savez` stamps each entry with the current time.
+    Readable by :func:`numpy.load`.
+    """
+    import io
+    import zipfile
+
+    import numpy as np
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+        for name, value in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.ascontiguousarray(value), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=NPZ_DATE_TIME)
+            info.create_system = 3  # unix, whatever the host
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def write_npz_atomic(path: str | Path, arrays: Mapping[str, Any]) -> Path:
+    """Write :func:`npz_bytes` of ``arrays`` to ``path`` atomically."""
+    return write_bytes_atomic(path, npz_bytes(arrays))

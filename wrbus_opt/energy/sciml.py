@@ -44,6 +44,20 @@ zero (``f`` and ``g`` both rise with ``delta``), so it is not evaluated; ``lambd
 acts with ``monotone_delta=False``, the paper's original, penalty-only member (kept so that
 ensembles saved before this change load and predict exactly as they were trained).
 
+Reproducible training
+---------------------
+The same seed on the same machine gives byte-identical members. Every member draws its initial
+weights from its own :class:`torch.Generator` seeded with ``seed + m`` (the global torch RNG is
+never used), training is full batch (no shuffling, no dropout) and runs inside
+:func:`deterministic_torch` (one intra-op thread, ``torch.use_deterministic_algorithms``; both
+restored afterwards), and :meth:`SciMLEnsemble.save` writes each member as an ``.npz`` archive
+with fixed entry order and time stamps (``torch.save`` embeds the temporary file's name and a
+per-call serialisation id, so two saves of equal weights differed in bytes). Across machines
+the float32 kernels differ (MKL and ATen pick AVX2 or AVX-512 code, and a different thread count
+splits the reductions differently), and the early-stopping epoch can move by one or more; the
+training environment (seed, torch version, threads, deterministic flag, CPU capability) is
+therefore saved with the ensemble.
+
 Deviation from the paper, documented: eq. ``loss`` writes a squared-error data term; the
 project's issue asks for mean + variance members, so the data term here is the Gaussian NLL.
 The variance proxy is relative to ``f`` (plus a tiny absolute floor that only keeps the NLL
@@ -57,6 +71,7 @@ import contextlib
 import dataclasses
 import json
 import math
+import zipfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -73,9 +88,14 @@ from wrbus_opt.energy.features import (
     scaling_from_dict,
 )
 from wrbus_opt.errors import InputError
-from wrbus_opt.io import write_with
+from wrbus_opt.io import write_npz_atomic, write_with
 
 MODEL_JSON = "sciml.json"
+MEMBER_FORMAT = "npz"
+"""Member file format written by :meth:`SciMLEnsemble.save` (records without a
+``member_format`` hold ``torch.save`` ``.pt`` state dicts and still load)."""
+TRAIN_THREADS = 1
+"""Intra-op threads during training (:func:`deterministic_torch`)."""
 Z_90 = 1.6448536269514722  # standard-normal 95th percentile: central 90 % interval
 
 
@@ -159,6 +179,10 @@ class ResidualNet(nn.Module):
         Column of ``z`` in which ``h`` is non-decreasing for any weights: that column of the
         first layer, every deeper trunk layer and the ``h`` row of the head enter through
         ``|w|``. None: unconstrained (weights used as stored).
+    generator : torch.Generator, optional
+        Source of the initial weights (PyTorch's default ``nn.Linear`` initialisation, layer
+        by layer in order); None: a generator seeded with 0. The global torch RNG is never
+        drawn from.
 
     Notes
     -----
@@ -168,7 +192,12 @@ class ResidualNet(nn.Module):
     """
 
     def __init__(
-        self, n_inputs: int, hidden: int, n_layers: int, monotone_index: int | None = None
+        self,
+        n_inputs: int,
+        hidden: int,
+        n_layers: int,
+        monotone_index: int | None = None,
+        generator: torch.Generator | None = None,
     ) -> None:
         super().__init__()
         if monotone_index is not None and not 0 <= monotone_index < n_inputs:
@@ -176,11 +205,14 @@ class ResidualNet(nn.Module):
         layers: list[nn.Module] = []
         width = n_inputs
         for _ in range(n_layers):
-            layers += [nn.Linear(width, hidden), nn.Tanh()]
+            layers += [torch.nn.utils.skip_init(nn.Linear, width, hidden), nn.Tanh()]
             width = hidden
         self.trunk = nn.Sequential(*layers)
-        self.head = nn.Linear(width, 2)
+        self.head = torch.nn.utils.skip_init(nn.Linear, width, 2)
         self.monotone_index = monotone_index
+        gen = generator if generator is not None else torch.Generator().manual_seed(0)
+        for lin in [*self._linears(), self.head]:
+            _init_linear(lin, gen)
         with torch.no_grad():
             self.head.weight[1].mul_(0.1)
             # softplus(v) ~ 0.01 at start: relative sd ~10 %
@@ -194,6 +226,7 @@ class ResidualNet(nn.Module):
             self.register_buffer("_head_mask", head_mask, persistent=False)
 
     def _linears(self) -> list[nn.Linear]:
+        """The trunk's linear layers, input first."""
         return [m for m in self.trunk if isinstance(m, nn.Linear)]
 
     def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -210,6 +243,16 @@ class ResidualNet(nn.Module):
         w_head = torch.where(self._head_mask, self.head.weight.abs(), self.head.weight)
         out = nn.functional.linear(x, w_head, self.head.bias)
         return out[:, 0], out[:, 1]
+
+
+def _init_linear(lin: nn.Linear, generator: torch.Generator) -> None:
+    """``nn.Linear.reset_parameters`` drawing from ``generator``: weight Kaiming-uniform
+    (``a = sqrt(5)``), bias uniform in ``+-1/sqrt(fan_in)``."""
+    with torch.no_grad():
+        nn.init.kaiming_uniform_(lin.weight, a=math.sqrt(5), generator=generator)
+        fan_in = lin.weight.shape[1]
+        bound = 1.0 / math.sqrt(fan_in) if fan_in > 0 else 0.0
+        nn.init.uniform_(lin.bias, -bound, bound, generator=generator)
 
 
 def member_outputs(
@@ -239,25 +282,77 @@ def _torch_threads(n: int) -> Iterator[None]:
         torch.set_num_threads(old)
 
 
+@contextlib.contextmanager
+def deterministic_torch(n_threads: int = TRAIN_THREADS) -> Iterator[None]:
+    """Run the body with ``n_threads`` intra-op threads and torch's deterministic algorithms.
+
+    The previous thread count and deterministic-mode setting (incl. ``warn_only``) are
+    restored on exit, also after an exception.
+
+    Notes
+    -----
+    The intra-op thread count decides how reductions are split, so it changes float32 results
+    (measured on the Durham reference, first member of the chosen configuration: 1, 2 and 4
+    threads stop at epochs 599, 586 and 598). The inter-op pool is not used by eager
+    full-batch training and can only be sized once per process, before any parallel work, so
+    it is recorded (:func:`training_environment`) but not changed here.
+    """
+    old_threads = torch.get_num_threads()
+    old_det = torch.are_deterministic_algorithms_enabled()
+    old_warn = torch.is_deterministic_algorithms_warn_only_enabled()
+    torch.set_num_threads(int(n_threads))
+    torch.use_deterministic_algorithms(True)
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(old_det, warn_only=old_warn)
+        torch.set_num_threads(old_threads)
+
+
+def training_environment(seed: int) -> dict[str, Any]:
+    """What decides the bits of a training run, read from the current torch state.
+
+    Returns
+    -------
+    dict
+        ``seed``, ``torch`` version, ``threads`` and ``interop_threads``,
+        ``deterministic_algorithms``, ``cpu_capability`` (ATen's kernel ISA),
+        ``member_format``.
+    """
+    return {
+        "seed": int(seed),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "interop_threads": torch.get_num_interop_threads(),
+        "deterministic_algorithms": torch.are_deterministic_algorithms_enabled(),
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "member_format": MEMBER_FORMAT,
+    }
+
+
 def new_member(
     n_inputs: int, cfg: SciMLConfig, seed: int, delta_index: int | None = None
 ) -> ResidualNet:
-    """A freshly initialised member; the global torch RNG state is left unchanged.
+    """A freshly initialised member drawn from its own generator seeded with ``seed``.
 
-    ``delta_index`` (the heating-degree column) is required when ``cfg.monotone_delta``.
+    The global torch RNG is neither used nor changed. ``delta_index`` (the heating-degree
+    column) is required when ``cfg.monotone_delta``.
     """
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(int(seed))
-        return _make_net(n_inputs, cfg, delta_index)
+    return _make_net(n_inputs, cfg, delta_index, torch.Generator().manual_seed(int(seed)))
 
 
-def _make_net(n_inputs: int, cfg: SciMLConfig, delta_index: int | None) -> ResidualNet:
+def _make_net(
+    n_inputs: int,
+    cfg: SciMLConfig,
+    delta_index: int | None,
+    generator: torch.Generator | None = None,
+) -> ResidualNet:
     mono = None
     if cfg.monotone_delta:
         if delta_index is None:
             raise InputError("SciMLConfig", "monotone_delta", "needs the heating-degree column")
         mono = int(delta_index)
-    return ResidualNet(n_inputs, cfg.hidden, cfg.n_layers, monotone_index=mono)
+    return ResidualNet(n_inputs, cfg.hidden, cfg.n_layers, monotone_index=mono, generator=generator)
 
 
 @dataclass(frozen=True)
@@ -353,8 +448,12 @@ def train_member(
     delta_index: int,
     delta_shift: float,
 ) -> MemberFit:
-    """Full-batch Adam with early stopping on the validation NLL (deterministic, 1 thread)."""
-    with _torch_threads(1):
+    """Full-batch Adam with early stopping on the validation NLL.
+
+    Runs inside :func:`deterministic_torch`; the member is initialised by :func:`new_member`
+    with ``seed``, so the same inputs and seed give bit-identical weights on one machine.
+    """
+    with deterministic_torch():
         net = new_member(train.z.shape[1], cfg, seed, delta_index)
         opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
         best = (math.inf, 0, {k: v.clone() for k, v in net.state_dict().items()})
@@ -491,24 +590,55 @@ class SciMLEnsemble:
         return mm, rel
 
     def save(self, folder: Path) -> Path:
-        """Write ``sciml.json`` and ``member_<m>.pt`` (state dicts) into ``folder``,
-        atomically per file."""
+        """Write ``sciml.json`` and ``member_<m>.npz`` (state dicts) into ``folder``,
+        atomically per file; equal ensembles give byte-identical files.
+
+        Member files of an earlier save that are not part of this ensemble (other indices, or
+        ``.pt`` files) are removed, so the folder holds exactly one ensemble.
+        """
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
+        written = set()
         for m, net in enumerate(self.nets):
-            write_with(
-                folder / f"member_{m}.pt", lambda p, net=net: torch.save(net.state_dict(), p)
-            )
+            path = _member_path(folder, m, MEMBER_FORMAT)
+            write_npz_atomic(path, _state_arrays(net))
+            written.add(path.name)
         record = {
             "config": dataclasses.asdict(self.config),
             "scaling": self.scaling.to_dict(),
             "seeds": list(self.seeds),
             "n_inputs": len(self.scaling.names),
+            "member_format": MEMBER_FORMAT,
             "provenance": dict(self.provenance),
         }
         text = json.dumps(record, indent=2, sort_keys=True, default=_json_default)
         write_with(folder / MODEL_JSON, lambda p: Path(p).write_text(text, encoding="utf-8"))
+        _remove_stale_members(folder, written)
         return folder / MODEL_JSON
+
+
+def _member_path(folder: Path, m: int, member_format: str) -> Path:
+    return Path(folder) / f"member_{m}.{member_format}"
+
+
+def _state_arrays(net: ResidualNet) -> dict[str, np.ndarray]:
+    """The member's state dict as numpy arrays, in the state dict's (fixed) order."""
+    return {k: v.detach().cpu().numpy() for k, v in net.state_dict().items()}
+
+
+def _remove_stale_members(folder: Path, keep: set[str]) -> None:
+    """Delete ``member_*.pt`` / ``member_*.npz`` files of ``folder`` not named in ``keep``."""
+    for path in sorted(folder.glob("member_*")):
+        if path.suffix in (".pt", ".npz") and path.name not in keep:
+            path.unlink()
+
+
+def _load_member_state(path: Path, member_format: str) -> dict[str, torch.Tensor]:
+    """State dict of one member file (``npz`` as saved now, ``pt`` as saved before)."""
+    if member_format == "pt":
+        return torch.load(path, weights_only=True)
+    with np.load(path, allow_pickle=False) as data:
+        return {k: torch.from_numpy(np.array(data[k])) for k in data.files}
 
 
 def _json_default(obj: Any) -> Any:
@@ -529,18 +659,21 @@ def load_sciml(folder: Path) -> SciMLEnsemble:
         cfg = SciMLConfig(**{"monotone_delta": False, **record["config"]})
         scaling = scaling_from_dict(record["scaling"])
         seeds = tuple(int(s) for s in record["seeds"])
+        member_format = str(record.get("member_format", "pt"))
     except FileNotFoundError as exc:
         raise InputError(path, None, "no saved Sci-ML ensemble here") from exc
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(path, None, f"malformed Sci-ML model record: {exc}") from exc
+    if member_format not in ("pt", "npz"):
+        raise InputError(path, "member_format", f"unknown member format {member_format!r}")
     nets = []
     for m in range(len(seeds)):
         net = _make_net(len(scaling.names), cfg, scaling.delta_index)
+        member = _member_path(folder, m, member_format)
         try:
-            state = torch.load(folder / f"member_{m}.pt", weights_only=True)
-            net.load_state_dict(state)
-        except (FileNotFoundError, RuntimeError) as exc:
-            raise InputError(folder / f"member_{m}.pt", None, f"cannot load member: {exc}") from exc
+            net.load_state_dict(_load_member_state(member, member_format))
+        except (OSError, RuntimeError, ValueError, zipfile.BadZipFile) as exc:
+            raise InputError(member, None, f"cannot load member: {exc}") from exc
         net.eval()
         nets.append(net)
     return SciMLEnsemble(cfg, scaling, tuple(nets), seeds, record.get("provenance", {}))
@@ -577,21 +710,28 @@ def fit_sciml(
     shift = config.mono_eps_k * features.delta_scale
     seeds = tuple(config.seed + m for m in range(config.n_members))
     nets, record = [], []
-    for s in seeds:
-        fit = train_member(tr, va, config, s, features.delta_index, shift)
-        net = _make_net(features.z.shape[1], config, features.delta_index)
-        net.load_state_dict(fit.state)
-        net.eval()
-        nets.append(net)
-        record.append(
-            {
-                "seed": s,
-                "best_epoch": fit.best_epoch,
-                "epochs_run": fit.epochs_run,
-                "best_val_nll": fit.best_val_nll,
-            }
-        )
-    prov = {"n_fit": int(fit_mask.sum()), "n_val": int(val_mask.sum()), "members": record}
+    with deterministic_torch():
+        environment = training_environment(config.seed)
+        for s in seeds:
+            fit = train_member(tr, va, config, s, features.delta_index, shift)
+            net = _make_net(features.z.shape[1], config, features.delta_index)
+            net.load_state_dict(fit.state)
+            net.eval()
+            nets.append(net)
+            record.append(
+                {
+                    "seed": s,
+                    "best_epoch": fit.best_epoch,
+                    "epochs_run": fit.epochs_run,
+                    "best_val_nll": fit.best_val_nll,
+                }
+            )
+    prov = {
+        "n_fit": int(fit_mask.sum()),
+        "n_val": int(val_mask.sum()),
+        "members": record,
+        "training": environment,
+    }
     return SciMLEnsemble(config, features.scaling, tuple(nets), seeds, prov)
 
 
