@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -144,3 +145,52 @@ def test_default_instance_found_outside_the_checkout(tmp_path, monkeypatch):
     (tmp_path / "instances" / "durham").mkdir(parents=True)
     (tmp_path / "instances" / "durham" / "instance.toml").write_text("")
     assert _default_instance() == Path("instances/durham")  # the working directory's wins
+
+
+def tree_bytes(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (relative POSIX path -> bytes)."""
+    folder = Path(folder)
+    return {p.relative_to(folder).as_posix(): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}  # fmt: skip
+
+
+def test_energy_validate_trains_into_out_and_installs_only_when_asked(tmp_path, capsys):
+    # A tmp copy of Kingston, the full protocol with the Sci-ML epoch cap lowered (10-15 s a run
+    # instead of 25-30 s; every model, the grid search and the five members are still trained).
+    from wrbus_opt.energy.registry import ENERGY_MODEL_DIR, load_energy_model
+    from wrbus_opt.instance import load_instance
+
+    inst = tmp_path / "kingston"
+    shutil.copytree(REPO / "instances" / "kingston", inst)
+    before = tree_bytes(inst)
+    code, _, err = run(["energy", "validate", inst, "--out", tmp_path / "z", "--max-epochs", 0],
+                       capsys)  # fmt: skip
+    assert code == 2 and err.count("\n") == 1 and "--max-epochs" in err, err
+    assert not (tmp_path / "z").exists()
+    quick = ["--max-epochs", "20"]
+    code, out, err = run(["energy", "validate", inst, "--out", tmp_path / "a", *quick], capsys)
+    assert code == 0, err
+    assert tree_bytes(inst) == before  # shipped data stays pure data
+    assert "left unchanged (--install replaces it)" in out
+    trained = tmp_path / "a" / "sciml_model"
+    members = [f"member_{m}.npz" for m in range(5)]
+    assert sorted(tree_bytes(trained)) == [*members, "sciml.json"]
+    record = json.loads((trained / "sciml.json").read_text())
+    assert record["config"]["max_epochs"] == 20
+    assert record["provenance"]["training"]["deterministic_algorithms"] is True
+    assert (tmp_path / "a" / "energy_validation.csv").is_file()
+
+    code, out, err = run(
+        ["energy", "validate", inst, "--out", tmp_path / "b", *quick, "--install"], capsys
+    )
+    assert code == 0, err
+    assert f"installed as the instance's cached ensemble {inst / ENERGY_MODEL_DIR}" in out
+    again = tree_bytes(tmp_path / "b" / "sciml_model")
+    assert again == tree_bytes(trained)  # same seed, same machine: same bytes
+    assert tree_bytes(inst / ENERGY_MODEL_DIR) == again  # the .pt members are gone
+    after = tree_bytes(inst)
+    cache = ENERGY_MODEL_DIR.as_posix() + "/"
+    assert {k: v for k, v in after.items() if not k.startswith(cache)} == {
+        k: v for k, v in before.items() if not k.startswith(cache)}  # fmt: skip
+    assert [p.name for p in (inst / "energy_model").iterdir()] == ["sciml"]  # no staging left
+    assert load_energy_model(load_instance(inst), "sciml").config.max_epochs == 20

@@ -170,15 +170,25 @@ def cmd_energyplus_run(args: argparse.Namespace) -> int:
     return 0
 
 
+SCIML_OUT_DIR = "sciml_model"
+"""Sub-folder of ``wrbus energy validate --out`` receiving the trained Sci-ML ensemble."""
+
+
 def cmd_energy_validate(args: argparse.Namespace) -> int:
+    """Validate every energy model; the ensemble goes to OUT, into the instance only with
+    ``--install``."""
     from wrbus_opt.energy.registry import (
         ENERGY_MODEL_DIR,
         load_reference,
         reference_service_hours,
     )
+    from wrbus_opt.energy.sciml import SciMLConfig
     from wrbus_opt.energy.validate import validate_energy, weather_for_reference
     from wrbus_opt.instance import load_instance
 
+    if args.max_epochs is not None and args.max_epochs < 1:
+        raise InputError("--max-epochs", None, f"expected a positive integer, got {args.max_epochs}")
+    config = SciMLConfig(**({} if args.max_epochs is None else {"max_epochs": args.max_epochs}))
     inst = load_instance(args.dir)
     ref = load_reference(inst)
     offset_h = _standard_offset_h(inst.timezone)
@@ -187,14 +197,19 @@ def cmd_energy_validate(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     result = validate_energy(
         ref, inst.params, out, seed=int(inst.params.seed), weather=weather,
-        service_hours=reference_service_hours(inst), model_dir="sciml_model",
+        service_hours=reference_service_hours(inst), config=config, model_dir=SCIML_OUT_DIR,
     )  # fmt: skip
-    _replace_tree(out / "sciml_model", Path(args.dir) / ENERGY_MODEL_DIR)
     cols = ["model", "split", "rmse_kwh", "mae_kwh", "mape_pct", "n", "rmse_ci_low",
             "rmse_ci_high"]  # fmt: skip
     print(result.table[cols].round(3).to_string(index=False))
+    cache = Path(args.dir) / ENERGY_MODEL_DIR
+    if args.install:
+        _replace_tree(out / SCIML_OUT_DIR, cache)
+        where = f"installed as the instance's cached ensemble {cache}"
+    else:
+        where = f"{cache} left unchanged (--install replaces it)"
     print(f"wrote {out}/energy_validation.csv, .json and the cold-tail figure; "
-          f"Sci-ML ensemble cached in {Path(args.dir) / ENERGY_MODEL_DIR}")  # fmt: skip
+          f"Sci-ML ensemble in {out / SCIML_OUT_DIR}, {where}")  # fmt: skip
     return 0
 
 
@@ -476,6 +491,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev = ensub.add_parser("validate", help="all models against the EnergyPlus reference")
     ev.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)
     ev.add_argument("--out", required=True, type=_dir)
+    ev.add_argument("--install", action="store_true",
+                    help="replace the instance's cached Sci-ML ensemble (energy_model/sciml) "
+                         "by the one trained here")  # fmt: skip
+    ev.add_argument("--max-epochs", type=int, metavar="N",
+                    help="Sci-ML epoch cap per member, for a quick check (default: the full "
+                         "training; early stopping may end sooner)")  # fmt: skip
     ev.set_defaults(func=cmd_energy_validate)
 
     sim = sub.add_parser("simulate", help="Monte Carlo block feasibility of one policy or plan")

@@ -5,7 +5,7 @@
                        instance's EnergyPlus reference inside the training support;
 ``sciml``              the bounded residual ensemble trained on that reference by
                        ``wrbus energy validate`` and cached in ``<instance>/energy_model/sciml``
-                       (the default).
+                       by its ``--install`` (the default).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from wrbus_opt.errors import InputError
 MODEL_NAMES: tuple[str, ...] = ("physics", "physics_calibrated", "sciml")
 DEFAULT_MODEL = "sciml"
 ENERGY_MODEL_DIR = Path("energy_model") / "sciml"
-"""Where ``wrbus energy validate`` caches the trained ensemble inside an instance."""
+"""Where ``wrbus energy validate --install`` caches the trained ensemble inside an instance."""
 
 
 def _instance_dir(inst: Any) -> Path:
@@ -77,7 +77,7 @@ def load_energy_model(inst: Any, name: str = DEFAULT_MODEL) -> Any:
         raise InputError(
             folder,
             None,
-            "no trained Sci-ML ensemble; run `wrbus energy validate DIR --out OUT` (trains and "
-            "caches it) or choose --model physics_calibrated",
+            "no trained Sci-ML ensemble; run `wrbus energy validate DIR --out OUT --install` "
+            "(trains it and caches it here) or choose --model physics_calibrated",
         )
     return load_sciml(folder)
