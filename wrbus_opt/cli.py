@@ -18,17 +18,32 @@ from wrbus_opt import __version__
 from wrbus_opt.errors import InputError
 
 
-def _default_instance() -> Path:
-    """``instances/durham`` of the working directory if there is one, else of the checkout this
-    package runs from (an editable install), else the relative path (a clear error later)."""
-    here = Path("instances/durham")
-    if (here / "instance.toml").is_file():
+def _checkout_default(relative: str, marker: str) -> Path:
+    """``relative`` in the working directory if ``marker`` exists there, else in the checkout this
+    package runs from (an editable install), else the relative path itself: an installed package
+    has no checkout, and :func:`_require_default` then names what is missing."""
+    here = Path(relative)
+    if any(here.glob(marker)):
         return here
-    repo = Path(__file__).resolve().parents[1] / "instances" / "durham"
-    return repo if (repo / "instance.toml").is_file() else here
+    repo = Path(__file__).resolve().parents[1] / relative
+    return repo if any(repo.glob(marker)) else here
+
+
+def _default_instance() -> Path:
+    """``instances/durham`` of the working directory, else of the checkout."""
+    return _checkout_default("instances/durham", "instance.toml")
 
 
 DEFAULT_INSTANCE = _default_instance()
+DEFAULT_CASES = _checkout_default("instances/validation", "tiny-*/case.json")
+
+
+def _require_default(value: Path, default: Path, marker: str, what: str, flag: str) -> None:
+    """A one-line error when a default folder of the repository (not shipped in the package)
+    is used but absent."""
+    if value is default and not any(default.glob(marker)):
+        raise InputError(default, None, f"{what} not found: the default is the repository's "
+                         f"{default.as_posix()}; run from the checkout or pass {flag}")  # fmt: skip
 
 
 class _Parser(argparse.ArgumentParser):
@@ -373,6 +388,8 @@ def cmd_frontier(args: argparse.Namespace) -> int:
 def cmd_validate_solver(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.validation import validate_solver
 
+    _require_default(args.cases, DEFAULT_CASES, "tiny-*/case.json", "validation cases",
+                     "--cases DIR")  # fmt: skip
     folders = sorted(Path(args.cases).glob("tiny-*"))
     if not folders:
         raise InputError(args.cases, None, "no tiny-* validation cases found")
@@ -385,13 +402,17 @@ def cmd_validate_solver(args: argparse.Namespace) -> int:
     return 0 if n_ok == len(table) else 1
 
 
+SOLVER_HELP = ("solver profile: a TOML file, or the name of one shipped with the package: highs "
+               "(default), highs-fast (the same files as the repository's solvers/)")
+
+
 def _add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None) -> None:
     p.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)
     p.add_argument("--risk", choices=RISK_MEASURES, default="fleet-mean", help="risk measure")
     p.add_argument("--k", type=int, help="joint risk: P(more than k blocks fail) <= alpha")
     p.add_argument("--formulation", choices=("menu", "extensive"), default="menu")
     p.add_argument("--site-chargers", action="store_true", help="choose terminal chargers too")
-    p.add_argument("--solver", help="solver profile TOML (default solvers/highs.toml)")
+    p.add_argument("--solver", help=SOLVER_HELP)
     _add_model_arg(p)
     p.add_argument("--workers", type=int, help="start a local Dask cluster of N workers")
     p.add_argument("--scheduler", help="join an existing Dask cluster at tcp://HOST:PORT")
@@ -511,9 +532,11 @@ def build_parser() -> argparse.ArgumentParser:
     fr.set_defaults(func=cmd_frontier)
 
     vs = sub.add_parser("validate-solver", help="brute force vs menu vs extensive on tiny cases")
-    vs.add_argument("--cases", type=_dir, default=Path("instances/validation"))
+    vs.add_argument("--cases", type=_dir, default=DEFAULT_CASES,
+                    help="folder of tiny-*/case.json (default: the repository's "
+                         "instances/validation)")  # fmt: skip
     vs.add_argument("--site-chargers", action="store_true")
-    vs.add_argument("--solver", help="solver profile TOML")
+    vs.add_argument("--solver", help=SOLVER_HELP)
     vs.set_defaults(func=cmd_validate_solver)
 
     for register in EXTRA_COMMANDS:
@@ -528,6 +551,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``wrbus`` with ``argv``; return the exit status (2 on bad input)."""
     try:
         args = build_parser().parse_args(argv)
+        if hasattr(args, "dir"):
+            _require_default(args.dir, DEFAULT_INSTANCE, "instance.toml", "default instance", "DIR")
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"wrbus: error: {exc.one_line()}", file=sys.stderr)

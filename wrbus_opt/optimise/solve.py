@@ -12,6 +12,7 @@ import math
 import time
 import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import pyomo.environ as pyo
@@ -20,8 +21,10 @@ from pyomo.contrib.appsi.solvers import Highs
 
 from wrbus_opt.errors import InputError
 
-SOLVERS_DIR = Path(__file__).resolve().parents[2] / "solvers"
-"""The repository's ``solvers/`` folder of profiles (``<name>.toml``)."""
+PROFILES = resources.files("wrbus_opt") / "solvers"
+"""The shipped profiles (``<name>.toml``), package data of ``wrbus_opt``: they are read from the
+installed package, never from the checkout. The repository's top-level ``solvers/`` is the
+user-visible copy of the same files (a test keeps the two byte-identical)."""
 
 DEFAULT_PROFILE = {"threads": 1, "time_limit_s": 600.0, "mip_rel_gap": 1e-6, "random_seed": 0}
 
@@ -46,28 +49,40 @@ class SolverProfile:
     random_seed: int = 0
 
 
+def profile_names() -> list[str]:
+    """Names of the shipped profiles (``highs``, ``highs-fast``)."""
+    return sorted(p.name[: -len(".toml")] for p in PROFILES.iterdir() if p.name.endswith(".toml"))
+
+
 def load_profile(profile: str | Path | SolverProfile | None = None) -> SolverProfile:
-    """A profile from a TOML file path, a name in ``solvers/`` (``highs``, ``highs-fast``) or
-    the defaults; unknown keys and bad values raise :class:`InputError`."""
+    """A profile from a TOML file path, the name of a shipped profile (``highs``,
+    ``highs-fast``; see :data:`PROFILES`) or the defaults; unknown names and keys and bad values
+    raise :class:`InputError`."""
     if isinstance(profile, SolverProfile):
         return profile
     if profile is None:
         return SolverProfile()
     path = Path(profile)
-    if not path.suffix:
-        path = SOLVERS_DIR / f"{profile}.toml"
-    if not path.is_file():
+    if not path.suffix and len(path.parts) == 1:  # a name: the package's own copy
+        shipped = PROFILES / f"{profile}.toml"
+        if not shipped.is_file():
+            raise InputError(profile, None, "unknown solver profile; expected a .toml file or "
+                             f"one of {profile_names()}")  # fmt: skip
+        label, text = f"solver profile {profile!r}", shipped.read_text(encoding="utf-8")
+    elif not path.is_file():
         raise InputError(path, None, "solver profile not found")
+    else:
+        label, text = str(path), path.read_text(encoding="utf-8")
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(path, None, f"invalid TOML: {exc}") from None
+        raise InputError(label, None, f"invalid TOML: {exc}") from None
     table = dict(doc.get("solver", {}))
     name = str(table.pop("name", path.stem))
     unknown = sorted(set(table) - set(DEFAULT_PROFILE))
     if unknown:
         raise InputError(
-            path, f"solver.{unknown[0]}", f"unknown key; expected {list(DEFAULT_PROFILE)}"
+            label, f"solver.{unknown[0]}", f"unknown key; expected {list(DEFAULT_PROFILE)}"
         )
     values = DEFAULT_PROFILE | table
     try:
@@ -79,9 +94,9 @@ def load_profile(profile: str | Path | SolverProfile | None = None) -> SolverPro
             random_seed=int(values["random_seed"]),
         )
     except (TypeError, ValueError) as exc:
-        raise InputError(path, "solver", f"bad value: {exc}") from None
+        raise InputError(label, "solver", f"bad value: {exc}") from None
     if prof.threads < 1 or not prof.time_limit_s > 0 or not 0 <= prof.mip_rel_gap < 1:
-        raise InputError(path, "solver", "need threads >= 1, time_limit_s > 0, 0 <= gap < 1")
+        raise InputError(label, "solver", "need threads >= 1, time_limit_s > 0, 0 <= gap < 1")
     return prof
 
 
