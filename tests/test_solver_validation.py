@@ -7,7 +7,6 @@ each combination's own draws (never copied from a run).
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.optimise.validation import (
     brute_force,
     case_menu,
+    load_case,
     random_case,
     synthetic_draws,
     validate_solver,
@@ -152,16 +152,73 @@ def test_validate_solver_on_checked_in_cases() -> None:
     assert len(table) == 4 and table["agree"].all()
 
 
-if importlib.util.find_spec("pyscipopt") is not None:  # second solver, only when importable
+# --- second solver: SCIP (pyscipopt, a dev dependency) on the same validation MILPs ------------
+# Tolerance of "equal objectives": |HiGHS - SCIP| <= SCIP_REL_TOL * max(1, |SCIP|). HiGHS runs
+# the default profile (mip_rel_gap 1e-6) and SCIP with rel_gap 1e-9, so two proven optima may
+# differ by HiGHS's gap at most; 1e-6 relative is that gap (objectives are a few hundred USD/day).
+SCIP_REL_TOL = 1e-6
+SCIP_SPECS = [("fleet-mean", 0.0), ("fleet-mean", 0.1), ("fleet-mean", 0.3), ("per-block", 0.2),
+              ("per-block", 0.6), ("joint", 0.0), ("joint", 0.3)]  # fmt: skip
+SCIP_CASES = {  # the shipped validation cases, a larger random one, one infeasible at low alpha
+    "tiny-1": lambda: load_case(VALIDATION_DIR / "tiny-1"),
+    "tiny-2": lambda: load_case(VALIDATION_DIR / "tiny-2"),
+    "random-2": lambda: random_case(2, n_blocks=3, n_scenarios=8),
+    "hot-0": lambda: random_case(0, n_blocks=2, n_scenarios=6, energy_scale=1.8),
+}
 
-    def test_second_solver_scip_agrees() -> None:
-        import pyomo.environ as pyo
 
-        from wrbus_opt.optimise.menu import ModelOptions, build_model
+def _scip():
+    from pyomo.contrib.solver.common.base import Availability
+    from pyomo.contrib.solver.solvers.scip.scip_direct import ScipDirect
 
-        case = random_case(1, n_blocks=2)
-        menu, _ = case_menu(case, SPACE)
-        spec = RiskSpec("fleet-mean", 0.1)
-        m = build_model(menu, ModelOptions(spec))
-        pyo.SolverFactory("scip").solve(m)
-        assert _close(pyo.value(m.cost), brute_force(case, menu, spec, False).cost_usd_per_day)
+    opt = ScipDirect()
+    assert opt.available() in (Availability.FullLicense, Availability.LimitedLicense), (
+        "SCIP cross-check needs pyscipopt (a dev dependency: pip install -e '.[dev]')"
+    )
+    return opt
+
+
+@pytest.mark.second_solver
+@pytest.mark.parametrize("site", [False, True])
+@pytest.mark.parametrize("form", ["menu", "extensive"])
+@pytest.mark.parametrize("case_name", list(SCIP_CASES))
+def test_second_solver_scip_agrees_with_highs(case_name: str, form: str, site: bool) -> None:
+    """SCIP and HiGHS solve the same Pyomo model (each a fresh build): both terminate optimal
+    (or both infeasible) with equal objectives, and SCIP's choice meets the risk target by the
+    menu's own fail rows."""
+    from pyomo.contrib.solver.common.results import TerminationCondition as TC
+
+    from wrbus_opt.optimise.menu import ModelOptions, chosen_options
+    from wrbus_opt.optimise.plan import build_formulation
+    from wrbus_opt.optimise.risk import risk_value
+    from wrbus_opt.optimise.solve import load_profile, solve_model
+
+    scip = _scip()
+    case = SCIP_CASES[case_name]()
+    menu, en = case_menu(case, dataclasses.replace(SPACE, site_chargers=site))
+    statuses = []
+    for measure, alpha in SCIP_SPECS:
+        opts = ModelOptions(RiskSpec(measure, alpha), site_chargers=site)
+        m_h, _ = build_formulation(menu, en, opts, form)
+        highs = solve_model(m_h, load_profile("highs"))
+        m_s, var = build_formulation(menu, en, opts, form)
+        res = scip.solve(m_s, load_solutions=False, raise_exception_on_nonoptimal_result=False,
+                         rel_gap=1e-9, abs_gap=0.0, time_limit=60.0)  # fmt: skip
+        tc = res.termination_condition
+        where = (case_name, form, site, measure, alpha, highs.status, tc)
+        statuses.append(highs.status)
+        if highs.status == "infeasible":
+            assert tc in (TC.provenInfeasible, TC.infeasibleOrUnbounded), where
+            continue
+        assert highs.status == "optimal", where
+        assert tc == TC.convergenceCriteriaSatisfied, where
+        scip_obj = float(res.incumbent_objective)
+        assert abs(highs.objective - scip_obj) <= SCIP_REL_TOL * max(1.0, abs(scip_obj)), where
+        res.solution_loader.load_vars()
+        choice = chosen_options(m_s, menu, var)
+        assert (choice >= 0).all(), where
+        fail = np.asarray(menu.fail, dtype=bool)[choice]
+        assert risk_value(fail, menu.weights, RiskSpec(measure, alpha)) <= alpha + 1e-9, where
+    assert statuses.count("optimal") >= 2  # the comparison compared objectives
+    if case_name == "hot-0":  # by construction (test_infeasible_alpha_reports_min_risk)
+        assert "infeasible" in statuses
