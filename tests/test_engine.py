@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import os
-import time
+import threading
+import uuid
 from collections.abc import Iterator
 
 import numpy as np
@@ -17,10 +18,12 @@ LOADS = {"n": 0}
 
 
 class Counted:
-    """A large array that counts its own unpickling in the process that unpickles it."""
+    """A large array that counts its own unpickling in the process that unpickles it; each
+    unpickled copy carries its serial (``copy``), so a task can tell which copy it was given."""
 
     def __init__(self, arr: np.ndarray) -> None:
         self.arr = arr
+        self.copy = 0  # the original
 
     def __getstate__(self) -> dict:
         return {"arr": self.arr}
@@ -28,6 +31,7 @@ class Counted:
     def __setstate__(self, state: dict) -> None:
         LOADS["n"] += 1
         self.arr = state["arr"]
+        self.copy = LOADS["n"]
 
 
 def loads_here() -> int:
@@ -40,8 +44,31 @@ def score(task: tuple[int, int], shared: Counted) -> tuple[np.ndarray, int]:
     x = shared.arr[start:stop]
     rng = np.random.default_rng(start)
     w = rng.standard_normal(x.shape[1])
-    time.sleep(0.05)  # long enough that both workers get tasks
     return np.cumsum(np.tanh(x @ w)), os.getpid()
+
+
+def copy_seen(task: int, shared: Counted) -> tuple[int, int, int]:
+    """(task, worker pid, serial of the copy of ``shared`` this task was handed)."""
+    return task, os.getpid(), shared.copy
+
+
+def last_finishes_first(task: tuple[int, int, str]) -> tuple[int, int]:
+    """Task ``i < n - 1`` returns only after task ``n - 1`` has run (a cluster-wide Event), so
+    the completion order is never the task order. The waiting task leaves its worker's thread
+    pool (``secede``) so that the last task can run on the same worker: no deadlock whatever
+    the placement."""
+    from distributed import Event, rejoin, secede
+
+    i, n, name = task
+    if i == n - 1:
+        Event(name).set()
+    else:
+        secede()
+        ok = Event(name).wait(timeout=60)
+        rejoin()
+        if not ok:
+            raise RuntimeError("the last task never ran")
+    return i, os.getpid()
 
 
 def fail_at_three(task: int) -> int:
@@ -86,22 +113,29 @@ def test_in_process_equals_builtin_map(data: Counted, threads: int) -> None:
 
 
 def test_in_process_threads_run_concurrently_in_task_order() -> None:
-    import threading
-    import time
+    """Task i waits until task i + 1 has finished: they complete in reverse order (2, 1, 0),
+    which can only happen if all three run at once, and the results still come back in task
+    order. No sleeps: the order is forced by events; the timeout only turns a serial engine
+    into a failure instead of a hang."""
+    done = [threading.Event() for _ in range(3)]
+    finished: list[int] = []
 
-    barrier = threading.Barrier(3, timeout=10)  # deadlocks (BrokenBarrierError) unless 3 run at once
-
-    def wait_then_return(i: int) -> tuple[int, int]:
-        time.sleep(0.01 * (3 - i))  # later tasks finish first
-        barrier.wait()
+    def after_next(i: int) -> tuple[int, int]:
+        if i + 1 < len(done) and not done[i + 1].wait(timeout=30):
+            raise RuntimeError(f"task {i + 1} did not run alongside task {i}")
+        finished.append(i)
+        done[i].set()
         return i, threading.get_ident()
 
-    got = make_engine(threads=3).map(wait_then_return, [0, 1, 2])
-    assert [i for i, _ in got] == [0, 1, 2]
+    got = make_engine(threads=3).map(after_next, [0, 1, 2])
+    assert finished == [2, 1, 0]  # completion order
+    assert [i for i, _ in got] == [0, 1, 2]  # result order
     assert len({t for _, t in got}) == 3
     assert make_engine().threads == (os.cpu_count() or 1)
     with pytest.raises(InputError, match="threads"):
         make_engine(threads=0)
+    # one thread: the same results, serially
+    assert make_engine(threads=1).map(abs, [-3, 2, -1]) == [3, 2, 1]
 
 
 def test_cluster_identical_to_in_process(cluster: Engine, data: Counted) -> None:
@@ -112,32 +146,50 @@ def test_cluster_identical_to_in_process(cluster: Engine, data: Counted) -> None
     assert len(remote) == len(tasks)
     for (a, _), (b, _) in zip(local, remote, strict=True):
         np.testing.assert_array_equal(a, b)  # same order, bit for bit
-    assert len({pid for _, pid in remote}) == 2
-    assert all(pid != os.getpid() for _, pid in remote)
+    assert all(pid != os.getpid() for _, pid in remote)  # ran on the workers
+
+
+def test_cluster_results_in_task_order_when_completion_is_not(cluster: Engine) -> None:
+    n = 6
+    name = f"wrbus-test-last-done-{uuid.uuid4().hex}"
+    tasks = [(i, n, name) for i in range(n)]
+    got = cluster.map(last_finishes_first, tasks)
+    assert [i for i, _ in got] == list(range(n))
+    assert all(pid != os.getpid() for _, pid in got)
 
 
 def test_shared_sent_to_each_worker_once(cluster: Engine) -> None:
+    """Each task reports which unpickled copy of the shared object it was handed: one copy per
+    worker per upload, whatever the placement of the tasks. Per-task shipping would hand every
+    task its own copy."""
     arr = Counted(np.arange(200_000, dtype=np.float64).reshape(2000, 100))
-    before = cluster.client.run(loads_here)
+    workers = set(cluster.client.scheduler_info()["workers"])
     up0 = cluster.uploads
-    tasks = _tasks(2000, 10)
-    res = cluster.map(score, tasks, shared=arr)
+    before = cluster.client.run(loads_here)
+    res = cluster.map(copy_seen, range(10), shared=arr)
     after = cluster.client.run(loads_here)
-    assert len(res) == 10
+    assert [t for t, _, _ in res] == list(range(10))
     assert cluster.uploads - up0 == 1
-    # one unpickling per worker, not one per task (10 tasks, 2 workers)
-    assert {w: after[w] - before[w] for w in after} == {w: 1 for w in after}
-    # a handle from share() is reused by several calls without another upload
+    copies: dict[int, set[int]] = {}
+    for _, pid, copy in res:
+        copies.setdefault(pid, set()).add(copy)
+    assert all(len(c) == 1 for c in copies.values()), copies  # one copy per worker
+    assert all(0 not in c for c in copies.values())  # a copy, not this process's object
+    # the broadcast reached every worker: each unpickled it (at least) once, not per task
+    assert set(after) == workers
+    assert all(after[w] - before[w] >= 1 for w in workers)
+    assert sum(after[w] - before[w] for w in workers) < len(res)
+    # a handle from share() is reused by several calls: one upload, the same copy on a worker
     handle = cluster.share(arr)
-    mid = cluster.client.run(loads_here)
-    cluster.map(score, tasks, shared=handle)
-    cluster.map(score, tasks[:3], shared=handle)
-    end = cluster.client.run(loads_here)
+    first = cluster.map(copy_seen, range(10), shared=handle)
+    second = cluster.map(copy_seen, range(3), shared=handle)
     assert cluster.uploads - up0 == 2
-    # 13 tasks ran on the handle: per-task shipping would unpickle it ~6 times per worker. Dask
-    # may move a replica between workers once (memory management), so allow one per worker.
-    assert all(end.get(w, 0) - mid.get(w, 0) <= 1 for w in end)
-    assert all(mid[w] - after.get(w, 0) <= 1 for w in mid)
+    reused: dict[int, set[int]] = {}
+    for _, pid, copy in first + second:
+        reused.setdefault(pid, set()).add(copy)
+    assert all(len(c) == 1 for c in reused.values()), reused
+    # a new upload: on a worker that served both, a later copy than the first call's
+    assert all(min(reused[p]) > max(copies[p]) for p in reused.keys() & copies.keys())
 
 
 def test_single_thread_env_on_workers(cluster: Engine) -> None:
