@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import datetime as dt
+import hashlib
 import json
+import tomllib
+import zipfile
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from tiny_instance import write_tiny_instance
 
@@ -41,18 +46,63 @@ def test_check_json_keys_on_tiny_instance(tmp_path, capsys):
     assert doc["weather_hours"] == 480
 
 
-@pytest.mark.parametrize(
-    ("name", "blocks", "trips"),
-    # Counted independently from the raw feeds with plain pandas (trips of the services active
-    # on Wednesday 2026-03-18 that carry a block_id): Durham Weekday + Overnight services,
-    # Kingston calendar_dates services 1742, 1743, 1748.
-    [("durham", 226, 2453), ("kingston", 99, 1506)],
-)
-def test_shipped_instances(name, blocks, trips, capsys):
-    code, out, err = run(["instance", "check", REPO / "instances" / name, "--json"], capsys)
+def _raw_block_counts(instance: Path) -> tuple[int, int]:
+    """(blocks, trips) counted from the instance's raw feed in ``instances/sources`` with plain
+    pandas, independently of wrbus_opt.data: the trips of the services active on the
+    instance.toml's service date (calendar.txt weekday and date range, then calendar_dates.txt
+    adds type 1 and removes type 2) that carry a non-blank block_id."""
+    meta = tomllib.loads((instance / "instance.toml").read_text(encoding="utf-8"))["instance"]
+    day = dt.date.fromisoformat(meta["service_date"])
+    [feed] = list((REPO / "instances" / "sources").glob(f"*/{meta['gtfs']}"))
+    assert hashlib.sha256(feed.read_bytes()).hexdigest() == meta["gtfs_sha256"]  # same feed
+    with zipfile.ZipFile(feed) as z:
+
+        def table(name: str) -> pd.DataFrame | None:
+            if name not in z.namelist():
+                return None
+            with z.open(name) as f:
+                df = pd.read_csv(f, dtype=str, keep_default_na=False, encoding="utf-8-sig")
+            return df.rename(columns=str.strip).apply(lambda c: c.str.strip())
+
+        calendar, dates, trips = (
+            table("calendar.txt"),
+            table("calendar_dates.txt"),
+            table("trips.txt"),
+        )
+    active: set[str] = set()
+    ymd = day.strftime("%Y%m%d")
+    if calendar is not None:
+        weekday = day.strftime("%A").lower()
+        on = (
+            (calendar[weekday] == "1")
+            & (calendar["start_date"] <= ymd)
+            & (calendar["end_date"] >= ymd)
+        )
+        active |= set(calendar.loc[on, "service_id"])
+    if dates is not None:
+        today = dates[dates["date"] == ymd]
+        active |= set(today.loc[today["exception_type"] == "1", "service_id"])
+        active -= set(today.loc[today["exception_type"] == "2", "service_id"])
+    assert trips is not None and active
+    ran = trips[trips["service_id"].isin(active) & (trips["block_id"] != "")]
+    return ran["block_id"].nunique(), len(ran)
+
+
+@pytest.mark.parametrize("name", ["durham", "kingston"])
+def test_shipped_instances_match_their_raw_feeds(name, capsys):
+    """Every active trip with a block_id of the raw feed is in the shipped instance (their
+    rejected_blocks.csv lists none), counted from instances/sources, not copied from a run."""
+    folder = REPO / "instances" / name
+    blocks, trips = _raw_block_counts(folder)
+    rejected = pd.read_csv(folder / "rejected_blocks.csv", dtype=str)
+    assert rejected.empty, rejected  # else the raw count would exceed the instance's
+    assert pd.read_parquet(folder / "blocks.parquet").shape[0] == blocks
+    assert pd.read_parquet(folder / "trips.parquet")["block_id"].nunique() == blocks
+    code, out, err = run(["instance", "check", folder, "--json"], capsys)
     assert code == 0, err
     doc = json.loads(out)
     assert (doc["blocks"], doc["trips"]) == (blocks, trips)
+    assert blocks > 50 and trips > 10 * blocks  # a real day of service, not an empty match
     assert doc["cold_wave_windows"] > 0
     assert doc["coldest_day_min_c"] < -15
 
