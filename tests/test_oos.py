@@ -117,3 +117,12 @@ def test_oos_scorer_chunks_and_packing_do_not_change_results(tiny_prepared) -> N
     assert bits.dtype == np.uint8 and bits.shape[1:] == (2, -(-s.n_scenarios // 8))
     with pytest.raises(ValueError):
         s.failed(choice[::-1])  # options must belong to blocks 0, 1 in order
+
+
+def test_verdict_is_exactly_bound_le_alpha() -> None:
+    from wrbus_opt.simulate.bounds import MeasureBound
+
+    at = MeasureBound("fleet-mean", 0, 0.05, 0.1, 0.95, 100)
+    above = MeasureBound("fleet-mean", 0, 0.05, 0.1 + 1e-13, 0.95, 100)
+    assert at.meets(0.1) is True
+    assert above.meets(0.1) is False  # no tolerance: a bound above alpha never meets it
