@@ -207,3 +207,31 @@ def test_validate_solver_exit_status_reflects_disagreement(cases, capsys, monkey
 def test_validate_solver_no_cases_exit_2(tmp_path, capsys):
     code, _, err = run(["validate-solver", "--cases", tmp_path], capsys)
     assert code == 2 and err.count("\n") == 1 and "no tiny-* validation cases" in err
+
+
+def test_energyplus_run_regenerates_the_shipped_reference(tmp_path, capsys):
+    """`wrbus energyplus run` on a copy of Kingston reproduces its cached reference: the same
+    IDF and EPW bytes and the same hourly table; two runs give byte-identical caches."""
+    import gzip
+    import shutil
+    from pathlib import Path
+
+    from wrbus_opt.cli import main
+
+    shipped = Path(__file__).resolve().parents[1] / "instances" / "kingston"
+    runs = []
+    for name in ("a", "b"):
+        folder = tmp_path / name
+        shutil.copytree(shipped, folder)
+        shutil.rmtree(folder / "energyplus")
+        assert main(["energyplus", "run", str(folder)]) == 0
+        out = capsys.readouterr().out
+        assert "EnergyPlus 25.2" in out and "8760 h" in out
+        runs.append(folder / "energyplus")
+    for f in ("bus_cabin.idf", "reference.epw.gz"):
+        assert (runs[0] / f).read_bytes() == (shipped / "energyplus" / f).read_bytes()
+    hourly = "heating_hourly.csv.gz"
+    assert gzip.decompress((runs[0] / hourly).read_bytes()) == gzip.decompress(
+        (shipped / "energyplus" / hourly).read_bytes()
+    )
+    assert (runs[0] / hourly).read_bytes() == (runs[1] / hourly).read_bytes()

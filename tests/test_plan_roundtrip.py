@@ -279,3 +279,14 @@ def test_extensive_formulation_from_the_cli_matches_the_menu(tmp_path, capsys):
     assert ext["objective_usd_per_day"] == pytest.approx(menu["objective_usd_per_day"],
                                                          rel=1e-6, abs=1e-6)  # fmt: skip
     assert ext["meets_target"] == (ext["out_of_sample_ci_high"] <= 0.2)
+
+
+def test_physics_calibrated_plan_replays_with_its_own_model(tmp_path, capsys):
+    plan = solve(KINGSTON, tmp_path / "p", capsys, "--alpha", "0.1", "--model",
+                 "physics_calibrated")  # fmt: skip
+    assert plan["scenarios"]["out_of_sample"]["energy_model"] == "physics_calibrated"
+    fleet = replay(KINGSTON, tmp_path / "p" / "plan.json", tmp_path / "r", capsys, "--replay-oos")
+    assert fleet["failure_probability"] == plan["out_of_sample_failure"]
+    code, _, err = run(["simulate", KINGSTON, "--plan", tmp_path / "p" / "plan.json",
+                        "--replay-oos", "--model", "physics", "--out", tmp_path / "x"], capsys)  # fmt: skip
+    assert code == 2 and "physics_calibrated" in err

@@ -15,6 +15,7 @@ The pieces live in :mod:`~wrbus_opt.energy.energyplus_idf` (model),
 from __future__ import annotations
 
 import dataclasses
+import gzip
 import json
 from pathlib import Path
 from typing import Any
@@ -44,7 +45,7 @@ from wrbus_opt.energy.energyplus_run import (
     run_energyplus,
 )
 from wrbus_opt.errors import InputError
-from wrbus_opt.io import write_with
+from wrbus_opt.io import write_bytes_atomic
 
 __all__ = [
     "ANNUAL",
@@ -156,16 +157,9 @@ def energyplus_reference(
     if len(hourly) != HOURS_PER_YEAR:
         raise EnergyPlusError(f"annual run gave {len(hourly)} hourly rows, expected 8760")
     csv_path = outdir / HOURLY_NAME
-    write_with(
-        csv_path,
-        lambda tmp: hourly.to_csv(
-            tmp,
-            index=False,
-            float_format="%.6g",
-            date_format="%Y-%m-%d %H:%M",
-            compression={"method": "gzip", "mtime": 0},
-        ),
-    )
+    text = hourly.to_csv(index=False, float_format="%.6g", date_format="%Y-%m-%d %H:%M")
+    # gzip.compress: no file name and a fixed time in the header, so equal runs give equal bytes
+    write_bytes_atomic(csv_path, gzip.compress(text.encode("utf-8"), 9, mtime=0))
     meta = {
         "year": int(year),
         "energyplus_version": result.energyplus_version,
