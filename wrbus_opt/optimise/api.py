@@ -25,9 +25,18 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wrbus_opt.data.winters import (
+    MIN_CV_WINTERS,
+    DaySelection,
+    WinterFold,
+    design_days,
+    winter_folds,
+    winter_label,
+)
+from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.oos import OosScorer, oos_bound
-from wrbus_opt.optimise.options import OptionSpace, build_menu_streamed
+from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.optimise.scoring import MapFn
@@ -38,12 +47,15 @@ CALIBRATE_SHRINK = 0.7
 DEFAULT_ALPHAS: tuple[float, ...] = (0.5, 0.4, 0.3, 0.2, 0.15, 0.1, 0.05, 0.02, 0.01, 0.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Prepared:
     """Everything a solve needs once: timetable, scored menu and the out-of-sample scorer.
 
-    ``draw_oos(heater, buffer)`` draws the out-of-sample scenarios of a per-block policy
-    (kept for direct re-simulation); ``oos`` scores options on them and looks plans up.
+    The options are scored once on every day any solve of this preparation reads (the
+    in-sample ``days`` and, with the leave-one-winter-out check, every fold's days:
+    ``scored_days``); :meth:`menu_for` assembles the menu of any subset of them by taking
+    their scenario columns (streams are keyed by day, so a subset's menu equals scoring those
+    days alone). ``oos`` scores options (or plans) on the fresh draws of the same days.
     """
 
     folder: Path
@@ -61,12 +73,51 @@ class Prepared:
     spec_in: Any = None
     spec_oos: Any = None
     weather: dict[date, Any] | None = None
+    folds: tuple[WinterFold, ...] = ()
+    winter_of: dict[date, str] | None = None
+    scored_days: tuple[date, ...] = ()
+    layout: Any = None
+    scores: Any = None
+    buffer_base_h: np.ndarray | None = None
 
-    def scenario_records(self) -> dict[str, ScenarioRecord | None]:
-        """The plan file's ``scenarios``: the in-sample and out-of-sample specs."""
+    def scenario_records(self, days: Sequence[date] | None = None,
+                         oos_days: Sequence[date] | None = None) -> dict[str, ScenarioRecord | None]:  # fmt: skip
+        """The plan file's ``scenarios``: the in-sample and out-of-sample specs (of ``days``
+        and ``oos_days`` when given: a fold's)."""
         name = model_name(self.model)
-        return {"in_sample": scenario_record(self.spec_in, name),
-                "out_of_sample": scenario_record(self.spec_oos, name)}  # fmt: skip
+        spec_in = self.spec_in if days is None else dataclasses.replace(self.spec_in, days=tuple(days))
+        spec_oos = self.spec_oos if oos_days is None else dataclasses.replace(
+            self.spec_oos, days=tuple(oos_days))  # fmt: skip
+        return {"in_sample": scenario_record(spec_in, name),
+                "out_of_sample": scenario_record(spec_oos, name)}  # fmt: skip
+
+    def menu_for(self, days: Sequence[date]) -> tuple[Menu, Any]:
+        """Menu and option energies of the in-sample scenarios of ``days`` (scored days)."""
+        days = tuple(days)
+        if days == self.days:
+            return self.menu, self.energies
+        return _assemble(self, days)
+
+
+def _day_columns(scored: Sequence[date], days: Sequence[date], draws: int) -> np.ndarray:
+    index = {d: i for i, d in enumerate(scored)}
+    return np.concatenate([np.arange(index[d] * draws, (index[d] + 1) * draws) for d in days])
+
+
+def _assemble(prep: Prepared, days: tuple[date, ...]) -> tuple[Menu, Any]:
+    from wrbus_opt.optimise.options import assemble_menu
+    from wrbus_opt.optimise.scoring import slice_scores
+
+    r = int(prep.spec_in.draws_per_day)
+    cols = _day_columns(prep.scored_days, days, r)
+    sub = prep.scores if len(cols) == prep.scores.n_scenarios and np.array_equal(
+        cols, np.arange(len(cols))) else slice_scores(prep.scores, cols)  # fmt: skip
+    day_index = np.repeat(np.arange(len(days)), r)
+    menu, energies = assemble_menu(prep.tt, prep.inst.params, prep.layout, sub,
+                                   prep.buffer_base_h, None, day_index)  # fmt: skip
+    labels = tuple(sorted({prep.winter_of[d] for d in days}))
+    group = np.repeat([labels.index(prep.winter_of[d]) for d in days], r)
+    return dataclasses.replace(menu, scenario_group=group, group_labels=labels), energies
 
 
 def _spec(params: Any, days: Sequence[date], draws: int, seed: int) -> Any:
@@ -85,6 +136,30 @@ def _draw_fn(tt: Any, weather: dict, params: Any, model: Any, spec: Any
     return lambda h, b: draw_trip_scenarios(tt, weather, params, model, spec, h, b)
 
 
+def _choose_days(
+    inst: Any, days: Sequence[date] | None, selection: DaySelection | str | None,
+    winter_cv: bool | None,
+) -> tuple[tuple[date, ...], tuple[WinterFold, ...], dict[date, str], str]:  # fmt: skip
+    """In-sample days, the leave-one-winter-out folds (empty when off) and each day's winter."""
+    n_default = int(inst.params.n_cold_days)
+    if days is not None:
+        if winter_cv:
+            raise InputError("--winter-cv", None, "needs days chosen by --days, not a list")
+        days = tuple(days)
+        return days, (), {d: winter_label(d) for d in days}, "explicit"
+    sel = selection if isinstance(selection, DaySelection) else DaySelection.parse(
+        selection or "coldest")  # fmt: skip
+    wd = design_days(inst)
+    main = wd.select(sel, n_default)
+    on = len(wd.winters) >= MIN_CV_WINTERS if winter_cv is None else bool(winter_cv)
+    if on and len(wd.winters) < MIN_CV_WINTERS:
+        raise InputError(inst.path, "weather", f"the leave-one-winter-out check needs >= "
+                         f"{MIN_CV_WINTERS} winters with cold-wave days; the record has "
+                         f"{len(wd.winters)} ({', '.join(wd.winters)}); use --no-winter-cv")  # fmt: skip
+    folds = winter_folds(wd, sel, n_default) if on else ()
+    return main, folds, dict(wd.winter_of), sel.text(n_default)
+
+
 def prepare(
     folder: str | Path,
     model: Any = None,
@@ -95,21 +170,26 @@ def prepare(
     oos_draws_per_day: int | None = None,
     map_fn: MapFn | None = None,
     keep_energies: bool = True,
+    selection: DaySelection | str | None = None,
+    winter_cv: bool | None = False,
 ) -> Prepared:
     """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel.
 
-    ``model`` default: the registry's default energy model; ``days`` default: the
-    ``n_cold_days`` coldest cold-wave days with complete weather; ``map_fn`` runs the scoring
-    tasks (default builtin :func:`map`; results do not depend on it). Out-of-sample options
-    are scored when first needed (:class:`~wrbus_opt.optimise.oos.OosScorer`).
-    ``keep_energies=False`` skips the per-option trip energies that only the extensive
-    formulation reads (options x trips x scenarios: 10 GB on a 6,600-block fleet).
+    ``model`` default: the registry's default energy model; ``days`` default: ``selection``
+    of the design days (``coldest:N``, the catalogue's ``n_cold_days`` coldest cold-wave days
+    with complete weather, or ``cold-waves``; :mod:`wrbus_opt.data.winters`); ``winter_cv``:
+    also score every leave-one-winter-out fold's days (None: when the record has >= 3
+    winters with design days); ``map_fn`` runs the scoring tasks (results do not depend on
+    it). Out-of-sample options are scored when first needed
+    (:class:`~wrbus_opt.optimise.oos.OosScorer`). ``keep_energies=False`` skips the
+    per-option trip energies that only the extensive formulation reads.
     """
     from wrbus_opt.energy.legs import day_weather
     from wrbus_opt.energy.registry import load_energy_model
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import instance_hash, load_instance
-    from wrbus_opt.simulate.experiments import complete_cold_days
+    from wrbus_opt.optimise.options import check_extensive_size, menu_layout, scoring_tasks
+    from wrbus_opt.optimise.scoring import score_policies
     from wrbus_opt.simulate.results import buffer_base_hours
 
     folder = Path(folder)
@@ -119,21 +199,26 @@ def prepare(
         model = load_energy_model(inst)
     elif isinstance(model, str):
         model = load_energy_model(inst, model)
-    if days is None:
-        days, weather, _ = complete_cold_days(inst, int(params.n_cold_days))
-    else:
-        weather = {d: day_weather(inst.model_weather, d) for d in days}
+    days, folds, winter_of, days_text = _choose_days(inst, days, selection, winter_cv)
+    scored = list(days)
+    for f in folds:
+        scored += [d for d in f.train_days + f.test_days if d not in scored]
+    scored_days = tuple(scored)
+    weather = {d: day_weather(inst.model_weather, d) for d in scored_days}
     draws = int(params.draws_per_day if draws_per_day is None else draws_per_day)
     oos_draws = int(params.oos_draws_per_day if oos_draws_per_day is None else oos_draws_per_day)
     seed = int(params.seed)
     tt = timetable_from_instance(inst)
+    spec_all = _spec(params, scored_days, draws, seed)
     spec_in, spec_oos = _spec(params, days, draws, seed), _spec(params, days, oos_draws, seed + 1)
     space = OptionSpace(buffer_levels=buffer_levels, site_chargers=site_chargers)
-    menu, energies, layout = build_menu_streamed(
-        tt, weather, params, model, spec_in, buffer_base_hours(tt), space, map_fn,
-        keep_energies=keep_energies,
-    )
-    oos = OosScorer(layout, tt, weather, params, model, spec_oos, map_fn)
+    layout = menu_layout(tt, params, space)
+    if keep_energies:
+        check_extensive_size(layout, tt, spec_all.n_scenarios)
+    tasks = scoring_tasks(tt, weather, params, model, spec_all, layout, None, keep_energies)
+    scores = score_policies(tasks, map_fn)
+    oos = OosScorer(layout, tt, weather, params, model,
+                    _spec(params, scored_days, oos_draws, seed + 1), map_fn)  # fmt: skip
     draw_oos = _draw_fn(tt, weather, params, model, spec_oos)
     import pyomo
 
@@ -141,14 +226,18 @@ def prepare(
         "instance": str(folder), "instance_hash": instance_hash(folder),
         "energy_model": model_name(model),
         "seed": seed, "oos_seed": seed + 1, "days": [d.isoformat() for d in days],
+        "days_selection": days_text,
         "draws_per_day": draws, "oos_draws_per_day": oos_draws, "scenario_draws": "trip-level",
         "buffer_levels": list(buffer_levels), "wrbus_opt": version("wrbus_opt"),
         "pyomo": pyomo.__version__, "highspy": version("highspy"), "numpy": np.__version__,
         "torch": version("torch"), "numba": version("numba"),
         "python": platform.python_version(),
     }  # fmt: skip
-    return Prepared(folder, inst, tt, model, tuple(days), menu, energies, draw_oos, seed,
-                    seed + 1, prov, oos, spec_in, spec_oos, weather)  # fmt: skip
+    prep = Prepared(folder, inst, tt, model, tuple(days), None, None, draw_oos, seed,  # type: ignore[arg-type]
+                    seed + 1, prov, oos, spec_in, spec_oos, weather, folds, winter_of,
+                    scored_days, layout, scores, buffer_base_hours(tt))  # fmt: skip
+    menu, energies = _assemble(prep, prep.days)
+    return dataclasses.replace(prep, menu=menu, energies=energies)
 
 
 def oos_check(prep: Prepared, plan: Plan, spec: RiskSpec) -> Plan:
@@ -157,10 +246,12 @@ def oos_check(prep: Prepared, plan: Plan, spec: RiskSpec) -> Plan:
     return plan.with_oos(r.failure, r.ci_high, r.meets_target)
 
 
-def _oos_failed(prep: Prepared, choice: tuple[int, ...]) -> np.ndarray:
-    """``(B, S_oos)`` kernel failures of ``choice`` on the out-of-sample scenarios."""
+def _oos_failed(prep: Prepared, choice: tuple[int, ...],
+                days: Sequence[date] | None = None) -> np.ndarray:  # fmt: skip
+    """``(B, S_oos)`` kernel failures of ``choice`` on the out-of-sample scenarios of ``days``
+    (default: the in-sample days)."""
     if prep.oos is not None:
-        return prep.oos.failed(choice)
+        return prep.oos.failed(choice, prep.days if days is None else tuple(days))
     from wrbus_opt.optimise.oos import plan_policy, simulate_policy
 
     h, b, oc, terms = plan_policy(prep.menu, choice)

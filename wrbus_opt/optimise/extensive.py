@@ -16,7 +16,13 @@ import pyomo.environ as pyo
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.cost import add_cost
-from wrbus_opt.optimise.menu import Menu, ModelOptions, add_block_options, add_menu_chargers
+from wrbus_opt.optimise.menu import (
+    Menu,
+    ModelOptions,
+    add_block_options,
+    add_menu_chargers,
+    risk_groups,
+)
 from wrbus_opt.optimise.risk import add_risk_target
 
 
@@ -169,7 +175,8 @@ def build_model(menu: Menu, en: OptionEnergies, opts: ModelOptions) -> pyo.Concr
     add_block_options(m, menu, "w")
     bounds = pair_bounds(menu, en)
     fail = add_soc_recursion(m, menu, en, bounds)
-    add_risk_target(m, fail, menu.weights, menu.n_blocks, opts.risk, opts.min_risk)
+    add_risk_target(m, fail, menu.weights, menu.n_blocks, opts.risk, opts.min_risk,
+                    risk_groups(menu, opts))
     if opts.site_chargers:
         add_menu_chargers(m, menu, "w")
     add_cost(m, np.asarray(menu.cost_usd_per_day, float), "w")

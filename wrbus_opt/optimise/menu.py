@@ -20,7 +20,12 @@ import pyomo.environ as pyo
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.chargers import add_terminal_chargers, terminal_cliques
-from wrbus_opt.optimise.risk import RiskSpec, add_option_risk_target, add_risk_target
+from wrbus_opt.optimise.risk import (
+    RiskSpec,
+    add_option_risk_target,
+    add_risk_target,
+    group_weights,
+)
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,10 @@ class Menu:
         Dailyised capital of a site and of a charger [USD/day].
     max_chargers_per_site : int or None
         Optional cap on chargers per terminal (None: the largest clique's block count).
+    scenario_group : numpy.ndarray or None
+        ``(S,)`` int, the winter (group) of each scenario, indexing ``group_labels``.
+    group_labels : tuple of str
+        Winter labels (``"2018-19"``) of the groups.
     """
 
     block_ids: tuple[str, ...]
@@ -81,6 +90,8 @@ class Menu:
     site_usd_per_day: float = 0.0
     charger_usd_per_day: float = 0.0
     max_chargers_per_site: int | None = None
+    scenario_group: np.ndarray | None = None
+    group_labels: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.option_block)
@@ -140,11 +151,15 @@ class ModelOptions:
         Add the terminal siting and charger-count block.
     min_risk : bool
         Minimise the risk measure instead of cost (used to report the best achievable risk).
+    robust : bool
+        Write the risk rows once per winter group (``menu.scenario_group``; risk.md, "Robust
+        over winters").
     """
 
     risk: RiskSpec
     site_chargers: bool = False
     min_risk: bool = False
+    robust: bool = False
 
 
 def add_block_options(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> None:
@@ -208,14 +223,16 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
 
     m = pyo.ConcreteModel(name="wrbus_menu")
     add_block_options(m, menu, "x")
+    groups = risk_groups(menu, opts)
     if opts.risk.measure in ("fleet-mean", "per-block"):  # linear in x: one term per option
-        prob = np.asarray(menu.fail, dtype=float) @ np.asarray(menu.weights, dtype=float)
+        fail = np.asarray(menu.fail, dtype=float)
+        prob = fail @ np.asarray(menu.weights, dtype=float)
         add_option_risk_target(m, m.x, menu.option_block, prob, menu.n_blocks, opts.risk,
-                               opts.min_risk)  # fmt: skip
+                               opts.min_risk, None if groups is None else (fail @ groups.T).T)  # fmt: skip
     else:
         add_risk_target(
             m, failure_expressions(m, menu), menu.weights, menu.n_blocks, opts.risk,
-            opts.min_risk,
+            opts.min_risk, groups,
         )  # fmt: skip
     if opts.site_chargers:
         add_menu_chargers(m, menu, "x")
@@ -224,6 +241,15 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
         m.cost.deactivate()
         m.min_risk = pyo.Objective(expr=m.risk_level, sense=pyo.minimize)
     return m
+
+
+def risk_groups(menu: Menu, opts: ModelOptions) -> np.ndarray | None:
+    """``(G, S)`` within-winter weights when ``opts.robust`` (None otherwise)."""
+    if not opts.robust:
+        return None
+    if menu.scenario_group is None:
+        raise InputError("--robust", None, "needs scenarios labelled by winter")
+    return group_weights(menu.weights, menu.scenario_group)
 
 
 def chosen_options(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> np.ndarray:

@@ -22,6 +22,7 @@ in-sample menu is scored: :class:`OosScorer` scores every needed option once (st
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from datetime import date
@@ -114,13 +115,34 @@ class OosScorer:
 
     @property
     def tables(self) -> dict[date, Any]:
-        """Weather tables of the fresh scenarios' realisations (computed once)."""
-        if self._tables is None:
-            from wrbus_opt.trip_scenarios import spec_day_tables
+        """Weather tables of every day's fresh realisations (computed once per day)."""
+        return self.day_tables(self.spec.days)
 
-            self._tables = spec_day_tables(self.spec, self.weather_by_day, self.params,
-                                           self.model)  # fmt: skip
-        return self._tables
+    def day_tables(self, days: Iterable[date]) -> dict[date, Any]:
+        """Weather tables of ``days``' fresh realisations (computed once per day, on demand:
+        each day's tables depend on that day alone)."""
+        from wrbus_opt.trip_scenarios import spec_day_tables
+
+        if self._tables is None:
+            self._tables = {}
+        days = tuple(days)
+        todo = tuple(d for d in days if d not in self._tables)
+        if todo:
+            sub = dataclasses.replace(self.spec, days=todo)
+            self._tables.update(spec_day_tables(sub, self.weather_by_day, self.params,
+                                                self.model))  # fmt: skip
+        return {d: self._tables[d] for d in days}
+
+    def columns(self, days: Iterable[date] | None) -> np.ndarray:
+        """Scenario columns of ``days`` (in that order) in the scorer's scenario set."""
+        if days is None:
+            return np.arange(self.n_scenarios)
+        index = {d: i for i, d in enumerate(self.spec.days)}
+        r = int(self.spec.draws_per_day)
+        try:
+            return np.concatenate([np.arange(index[d] * r, (index[d] + 1) * r) for d in days])
+        except KeyError as exc:
+            raise ValueError(f"day {exc.args[0]} is not among the scorer's days") from None
 
     def _budget(self) -> int:
         from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES
@@ -157,21 +179,27 @@ class OosScorer:
             raise ValueError("choice must give one option of each block, in block order")
         return o
 
-    def failed(self, choice: Iterable[int]) -> np.ndarray:
-        """``(B, S_oos)`` bool kernel failure matrix of the plan choosing option
-        ``choice[b]`` for block ``b`` (lookup if its policies are scored, else
-        :meth:`simulate_plan`)."""
+    def failed(self, choice: Iterable[int], days: Iterable[date] | None = None) -> np.ndarray:
+        """``(B, S)`` bool kernel failure matrix of the plan choosing option ``choice[b]``
+        for block ``b`` on the scenarios of ``days`` (default all; lookup if its policies are
+        scored, else :meth:`simulate_plan`)."""
         o = self._choice(choice)
         lay = self.layout
+        days = None if days is None else tuple(days)
         if not {int(p) for p in lay.option_policy[o]} <= set(self._bits):
-            return self.simulate_plan(o)
+            return self.simulate_plan(o, days)
         rows = np.stack([self._bits[int(lay.option_policy[oi])][lay.option_variant[oi], b]
                          for b, oi in enumerate(o)])  # fmt: skip
-        return np.unpackbits(rows, axis=-1, count=self.n_scenarios).astype(bool)
+        full = np.unpackbits(rows, axis=-1, count=self.n_scenarios).astype(bool)
+        return full if days is None else full[:, self.columns(days)]
 
-    def simulate_plan(self, choice: Iterable[int]) -> np.ndarray:
-        """``(B, S_oos)`` failures of one plan by re-simulating its mixed per-block policy
-        (:func:`plan_failures`, no lookup)."""
+    def simulate_plan(self, choice: Iterable[int], days: Iterable[date] | None = None
+                      ) -> np.ndarray:  # fmt: skip
+        """``(B, S)`` failures of one plan on ``days`` (default all) by re-simulating its
+        mixed per-block policy (:func:`plan_failures`, no lookup; streams are keyed by day,
+        so the columns equal those of the whole scenario set)."""
+        days = tuple(self.spec.days) if days is None else tuple(days)
+        spec = dataclasses.replace(self.spec, days=days)
         o = self._choice(choice)
         lay = self.layout
         trip_block = np.asarray(self.tt.trip_block)
@@ -179,9 +207,9 @@ class OosScorer:
         for b, oi in enumerate(o):  # the option's charging on its own block's layovers
             own = trip_block == b
             charge[own] = lay.charge_kwh[lay.option_policy[oi]][lay.option_variant[oi], own]
-        return plan_failures(self.tt, self.weather_by_day, self.params, self.model, self.spec,
+        return plan_failures(self.tt, self.weather_by_day, self.params, self.model, spec,
                              lay.heater[o], lay.buffer[o], charge, self.map_fn,
-                             self._budget(), self.tables)  # fmt: skip
+                             self._budget(), self.day_tables(days))  # fmt: skip
 
 
 def plan_failures(

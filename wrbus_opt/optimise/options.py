@@ -308,20 +308,25 @@ def build_menu_streamed(
     """
     layout = menu_layout(tt, params, space)
     if keep_energies:
-        need = 16 * layout.n_options * int(np.max(tt.block_n_trips)) * spec.n_scenarios
-        if need > EXTENSIVE_MAX_BYTES:
-            raise InputError(
-                "--formulation", "extensive",
-                f"needs {need / 2**30:.1f} GiB of per-option trip energies for "
-                f"{layout.n_options} options x {spec.n_scenarios} scenarios (limit "
-                f"{EXTENSIVE_MAX_BYTES / 2**30:.0f} GiB); use `--formulation menu` (the default)",
-            )  # fmt: skip
+        check_extensive_size(layout, tt, spec.n_scenarios)
     tasks = scoring_tasks(tt, weather_by_day, params, model, spec, layout, None, keep_energies,
                           task_bytes)  # fmt: skip
     scores = score_policies(tasks, map_fn)
     day_index = np.repeat(np.arange(len(spec.days)), spec.draws_per_day)
     menu, energies = assemble_menu(tt, params, layout, scores, buffer_base_h, None, day_index)
     return menu, energies, layout
+
+
+def check_extensive_size(layout: MenuLayout, tt: Any, n_scenarios: int) -> None:
+    """Refuse per-option trip energies above :data:`EXTENSIVE_MAX_BYTES` (one line)."""
+    need = 16 * layout.n_options * int(np.max(tt.block_n_trips)) * int(n_scenarios)
+    if need > EXTENSIVE_MAX_BYTES:
+        raise InputError(
+            "--formulation", "extensive",
+            f"needs {need / 2**30:.1f} GiB of per-option trip energies for "
+            f"{layout.n_options} options x {n_scenarios} scenarios (limit "
+            f"{EXTENSIVE_MAX_BYTES / 2**30:.0f} GiB); use `--formulation menu` (the default)",
+        )  # fmt: skip
 
 
 def _weights(weights: np.ndarray | None, n_s: int) -> np.ndarray:

@@ -72,9 +72,12 @@ def add_risk_target(
     n_blocks: int,
     spec: RiskSpec,
     min_risk: bool = False,
+    groups: np.ndarray | None = None,
 ) -> None:
     """Risk rows (risk.md): ``risk_fleet_mean``, ``risk_per_block[b]`` or ``joint_excess[s]``
-    with ``joint_target``.
+    with ``joint_target``; with ``groups`` (robust over winters) the target rows are written
+    once per group instead: ``risk_fleet_mean_group[g]``, ``risk_per_block_group[g, b]``,
+    ``joint_target_group[g]``.
 
     Parameters
     ----------
@@ -84,6 +87,9 @@ def add_risk_target(
         ``(S,)`` scenario probabilities ``p_s``.
     min_risk : bool
         Replace ``alpha`` by a variable ``risk_level`` (the min-risk problem's objective).
+    groups : numpy.ndarray or None
+        ``(G, S)`` within-group scenario weights ``p^g_s`` (each row sums to 1, zero outside
+        group ``g``; :func:`group_weights`): the measure must hold in every group.
 
     Notes
     -----
@@ -103,6 +109,9 @@ def add_risk_target(
     def f(b: int, s: int) -> Any:
         return fail.get((b, s), 0)
 
+    if groups is not None:
+        _add_group_rows(m, f, np.asarray(groups, dtype=float), n_blocks, spec, rhs)
+        return
     if spec.measure == "fleet-mean":
         expr = sum(p[s] / n_blocks * f(b, s) for b in range(n_blocks) for s in range(n_scen))
         m.risk_fleet_mean = pyo.Constraint(expr=_le(m, expr, rhs))
@@ -123,6 +132,48 @@ def add_risk_target(
         m.joint_target = pyo.Constraint(expr=_le(m, sum(p[s] * m.y[s] for s in m.S_joint), rhs))
 
 
+def _add_group_rows(m: pyo.ConcreteModel, f: Any, groups: np.ndarray, n_blocks: int,
+                    spec: RiskSpec, rhs: Any) -> None:  # fmt: skip
+    """The target rows of :func:`add_risk_target`, once per group ``g`` (risk.md, "Robust over
+    winters")."""
+    n_g, n_scen = groups.shape
+    m.G = pyo.RangeSet(0, n_g - 1)
+    support = [np.nonzero(groups[g] > 0)[0] for g in range(n_g)]
+    if spec.measure == "fleet-mean":
+        m.risk_fleet_mean_group = pyo.Constraint(m.G, rule=lambda _m, g: _le(_m, sum(
+            groups[g, s] / n_blocks * f(b, s) for b in range(n_blocks) for s in support[g]
+        ), rhs))  # fmt: skip
+    elif spec.measure == "per-block":
+        m.risk_per_block_group = pyo.Constraint(m.G, range(n_blocks), rule=lambda _m, g, b: _le(
+            _m, sum(groups[g, s] * f(b, s) for s in support[g]), rhs))  # fmt: skip
+    else:
+        n_can = {s: sum(1 for b in range(n_blocks) if not _is_zero(f(b, s))) for s in range(n_scen)}
+        big_m = {s: n_can[s] - spec.k for s in range(n_scen)}
+        m.S_joint = pyo.Set(initialize=[s for s in range(n_scen) if big_m[s] > 0])
+        m.y = pyo.Var(m.S_joint, domain=pyo.Binary)
+        m.joint_excess = pyo.Constraint(
+            m.S_joint,
+            rule=lambda _m, s: sum(f(b, s) for b in range(n_blocks)) - spec.k <= big_m[s] * _m.y[s],
+        )
+        m.joint_target_group = pyo.Constraint(m.G, rule=lambda _m, g: _le(_m, sum(
+            groups[g, s] * _m.y[s] for s in _m.S_joint if groups[g, s] > 0), rhs))  # fmt: skip
+
+
+def group_weights(weights: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """``(G, S)`` within-group weights ``p^g_s = p_s 1[group_s = g] / sum_(s in g) p_s``
+    (groups ``0 .. G-1``; every group needs a scenario)."""
+    w = np.asarray(weights, dtype=float)
+    grp = np.asarray(group, dtype=np.int64)
+    n_g = int(grp.max()) + 1 if len(grp) else 0
+    out = np.zeros((n_g, len(w)))
+    for g in range(n_g):
+        sel = grp == g
+        if not sel.any() or w[sel].sum() <= 0:
+            raise ValueError(f"group {g} has no scenario of positive weight")
+        out[g, sel] = w[sel] / w[sel].sum()
+    return out
+
+
 def add_option_risk_target(
     m: pyo.ConcreteModel,
     x: Any,
@@ -131,6 +182,7 @@ def add_option_risk_target(
     n_blocks: int,
     spec: RiskSpec,
     min_risk: bool = False,
+    group_prob: np.ndarray | None = None,
 ) -> None:
     """Fleet-mean and per-block rows on the option variables directly (menu formulation).
 
@@ -140,6 +192,8 @@ def add_option_risk_target(
     ``risk_per_block[b]``: ``sum_o pi_o x[b,o] <= alpha + tol`` are the rows of
     :func:`add_risk_target` with one term per option instead of one per (block, scenario)
     (risk.md). The joint measure needs ``f[b,s]`` itself: use :func:`add_risk_target`.
+    ``group_prob`` ``(G, N)``: ``pi^g_o = sum_s p^g_s fail[o,s]`` per winter group; the rows are
+    then ``risk_fleet_mean_group[g]`` / ``risk_per_block_group[g, b]`` (robust over winters).
     """
     if spec.measure not in ("fleet-mean", "per-block"):
         raise ValueError("add_option_risk_target: fleet-mean or per-block only")
@@ -152,6 +206,9 @@ def add_option_risk_target(
         rhs: Any = m.risk_level
     else:
         rhs = spec.alpha + RISK_RHS_TOL
+    if group_prob is not None:
+        _add_option_group_rows(m, x, blocks, np.asarray(group_prob, float), n_blocks, spec, rhs)
+        return
     if spec.measure == "fleet-mean":
         lhs = LinearExpression(
             constant=0.0, linear_coefs=list(prob / n_blocks),
@@ -170,6 +227,24 @@ def add_option_risk_target(
         return lhs <= rhs
 
     m.risk_per_block = pyo.Constraint(range(n_blocks), rule=row)
+
+
+def _add_option_group_rows(m: pyo.ConcreteModel, x: Any, blocks: np.ndarray, prob: np.ndarray,
+                           n_blocks: int, spec: RiskSpec, rhs: Any) -> None:  # fmt: skip
+    from pyomo.core.expr.numeric_expr import LinearExpression
+
+    m.G = pyo.RangeSet(0, prob.shape[0] - 1)
+    by_block: list[list[int]] = [[] for _ in range(n_blocks)]
+    for o, b in enumerate(blocks):
+        by_block[int(b)].append(o)
+    if spec.measure == "fleet-mean":
+        m.risk_fleet_mean_group = pyo.Constraint(m.G, rule=lambda _m, g: LinearExpression(
+            constant=0.0, linear_coefs=list(prob[g] / n_blocks),
+            linear_vars=[x[int(b), o] for o, b in enumerate(blocks)]) <= rhs)  # fmt: skip
+        return
+    m.risk_per_block_group = pyo.Constraint(m.G, range(n_blocks), rule=lambda _m, g, b: (
+        LinearExpression(constant=0.0, linear_coefs=[float(prob[g, o]) for o in by_block[b]],
+                         linear_vars=[x[b, o] for o in by_block[b]]) <= rhs))  # fmt: skip
 
 
 def _is_zero(v: Any) -> bool:

@@ -321,6 +321,17 @@ class PolicyScores:
     lay_kwh: dict[Any, np.ndarray] | None = None
 
 
+def slice_scores(scores: PolicyScores, columns: np.ndarray) -> PolicyScores:
+    """The scores of the scenario ``columns`` (in that order) of ``scores``."""
+    cols = np.asarray(columns, dtype=np.int64)
+
+    def cut(d: dict[Any, np.ndarray] | None) -> dict[Any, np.ndarray] | None:
+        return None if d is None else {k: v[..., cols] for k, v in d.items()}
+
+    return PolicyScores(len(cols), cut(scores.fail), cut(scores.fuel_l), cut(scores.trip_kwh),
+                        cut(scores.lay_kwh))  # fmt: skip
+
+
 def reduce_parts(parts: Iterable[ScoringPart]) -> PolicyScores:
     """Deterministic reduction: parts ordered by (column, block), concatenated along blocks
     within a column range and then along scenarios.

@@ -1,0 +1,134 @@
+"""Winters of a weather record and the design days a plan is fitted to and checked on
+(formulations/risk.md, "Winters").
+
+A winter is a July-June season (``winter_label``: 2018-07-01 .. 2019-06-30 is ``"2018-19"``).
+Its design days are its cold-wave days (:mod:`wrbus_opt.data.coldwaves`, threshold over the
+whole record) with complete weather for the service hours, coldest first. ``--days`` picks the
+in-sample days from them (:class:`DaySelection`):
+
+* ``coldest:N`` -- the ``N`` coldest design days of the record (``N`` default: the catalogue's
+  ``n_cold_days``); a leave-one-winter-out fold fits to the ``N`` coldest design days of the
+  other winters and is checked on the ``N`` coldest of the held-out winter;
+* ``cold-waves`` -- every design day; a fold fits to every design day of the other winters
+  and is checked on every design day of the held-out one.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from datetime import date
+from typing import Any
+
+from wrbus_opt.errors import InputError
+
+MIN_CV_WINTERS = 3
+"""Winters with design days needed for the leave-one-winter-out check to run by default."""
+
+SEASON_START_MONTH = 7
+"""A winter runs from July (this month) to June."""
+
+
+def winter_label(day: date) -> str:
+    """The July-June season of ``day``: ``"2018-19"`` for 2018-07-01 .. 2019-06-30."""
+    y0 = day.year if day.month >= SEASON_START_MONTH else day.year - 1
+    return f"{y0}-{(y0 + 1) % 100:02d}"
+
+
+@dataclass(frozen=True)
+class DaySelection:
+    """Which design days are in sample (``--days``).
+
+    Attributes
+    ----------
+    kind : str
+        ``coldest`` or ``cold-waves``.
+    n : int or None
+        ``coldest``: the number of days (None: the catalogue's ``n_cold_days``).
+    """
+
+    kind: str = "coldest"
+    n: int | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> DaySelection:
+        """``coldest``, ``coldest:N`` or ``cold-waves``."""
+        t = str(text).strip()
+        if t == "cold-waves":
+            return cls("cold-waves", None)
+        m = re.fullmatch(r"coldest(?::(\d+))?", t)
+        if m is None or (m.group(1) is not None and int(m.group(1)) < 1):
+            raise InputError("--days", None, f"expected coldest:N (N >= 1) or cold-waves, got {t!r}")
+        return cls("coldest", None if m.group(1) is None else int(m.group(1)))
+
+    def text(self, n_default: int) -> str:
+        return "cold-waves" if self.kind == "cold-waves" else f"coldest:{self.count(n_default)}"
+
+    def count(self, n_default: int) -> int | None:
+        """Days per selection (None: all)."""
+        return None if self.kind == "cold-waves" else int(self.n or n_default)
+
+
+@dataclass(frozen=True)
+class WinterDays:
+    """The design days of a record, by winter.
+
+    Attributes
+    ----------
+    days : tuple of datetime.date
+        Every design day of the record, coldest first (ties by date).
+    daily_min_c : dict of date to float [degC]
+        Daily minimum of each design day.
+    winter_of : dict of date to str
+    """
+
+    days: tuple[date, ...]
+    daily_min_c: dict[date, float]
+    winter_of: dict[date, str]
+
+    @property
+    def winters(self) -> tuple[str, ...]:
+        """Winters with at least one design day, in time order."""
+        return tuple(sorted(set(self.winter_of.values())))
+
+    def of(self, winters: set[str] | tuple[str, ...]) -> tuple[date, ...]:
+        """Design days of ``winters``, coldest first."""
+        keep = set(winters)
+        return tuple(d for d in self.days if self.winter_of[d] in keep)
+
+    def select(self, selection: DaySelection, n_default: int,
+               winters: set[str] | tuple[str, ...] | None = None) -> tuple[date, ...]:  # fmt: skip
+        """The in-sample days of ``selection`` among ``winters`` (default all), coldest first."""
+        pool = self.days if winters is None else self.of(winters)
+        n = selection.count(n_default)
+        return pool if n is None else pool[:n]
+
+
+def design_days(inst: Any) -> WinterDays:
+    """Every cold-wave day of ``inst``'s record with complete weather, by winter."""
+    from wrbus_opt.simulate.experiments import complete_cold_days
+
+    days, _, dm = complete_cold_days(inst, len(inst.model_weather))
+    return WinterDays(
+        days=tuple(days), daily_min_c={d: float(dm[d]) for d in days},
+        winter_of={d: winter_label(d) for d in days},
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class WinterFold:
+    """One leave-one-winter-out fold: fit on ``train_days``, check on ``test_days``."""
+
+    winter: str
+    train_days: tuple[date, ...]
+    test_days: tuple[date, ...]
+
+
+def winter_folds(wd: WinterDays, selection: DaySelection, n_default: int) -> tuple[WinterFold, ...]:
+    """One fold per winter with design days (leave that winter out)."""
+    out = []
+    for w in wd.winters:
+        others = tuple(v for v in wd.winters if v != w)
+        out.append(WinterFold(w, wd.select(selection, n_default, others),
+                              wd.select(selection, n_default, (w,))))  # fmt: skip
+    return tuple(out)
