@@ -369,6 +369,15 @@ def _alpha(value: str) -> float:
     return a
 
 
+def _days(value: str):
+    from wrbus_opt.data.winters import DaySelection
+
+    try:
+        return DaySelection.parse(value)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(exc.one_line()) from None
+
+
 def _alphas(value: str) -> list[float]:
     return [_alpha(v) for v in value.split(",") if v.strip()]
 
@@ -396,23 +405,46 @@ def cmd_solve(args: argparse.Namespace) -> int:
     with _engine(args) as engine:  # open until the out-of-sample scoring is done
         prep = prepare(
             args.dir, args.model, site_chargers=args.site_chargers, map_fn=engine_map_fn(engine),
-            keep_energies=args.formulation == "extensive",
+            keep_energies=args.formulation == "extensive", selection=args.days,
+            winter_cv=False if args.no_winter_cv else None,
         )
+        _say_winter_cv(prep)
         k = args.k if args.k is not None else prep.inst.params.joint_k
         plan = solve_prepared(
             prep, args.alpha, args.risk, k, args.formulation, args.site_chargers,
-            _profile(args.solver), calibrate=args.calibrate,
+            _profile(args.solver), calibrate=args.calibrate, robust=args.robust == "winters",
         )  # fmt: skip
+    from wrbus_opt.optimise.frontier import write_fold_plans
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plan.to_json(out / "plan.json")
     plan.to_csv(out / "plan.csv")
+    write_fold_plans(out, plan)
     doc = plan.to_dict()
     keys = ("status", "objective_usd_per_day", "mip_gap", "in_sample_failure",
-            "out_of_sample_failure", "out_of_sample_ci_high", "meets_target")  # fmt: skip
-    print(json.dumps({k: doc.get(k) for k in keys}, indent=2, default=str))
-    print(f"wrote {out}/plan.json and plan.csv")
+            "out_of_sample_failure", "out_of_sample_ci_high", "meets_target",
+            "winter_cv_failure_max", "winter_cv_meets_target", "robust",
+            "robust_premium_usd_per_day")  # fmt: skip
+    print(json.dumps({k: doc.get(k) for k in keys if k in doc}, indent=2, default=str))
+    for c in plan.winter_cv or []:
+        verdict = "meets" if c["meets_target"] else "MISSES"
+        bound = "no plan" if c["ci_high"] is None else f"bound {c['ci_high']:.4f}"
+        print(f"  held-out winter {c['winter']} ({len(c['days'])} days): {bound} -> {verdict} "
+              f"alpha {plan.alpha:g}")  # fmt: skip
+    if plan.provenance.get("calibrate_met") is False:
+        print(f"wrbus: --calibrate could not meet alpha {plan.alpha:g} on the out-of-sample and "
+              f"winter checks (internal alpha {plan.provenance['internal_alpha']:.4g})",
+              file=sys.stderr)  # fmt: skip
+    print(f"wrote {out}/plan.json and plan.csv" + (" and winter_cv/" if plan.fold_plans else ""))
     return 0
+
+
+def _say_winter_cv(prep) -> None:
+    if prep.folds:
+        print(f"leave-one-winter-out check: {len(prep.folds)} winters "
+              f"({', '.join(f.winter for f in prep.folds)}); --no-winter-cv turns it off",
+              file=sys.stderr)  # fmt: skip
 
 
 def cmd_frontier(args: argparse.Namespace) -> int:
@@ -423,7 +455,8 @@ def cmd_frontier(args: argparse.Namespace) -> int:
         table, _, fixed = frontier_instance(
             args.dir, args.alphas or DEFAULT_ALPHAS, args.risk, args.k, args.formulation,
             args.site_chargers, _profile(args.solver), out_dir=args.out, model=args.model,
-            map_fn=engine_map_fn(engine),
+            map_fn=engine_map_fn(engine), selection=args.days,
+            winter_cv=False if args.no_winter_cv else None, robust=args.robust == "winters",
         )  # fmt: skip
     print(table.to_string(index=False))
     print(fixed.to_string(index=False))
@@ -460,6 +493,14 @@ def _add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None)
     p.add_argument("--k", type=int, help="joint risk: P(more than k blocks fail) <= alpha")
     p.add_argument("--formulation", choices=("menu", "extensive"), default="menu")
     p.add_argument("--site-chargers", action="store_true", help="choose terminal chargers too")
+    p.add_argument("--days", type=_days, default=None,
+                   help="in-sample days: coldest:N (default N: the catalogue's n_cold_days) or "
+                        "cold-waves (every cold-wave day of the record)")  # fmt: skip
+    p.add_argument("--no-winter-cv", action="store_true",
+                   help="skip the leave-one-winter-out check (on when the record has >= 3 "
+                        "winters with cold-wave days)")  # fmt: skip
+    p.add_argument("--robust", choices=("winters",),
+                   help="winters: the risk target holds in every observed winter")
     p.add_argument("--solver", help=SOLVER_HELP)
     _add_model_arg(p)
     p.add_argument("--workers", type=int, help="start a local Dask cluster of N workers")

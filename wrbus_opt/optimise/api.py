@@ -280,30 +280,59 @@ def solve_prepared(
     profile: Any = "highs",
     calibrate: bool = False,
     warm_choice: tuple[int, ...] | None = None,
+    robust: bool = False,
 ) -> Plan:
-    """Solve the prepared instance for one ``alpha`` and check the plan out of sample.
+    """Solve the prepared instance for one ``alpha``, check the plan out of sample and, when
+    ``prep`` has folds, leave one winter out at a time (:mod:`~wrbus_opt.optimise.winter_cv`).
 
-    ``calibrate`` re-solves with a tighter internal alpha (x0.7 per step, at most 5 steps) until
-    the out-of-sample bound meets ``alpha``.
+    ``calibrate`` re-solves with a tighter internal alpha (x0.7 per step, at most 5 steps)
+    until the out-of-sample bound and every fold's bound meet ``alpha``
+    (``provenance["calibrate_met"]`` says whether it got there). ``robust``: the risk rows hold
+    in every winter group of the in-sample scenarios; the plan records the cost premium over
+    the plain plan at the same internal alpha.
     """
+    from wrbus_opt.optimise.winter_cv import SolveSettings, run_winter_cv, winter_cv_fields
+
     spec = RiskSpec(measure, float(alpha), int(k))
-    internal = spec
-    plan = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers, profile,
-                      warm_choice=warm_choice)  # fmt: skip
-    if plan.choice is not None:
+    settings = SolveSettings(formulation, site_chargers, profile, robust)
+
+    def attempt(internal: RiskSpec, warm: tuple[int, ...] | None) -> tuple[Plan, list, list]:
+        plan = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
+                          profile, warm_choice=warm, robust=robust)  # fmt: skip
+        plan = dataclasses.replace(plan, alpha=spec.alpha)
+        if plan.choice is None:
+            return plan, [], []
         plan = oos_check(prep, plan, spec)
-        for _ in range(CALIBRATE_MAX_ITER if calibrate else 0):
-            if plan.meets_target:
-                break
-            if prep.oos is not None:  # several checks follow: score every option once
-                prep.oos.ensure()
-            internal = dataclasses.replace(internal, alpha=internal.alpha * CALIBRATE_SHRINK)
-            nxt = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
-                             profile, warm_choice=plan.choice)  # fmt: skip
-            if nxt.choice is None:
-                break
-            plan = dataclasses.replace(oos_check(prep, nxt, spec), alpha=spec.alpha)
-    return _with_provenance(prep, plan, internal_alpha=internal.alpha, calibrate=calibrate)
+        folds, checks = run_winter_cv(prep, internal, spec, settings) if prep.folds else ([], [])
+        return plan, folds, checks
+
+    def met(plan: Plan, checks: list) -> bool:
+        return bool(plan.meets_target) and all(c.meets_target for c in checks)
+
+    internal = spec
+    plan, folds, checks = attempt(internal, warm_choice)
+    for _ in range(CALIBRATE_MAX_ITER if calibrate else 0):
+        if plan.choice is None or met(plan, checks):
+            break
+        if prep.oos is not None:  # several checks follow: score every option once
+            prep.oos.ensure()
+        tighter = dataclasses.replace(internal, alpha=internal.alpha * CALIBRATE_SHRINK)
+        nxt = attempt(tighter, plan.choice)
+        if nxt[0].choice is None:
+            break
+        internal, (plan, folds, checks) = tighter, nxt
+    extra: dict[str, Any] = {"internal_alpha": internal.alpha, "calibrate": calibrate}
+    if calibrate:
+        extra["calibrate_met"] = plan.choice is not None and met(plan, checks)
+    if prep.folds:
+        plan = dataclasses.replace(plan, **winter_cv_fields(checks), fold_plans=tuple(folds))
+    if robust and plan.choice is not None:
+        plain = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
+                           profile)  # fmt: skip
+        if plain.choice is not None:
+            plan = dataclasses.replace(plan, robust_premium_usd_per_day=float(
+                plan.objective_usd_per_day - plain.objective_usd_per_day))  # fmt: skip
+    return _with_provenance(prep, plan, **extra)
 
 
 def solve_instance(
@@ -318,14 +347,21 @@ def solve_instance(
     model: Any = None,
     buffer_levels: tuple[float, ...] = (1.0, 1.05, 1.1, 1.2),
     calibrate: bool = False,
+    selection: DaySelection | str | None = None,
+    winter_cv: bool | None = None,
+    robust: bool = False,
 ) -> Plan:
-    """Prepare ``folder`` and solve it for ``alpha`` (default: the instance's ``alpha``)."""
+    """Prepare ``folder`` and solve it for ``alpha`` (default: the instance's ``alpha``);
+    ``winter_cv`` None: the leave-one-winter-out check runs when the record has >= 3 winters
+    with design days."""
     prep = prepare(folder, model, days, site_chargers, buffer_levels,
-                   keep_energies=formulation == "extensive")  # fmt: skip
+                   keep_energies=formulation == "extensive", selection=selection,
+                   winter_cv=None if days is None and winter_cv is None else winter_cv)  # fmt: skip
     p = prep.inst.params
     return solve_prepared(
         prep, float(p.alpha if alpha is None else alpha), measure,
         int(p.joint_k if k is None else k), formulation, site_chargers, profile, calibrate,
+        robust=robust,
     )  # fmt: skip
 
 
@@ -341,23 +377,31 @@ def frontier_instance(
     model: Any = None,
     progress: bool = True,
     map_fn: MapFn | None = None,
+    selection: DaySelection | str | None = None,
+    winter_cv: bool | None = None,
+    robust: bool = False,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas`` on ``folder``: every point solved (warm-started) and checked out of
-    sample; the seed's four fixed policies scored on the same out-of-sample draws (every
+    sample (and, with ``winter_cv``, each fold swept the same way and checked on its held-out
+    winter); the seed's four fixed policies scored on the same out-of-sample draws (every
     option scored once on them up front, then looked up per plan)."""
-    from wrbus_opt.optimise.frontier import run_frontier
+    from wrbus_opt.optimise.frontier import run_frontier, with_winter_cv
 
     prep = prepare(folder, model, None, site_chargers, map_fn=map_fn,
-                   keep_energies=formulation == "extensive")  # fmt: skip
+                   keep_energies=formulation == "extensive", selection=selection,
+                   winter_cv=winter_cv)  # fmt: skip
     if prep.oos is not None:
         prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)
     table, plans, fixed = run_frontier(
         prep.menu, prep.energies, alphas, measure, kk, formulation, site_chargers, profile,
-        out_dir=None, progress=progress,
+        out_dir=None, progress=progress, robust=robust,
         oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)),
     )  # fmt: skip
     plans = [_with_provenance(prep, p) for p in plans]
+    if prep.folds:
+        table, plans = with_winter_cv(prep, table, plans, measure, kk, formulation,
+                                      site_chargers, profile, robust, progress)  # fmt: skip
     fixed = _fixed_out_of_sample(prep, fixed, RiskSpec(measure, 1.0, kk))
     if out_dir is not None:
         from wrbus_opt.optimise.frontier import write_frontier

@@ -6,6 +6,7 @@ one and is passed as the MIP start.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -23,8 +24,10 @@ from wrbus_opt.simulate.policies import SEED_POLICIES, Policy
 
 FRONTIER_COLUMNS = (
     "alpha", "cost_usd_per_day", "in_sample_failure", "out_of_sample_failure",
-    "out_of_sample_ci_high", "meets_target", "status",
+    "out_of_sample_ci_high", "meets_target", "status", "winter_cv_failure_min",
+    "winter_cv_failure_max", "winter_cv_meets_target",
 )  # fmt: skip
+"""Columns of ``frontier.csv`` (the ``winter_cv_*`` ones empty without the winter check)."""
 
 def fixed_policy_choice(menu: Menu, policy: Policy) -> tuple[int, ...] | None:
     """Per block, the option matching one of the seed's fixed policies
@@ -64,6 +67,7 @@ def run_frontier(
     out_dir: str | Path | None = None,
     oos: Callable[[Plan], Plan] | None = None,
     progress: bool = False,
+    robust: bool = False,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas``; returns (frontier table, plans, fixed-policy table).
 
@@ -78,18 +82,13 @@ def run_frontier(
     ordered = sorted(float(v) for v in alphas)
     for a in tqdm(ordered, desc="frontier", unit="alpha", disable=not progress):
         plan = solve_menu(menu, energies, RiskSpec(measure, a, k), formulation, site_chargers,
-                          profile, warm_choice=warm)  # fmt: skip
+                          profile, warm_choice=warm, robust=robust)  # fmt: skip
         if oos is not None and plan.choice is not None:
             plan = oos(plan)
         if plan.choice is not None:
             warm = plan.choice
         plans.append(plan)
-    table = pd.DataFrame([{
-        "alpha": p.alpha, "cost_usd_per_day": p.objective_usd_per_day,
-        "in_sample_failure": p.in_sample_failure, "out_of_sample_failure": p.out_of_sample_failure,
-        "out_of_sample_ci_high": p.out_of_sample_ci_high, "meets_target": p.meets_target,
-        "status": p.status,
-    } for p in plans], columns=list(FRONTIER_COLUMNS))  # fmt: skip
+    table = frontier_table(plans)
     spec = RiskSpec(measure, 1.0, k)
     fixed_rows = []
     for pol in SEED_POLICIES:
@@ -107,6 +106,50 @@ def run_frontier(
     if out_dir is not None:
         write_frontier(Path(out_dir), table, plans, fixed)
     return table, plans, fixed
+
+
+def frontier_table(plans: Sequence[Plan]) -> pd.DataFrame:
+    """One row per plan, :data:`FRONTIER_COLUMNS`."""
+    rows = []
+    for p in plans:
+        fails = [c["failure"] for c in (p.winter_cv or []) if c["failure"] is not None]
+        rows.append({
+            "alpha": p.alpha, "cost_usd_per_day": p.objective_usd_per_day,
+            "in_sample_failure": p.in_sample_failure,
+            "out_of_sample_failure": p.out_of_sample_failure,
+            "out_of_sample_ci_high": p.out_of_sample_ci_high, "meets_target": p.meets_target,
+            "status": p.status, "winter_cv_failure_min": min(fails) if fails else None,
+            "winter_cv_failure_max": p.winter_cv_failure_max,
+            "winter_cv_meets_target": p.winter_cv_meets_target,
+        })  # fmt: skip
+    return pd.DataFrame(rows, columns=list(FRONTIER_COLUMNS))
+
+
+def with_winter_cv(
+    prep: Any, table: pd.DataFrame, plans: list[Plan], measure: str, k: int, formulation: str,
+    site_chargers: bool, profile: Any, robust: bool, progress: bool = False,
+) -> tuple[pd.DataFrame, list[Plan]]:  # fmt: skip
+    """Each leave-one-winter-out fold swept over the plans' alphas (increasing, warm-started
+    like the main sweep) and checked on its held-out winter; the plans gain ``winter_cv``."""
+    from tqdm import tqdm
+
+    from wrbus_opt.optimise.winter_cv import SolveSettings, solve_fold, winter_cv_fields
+
+    settings = SolveSettings(formulation, site_chargers, profile, robust)
+    order = sorted(range(len(plans)), key=lambda i: plans[i].alpha)
+    checks: dict[int, list] = {i: [] for i in order}
+    folds: dict[int, list] = {i: [] for i in order}
+    for fold in tqdm(prep.folds, desc="winter check", unit="winter", disable=not progress):
+        warm = None
+        for i in order:
+            spec = RiskSpec(measure, plans[i].alpha, k)
+            p, c = solve_fold(prep, fold, spec, spec, settings, warm)
+            warm = p.choice if p.choice is not None else warm
+            checks[i].append(c)
+            folds[i].append(p)
+    out = [dataclasses.replace(p, **winter_cv_fields(checks[i]), fold_plans=tuple(folds[i]))
+           for i, p in enumerate(plans)]  # fmt: skip
+    return frontier_table(out), out
 
 
 def write_frontier(
@@ -129,13 +172,14 @@ def write_frontier(
     for p in plans:
         p.to_json(out / f"plan_alpha_{p.alpha:g}.json")
         p.to_csv(out / f"plan_alpha_{p.alpha:g}.csv")
+        write_fold_plans(out, p, f"plan_alpha_{p.alpha:g}_")
     doc = {
         "points": table.to_dict(orient="records"),
         "fixed_policies": fixed.to_dict(orient="records"),
         "provenance": provenance or {},
     }
     write_text_atomic(out / "frontier.json", json.dumps(doc, indent=2, default=str))
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11.5, 4.2))
     ok = table[table["status"].isin(["optimal", "time_limit"])]
     have_oos = ok["out_of_sample_failure"].notna()
     y = ok["out_of_sample_failure"].where(have_oos, ok["in_sample_failure"])
@@ -152,8 +196,45 @@ def write_frontier(
     ax.set_title("Cost-risk frontier")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
+    _target_panel(ax2, ok)
     fig.tight_layout()
     try:
         save_figure_atomic(fig, out / "frontier.png", dpi=120)
     finally:
         plt.close(fig)
+
+
+def write_fold_plans(out: Path, plan: Plan, prefix: str = "plan_") -> None:
+    """``out/winter_cv/<prefix><winter>.json/.csv``: the plan of each leave-one-winter-out fold
+    (its out-of-sample scenarios are the held-out winter's: ``wrbus simulate --plan ...
+    --replay-oos`` reproduces the fold's verdict)."""
+    if not plan.fold_plans:
+        return
+    folder = out / "winter_cv"
+    folder.mkdir(parents=True, exist_ok=True)
+    for fp in plan.fold_plans:
+        name = f"{prefix}{fp.provenance['winter_cv_fold']}"
+        fp.to_json(folder / f"{name}.json")
+        if fp.blocks:
+            fp.to_csv(folder / f"{name}.csv")
+
+
+def _target_panel(ax: Any, ok: pd.DataFrame) -> None:
+    """Failure minus the target: the plans' out-of-sample bound and, where checked, the spread
+    of the leave-one-winter-out folds (min to max over held-out winters); above 0 = missed."""
+    a = ok["alpha"].astype(float)
+    ax.axhline(0.0, color="0.4", lw=1, ls="--", label="failure = alpha")
+    ax.plot(a, 100 * (ok["out_of_sample_ci_high"] - a), "o-", color="k", ms=4,
+            label="same days, fresh draws (95 % bound)")  # fmt: skip
+    cv = ok["winter_cv_failure_max"].notna()
+    if cv.any():
+        lo = 100 * (ok.loc[cv, "winter_cv_failure_min"].astype(float) - a[cv])
+        hi = 100 * (ok.loc[cv, "winter_cv_failure_max"].astype(float) - a[cv])
+        ax.fill_between(a[cv], lo, hi, color="tab:blue", alpha=0.25,
+                        label="held-out winters (min-max)")  # fmt: skip
+        ax.plot(a[cv], hi, "s-", color="tab:blue", ms=4, label="worst held-out winter")
+    ax.set_xlabel("risk target alpha")
+    ax.set_ylabel("failure - alpha [percentage points]")
+    ax.set_title("Does the plan hold in a winter it has not seen?")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)

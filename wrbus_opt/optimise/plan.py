@@ -15,7 +15,7 @@ from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise import extensive
 from wrbus_opt.optimise import menu as menu_mod
 from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options
-from wrbus_opt.optimise.risk import RiskSpec, risk_value
+from wrbus_opt.optimise.risk import RiskSpec, group_weights, risk_value
 from wrbus_opt.optimise.solve import Deadline, SolverProfile, load_profile, solve_model
 from wrbus_opt.plan_schema import (
     ScenarioRecord,
@@ -54,8 +54,15 @@ class Plan:
     meets_target: bool | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
     site_chargers: bool = False
+    robust: str | None = None
+    per_winter_in_sample: dict[str, float] | None = None
+    winter_cv: list[dict[str, Any]] | None = None
+    winter_cv_failure_max: float | None = None
+    winter_cv_meets_target: bool | None = None
+    robust_premium_usd_per_day: float | None = None
     instance_hash: str | None = None
     scenarios: dict[str, ScenarioRecord | None] = field(default_factory=dict)
+    fold_plans: tuple[Plan, ...] = ()
 
     def with_oos(self, failure: float, ci_high: float, meets: bool) -> Plan:
         return replace(
@@ -65,7 +72,7 @@ class Plan:
     def to_dict(self) -> dict[str, Any]:
         """The ``plan.json`` object (:func:`wrbus_opt.plan_schema.plan_document`)."""
         d = {f.name: getattr(self, f.name) for f in fields(self)
-             if f.name not in ("instance_hash", "scenarios")}  # fmt: skip
+             if f.name not in ("instance_hash", "scenarios", "fold_plans")}  # fmt: skip
         d["provenance"] = dict(self.provenance)
         d["blocks"] = [dict(b) for b in self.blocks]
         d["terminals"] = [dict(t) for t in self.terminals]
@@ -104,11 +111,23 @@ def solve_menu(
     profile: str | Path | SolverProfile | None = None,
     deadline: Deadline | None = None,
     warm_choice: tuple[int, ...] | None = None,
+    robust: bool = False,
 ) -> Plan:
     """Build, solve and read back one plan. An unmeetable ``alpha`` returns status
-    ``infeasible`` with ``min_achievable_risk`` from the min-risk problem (never raises)."""
+    ``infeasible`` with ``min_achievable_risk`` from the min-risk problem (never raises).
+    ``robust``: the risk rows hold in every winter group of the menu (risk.md)."""
+    plan = _solve(menu, en, spec, formulation, site_chargers, profile, deadline, warm_choice,
+                  robust)  # fmt: skip
+    return replace(plan, robust="winters") if robust else plan
+
+
+def _solve(
+    menu: Menu, en: extensive.OptionEnergies | None, spec: RiskSpec, formulation: str,
+    site_chargers: bool, profile: str | Path | SolverProfile | None, deadline: Deadline | None,
+    warm_choice: tuple[int, ...] | None, robust: bool,
+) -> Plan:  # fmt: skip
     prof = load_profile(profile)
-    opts = ModelOptions(risk=spec, site_chargers=site_chargers)
+    opts = ModelOptions(risk=spec, site_chargers=site_chargers, robust=robust)
     m, var = build_formulation(menu, en, opts, formulation)
     if warm_choice is not None:
         x = getattr(m, var)
@@ -120,8 +139,10 @@ def solve_menu(
         mr, var_r = build_formulation(menu, en, replace(opts, min_risk=True), formulation)
         out_r = solve_model(mr, prof, deadline)
         if out_r.has_solution:
-            min_risk = float(risk_value(_chosen_fail(menu, chosen_options(mr, menu, var_r)),
-                                        menu.weights, spec))  # fmt: skip
+            fail_r = _chosen_fail(menu, chosen_options(mr, menu, var_r))
+            by_group = per_group_risk(menu, fail_r, spec) if robust else {}
+            min_risk = max(by_group.values()) if by_group else float(
+                risk_value(fail_r, menu.weights, spec))  # fmt: skip
         return _plan(menu, spec, formulation, out.status, math.nan, math.nan,
                      out.solve_seconds + out_r.solve_seconds, None, min_risk, m, prof)  # fmt: skip
     if not out.has_solution:
@@ -136,6 +157,15 @@ def _chosen_fail(menu: Menu, choice: np.ndarray) -> np.ndarray:
     return np.asarray(menu.fail, dtype=bool)[choice]
 
 
+def per_group_risk(menu: Menu, fail: np.ndarray, spec: RiskSpec) -> dict[str, float]:
+    """The measure within each winter group of the menu's scenarios (``{}`` when unlabelled)."""
+    if menu.scenario_group is None:
+        return {}
+    groups = group_weights(menu.weights, menu.scenario_group)
+    return {label: float(risk_value(fail, groups[g], spec))
+            for g, label in enumerate(menu.group_labels)}  # fmt: skip
+
+
 def _plan(
     menu: Menu, spec: RiskSpec, formulation: str, status: str, objective: float, gap: float,
     seconds: float, choice: np.ndarray | None, min_risk: float | None, m: pyo.ConcreteModel,
@@ -144,9 +174,11 @@ def _plan(
     blocks: list[dict[str, Any]] = []
     terminals: list[dict[str, Any]] = []
     in_sample = math.nan
+    per_winter: dict[str, float] | None = None
     if choice is not None:
         fail = _chosen_fail(menu, choice)
         in_sample = risk_value(fail, menu.weights, spec)
+        per_winter = per_group_risk(menu, fail, spec) or None
         for b, o in enumerate(choice):
             blocks.append({
                 "block_id": menu.block_ids[b], "option": int(o),
@@ -170,5 +202,5 @@ def _plan(
         in_sample_failure=in_sample, min_achievable_risk=min_risk, blocks=blocks,
         terminals=terminals, choice=None if choice is None else tuple(int(c) for c in choice),
         provenance={"solver_profile": asdict(prof), "n_scenarios": menu.n_scenarios},
-        site_chargers=bool(hasattr(m, "chargers")),
+        site_chargers=bool(hasattr(m, "chargers")), per_winter_in_sample=per_winter,
     )  # fmt: skip

@@ -1,0 +1,124 @@
+"""Leave-one-winter-out check of a plan's settings (formulations/risk.md, "Winters").
+
+For each winter ``W`` of the record with design days (:func:`~wrbus_opt.data.winters.
+winter_folds`): solve with the same settings (risk target, formulation, siting, robustness,
+internal alpha) on the in-sample scenarios of the other winters' days, then score that plan on
+``W``'s days with fresh draws and the same bound as the plan's own out-of-sample check. A fold
+is a re-weighting of already scored scenarios (:meth:`Prepared.menu_for` takes their
+columns), not a new simulation; its check reads the out-of-sample scorer
+(:class:`~wrbus_opt.optimise.oos.OosScorer`) on ``W``'s days.
+
+Every fold's plan is kept (``Plan.fold_plans``) with its own scenario records, so ``wrbus
+simulate --plan winter_cv/plan_<W>.json --replay-oos`` reproduces its verdict.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import date
+from typing import Any
+
+from wrbus_opt.data.winters import WinterFold
+from wrbus_opt.optimise.oos import oos_bound
+from wrbus_opt.optimise.plan import Plan, solve_menu
+from wrbus_opt.optimise.risk import RiskSpec
+
+
+@dataclass(frozen=True)
+class FoldCheck:
+    """One fold's result (an entry of ``plan.json`` ``winter_cv``).
+
+    Attributes
+    ----------
+    winter : str
+        The held-out winter (``"2018-19"``).
+    days : tuple of date
+        Its days (the check's scenarios: fresh draws of these days).
+    train_days : tuple of date
+    status : str
+        The fold's solve status.
+    failure, ci_high : float or None [1]
+        The measure on the held-out days and its one-sided 95 % bound (None: no plan).
+    meets_target : bool
+        ``ci_high <= alpha`` (False without a plan).
+    cost_usd_per_day : float or None
+    """
+
+    winter: str
+    days: tuple[date, ...]
+    train_days: tuple[date, ...]
+    status: str
+    failure: float | None
+    ci_high: float | None
+    meets_target: bool
+    cost_usd_per_day: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "winter": self.winter, "days": [d.isoformat() for d in self.days],
+            "failure": self.failure, "ci_high": self.ci_high, "meets_target": self.meets_target,
+            "status": self.status, "cost_usd_per_day": self.cost_usd_per_day,
+            "train_days": [d.isoformat() for d in self.train_days],
+        }  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SolveSettings:
+    """What a fold repeats of the plan's solve."""
+
+    formulation: str = "menu"
+    site_chargers: bool = False
+    profile: Any = "highs"
+    robust: bool = False
+
+
+def solve_fold(
+    prep: Any, fold: WinterFold, internal: RiskSpec, spec: RiskSpec, settings: SolveSettings,
+    warm_choice: tuple[int, ...] | None = None,
+) -> tuple[Plan, FoldCheck]:  # fmt: skip
+    """Solve ``fold`` at ``internal`` and check it against ``spec`` on the held-out days."""
+    menu, energies = prep.menu_for(fold.train_days)
+    plan = solve_menu(menu, energies, internal, settings.formulation, settings.site_chargers,
+                      settings.profile, warm_choice=warm_choice, robust=settings.robust)  # fmt: skip
+    plan = dataclasses.replace(plan, alpha=spec.alpha)
+    if plan.choice is None:
+        check = FoldCheck(fold.winter, fold.test_days, fold.train_days, plan.status, None, None,
+                          False, None)  # fmt: skip
+    else:
+        r = oos_bound(prep.oos.failed(plan.choice, fold.test_days), spec)
+        plan = plan.with_oos(r.failure, r.ci_high, r.meets_target)
+        check = FoldCheck(fold.winter, fold.test_days, fold.train_days, plan.status, r.failure,
+                          r.ci_high, r.meets_target, float(plan.objective_usd_per_day))  # fmt: skip
+    plan = dataclasses.replace(
+        plan, instance_hash=prep.provenance["instance_hash"],
+        scenarios=prep.scenario_records(fold.train_days, fold.test_days),
+        provenance={**plan.provenance, **prep.provenance, "winter_cv_fold": fold.winter,
+                    "days": [d.isoformat() for d in fold.train_days],
+                    "internal_alpha": internal.alpha},
+    )  # fmt: skip
+    return plan, check
+
+
+def winter_cv_fields(checks: Sequence[FoldCheck]) -> dict[str, Any]:
+    """``plan.json``'s ``winter_cv``, ``winter_cv_failure_max`` and ``winter_cv_meets_target``
+    (``failure_max`` over folds with a plan; ``meets_target`` only when every fold meets)."""
+    fails = [c.failure for c in checks if c.failure is not None]
+    return {
+        "winter_cv": [c.to_dict() for c in checks],
+        "winter_cv_failure_max": max(fails) if fails else None,
+        "winter_cv_meets_target": bool(checks) and all(c.meets_target for c in checks),
+    }
+
+
+def run_winter_cv(
+    prep: Any, internal: RiskSpec, spec: RiskSpec, settings: SolveSettings
+) -> tuple[list[Plan], list[FoldCheck]]:
+    """Every fold of ``prep`` at one internal alpha."""
+    plans, checks = [], []
+    for fold in prep.folds:
+        p, c = solve_fold(prep, fold, internal, spec, settings)
+        plans.append(p)
+        checks.append(c)
+    return plans, checks
