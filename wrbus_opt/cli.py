@@ -369,6 +369,16 @@ def _alpha(value: str) -> float:
     return a
 
 
+def _return_years(value: str) -> float:
+    try:
+        n = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of years > 1, got {value!r}") from None
+    if not n > 1:
+        raise argparse.ArgumentTypeError(f"expected a number of years > 1, got {value!r}")
+    return n
+
+
 def _days(value: str):
     from wrbus_opt.data.winters import DaySelection
 
@@ -406,7 +416,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         prep = prepare(
             args.dir, args.model, site_chargers=args.site_chargers, map_fn=engine_map_fn(engine),
             keep_energies=args.formulation == "extensive", selection=args.days,
-            winter_cv=False if args.no_winter_cv else None,
+            winter_cv=False if args.no_winter_cv or args.design_return_years else None,
+            design_return_years=args.design_return_years,
         )
         _say_winter_cv(prep)
         k = args.k if args.k is not None else prep.inst.params.joint_k
@@ -427,10 +438,16 @@ def cmd_solve(args: argparse.Namespace) -> int:
             "winter_cv_failure_max", "winter_cv_meets_target", "robust",
             "robust_premium_usd_per_day")  # fmt: skip
     print(json.dumps({k: doc.get(k) for k in keys if k in doc}, indent=2, default=str))
+    if "design" in plan.provenance:
+        d = plan.provenance["design"]
+        print(f"design: {d['return_years']:g}-year winter minimum {d['return_level_c']:.1f} degC "
+              f"(95 % bootstrap {d['ci_low_c']:.1f} .. {d['ci_high_c']:.1f}; GEV on "
+              f"{d['n_winters']} winters)")  # fmt: skip
+    kind = "observed" if "design" in plan.provenance else "held-out"
     for c in plan.winter_cv or []:
         verdict = "meets" if c["meets_target"] else "MISSES"
         bound = "no plan" if c["ci_high"] is None else f"bound {c['ci_high']:.4f}"
-        print(f"  held-out winter {c['winter']} ({len(c['days'])} days): {bound} -> {verdict} "
+        print(f"  {kind} winter {c['winter']} ({len(c['days'])} days): {bound} -> {verdict} "
               f"alpha {plan.alpha:g}")  # fmt: skip
     if plan.provenance.get("calibrate_met") is False:
         print(f"wrbus: --calibrate could not meet alpha {plan.alpha:g} on the out-of-sample and "
@@ -456,7 +473,8 @@ def cmd_frontier(args: argparse.Namespace) -> int:
             args.dir, args.alphas or DEFAULT_ALPHAS, args.risk, args.k, args.formulation,
             args.site_chargers, _profile(args.solver), out_dir=args.out, model=args.model,
             map_fn=engine_map_fn(engine), selection=args.days,
-            winter_cv=False if args.no_winter_cv else None, robust=args.robust == "winters",
+            winter_cv=False if args.no_winter_cv or args.design_return_years else None,
+            robust=args.robust == "winters", design_return_years=args.design_return_years,
         )  # fmt: skip
     print(table.to_string(index=False))
     print(fixed.to_string(index=False))
@@ -499,6 +517,9 @@ def _add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None)
     p.add_argument("--no-winter-cv", action="store_true",
                    help="skip the leave-one-winter-out check (on when the record has >= 3 "
                         "winters with cold-wave days)")  # fmt: skip
+    p.add_argument("--design-return-years", type=_return_years, metavar="N",
+                   help="fit to design days: the in-sample days shifted so that each day's "
+                        "minimum reaches the N-year return level of the winter minimum (GEV)")  # fmt: skip
     p.add_argument("--robust", choices=("winters",),
                    help="winters: the risk target holds in every observed winter")
     p.add_argument("--solver", help=SOLVER_HELP)

@@ -57,6 +57,9 @@ class ScenarioRecord:
     draws : str
         ``trip-level`` (the optimiser's draws, :mod:`wrbus_opt.trip_scenarios`) or
         ``leg-level`` (:mod:`wrbus_opt.scenarios`).
+    temp_shift_c : dict of date to float or None [K]
+        Design days: every hour of day ``d`` shifted by this much (``--design-return-years``;
+        :mod:`wrbus_opt.data.design`); None: the observed weather.
     """
 
     days: tuple[date, ...]
@@ -67,6 +70,7 @@ class ScenarioRecord:
     realised: bool
     energy_model: str
     draws: str = "trip-level"
+    temp_shift_c: dict[date, float] | None = None
 
     @property
     def n_scenarios(self) -> int:
@@ -86,15 +90,21 @@ class ScenarioRecord:
             "leg_noise_scale": self.leg_noise_scale, "realised": self.realised,
             "energy_model": self.energy_model, "draws": self.draws,
             "n_scenarios": self.n_scenarios,
+            "temp_shift_c": None if self.temp_shift_c is None else {
+                d.isoformat(): v for d, v in self.temp_shift_c.items()},
         }  # fmt: skip
 
 
-def scenario_record(spec: Any, energy_model: str, draws: str = "trip-level") -> ScenarioRecord:
-    """The record of a :class:`~wrbus_opt.scenarios.ScenarioSpec`."""
+def scenario_record(spec: Any, energy_model: str, draws: str = "trip-level",
+                    temp_shift_c: dict[date, float] | None = None) -> ScenarioRecord:  # fmt: skip
+    """The record of a :class:`~wrbus_opt.scenarios.ScenarioSpec` (and of the design shifts of
+    its days, if any)."""
+    shift = None if temp_shift_c is None else {d: float(temp_shift_c.get(d, 0.0))
+                                               for d in spec.days}  # fmt: skip
     return ScenarioRecord(
         tuple(spec.days), int(spec.draws_per_day), int(spec.seed),
         float(spec.forecast_error_sd_c), float(spec.leg_noise_scale), bool(spec.realised),
-        str(energy_model), draws,
+        str(energy_model), draws, shift,
     )  # fmt: skip
 
 
@@ -278,14 +288,30 @@ def _scenarios(r: _Reader, doc: dict, key: str) -> ScenarioRecord | None:
     draws = r.text(obj, "draws", where)
     if draws not in SCENARIO_DRAWS:
         raise r.fail(f"{where}.draws", f"expected one of {SCENARIO_DRAWS}, got {draws!r}")
+    shift = _shifts(r, obj, where, days)
     return ScenarioRecord(
         days=days, draws_per_day=r.integer(obj, "draws_per_day", where, 1),
         seed=r.integer(obj, "seed", where, 0),
         forecast_error_sd_c=float(r.number(obj, "forecast_error_sd_c", where, 0.0)),
         leg_noise_scale=float(r.number(obj, "leg_noise_scale", where, 0.0)),
         realised=r.boolean(obj, "realised", where),
-        energy_model=r.text(obj, "energy_model", where), draws=draws,
+        energy_model=r.text(obj, "energy_model", where), draws=draws, temp_shift_c=shift,
     )  # fmt: skip
+
+
+def _shifts(r: _Reader, obj: dict, where: str, days: tuple[date, ...]) -> dict[date, float] | None:
+    raw = obj.get("temp_shift_c")
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or set(raw) != {d.isoformat() for d in days}:
+        raise r.fail(f"{where}.temp_shift_c", "expected one shift [K] per day of days")
+    out = {}
+    for d in days:
+        v = raw[d.isoformat()]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise r.fail(f"{where}.temp_shift_c", f"expected a number for {d}, got {v!r}")
+        out[d] = float(v)
+    return out
 
 
 def _block(r: _Reader, entry: Any, j: int) -> BlockDecision:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wrbus_opt.data.design import shifted_weather
 from wrbus_opt.data.winters import (
     MIN_CV_WINTERS,
     DaySelection,
@@ -79,6 +80,9 @@ class Prepared:
     layout: Any = None
     scores: Any = None
     buffer_base_h: np.ndarray | None = None
+    temp_shift_c: dict[date, float] | None = None
+    observed_folds: tuple[WinterFold, ...] = ()
+    observed_oos: OosScorer | None = None
 
     def scenario_records(self, days: Sequence[date] | None = None,
                          oos_days: Sequence[date] | None = None) -> dict[str, ScenarioRecord | None]:  # fmt: skip
@@ -88,8 +92,9 @@ class Prepared:
         spec_in = self.spec_in if days is None else dataclasses.replace(self.spec_in, days=tuple(days))
         spec_oos = self.spec_oos if oos_days is None else dataclasses.replace(
             self.spec_oos, days=tuple(oos_days))  # fmt: skip
-        return {"in_sample": scenario_record(spec_in, name),
-                "out_of_sample": scenario_record(spec_oos, name)}  # fmt: skip
+        shift = self.temp_shift_c
+        return {"in_sample": scenario_record(spec_in, name, temp_shift_c=shift),
+                "out_of_sample": scenario_record(spec_oos, name, temp_shift_c=shift)}  # fmt: skip
 
     def menu_for(self, days: Sequence[date]) -> tuple[Menu, Any]:
         """Menu and option energies of the in-sample scenarios of ``days`` (scored days)."""
@@ -136,6 +141,36 @@ def _draw_fn(tt: Any, weather: dict, params: Any, model: Any, spec: Any
     return lambda h, b: draw_trip_scenarios(tt, weather, params, model, spec, h, b)
 
 
+def _design(inst: Any, days: tuple[date, ...], return_years: float) -> tuple[Any, dict]:
+    """The return level of the record's winter minima and each design day's shift [K]."""
+    from wrbus_opt.data.coldwaves import daily_minima
+    from wrbus_opt.data.design import design_shifts, return_level, winter_minima
+
+    dm = daily_minima(inst.model_weather)
+    rl = return_level(winter_minima(dm), return_years, int(inst.params.seed))
+    if rl.warning:
+        import sys
+
+        print(f"wrbus: warning: {rl.warning}", file=sys.stderr)
+    return rl, design_shifts(days, {d: float(dm[d]) for d in days}, rl.return_level_c)
+
+
+def _observed_check(inst: Any, tt: Any, layout: Any, params: Any, model: Any, selection: Any,
+                    oos_draws: int, map_fn: Any) -> tuple[tuple[WinterFold, ...], OosScorer]:  # fmt: skip
+    """Design plans: each winter's observed days (the selection's, per winter) and a scorer of
+    fresh draws on their observed weather (seed + 1)."""
+    from wrbus_opt.energy.legs import day_weather
+
+    s = selection if isinstance(selection, DaySelection) else DaySelection.parse(
+        selection or "coldest")  # fmt: skip
+    wd = design_days(inst)
+    folds = winter_folds(wd, s, int(params.n_cold_days))
+    days = tuple(d for f in folds for d in f.test_days)
+    weather = {d: day_weather(inst.model_weather, d) for d in days}
+    return folds, OosScorer(layout, tt, weather, params, model,
+                            _spec(params, days, oos_draws, int(params.seed) + 1), map_fn)  # fmt: skip
+
+
 def _choose_days(
     inst: Any, days: Sequence[date] | None, selection: DaySelection | str | None,
     winter_cv: bool | None,
@@ -172,6 +207,7 @@ def prepare(
     keep_energies: bool = True,
     selection: DaySelection | str | None = None,
     winter_cv: bool | None = False,
+    design_return_years: float | None = None,
 ) -> Prepared:
     """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel.
 
@@ -183,6 +219,10 @@ def prepare(
     it). Out-of-sample options are scored when first needed
     (:class:`~wrbus_opt.optimise.oos.OosScorer`). ``keep_energies=False`` skips the
     per-option trip energies that only the extensive formulation reads.
+    ``design_return_years`` N: the in-sample days become design days, shifted so that each
+    day's minimum reaches the N-year return level of the winter minimum
+    (:mod:`wrbus_opt.data.design`); the winter check is then off (its folds would refit the
+    return level; a design plan is checked on fresh draws of its design days).
     """
     from wrbus_opt.energy.legs import day_weather
     from wrbus_opt.energy.registry import load_energy_model
@@ -199,12 +239,23 @@ def prepare(
         model = load_energy_model(inst)
     elif isinstance(model, str):
         model = load_energy_model(inst, model)
+    if design_return_years is not None:
+        if winter_cv:
+            raise InputError("--design-return-years", None, "the winter check does not apply "
+                             "to design days; drop --winter-cv or the design")  # fmt: skip
+        winter_cv = False
     days, folds, winter_of, days_text = _choose_days(inst, days, selection, winter_cv)
     scored = list(days)
     for f in folds:
         scored += [d for d in f.train_days + f.test_days if d not in scored]
     scored_days = tuple(scored)
     weather = {d: day_weather(inst.model_weather, d) for d in scored_days}
+    design, shifts = None, None
+    observed_folds: tuple[WinterFold, ...] = ()
+    observed_oos = None
+    if design_return_years is not None:
+        design, shifts = _design(inst, days, float(design_return_years))
+        weather = {d: shifted_weather(w, shifts.get(d, 0.0)) for d, w in weather.items()}
     draws = int(params.draws_per_day if draws_per_day is None else draws_per_day)
     oos_draws = int(params.oos_draws_per_day if oos_draws_per_day is None else oos_draws_per_day)
     seed = int(params.seed)
@@ -219,6 +270,9 @@ def prepare(
     scores = score_policies(tasks, map_fn)
     oos = OosScorer(layout, tt, weather, params, model,
                     _spec(params, scored_days, oos_draws, seed + 1), map_fn)  # fmt: skip
+    if design is not None:
+        observed_folds, observed_oos = _observed_check(inst, tt, layout, params, model,
+                                                       selection, oos_draws, map_fn)  # fmt: skip
     draw_oos = _draw_fn(tt, weather, params, model, spec_oos)
     import pyomo
 
@@ -233,9 +287,13 @@ def prepare(
         "torch": version("torch"), "numba": version("numba"),
         "python": platform.python_version(),
     }  # fmt: skip
+    if design is not None:
+        prov["design"] = {**design.to_dict(),
+                          "temp_shift_c": {d.isoformat(): v for d, v in shifts.items()}}  # fmt: skip
     prep = Prepared(folder, inst, tt, model, tuple(days), None, None, draw_oos, seed,  # type: ignore[arg-type]
                     seed + 1, prov, oos, spec_in, spec_oos, weather, folds, winter_of,
-                    scored_days, layout, scores, buffer_base_hours(tt))  # fmt: skip
+                    scored_days, layout, scores, buffer_base_hours(tt), shifts, observed_folds,
+                    observed_oos)  # fmt: skip
     menu, energies = _assemble(prep, prep.days)
     return dataclasses.replace(prep, menu=menu, energies=energies)
 
@@ -291,7 +349,12 @@ def solve_prepared(
     in every winter group of the in-sample scenarios; the plan records the cost premium over
     the plain plan at the same internal alpha.
     """
-    from wrbus_opt.optimise.winter_cv import SolveSettings, run_winter_cv, winter_cv_fields
+    from wrbus_opt.optimise.winter_cv import (
+        SolveSettings,
+        observed_winter_checks,
+        run_winter_cv,
+        winter_cv_fields,
+    )
 
     spec = RiskSpec(measure, float(alpha), int(k))
     settings = SolveSettings(formulation, site_chargers, profile, robust)
@@ -303,7 +366,12 @@ def solve_prepared(
         if plan.choice is None:
             return plan, [], []
         plan = oos_check(prep, plan, spec)
-        folds, checks = run_winter_cv(prep, internal, spec, settings) if prep.folds else ([], [])
+        if prep.observed_oos is not None:
+            folds, checks = observed_winter_checks(prep, plan, spec)
+        elif prep.folds:
+            folds, checks = run_winter_cv(prep, internal, spec, settings)
+        else:
+            folds, checks = [], []
         return plan, folds, checks
 
     def met(plan: Plan, checks: list) -> bool:
@@ -324,8 +392,10 @@ def solve_prepared(
     extra: dict[str, Any] = {"internal_alpha": internal.alpha, "calibrate": calibrate}
     if calibrate:
         extra["calibrate_met"] = plan.choice is not None and met(plan, checks)
-    if prep.folds:
+    if prep.folds or prep.observed_oos is not None:
         plan = dataclasses.replace(plan, **winter_cv_fields(checks), fold_plans=tuple(folds))
+    if prep.observed_oos is not None:
+        extra["winter_cv_mode"] = "design plan scored on each observed winter (no refit)"
     if robust and plan.choice is not None:
         plain = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
                            profile)  # fmt: skip
@@ -380,16 +450,17 @@ def frontier_instance(
     selection: DaySelection | str | None = None,
     winter_cv: bool | None = None,
     robust: bool = False,
+    design_return_years: float | None = None,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas`` on ``folder``: every point solved (warm-started) and checked out of
     sample (and, with ``winter_cv``, each fold swept the same way and checked on its held-out
     winter); the seed's four fixed policies scored on the same out-of-sample draws (every
     option scored once on them up front, then looked up per plan)."""
-    from wrbus_opt.optimise.frontier import run_frontier, with_winter_cv
+    from wrbus_opt.optimise.frontier import run_frontier, with_observed_winters, with_winter_cv
 
     prep = prepare(folder, model, None, site_chargers, map_fn=map_fn,
                    keep_energies=formulation == "extensive", selection=selection,
-                   winter_cv=winter_cv)  # fmt: skip
+                   winter_cv=winter_cv, design_return_years=design_return_years)  # fmt: skip
     if prep.oos is not None:
         prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)
@@ -399,7 +470,9 @@ def frontier_instance(
         oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)),
     )  # fmt: skip
     plans = [_with_provenance(prep, p) for p in plans]
-    if prep.folds:
+    if prep.observed_oos is not None:
+        table, plans = with_observed_winters(prep, plans, measure, kk)
+    elif prep.folds:
         table, plans = with_winter_cv(prep, table, plans, measure, kk, formulation,
                                       site_chargers, profile, robust, progress)  # fmt: skip
     fixed = _fixed_out_of_sample(prep, fixed, RiskSpec(measure, 1.0, kk))

@@ -152,6 +152,19 @@ def with_winter_cv(
     return frontier_table(out), out
 
 
+def with_observed_winters(prep: Any, plans: list[Plan], measure: str, k: int
+                          ) -> tuple[pd.DataFrame, list[Plan]]:  # fmt: skip
+    """Design plans: each scored on every winter's observed days (no refit)."""
+    from wrbus_opt.optimise.winter_cv import observed_winter_checks, winter_cv_fields
+
+    out = []
+    for p in plans:
+        fps, checks = observed_winter_checks(prep, p, RiskSpec(measure, p.alpha, k))
+        out.append(dataclasses.replace(p, **winter_cv_fields(checks), fold_plans=tuple(fps))
+                   if checks else p)  # fmt: skip
+    return frontier_table(out), out
+
+
 def write_frontier(
     out: Path,
     table: pd.DataFrame,

@@ -122,3 +122,27 @@ def run_winter_cv(
         plans.append(p)
         checks.append(c)
     return plans, checks
+
+
+def observed_winter_checks(prep: Any, plan: Plan, spec: RiskSpec) -> tuple[list[Plan], list[FoldCheck]]:
+    """A design plan scored, as it is, on each winter's observed days (fresh draws of the
+    observed weather; ``prep.observed_oos``): the plan is not refitted per winter (its design
+    days come from the coldest observed days of the whole record)."""
+    if plan.choice is None:
+        return [], []
+    plans, checks = [], []
+    for fold in prep.observed_folds:
+        r = oos_bound(prep.observed_oos.failed(plan.choice, fold.test_days), spec)
+        checks.append(FoldCheck(fold.winter, fold.test_days, (), plan.status, r.failure,
+                                r.ci_high, r.meets_target, float(plan.objective_usd_per_day)))  # fmt: skip
+        records = prep.scenario_records()
+        oos_spec = dataclasses.replace(prep.observed_oos.spec, days=fold.test_days)
+        from wrbus_opt.plan_schema import scenario_record
+
+        records["out_of_sample"] = scenario_record(oos_spec, records["in_sample"].energy_model)
+        plans.append(dataclasses.replace(
+            plan.with_oos(r.failure, r.ci_high, r.meets_target), scenarios=records,
+            instance_hash=prep.provenance["instance_hash"], winter_cv=None,
+            provenance={**plan.provenance, **prep.provenance, "winter_cv_fold": fold.winter},
+        ))  # fmt: skip
+    return plans, checks

@@ -101,10 +101,15 @@ def plan_model(ctx: PlanContext, rec: ScenarioRecord, model: Any = None) -> Any:
     return load_energy_model(ctx.inst, rec.energy_model)
 
 
-def _weather(inst: Any, days: tuple[date, ...]) -> dict[date, Any]:
+def _weather(inst: Any, days: tuple[date, ...],
+             shift_c: dict[date, float] | None = None) -> dict[date, Any]:  # fmt: skip
+    """Observed weather of ``days``; design days shifted as the plan records."""
+    from wrbus_opt.data.design import shifted_weather
     from wrbus_opt.energy.legs import day_weather
 
-    return {d: day_weather(inst.model_weather, d) for d in days}
+    shift_c = shift_c or {}
+    return {d: shifted_weather(day_weather(inst.model_weather, d), shift_c.get(d, 0.0))
+            for d in days}  # fmt: skip
 
 
 def _verdict(ctx: PlanContext, failed: np.ndarray) -> tuple[MeasureBound, dict[str, Any]]:
@@ -181,7 +186,7 @@ def replay_out_of_sample(
     spec = rec.to_spec()
     bp = ctx.block_plan
     charge = block_plan_charge(ctx.tt, ctx.inst.params, bp).charge_kwh
-    failed = plan_failures(ctx.tt, _weather(ctx.inst, rec.days), ctx.inst.params, mdl, spec,
+    failed = plan_failures(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c), ctx.inst.params, mdl, spec,
                            bp.heater, bp.buffer, charge, map_fn)  # fmt: skip
     r, verdict = _verdict(ctx, failed)
     _, lo, hi = fleet_failure_ci(failed)
@@ -220,7 +225,7 @@ def simulate_forecast_error(
     n_draws = int(rec.draws_per_day if draws is None else draws)
     fresh = int(rec.seed + FRESH_SEED_OFFSET if seed is None else seed)
     spec = dataclasses.replace(rec.to_spec(), draws_per_day=n_draws, seed=fresh, realised=False)
-    res = evaluate_plan(ctx.tt, _weather(ctx.inst, rec.days), ctx.inst.params, mdl,
+    res = evaluate_plan(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c), ctx.inst.params, mdl,
                         ctx.block_plan, spec)  # fmt: skip
     failed = res.failed
     _, verdict = _verdict(ctx, failed)
