@@ -137,15 +137,15 @@ def _add_group_rows(m: pyo.ConcreteModel, f: Any, groups: np.ndarray, n_blocks: 
     """The target rows of :func:`add_risk_target`, once per group ``g`` (risk.md, "Robust over
     winters")."""
     n_g, n_scen = groups.shape
-    m.G = pyo.RangeSet(0, n_g - 1)
+    m.GROUPS = pyo.RangeSet(0, n_g - 1)  # not ``G``: the extensive model's charge index set
     support = [np.nonzero(groups[g] > 0)[0] for g in range(n_g)]
     if spec.measure == "fleet-mean":
-        m.risk_fleet_mean_group = pyo.Constraint(m.G, rule=lambda _m, g: _le(_m, sum(
+        m.risk_fleet_mean_group = pyo.Constraint(m.GROUPS, rule=lambda _m, g: _le(_m, sum(
             groups[g, s] / n_blocks * f(b, s) for b in range(n_blocks) for s in support[g]
         ), rhs))  # fmt: skip
     elif spec.measure == "per-block":
-        m.risk_per_block_group = pyo.Constraint(m.G, range(n_blocks), rule=lambda _m, g, b: _le(
-            _m, sum(groups[g, s] * f(b, s) for s in support[g]), rhs))  # fmt: skip
+        m.risk_per_block_group = pyo.Constraint(m.GROUPS, range(n_blocks), rule=lambda _m, g,
+            b: _le(_m, sum(groups[g, s] * f(b, s) for s in support[g]), rhs))  # fmt: skip
     else:
         n_can = {s: sum(1 for b in range(n_blocks) if not _is_zero(f(b, s))) for s in range(n_scen)}
         big_m = {s: n_can[s] - spec.k for s in range(n_scen)}
@@ -155,7 +155,7 @@ def _add_group_rows(m: pyo.ConcreteModel, f: Any, groups: np.ndarray, n_blocks: 
             m.S_joint,
             rule=lambda _m, s: sum(f(b, s) for b in range(n_blocks)) - spec.k <= big_m[s] * _m.y[s],
         )
-        m.joint_target_group = pyo.Constraint(m.G, rule=lambda _m, g: _le(_m, sum(
+        m.joint_target_group = pyo.Constraint(m.GROUPS, rule=lambda _m, g: _le(_m, sum(
             groups[g, s] * _m.y[s] for s in _m.S_joint if groups[g, s] > 0), rhs))  # fmt: skip
 
 
@@ -233,16 +233,16 @@ def _add_option_group_rows(m: pyo.ConcreteModel, x: Any, blocks: np.ndarray, pro
                            n_blocks: int, spec: RiskSpec, rhs: Any) -> None:  # fmt: skip
     from pyomo.core.expr.numeric_expr import LinearExpression
 
-    m.G = pyo.RangeSet(0, prob.shape[0] - 1)
+    m.GROUPS = pyo.RangeSet(0, prob.shape[0] - 1)
     by_block: list[list[int]] = [[] for _ in range(n_blocks)]
     for o, b in enumerate(blocks):
         by_block[int(b)].append(o)
     if spec.measure == "fleet-mean":
-        m.risk_fleet_mean_group = pyo.Constraint(m.G, rule=lambda _m, g: LinearExpression(
+        m.risk_fleet_mean_group = pyo.Constraint(m.GROUPS, rule=lambda _m, g: LinearExpression(
             constant=0.0, linear_coefs=list(prob[g] / n_blocks),
             linear_vars=[x[int(b), o] for o, b in enumerate(blocks)]) <= rhs)  # fmt: skip
         return
-    m.risk_per_block_group = pyo.Constraint(m.G, range(n_blocks), rule=lambda _m, g, b: (
+    m.risk_per_block_group = pyo.Constraint(m.GROUPS, range(n_blocks), rule=lambda _m, g, b: (
         LinearExpression(constant=0.0, linear_coefs=[float(prob[g, o]) for o in by_block[b]],
                          linear_vars=[x[b, o] for o in by_block[b]]) <= rhs))  # fmt: skip
 
