@@ -322,11 +322,14 @@ class PolicyScores:
 
 
 def slice_scores(scores: PolicyScores, columns: np.ndarray) -> PolicyScores:
-    """The scores of the scenario ``columns`` (in that order) of ``scores``."""
+    """The scores of the scenario ``columns`` (in that order) of ``scores``, C-contiguous like
+    :func:`reduce_parts`' arrays (``v[..., cols]`` alone is not: a row's strided dot product
+    with the weights rounds differently, so a sliced menu's ``fuel_l`` and costs would differ
+    in the last bit from scoring those columns alone)."""
     cols = np.asarray(columns, dtype=np.int64)
 
     def cut(d: dict[Any, np.ndarray] | None) -> dict[Any, np.ndarray] | None:
-        return None if d is None else {k: v[..., cols] for k, v in d.items()}
+        return None if d is None else {k: np.ascontiguousarray(v[..., cols]) for k, v in d.items()}
 
     return PolicyScores(len(cols), cut(scores.fail), cut(scores.fuel_l), cut(scores.trip_kwh),
                         cut(scores.lay_kwh))  # fmt: skip
