@@ -179,7 +179,8 @@ def _choose_days(
     n_default = int(inst.params.n_cold_days)
     if days is not None:
         if winter_cv:
-            raise InputError("--winter-cv", None, "needs days chosen by --days, not a list")
+            raise InputError("winter_cv", None, "the leave-one-winter-out check needs days "
+                             "chosen by a selection (--days), not an explicit list")  # fmt: skip
         days = tuple(days)
         return days, (), {d: winter_label(d) for d in days}, "explicit"
     sel = selection if isinstance(selection, DaySelection) else DaySelection.parse(
@@ -363,9 +364,8 @@ def solve_prepared(
         plan = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
                           profile, warm_choice=warm, robust=robust)  # fmt: skip
         plan = dataclasses.replace(plan, alpha=spec.alpha)
-        if plan.choice is None:
-            return plan, [], []
-        plan = oos_check(prep, plan, spec)
+        if plan.choice is not None:
+            plan = oos_check(prep, plan, spec)
         if prep.observed_oos is not None:
             folds, checks = observed_winter_checks(prep, plan, spec)
         elif prep.folds:
