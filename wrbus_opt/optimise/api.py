@@ -396,13 +396,22 @@ def solve_prepared(
         plan = dataclasses.replace(plan, **winter_cv_fields(checks), fold_plans=tuple(folds))
     if prep.observed_oos is not None:
         extra["winter_cv_mode"] = "design plan scored on each observed winter (no refit)"
-    if robust and plan.choice is not None:
-        plain = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
-                           profile)  # fmt: skip
-        if plain.choice is not None:
-            plan = dataclasses.replace(plan, robust_premium_usd_per_day=float(
-                plan.objective_usd_per_day - plain.objective_usd_per_day))  # fmt: skip
+    if robust:
+        plan = _with_premium(prep, plan, internal, formulation, site_chargers, profile)
     return _with_provenance(prep, plan, **extra)
+
+
+def _with_premium(prep: Prepared, plan: Plan, internal: RiskSpec, formulation: str,
+                  site_chargers: bool, profile: Any) -> Plan:  # fmt: skip
+    """A robust plan with ``robust_premium_usd_per_day``: its cost over the plain plan's at
+    the same internal alpha (None when either has no solution)."""
+    if plan.choice is None:
+        return plan
+    plain = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers, profile)
+    if plain.choice is None:
+        return plan
+    return dataclasses.replace(plan, robust_premium_usd_per_day=float(
+        plan.objective_usd_per_day - plain.objective_usd_per_day))  # fmt: skip
 
 
 def solve_instance(
@@ -456,7 +465,12 @@ def frontier_instance(
     sample (and, with ``winter_cv``, each fold swept the same way and checked on its held-out
     winter); the seed's four fixed policies scored on the same out-of-sample draws (every
     option scored once on them up front, then looked up per plan)."""
-    from wrbus_opt.optimise.frontier import run_frontier, with_observed_winters, with_winter_cv
+    from wrbus_opt.optimise.frontier import (
+        frontier_table,
+        run_frontier,
+        with_observed_winters,
+        with_winter_cv,
+    )
 
     prep = prepare(folder, model, None, site_chargers, map_fn=map_fn,
                    keep_energies=formulation == "extensive", selection=selection,
@@ -470,6 +484,10 @@ def frontier_instance(
         oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)),
     )  # fmt: skip
     plans = [_with_provenance(prep, p) for p in plans]
+    if robust:
+        plans = [_with_premium(prep, p, RiskSpec(measure, p.alpha, kk), formulation,
+                               site_chargers, profile) for p in plans]  # fmt: skip
+        table = frontier_table(plans)
     if prep.observed_oos is not None:
         table, plans = with_observed_winters(prep, plans, measure, kk)
     elif prep.folds:

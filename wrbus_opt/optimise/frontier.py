@@ -25,7 +25,7 @@ from wrbus_opt.simulate.policies import SEED_POLICIES, Policy
 FRONTIER_COLUMNS = (
     "alpha", "cost_usd_per_day", "in_sample_failure", "out_of_sample_failure",
     "out_of_sample_ci_high", "meets_target", "status", "winter_cv_failure_min",
-    "winter_cv_failure_max", "winter_cv_meets_target",
+    "winter_cv_failure_max", "winter_cv_meets_target", "robust_premium_usd_per_day",
 )  # fmt: skip
 """Columns of ``frontier.csv`` (the ``winter_cv_*`` ones empty without the winter check)."""
 
@@ -121,6 +121,7 @@ def frontier_table(plans: Sequence[Plan]) -> pd.DataFrame:
             "status": p.status, "winter_cv_failure_min": min(fails) if fails else None,
             "winter_cv_failure_max": p.winter_cv_failure_max,
             "winter_cv_meets_target": p.winter_cv_meets_target,
+            "robust_premium_usd_per_day": p.robust_premium_usd_per_day,
         })  # fmt: skip
     return pd.DataFrame(rows, columns=list(FRONTIER_COLUMNS))
 
