@@ -45,14 +45,16 @@ def replay(folder: Path, plan: Path, out: Path, capsys, *extra) -> dict:
 
 @pytest.fixture(scope="module")
 def kingston_plans(tmp_path_factory):
-    """Kingston plans: unsited fleet-mean, sited fleet-mean (charging chosen), joint, per-block."""
+    """Kingston plans: unsited fleet-mean (with the default leave-one-winter-out check), sited
+    fleet-mean (charging chosen), joint, per-block (those three without it: its folds would
+    multiply the sited and joint solves by five; tests/test_winters.py covers the check)."""
     root = tmp_path_factory.mktemp("kingston_plans")
     plans = {}
     for name, args in {
         "unsited": ["--alpha", "0.1"],
-        "sited": ["--alpha", "0.02", "--site-chargers"],
-        "joint": ["--alpha", "0.05", "--risk", "joint", "--k", "3"],
-        "per-block": ["--alpha", "0.3", "--risk", "per-block"],
+        "sited": ["--alpha", "0.02", "--site-chargers", "--no-winter-cv"],
+        "joint": ["--alpha", "0.05", "--risk", "joint", "--k", "3", "--no-winter-cv"],
+        "per-block": ["--alpha", "0.3", "--risk", "per-block", "--no-winter-cv"],
     }.items():
         assert main(["solve", str(KINGSTON), "--model", "physics", "--out",
                      str(root / name), *args]) == 0  # fmt: skip
