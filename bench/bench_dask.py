@@ -61,8 +61,8 @@ def build_tasks(folder: Path, n_days: int, n_draws: int) -> tuple[list, Any]:
     from wrbus_opt.energy.registry import load_energy_model
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import load_instance
-    from wrbus_opt.optimise.api import _spec
     from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
+    from wrbus_opt.optimise.prepare import _spec
     from wrbus_opt.simulate.experiments import complete_cold_days
 
     inst = load_instance(folder)

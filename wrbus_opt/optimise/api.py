@@ -1,4 +1,5 @@
-"""Library entry points behind ``wrbus solve`` and ``wrbus frontier``.
+"""Library entry points behind ``wrbus solve`` and ``wrbus frontier`` (the preparation --
+days, scoring, menus -- is :mod:`wrbus_opt.optimise.prepare`).
 
 Pipeline: instance -> Timetable -> scenarios (the ``n_cold_days`` coldest cold-wave days with
 complete weather x ``draws_per_day``, forecast error on; trip-level draws,
@@ -14,289 +15,27 @@ numbers).
 from __future__ import annotations
 
 import dataclasses
-import platform
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from datetime import date
-from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from wrbus_opt.data.design import shifted_weather
-from wrbus_opt.data.winters import (
-    MIN_CV_WINTERS,
-    DaySelection,
-    WinterFold,
-    design_days,
-    winter_folds,
-    winter_label,
-)
-from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.optimise.oos import OosScorer, oos_bound
-from wrbus_opt.optimise.options import OptionSpace
+from wrbus_opt.data.winters import DaySelection
+from wrbus_opt.optimise.oos import oos_bound
 from wrbus_opt.optimise.plan import Plan, solve_menu
+from wrbus_opt.optimise.prepare import Prepared, model_name, prepare
 from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.optimise.scoring import MapFn
-from wrbus_opt.plan_schema import ScenarioRecord, scenario_record
+
+__all__ = ["DEFAULT_ALPHAS", "Prepared", "frontier_instance", "model_name", "oos_check",
+           "prepare", "solve_instance", "solve_prepared"]  # fmt: skip
 
 CALIBRATE_MAX_ITER = 5
 CALIBRATE_SHRINK = 0.7
 DEFAULT_ALPHAS: tuple[float, ...] = (0.5, 0.4, 0.3, 0.2, 0.15, 0.1, 0.05, 0.02, 0.01, 0.0)
-
-
-@dataclass(frozen=True, eq=False)
-class Prepared:
-    """Everything a solve needs once: timetable, scored menu and the out-of-sample scorer.
-
-    The options are scored once on every day any solve of this preparation reads (the
-    in-sample ``days`` and, with the leave-one-winter-out check, every fold's days:
-    ``scored_days``); :meth:`menu_for` assembles the menu of any subset of them by taking
-    their scenario columns (streams are keyed by day, so a subset's menu equals scoring those
-    days alone). ``oos`` scores options (or plans) on the fresh draws of the same days.
-    """
-
-    folder: Path
-    inst: Any
-    tt: Any
-    model: Any
-    days: tuple[date, ...]
-    menu: Menu
-    energies: Any
-    draw_oos: Callable[[np.ndarray, np.ndarray], Any]
-    seed: int
-    oos_seed: int
-    provenance: dict[str, Any]
-    oos: OosScorer | None = None
-    spec_in: Any = None
-    spec_oos: Any = None
-    weather: dict[date, Any] | None = None
-    folds: tuple[WinterFold, ...] = ()
-    winter_of: dict[date, str] | None = None
-    scored_days: tuple[date, ...] = ()
-    layout: Any = None
-    scores: Any = None
-    buffer_base_h: np.ndarray | None = None
-    temp_shift_c: dict[date, float] | None = None
-    observed_folds: tuple[WinterFold, ...] = ()
-    observed_oos: OosScorer | None = None
-
-    def scenario_records(self, days: Sequence[date] | None = None,
-                         oos_days: Sequence[date] | None = None) -> dict[str, ScenarioRecord | None]:  # fmt: skip
-        """The plan file's ``scenarios``: the in-sample and out-of-sample specs (of ``days``
-        and ``oos_days`` when given: a fold's)."""
-        name = model_name(self.model)
-        spec_in = self.spec_in if days is None else dataclasses.replace(self.spec_in, days=tuple(days))
-        spec_oos = self.spec_oos if oos_days is None else dataclasses.replace(
-            self.spec_oos, days=tuple(oos_days))  # fmt: skip
-        shift = self.temp_shift_c
-        return {"in_sample": scenario_record(spec_in, name, temp_shift_c=shift),
-                "out_of_sample": scenario_record(spec_oos, name, temp_shift_c=shift)}  # fmt: skip
-
-    def menu_for(self, days: Sequence[date]) -> tuple[Menu, Any]:
-        """Menu and option energies of the in-sample scenarios of ``days`` (scored days)."""
-        days = tuple(days)
-        if days == self.days:
-            return self.menu, self.energies
-        return _assemble(self, days)
-
-
-def _day_columns(scored: Sequence[date], days: Sequence[date], draws: int) -> np.ndarray:
-    index = {d: i for i, d in enumerate(scored)}
-    return np.concatenate([np.arange(index[d] * draws, (index[d] + 1) * draws) for d in days])
-
-
-def _assemble(prep: Prepared, days: tuple[date, ...]) -> tuple[Menu, Any]:
-    from wrbus_opt.optimise.options import assemble_menu
-    from wrbus_opt.optimise.scoring import slice_scores
-
-    r = int(prep.spec_in.draws_per_day)
-    cols = _day_columns(prep.scored_days, days, r)
-    sub = prep.scores if len(cols) == prep.scores.n_scenarios and np.array_equal(
-        cols, np.arange(len(cols))) else slice_scores(prep.scores, cols)  # fmt: skip
-    day_index = np.repeat(np.arange(len(days)), r)
-    menu, energies = assemble_menu(prep.tt, prep.inst.params, prep.layout, sub,
-                                   prep.buffer_base_h, None, day_index)  # fmt: skip
-    labels = tuple(sorted({prep.winter_of[d] for d in days}))
-    group = np.repeat([labels.index(prep.winter_of[d]) for d in days], r)
-    return dataclasses.replace(menu, scenario_group=group, group_labels=labels), energies
-
-
-def _spec(params: Any, days: Sequence[date], draws: int, seed: int) -> Any:
-    from wrbus_opt.scenarios import ScenarioSpec
-
-    return ScenarioSpec(days=tuple(days), draws_per_day=draws, seed=seed,
-                        forecast_error_sd_c=params.forecast_error_sd_c,
-                        leg_noise_scale=params.leg_noise_scale, realised=False)  # fmt: skip
-
-
-def _draw_fn(tt: Any, weather: dict, params: Any, model: Any, spec: Any
-             ) -> Callable[[np.ndarray, np.ndarray], Any]:  # fmt: skip
-    """Trip-level draws of a per-block policy on ``spec`` (the optimiser's scenarios)."""
-    from wrbus_opt.trip_scenarios import draw_trip_scenarios
-
-    return lambda h, b: draw_trip_scenarios(tt, weather, params, model, spec, h, b)
-
-
-def _design(inst: Any, days: tuple[date, ...], return_years: float) -> tuple[Any, dict]:
-    """The return level of the record's winter minima and each design day's shift [K]."""
-    from wrbus_opt.data.coldwaves import daily_minima
-    from wrbus_opt.data.design import design_shifts, return_level, winter_minima
-
-    dm = daily_minima(inst.model_weather)
-    rl = return_level(winter_minima(dm), return_years, int(inst.params.seed))
-    if rl.warning:
-        import sys
-
-        print(f"wrbus: warning: {rl.warning}", file=sys.stderr)
-    return rl, design_shifts(days, {d: float(dm[d]) for d in days}, rl.return_level_c)
-
-
-def _observed_check(inst: Any, tt: Any, layout: Any, params: Any, model: Any, selection: Any,
-                    oos_draws: int, map_fn: Any) -> tuple[tuple[WinterFold, ...], OosScorer]:  # fmt: skip
-    """Design plans: each winter's observed days (the selection's, per winter) and a scorer of
-    fresh draws on their observed weather (seed + 1)."""
-    from wrbus_opt.energy.legs import day_weather
-
-    s = selection if isinstance(selection, DaySelection) else DaySelection.parse(
-        selection or "coldest")  # fmt: skip
-    wd = design_days(inst)
-    folds = winter_folds(wd, s, int(params.n_cold_days))
-    days = tuple(d for f in folds for d in f.test_days)
-    weather = {d: day_weather(inst.model_weather, d) for d in days}
-    return folds, OosScorer(layout, tt, weather, params, model,
-                            _spec(params, days, oos_draws, int(params.seed) + 1), map_fn)  # fmt: skip
-
-
-def _choose_days(
-    inst: Any, days: Sequence[date] | None, selection: DaySelection | str | None,
-    winter_cv: bool | None,
-) -> tuple[tuple[date, ...], tuple[WinterFold, ...], dict[date, str], str]:  # fmt: skip
-    """In-sample days, the leave-one-winter-out folds (empty when off) and each day's winter."""
-    n_default = int(inst.params.n_cold_days)
-    if days is not None:
-        if winter_cv:
-            raise InputError("winter_cv", None, "the leave-one-winter-out check needs days "
-                             "chosen by a selection (--days), not an explicit list")  # fmt: skip
-        days = tuple(days)
-        return days, (), {d: winter_label(d) for d in days}, "explicit"
-    sel = selection if isinstance(selection, DaySelection) else DaySelection.parse(
-        selection or "coldest")  # fmt: skip
-    wd = design_days(inst)
-    main = wd.select(sel, n_default)
-    on = len(wd.winters) >= MIN_CV_WINTERS if winter_cv is None else bool(winter_cv)
-    if on and len(wd.winters) < MIN_CV_WINTERS:
-        raise InputError(inst.path, "weather", f"the leave-one-winter-out check needs >= "
-                         f"{MIN_CV_WINTERS} winters with cold-wave days; the record has "
-                         f"{len(wd.winters)} ({', '.join(wd.winters)}); use --no-winter-cv")  # fmt: skip
-    folds = winter_folds(wd, sel, n_default) if on else ()
-    return main, folds, dict(wd.winter_of), sel.text(n_default)
-
-
-def prepare(
-    folder: str | Path,
-    model: Any = None,
-    days: Sequence[date] | None = None,
-    site_chargers: bool = False,
-    buffer_levels: tuple[float, ...] = (1.0, 1.05, 1.1, 1.2),
-    draws_per_day: int | None = None,
-    oos_draws_per_day: int | None = None,
-    map_fn: MapFn | None = None,
-    keep_energies: bool = True,
-    selection: DaySelection | str | None = None,
-    winter_cv: bool | None = False,
-    design_return_years: float | None = None,
-) -> Prepared:
-    """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel.
-
-    ``model`` default: the registry's default energy model; ``days`` default: ``selection``
-    of the design days (``coldest:N``, the catalogue's ``n_cold_days`` coldest cold-wave days
-    with complete weather, or ``cold-waves``; :mod:`wrbus_opt.data.winters`); ``winter_cv``:
-    also score every leave-one-winter-out fold's days (None: when the record has >= 3
-    winters with design days); ``map_fn`` runs the scoring tasks (results do not depend on
-    it). Out-of-sample options are scored when first needed
-    (:class:`~wrbus_opt.optimise.oos.OosScorer`). ``keep_energies=False`` skips the
-    per-option trip energies that only the extensive formulation reads.
-    ``design_return_years`` N: the in-sample days become design days, shifted so that each
-    day's minimum reaches the N-year return level of the winter minimum
-    (:mod:`wrbus_opt.data.design`); the winter check is then off (its folds would refit the
-    return level; a design plan is checked on fresh draws of its design days).
-    """
-    from wrbus_opt.energy.legs import day_weather
-    from wrbus_opt.energy.registry import load_energy_model
-    from wrbus_opt.energy.timetable import timetable_from_instance
-    from wrbus_opt.instance import instance_hash, load_instance
-    from wrbus_opt.optimise.options import check_extensive_size, menu_layout, scoring_tasks
-    from wrbus_opt.optimise.scoring import score_policies
-    from wrbus_opt.simulate.results import buffer_base_hours
-
-    folder = Path(folder)
-    inst = load_instance(folder)
-    params = inst.params
-    if model is None:
-        model = load_energy_model(inst)
-    elif isinstance(model, str):
-        model = load_energy_model(inst, model)
-    if design_return_years is not None:
-        if winter_cv:
-            raise InputError("--design-return-years", None, "the winter check does not apply "
-                             "to design days; drop --winter-cv or the design")  # fmt: skip
-        winter_cv = False
-    days, folds, winter_of, days_text = _choose_days(inst, days, selection, winter_cv)
-    scored = list(days)
-    for f in folds:
-        scored += [d for d in f.train_days + f.test_days if d not in scored]
-    scored_days = tuple(scored)
-    weather = {d: day_weather(inst.model_weather, d) for d in scored_days}
-    design, shifts = None, None
-    observed_folds: tuple[WinterFold, ...] = ()
-    observed_oos = None
-    if design_return_years is not None:
-        design, shifts = _design(inst, days, float(design_return_years))
-        weather = {d: shifted_weather(w, shifts.get(d, 0.0)) for d, w in weather.items()}
-    draws = int(params.draws_per_day if draws_per_day is None else draws_per_day)
-    oos_draws = int(params.oos_draws_per_day if oos_draws_per_day is None else oos_draws_per_day)
-    seed = int(params.seed)
-    tt = timetable_from_instance(inst)
-    spec_all = _spec(params, scored_days, draws, seed)
-    spec_in, spec_oos = _spec(params, days, draws, seed), _spec(params, days, oos_draws, seed + 1)
-    space = OptionSpace(buffer_levels=buffer_levels, site_chargers=site_chargers)
-    layout = menu_layout(tt, params, space)
-    if keep_energies:
-        check_extensive_size(layout, tt, spec_all.n_scenarios)
-    tasks = scoring_tasks(tt, weather, params, model, spec_all, layout, None, keep_energies)
-    scores = score_policies(tasks, map_fn)
-    oos = OosScorer(layout, tt, weather, params, model,
-                    _spec(params, scored_days, oos_draws, seed + 1), map_fn)  # fmt: skip
-    if design is not None:
-        observed_folds, observed_oos = _observed_check(inst, tt, layout, params, model,
-                                                       selection, oos_draws, map_fn)  # fmt: skip
-    draw_oos = _draw_fn(tt, weather, params, model, spec_oos)
-    import pyomo
-
-    prov = {
-        "instance": str(folder), "instance_hash": instance_hash(folder),
-        "energy_model": model_name(model),
-        "seed": seed, "oos_seed": seed + 1, "days": [d.isoformat() for d in days],
-        "days_selection": days_text,
-        "draws_per_day": draws, "oos_draws_per_day": oos_draws, "scenario_draws": "trip-level",
-        "buffer_levels": list(buffer_levels), "wrbus_opt": version("wrbus_opt"),
-        "pyomo": pyomo.__version__, "highspy": version("highspy"), "numpy": np.__version__,
-        "torch": version("torch"), "numba": version("numba"),
-        "python": platform.python_version(),
-    }  # fmt: skip
-    if design is not None:
-        prov["design"] = {**design.to_dict(),
-                          "temp_shift_c": {d.isoformat(): v for d, v in shifts.items()}}  # fmt: skip
-    prep = Prepared(folder, inst, tt, model, tuple(days), None, None, draw_oos, seed,  # type: ignore[arg-type]
-                    seed + 1, prov, oos, spec_in, spec_oos, weather, folds, winter_of,
-                    scored_days, layout, scores, buffer_base_hours(tt), shifts, observed_folds,
-                    observed_oos)  # fmt: skip
-    menu, energies = _assemble(prep, prep.days)
-    return dataclasses.replace(prep, menu=menu, energies=energies)
 
 
 def oos_check(prep: Prepared, plan: Plan, spec: RiskSpec) -> Plan:
@@ -322,11 +61,6 @@ def _with_provenance(prep: Prepared, plan: Plan, **extra: Any) -> Plan:
         plan, provenance={**plan.provenance, **prep.provenance, **extra},
         instance_hash=prep.provenance["instance_hash"], scenarios=prep.scenario_records(),
     )  # fmt: skip
-
-
-def model_name(model: Any) -> str:
-    """The ``--model`` name of an energy model object."""
-    return str(getattr(model, "name", type(model).__name__))
 
 
 def solve_prepared(
