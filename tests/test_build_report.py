@@ -260,7 +260,7 @@ def test_feed_without_block_id_exits_2_with_one_line(tmp_path, capsys, how):
     assert code == 2
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert "trips.txt" in err and "publishes no block_id" in err
-    assert "`--infer-blocks` (issue 12) is not yet available" in err
+    assert "use `wrbus instance build --infer-blocks`" in err and "not yet" not in err
     assert not out.exists()
 
 

@@ -77,7 +77,8 @@ def test_missing_block_id_column(tmp_path: Path) -> None:
     assert exc.value.source.endswith("trips.txt")
     assert "block_id" in exc.value.where
     assert "publishes no block_id" in exc.value.message
-    assert "--infer-blocks" in exc.value.message and "not yet available" in exc.value.message
+    assert "use `wrbus instance build --infer-blocks`" in exc.value.message
+    assert "not yet available" not in exc.value.message
 
 
 def test_missing_required_file(tmp_path: Path) -> None:

@@ -44,6 +44,7 @@ def build_instance(
     attribution: Sequence[str | Path] = (),
     tz: str = "America/Toronto",
     epw_template: str | Path | None = None,
+    infer_blocks: bool = False,
 ) -> BuildReport:
     """Build ``out`` from ``gtfs`` (zip or folder) and ``weather_files`` (merged in order).
 
@@ -65,6 +66,11 @@ def build_instance(
         Typical-year EPW (``.epw`` or ``.epw.gz``) of the place, copied into the instance as
         ``template.epw.gz``: the EnergyPlus reference and the energy models take the fields the
         record lacks from it.
+    infer_blocks : bool
+        Ignore the feed's block_id (a feed may have none) and chain the day's trips into
+        blocks with the fewest vehicles, then the least deadhead, under the catalogue's
+        ``blocking`` rules (:mod:`wrbus_opt.data.gtfs_infer`); the instance is flagged
+        ``blocks_inferred = true`` (``instance.toml``, SOURCE.md, build report).
 
     Returns
     -------
@@ -77,9 +83,11 @@ def build_instance(
     ------
     InputError
         Bad arguments or feed (one line naming file, row or field); no usable block on
-        ``service_date`` or no block_id in the feed (nothing is written then).
+        ``service_date`` or, without ``infer_blocks``, no block_id in the feed (nothing is
+        written then; the message names ``--infer-blocks``).
     """
     from wrbus_opt.data.gtfs import build_block_tables, read_feed
+    from wrbus_opt.data.gtfs_infer import BlockingRules
     from wrbus_opt.data.gtfs_integrity import check_feed
     from wrbus_opt.data.weather import merge_weather, read_weather
 
@@ -90,8 +98,10 @@ def build_instance(
         raise InputError(gtfs, None, "GTFS feed not found (expected a .zip file or a folder)")
     if not weather_files:
         raise InputError("--weather", None, "at least one weather file is required")
-    feed = read_feed(gtfs)
-    tables = build_block_tables(feed, service_date, n_blocks=n_blocks, seed=seed)
+    params = make_parameters()
+    rules = BlockingRules.from_parameters(params) if infer_blocks else None
+    feed = read_feed(gtfs, require_block_id=not infer_blocks)
+    tables = build_block_tables(feed, service_date, n_blocks=n_blocks, seed=seed, infer=rules)
     out = Path(out)
     report = make_build_report(out, tables, check_feed(feed), None if n_blocks is None else seed)
     require_usable_blocks(report, gtfs)
@@ -115,7 +125,10 @@ def build_instance(
         "sample_seed": -1 if seed is None else int(seed),
         "weather_interpolated_hours": int(sum(series.interpolated_hours.values())),
         "weather_long_gaps": len(series.long_gaps),
+        "blocks_inferred": bool(infer_blocks),
     }
+    if tables.inferred is not None:
+        meta["block_inference"] = inference_record(tables)
     extra: dict[str, bytes] = {BUILD_REPORT_FILE: report.to_json().encode("utf-8")}
     if epw_template is not None:
         raw = Path(epw_template).read_bytes()
@@ -131,10 +144,46 @@ def build_instance(
         "terminals": tables.terminals,
         "weather": weather,
     }
-    write_instance(
-        out, meta, make_parameters(), tabs, tables.rejected, source_md, extra_files=extra
-    )
+    write_instance(out, meta, params, tabs, tables.rejected, source_md, extra_files=extra)
     return report
+
+
+def inference_record(tables) -> dict:
+    """``[instance.block_inference]`` of an instance whose blocks were inferred.
+
+    Parameters
+    ----------
+    tables : BlockTables
+        Built with ``infer`` (``tables.inferred`` is set).
+    """
+    from wrbus_opt.data.gtfs_infer import METHOD
+
+    inf = tables.inferred
+    return {
+        "method": METHOD,
+        "inferred_blocks": int(inf.n_blocks),
+        "inferred_deadhead_km": round(float(inf.deadhead_km), 3),
+        "connections_considered": int(inf.n_connections),
+        "published_block_id_trips_ignored": int(tables.published_block_ids),
+    }
+
+
+def _inference_markdown(meta: dict) -> list[str]:
+    if not meta.get("blocks_inferred"):
+        return []
+    rec = meta["block_inference"]
+    ignored = rec["published_block_id_trips_ignored"]
+    return [
+        f"- **Vehicle blocks inferred** (`--infer-blocks`, `blocks_inferred = true`), not "
+        f"published: {rec['method']}; {rec['inferred_blocks']} blocks, "
+        f"{rec['inferred_deadhead_km']:.1f} deadhead km between trips, under the catalogue's "
+        "`blocking` rules (`[parameters.blocking]`). "
+        + (
+            f"The feed's block_id (on {ignored} active trips) was ignored."
+            if ignored
+            else "The feed publishes no block_id."
+        )
+    ]
 
 
 def _source_markdown(meta: dict, attribution: Sequence[str | Path], series) -> str:
@@ -151,6 +200,7 @@ def _source_markdown(meta: dict, attribution: Sequence[str | Path], series) -> s
             else f", {meta['sampled_blocks']} blocks sampled with seed {meta['sample_seed']}"
         )
         + ".",
+        *_inference_markdown(meta),
         f"- Hourly weather, merged in this priority: {', '.join(meta['weather_files'])}; "
         f"{meta['weather_interpolated_hours']} short-gap hours interpolated, "
         f"{meta['weather_long_gaps']} long gaps left missing.",

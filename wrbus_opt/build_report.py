@@ -57,6 +57,15 @@ class BuildReport:
         The other references checked (0 rows included).
     unchecked : tuple of str
         References that could not be checked (target file absent).
+    blocks_inferred : bool
+        Blocks were inferred from the timetable (``--infer-blocks``), not read from block_id.
+    inferred_blocks : int
+        Blocks of the inferred schedule (the fewest vehicles under the rules), before
+        single-trip and bad-trip blocks are rejected; 0 unless ``blocks_inferred``.
+    inferred_deadhead_km : float [km]
+        Deadhead of the inferred schedule's connections (the least for that many blocks).
+    published_block_id_trips : int
+        Active trips with a published block_id (ignored when ``blocks_inferred``).
     """
 
     path: Path
@@ -73,6 +82,10 @@ class BuildReport:
     orphan_stop_times: DanglingReference
     dangling: tuple[DanglingReference, ...]
     unchecked: tuple[str, ...] = ()
+    blocks_inferred: bool = False
+    inferred_blocks: int = 0
+    inferred_deadhead_km: float = 0.0
+    published_block_id_trips: int = 0
 
     @property
     def orphan_stop_times_rows(self) -> int:
@@ -87,6 +100,7 @@ class BuildReport:
         """The terminal summary, one fact per line."""
         return (
             f"wrote instance {self.path}",
+            *([_inferred_line(self)] if self.blocks_inferred else []),
             _blocks_line(self),
             f"trips: {self.active_trips} active on {self.service_date.isoformat()}, "
             f"{self.trips_built} in the built blocks, {self.trips_without_block_id} without "
@@ -115,6 +129,10 @@ class BuildReport:
             "orphan_stop_times": self.orphan_stop_times.to_dict(),
             "dangling_references": [d.to_dict() for d in self.dangling],
             "unchecked_references": list(self.unchecked),
+            "blocks_inferred": self.blocks_inferred,
+            "inferred_blocks": self.inferred_blocks,
+            "inferred_deadhead_km": round(self.inferred_deadhead_km, 3),
+            "published_block_id_trips": self.published_block_id_trips,
         }
 
     def to_json(self) -> str:
@@ -134,6 +152,18 @@ def _blocks_line(r: BuildReport) -> str:
     if r.blocks_rejected:
         line += f", commonest reasons: {_reasons_text(r.top_reasons())} (all in {REJECTED_FILE})"
     return line
+
+
+def _inferred_line(r: BuildReport) -> str:
+    ignored = (
+        f"the feed's block_id on {r.published_block_id_trips} trips ignored"
+        if r.published_block_id_trips
+        else "the feed publishes no block_id"
+    )
+    return (
+        f"blocks inferred (--infer-blocks; {ignored}): {r.inferred_blocks} vehicles, the "
+        f"fewest, then the least deadhead ({r.inferred_deadhead_km:.1f} km)"
+    )
 
 
 def _orphans_line(r: BuildReport) -> str:
@@ -178,6 +208,10 @@ def make_build_report(
         orphan_stop_times=integrity.orphan_stop_times,
         dangling=integrity.dangling,
         unchecked=integrity.unchecked,
+        blocks_inferred=tables.inferred is not None,
+        inferred_blocks=0 if tables.inferred is None else int(tables.inferred.n_blocks),
+        inferred_deadhead_km=0.0 if tables.inferred is None else float(tables.inferred.deadhead_km),
+        published_block_id_trips=int(tables.published_block_ids),
     )
 
 

@@ -27,7 +27,8 @@ def instance_summary(inst: Instance) -> dict[str, Any]:
 
     Keys (a contract with users' scripts): blocks, trips, legs, block_km_min, block_km_median,
     block_km_max, terminals, chargeable_layovers, imputed_distance_legs, weather_hours,
-    weather_first, weather_last, cold_wave_windows, coldest_day, coldest_day_min_c, plus
+    weather_first, weather_last, cold_wave_windows, coldest_day, coldest_day_min_c,
+    blocks_inferred (true when ``wrbus instance build --infer-blocks`` chained the blocks), plus
     details (revenue/deadhead legs, distance methods, rejected blocks, threshold).
     """
     from wrbus_opt.data.coldwaves import daily_minima, detect_cold_waves
@@ -41,6 +42,7 @@ def instance_summary(inst: Instance) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "instance": inst.name,
         "service_date": inst.service_date.isoformat(),
+        "blocks_inferred": bool(inst.meta.get("blocks_inferred", False)),
         "blocks": int(len(inst.blocks)),
         "trips": int(len(inst.trips)),
         "legs": int((inst.legs["kind"] == "revenue").sum()),

@@ -80,6 +80,7 @@ def cmd_instance_build(args: argparse.Namespace) -> int:
         name=args.name,
         attribution=args.attribution or (),
         epw_template=args.epw_template,
+        infer_blocks=args.infer_blocks,
     )
     print("\n".join(report.summary_lines()))
     return 0
@@ -555,6 +556,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--name", help="instance name (default: the --out folder name)")
     b.add_argument("--attribution", action="append", help="SOURCE.md to copy into the instance")
     b.add_argument("--epw-template", help="typical-year EPW of the place (copied in)")
+    b.add_argument("--infer-blocks", action="store_true",
+                   help="chain the trips into blocks (fewest vehicles, then least deadhead); "
+                   "for feeds without block_id, ignores a published one")  # fmt: skip
     b.add_argument("--out", required=True, type=_dir, help="instance folder to write")
     b.set_defaults(func=cmd_instance_build)
     c = isub.add_parser("check", help="validate an instance and print its summary")

@@ -12,6 +12,11 @@ Times are integer seconds after the service day's midnight (they may exceed 86 4
 another service day that runs past midnight into ``service_date`` is not included.
 Blocks that cannot be used are listed in ``rejected`` with the reason and its kind (one of
 :data:`REJECTION_KINDS`), never dropped silently.
+
+With ``infer`` (``wrbus instance build --infer-blocks``) the feed's ``block_id`` is ignored and
+the usable trips of the day are chained into blocks by :func:`wrbus_opt.data.gtfs_infer.infer_blocks`
+(fewest vehicles, then least deadhead); a trip that cannot be used becomes a block of its own
+(``unchained:<trip_id>``), rejected with its reason.
 """
 
 from __future__ import annotations
@@ -24,20 +29,22 @@ import pandas as pd
 
 from wrbus_opt.data.gtfs_distance import DistanceReport, haversine_km, stop_distances_km
 from wrbus_opt.data.gtfs_feed import NO_BLOCK_ID, GtfsFeed, active_service_ids, parse_gtfs_times
+from wrbus_opt.data.gtfs_infer import BlockingRules, InferredBlocks, assign_inferred_blocks
 from wrbus_opt.data.terminals import (
     DEFAULT_TERMINAL_RADIUS_M,
     group_terminal_stops,
     terminal_table,
 )
 from wrbus_opt.errors import InputError
+from wrbus_opt.parameters import CATALOGUE
 
-#: Road distance of a deadhead over its great-circle distance [-]. An estimate (typical
-#: urban detour factor 1.2-1.4); GTFS carries no deadhead paths.
-DEADHEAD_DETOUR_FACTOR = 1.3
+#: Road distance of a deadhead over its great-circle distance [-]: the catalogue default of
+#: ``deadhead_detour_factor`` (typical urban detour 1.2-1.4; GTFS carries no deadhead paths).
+DEADHEAD_DETOUR_FACTOR = float(CATALOGUE["deadhead_detour_factor"].default)
 
-#: Mean deadhead speed [km/h]. An estimate for urban non-revenue running; the deadhead
-#: never takes longer than the scheduled gap between the two trips.
-DEADHEAD_SPEED_KMH = 25.0
+#: Mean deadhead speed [km/h]: the catalogue default of ``deadhead_speed_kmh``. The deadhead
+#: leg of a published block never takes longer than the scheduled gap between the two trips.
+DEADHEAD_SPEED_KMH = float(CATALOGUE["deadhead_speed_kmh"].default)
 
 BLOCK_COLUMNS = (
     "block_id",
@@ -149,6 +156,10 @@ class BlockTables:
         Active trips with an empty block_id (in no block).
     n_usable_blocks : int
         Blocks that passed every check, before sampling (``len(blocks)`` when not sampled).
+    inferred : InferredBlocks or None
+        The blocking inferred from the timetable (``infer`` given), else None.
+    published_block_ids : int
+        Active trips with a non-empty published block_id (ignored when ``inferred``).
     """
 
     blocks: pd.DataFrame
@@ -164,6 +175,13 @@ class BlockTables:
     n_active_trips: int = 0
     n_trips_without_block: int = 0
     n_usable_blocks: int = 0
+    inferred: InferredBlocks | None = None
+    published_block_ids: int = 0
+
+    @property
+    def blocks_inferred(self) -> bool:
+        """True when the blocks were inferred from the timetable (``--infer-blocks``)."""
+        return self.inferred is not None
 
 
 def _stop_coordinates(feed: GtfsFeed) -> pd.DataFrame:
@@ -373,14 +391,18 @@ def _revenue_legs(rows: pd.DataFrame, method: pd.Series) -> pd.DataFrame:
 
 
 def _layovers_and_deadheads(
-    gaps: pd.DataFrame, term_of: pd.Series, stops: pd.DataFrame
+    gaps: pd.DataFrame,
+    term_of: pd.Series,
+    stops: pd.DataFrame,
+    detour: float = DEADHEAD_DETOUR_FACTOR,
+    speed_kmh: float = DEADHEAD_SPEED_KMH,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Layover rows and deadhead legs for consecutive-trip gaps.
 
     Notes
     -----
     Deadhead when trip k+1's first stop is in another terminal than trip k's last stop:
-    ``d = DEADHEAD_DETOUR_FACTOR * haversine``, ``tau = min(d / DEADHEAD_SPEED_KMH, gap)``
+    ``d = detour * haversine``, ``tau = min(d / speed_kmh, gap)``
     (rounded to whole seconds); the layover is the rest of the gap at trip k+1's first stop.
     """
     end_s = gaps["end_s"].to_numpy(dtype=np.int64)
@@ -393,10 +415,8 @@ def _layovers_and_deadheads(
     hav = haversine_km(
         a["lat"].to_numpy(), a["lon"].to_numpy(), b["lat"].to_numpy(), b["lon"].to_numpy()
     )
-    dh_km = np.where(dh, hav * DEADHEAD_DETOUR_FACTOR, 0.0)
-    dh_s = np.minimum(
-        np.rint(dh_km / DEADHEAD_SPEED_KMH * 3600.0).astype(np.int64), next_start - end_s
-    )
+    dh_km = np.where(dh, hav * detour, 0.0)
+    dh_s = np.minimum(np.rint(dh_km / speed_kmh * 3600.0).astype(np.int64), next_start - end_s)
     lay_start = end_s + dh_s
     layovers = pd.DataFrame(
         {
@@ -466,6 +486,7 @@ def build_block_tables(
     n_blocks: int | None = None,
     seed: int | None = None,
     terminal_radius_m: float = DEFAULT_TERMINAL_RADIUS_M,
+    infer: BlockingRules | None = None,
 ) -> BlockTables:
     """Build block, trip, leg, layover and terminal tables for one service day.
 
@@ -481,6 +502,10 @@ def build_block_tables(
         Seed of the sample.
     terminal_radius_m : float [m]
         Layover stops closer than this are one terminal.
+    infer : BlockingRules, optional
+        Ignore the feed's block_id and chain the day's usable trips into blocks under these
+        rules (:mod:`wrbus_opt.data.gtfs_infer`); deadhead legs then use the rules' speed
+        and detour factor.
 
     Returns
     -------
@@ -492,7 +517,7 @@ def build_block_tables(
         Bad times, sequences or coordinates in the feed; ``n_blocks`` out of range; no
         active trip on ``service_date``; no active trip with a block_id. No usable block is
         not an error here (the tables are empty; :func:`wrbus_opt.build.build_instance`
-        refuses to write such an instance).
+        refuses to write such an instance). With ``infer`` a missing block_id is no error.
 
     Notes
     -----
@@ -518,8 +543,9 @@ def build_block_tables(
     trips["block_id"] = trips["block_id"].str.strip()
     n_active = int(len(trips))
     rejected: list[tuple[str, str, str]] = []
-    n_no_block = int((trips["block_id"] == "").sum())
-    if n_no_block == n_active:
+    n_published = int((trips["block_id"] != "").sum())
+    n_no_block = 0 if infer is not None else n_active - n_published
+    if infer is None and n_no_block == n_active:
         raise InputError(
             feed.source("trips.txt"),
             "column 'block_id'",
@@ -527,11 +553,15 @@ def build_block_tables(
         )
     if n_no_block:
         rejected.append(("", f"{n_no_block} active trips have no block_id", KIND_NO_BLOCK_ID))
-    trips = trips[trips["block_id"] != ""]
+    if infer is None:
+        trips = trips[trips["block_id"] != ""]
 
     stops = _stop_coordinates(feed)
     rows = _trip_stop_rows(feed, pd.Index(trips["trip_id"]))
     tt = _trip_table(feed, trips, rows, stops)
+    inferred = None
+    if infer is not None:
+        tt["block_id"], inferred = assign_inferred_blocks(tt, stops, infer)
     usable, bad_blocks = _check_blocks(tt)
     rejected += bad_blocks
     tt = tt[tt["block_id"].isin(usable)].reset_index()
@@ -557,7 +587,12 @@ def build_block_tables(
     dist_km, method, report = stop_distances_km(rows, feed.shapes)
     rows["dist_km"] = dist_km
 
-    layovers, dead = _layovers_and_deadheads(gaps, term_of, stops)
+    if infer is None:
+        layovers, dead = _layovers_and_deadheads(gaps, term_of, stops)
+    else:
+        layovers, dead = _layovers_and_deadheads(
+            gaps, term_of, stops, infer.deadhead_detour_factor, infer.deadhead_speed_kmh
+        )
     legs = _order_legs(_revenue_legs(rows, method), dead)
 
     rl = legs[legs["kind"] == "revenue"].groupby("trip_id")
@@ -579,4 +614,6 @@ def build_block_tables(
         n_active_trips=n_active,
         n_trips_without_block=n_no_block,
         n_usable_blocks=len(usable),
+        inferred=inferred,
+        published_block_ids=n_published,
     )

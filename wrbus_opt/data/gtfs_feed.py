@@ -47,7 +47,7 @@ REQUIRED_COLUMNS: dict[str, tuple[str, ...]] = {
 #: Why a feed without ``block_id`` cannot be built (one line, the end of an InputError).
 NO_BLOCK_ID = (
     "this feed publishes no block_id, so vehicle blocks cannot be read; "
-    "`--infer-blocks` (issue 12) is not yet available"
+    "use `wrbus instance build --infer-blocks` to chain the trips into blocks"
 )
 
 _WEEKDAYS = ("monday", "tuesday", "wednesday", "thursday", "friday", "saturday", "sunday")
@@ -97,9 +97,14 @@ def _read_table(raw: bytes, source: str) -> pd.DataFrame:
     return df
 
 
-def _check_columns(df: pd.DataFrame, file_name: str, source: str) -> None:
+def _check_columns(
+    df: pd.DataFrame, file_name: str, source: str, require_block_id: bool = True
+) -> None:
     for column in REQUIRED_COLUMNS[file_name]:
         if column not in df.columns and (file_name, column) == ("trips.txt", "block_id"):
+            if not require_block_id:
+                df["block_id"] = ""
+                continue
             raise InputError(source, "column 'block_id'", f"missing: {NO_BLOCK_ID}")
         if column not in df.columns:
             raise InputError(
@@ -130,13 +135,16 @@ def _raw_files(path: Path) -> dict[str, bytes]:
     return out
 
 
-def read_feed(path: str | Path) -> GtfsFeed:
+def read_feed(path: str | Path, require_block_id: bool = True) -> GtfsFeed:
     """Read a GTFS feed from a zip file or a directory of ``.txt`` files.
 
     Parameters
     ----------
     path : str or Path
         Zip file or directory. Files may sit in one sub-folder of the zip.
+    require_block_id : bool
+        False (``--infer-blocks``): a ``trips.txt`` without ``block_id`` is read with an
+        empty ``block_id`` column.
 
     Returns
     -------
@@ -148,7 +156,8 @@ def read_feed(path: str | Path) -> GtfsFeed:
         The path does not exist, a required file is missing (``trips.txt``,
         ``stop_times.txt``, ``stops.txt`` and at least one of ``calendar.txt`` /
         ``calendar_dates.txt``) or a required column is missing (``trips.txt`` without
-        ``block_id``: the message says the feed publishes no block_id).
+        ``block_id`` while ``require_block_id``: the message says the feed publishes no
+        block_id and names ``--infer-blocks``).
     """
     path = Path(path)
     if not path.exists():
@@ -171,7 +180,7 @@ def read_feed(path: str | Path) -> GtfsFeed:
     for name in REQUIRED_COLUMNS:
         if name in raw:
             df = _read_table(raw[name], src(name))
-            _check_columns(df, name, src(name))
+            _check_columns(df, name, src(name), require_block_id)
             tables[name] = df
         else:
             tables[name] = None
