@@ -55,6 +55,7 @@ SCRIPTS = (
            ("--replicate", "6600"), None),
     Script("policy", "bench_policy.py", "results_policy.json", (), ("--quick",)),
     Script("trip_draws", "bench_trip_draws.py", "results_trip_draws.json", (), ("--quick",)),
+    Script("infer_blocks", "bench_infer_blocks.py", "results_infer_blocks.json", (), ("--quick",)),
 )  # fmt: skip
 
 

@@ -183,18 +183,39 @@ def feasible_connections(trips: TripEnds, rules: BlockingRules) -> Connections:
     hi = np.searchsorted(sorted_start, end + rules.max_wait_s, side="right")
     counts = np.maximum(hi - lo, 0)
     i = np.repeat(np.arange(len(trips), dtype=np.int64), counts)
-    offsets = np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(np.cumsum(counts) - counts,
-                                                                       counts)  # fmt: skip
+    first = np.cumsum(counts) - counts
+    offsets = np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(first, counts)
     j = order[np.repeat(lo, counts) + offsets]
-    same_stop = np.asarray(trips.last_stop_id)[i] == np.asarray(trips.first_stop_id)[j]
+    km = deadhead_km(trips, i, j, rules)
+    keep = connection_slack_s(trips, i, j, km, rules) >= rules.min_layover_s
+    return Connections(i[keep], j[keep], np.rint(km[keep] * 1000.0).astype(np.int64))
+
+
+def deadhead_km(trips: TripEnds, i: np.ndarray, j: np.ndarray, rules: BlockingRules) -> np.ndarray:
+    """Deadhead distance [km] from the last stop of trips ``i`` to the first stop of ``j``.
+
+    ``deadhead_detour_factor * haversine``; 0 when both are the same stop_id.
+    """
     km = rules.deadhead_detour_factor * haversine_km(
         np.asarray(trips.last_lat)[i], np.asarray(trips.last_lon)[i],
         np.asarray(trips.first_lat)[j], np.asarray(trips.first_lon)[j],
     )  # fmt: skip
-    km = np.where(same_stop, 0.0, km)
-    slack = start[j] - end[i] - 3600.0 * km / rules.deadhead_speed_kmh
-    keep = (slack >= rules.min_layover_s) & (i != j)
-    return Connections(i[keep], j[keep], np.rint(km[keep] * 1000.0).astype(np.int64))
+    same_stop = np.asarray(trips.last_stop_id)[i] == np.asarray(trips.first_stop_id)[j]
+    return np.where(same_stop, 0.0, km)
+
+
+def connection_slack_s(
+    trips: TripEnds, i: np.ndarray, j: np.ndarray, km: np.ndarray, rules: BlockingRules
+) -> np.ndarray:
+    """Slack [s] at trip j's first stop when the bus of trip i deadheads ``km`` to it.
+
+    ``start_j - end_i - 3600 km / deadhead_speed_kmh``; ``-inf`` where the gap
+    ``start_j - end_i`` exceeds ``max_wait_s`` or ``i == j``. Connection i -> j is feasible
+    when the slack is at least ``min_layover_s``.
+    """
+    gap = np.asarray(trips.start_s, np.int64)[j] - np.asarray(trips.end_s, np.int64)[i]
+    slack = gap - 3600.0 * np.asarray(km, float) / rules.deadhead_speed_kmh
+    return np.where((gap > rules.max_wait_s) | (np.asarray(i) == np.asarray(j)), -np.inf, slack)
 
 
 def vehicle_weight_m(n_trips: int, max_deadhead_m: int) -> int:
