@@ -7,7 +7,7 @@ For Kingston and Durham on 2026-03-18:
   column dropped from ``trips.txt``, built with ``infer`` (the catalogue's blocking rules);
   the inference on the feed *with* its block_id (``--infer-blocks`` ignores it) must give the
   same blocks;
-- block counts, block-km (revenue + deadhead legs) min/median/p90/max, deadhead km, the
+- block counts, the most blocks out at once (peak), block-km (revenue + deadhead legs) min/median/p90/max, deadhead km, the
   connections (arcs) kept, wall time of the block tables and of the inference alone (scipy
   matching, and the networkx network simplex on the same network for comparison), peak Python
   memory of the inference (tracemalloc, in an untimed second run), and ``wrbus instance build --infer-blocks`` wall time
@@ -64,6 +64,14 @@ def km_stats(blocks: pd.DataFrame) -> dict:
     q = np.percentile(km, [0, 50, 90, 100])
     return dict(zip(("km_min", "km_median", "km_p90", "km_max"), (round(float(v), 1) for v in q),
                     strict=True))  # fmt: skip
+
+
+def peak_blocks(blocks: pd.DataFrame) -> int:
+    """Most blocks out at once (between a block's first departure and last arrival)."""
+    t = np.concatenate([blocks["start_s"].to_numpy(), blocks["end_s"].to_numpy()])
+    step = np.concatenate([np.ones(len(blocks), int), -np.ones(len(blocks), int)])
+    order = np.lexsort((step, t))  # at equal times an end comes before a start
+    return int(np.max(np.cumsum(step[order])))
 
 
 def published_violations(tables, feed, rules) -> dict:
@@ -136,6 +144,8 @@ def measure_feed(name: str, zip_path: Path, networkx: bool) -> dict:
         "published_blocks": int(len(pub.blocks)),
         "published": km_stats(pub.blocks),
         "published_deadhead_km": round(float(pub.layovers["deadhead_km"].sum()), 1),
+        "published_peak_blocks": peak_blocks(pub.blocks),
+        "inferred_peak_blocks": peak_blocks(inf.blocks),
         "inferred_vehicles": int(res.n_blocks),
         "inferred_blocks_built": int(len(inf.blocks)),
         "inferred_single_trip_rejected": int((inf.rejected["kind"] == "single trip").sum()),

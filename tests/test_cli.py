@@ -33,9 +33,10 @@ def test_check_json_keys_on_tiny_instance(tmp_path, capsys):
     contract = (
         "blocks trips legs block_km_min block_km_median block_km_max terminals "
         "chargeable_layovers imputed_distance_legs weather_hours weather_first weather_last "
-        "cold_wave_windows coldest_day coldest_day_min_c"
+        "cold_wave_windows coldest_day coldest_day_min_c blocks_inferred"
     ).split()
     assert set(contract) <= set(doc)
+    assert doc["blocks_inferred"] is False  # published blocks (issue 12: true when inferred)
     assert (doc["blocks"], doc["trips"], doc["legs"]) == (2, 5, 7)
     # block A 14 km, block B 30 km (tiny_instance.py)
     assert (doc["block_km_min"], doc["block_km_max"]) == (14.0, 30.0)

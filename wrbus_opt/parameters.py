@@ -30,7 +30,8 @@ class ParameterSpec:
         Identifier, with the unit in the name where it has one (``battery_usable_kwh``).
     group : str
         ``vehicle``, ``cabin``, ``heater``, ``charging``, ``cost``, ``scenario``, ``risk``,
-        ``weather``; the table of ``instance.toml`` it lives in.
+        ``weather``, ``blocking`` (deadheads and ``--infer-blocks``); the table of
+        ``instance.toml`` it lives in.
     unit, type : str
         Unit (``1`` for dimensionless) and ``float`` or ``int``.
     default, minimum, maximum : float

@@ -561,7 +561,7 @@ def build_block_tables(
     tt = _trip_table(feed, trips, rows, stops)
     inferred = None
     if infer is not None:
-        tt["block_id"], inferred = assign_inferred_blocks(tt, stops, infer)
+        tt["block_id"], inferred = assign_inferred_blocks(tt, stops, infer, terminal_radius_m)
     usable, bad_blocks = _check_blocks(tt)
     rejected += bad_blocks
     tt = tt[tt["block_id"].isin(usable)].reset_index()

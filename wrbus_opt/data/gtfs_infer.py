@@ -11,8 +11,9 @@ A connection ``i -> j`` (trip j run by the bus that ran trip i) is feasible when
     start_j - end_i >= min_layover_s + 3600 * deadhead_km(i, j) / deadhead_speed_kmh
     start_j - end_i <= max_wait_s
 
-with ``deadhead_km = detour_factor * haversine(last stop of i, first stop of j)`` (0 when the
-two stops are the same stop). Every block is a path of feasible connections; a schedule is a
+with ``deadhead_km = detour_factor * haversine(last stop of i, first stop of j)``, 0 when the
+two stops are in one terminal (stops within ``terminal_radius_m``, grouped as the block tables
+group layover stops: a deadhead leg is inserted only between terminals). Every block is a path of feasible connections; a schedule is a
 set of vertex-disjoint paths covering every trip (a path cover of the connection DAG).
 """
 
@@ -28,6 +29,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import min_weight_full_bipartite_matching
 
 from wrbus_opt.data.gtfs_distance import haversine_km
+from wrbus_opt.data.terminals import DEFAULT_TERMINAL_RADIUS_M, group_terminal_stops
 
 #: Prefix of inferred block ids (``inferred-0001``, numbered by first departure).
 BLOCK_PREFIX = "inferred-"
@@ -89,7 +91,9 @@ class TripEnds:
     trip_id : numpy.ndarray of str
     start_s, end_s : numpy.ndarray of int64 [s]
         First departure and last arrival, seconds after service-day midnight.
-    first_stop_id, last_stop_id : numpy.ndarray of str
+    first_place, last_place : numpy.ndarray of str
+        Terminal (or stop) of the first and last stop: a connection between equal places has
+        no deadhead.
     first_lat, first_lon, last_lat, last_lon : numpy.ndarray of float [deg]
         Coordinates of the first and last stop.
     """
@@ -97,8 +101,8 @@ class TripEnds:
     trip_id: np.ndarray
     start_s: np.ndarray
     end_s: np.ndarray
-    first_stop_id: np.ndarray
-    last_stop_id: np.ndarray
+    first_place: np.ndarray
+    last_place: np.ndarray
     first_lat: np.ndarray
     first_lon: np.ndarray
     last_lat: np.ndarray
@@ -194,14 +198,14 @@ def feasible_connections(trips: TripEnds, rules: BlockingRules) -> Connections:
 def deadhead_km(trips: TripEnds, i: np.ndarray, j: np.ndarray, rules: BlockingRules) -> np.ndarray:
     """Deadhead distance [km] from the last stop of trips ``i`` to the first stop of ``j``.
 
-    ``deadhead_detour_factor * haversine``; 0 when both are the same stop_id.
+    ``deadhead_detour_factor * haversine``; 0 when both are the same place (terminal).
     """
     km = rules.deadhead_detour_factor * haversine_km(
         np.asarray(trips.last_lat)[i], np.asarray(trips.last_lon)[i],
         np.asarray(trips.first_lat)[j], np.asarray(trips.first_lon)[j],
     )  # fmt: skip
-    same_stop = np.asarray(trips.last_stop_id)[i] == np.asarray(trips.first_stop_id)[j]
-    return np.where(same_stop, 0.0, km)
+    same_place = np.asarray(trips.last_place)[i] == np.asarray(trips.first_place)[j]
+    return np.where(same_place, 0.0, km)
 
 
 def connection_slack_s(
@@ -294,7 +298,7 @@ def _successors_scipy(n: int, conn: Connections, weight: int) -> np.ndarray:
 
 #: Exact solvers of the same objective: ``scipy`` (default, LAPJVsp on the doubled bipartite
 #: graph, C) and ``networkx`` (network simplex on the split-node flow network, pure Python;
-#: ~400x slower on Durham, kept as the independent check).
+#: Durham's 2,453 trips and 125k arcs: ~0.2 s against 6-9 s; kept as the independent check).
 SOLVERS = ("scipy", "networkx")
 
 
@@ -370,7 +374,7 @@ def infer_blocks(trips: TripEnds, rules: BlockingRules, solver: str = "scipy") -
     -----
     Arcs: :func:`feasible_connections`, ``O(n w)``. Objective: :func:`vehicle_weight_m` per
     block plus deadhead metres, solved exactly by :func:`solve_successors` (a perfect matching
-    on ``2n + 2n`` vertices and ``2 |arcs| + 2n`` edges; Durham's 2,453 trips: 0.1 s). The minimum number of blocks is ``n``
+    on ``2n + 2n`` vertices and ``2 |arcs| + 2n`` edges; Durham's 2,453 trips: ~0.2 s). The minimum number of blocks is ``n``
     minus the maximum matching of the split-node bipartite graph (minimum path cover of a
     DAG). Formulation: ``formulations/blocks.md``.
     """
@@ -398,25 +402,34 @@ def infer_blocks(trips: TripEnds, rules: BlockingRules, solver: str = "scipy") -
     )
 
 
-def trip_ends_from_table(trips: pd.DataFrame, stops: pd.DataFrame) -> TripEnds:
-    """:class:`TripEnds` of a trip table.
+def trip_ends_from_table(
+    trips: pd.DataFrame, stops: pd.DataFrame, terminal_radius_m: float = DEFAULT_TERMINAL_RADIUS_M
+) -> TripEnds:
+    """:class:`TripEnds` of a trip table, end stops grouped into terminals.
 
     Parameters
     ----------
     trips : pandas.DataFrame
         Index ``trip_id``; ``start_s, end_s`` [s], ``first_stop_id, last_stop_id``.
     stops : pandas.DataFrame
-        ``stop_id, lat, lon`` [deg] (every end stop of ``trips``).
+        ``stop_id, lat, lon`` [deg], ``stop_name, parent_station`` (every end stop of
+        ``trips``), as :mod:`wrbus_opt.data.gtfs_blocks` reads them.
+    terminal_radius_m : float [m]
+        End stops closer than this are one terminal
+        (:func:`wrbus_opt.data.terminals.group_terminal_stops`).
     """
     coords = stops.set_index("stop_id")[["lat", "lon"]]
     first = coords.loc[trips["first_stop_id"].to_numpy()]
     last = coords.loc[trips["last_stop_id"].to_numpy()]
+    used = pd.unique(np.concatenate([trips["first_stop_id"], trips["last_stop_id"]]))
+    term = group_terminal_stops(stops[stops["stop_id"].isin(used)], terminal_radius_m)
+    place = term.set_index("stop_id")["terminal_id"]
     return TripEnds(
         trip_id=trips.index.to_numpy(dtype=object),
         start_s=trips["start_s"].to_numpy(dtype=np.int64),
         end_s=trips["end_s"].to_numpy(dtype=np.int64),
-        first_stop_id=trips["first_stop_id"].to_numpy(dtype=object),
-        last_stop_id=trips["last_stop_id"].to_numpy(dtype=object),
+        first_place=place.reindex(trips["first_stop_id"]).to_numpy(dtype=object),
+        last_place=place.reindex(trips["last_stop_id"]).to_numpy(dtype=object),
         first_lat=first["lat"].to_numpy(float),
         first_lon=first["lon"].to_numpy(float),
         last_lat=last["lat"].to_numpy(float),
@@ -429,7 +442,10 @@ UNCHAINED_PREFIX = "unchained:"
 
 
 def assign_inferred_blocks(
-    trips: pd.DataFrame, stops: pd.DataFrame, rules: BlockingRules
+    trips: pd.DataFrame,
+    stops: pd.DataFrame,
+    rules: BlockingRules,
+    terminal_radius_m: float = DEFAULT_TERMINAL_RADIUS_M,
 ) -> tuple[pd.Series, InferredBlocks]:
     """Inferred block id of every row of a trip table.
 
@@ -441,6 +457,8 @@ def assign_inferred_blocks(
     stops : pandas.DataFrame
         ``stop_id, lat, lon``.
     rules : BlockingRules
+    terminal_radius_m : float [m]
+        End stops closer than this are one terminal (no deadhead between them).
 
     Returns
     -------
@@ -451,7 +469,7 @@ def assign_inferred_blocks(
         The blocking of the usable trips.
     """
     usable = trips["problem"].isna().to_numpy()
-    inferred = infer_blocks(trip_ends_from_table(trips[usable], stops), rules)
+    inferred = infer_blocks(trip_ends_from_table(trips[usable], stops, terminal_radius_m), rules)
     ids = pd.Series(UNCHAINED_PREFIX + trips.index.astype(str), index=trips.index, dtype=object)
     ids[usable] = inferred.block_of.reindex(trips.index[usable]).to_numpy()
     return ids, inferred
