@@ -499,6 +499,17 @@ def cmd_validate_solver(args: argparse.Namespace) -> int:
     return 0 if n_ok == len(table) else 1
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from wrbus_opt.report.html_report import write_report
+
+    outcome = write_report(args.out, instance=args.instance,
+                           energy_validation=args.energy_validation)  # fmt: skip
+    for note in outcome.notes:
+        print(f"wrbus: report: {note}", file=sys.stderr)
+    print(f"wrote {outcome.path}")
+    return 0
+
+
 SOLVER_HELP = ("solver profile: a TOML file, or the name of one shipped with the package: highs "
                "(default), highs-fast (the same files as the repository's solvers/)")
 
@@ -660,6 +671,17 @@ def build_parser() -> argparse.ArgumentParser:
     vs.add_argument("--site-chargers", action="store_true")
     vs.add_argument("--solver", help=SOLVER_HELP)
     vs.set_defaults(func=cmd_validate_solver)
+
+    rep = sub.add_parser("report", help="the analyst's report OUT/report.html of a solve or "
+                         "frontier OUT (one self-contained file)")  # fmt: skip
+    rep.add_argument("out", type=_dir, help="--out folder of wrbus solve or wrbus frontier")
+    rep.add_argument("--instance", type=_dir,
+                     help="instance folder (default: the plans' provenance.instance; used only "
+                          "if its hash matches)")  # fmt: skip
+    rep.add_argument("--energy-validation", type=_dir, metavar="DIR",
+                     help="a wrbus energy validate --out folder (default: looked for in the "
+                          "instance's energy_validation/, the instance and OUT)")  # fmt: skip
+    rep.set_defaults(func=cmd_report)
 
     for register in EXTRA_COMMANDS:
         register(sub)
