@@ -87,7 +87,9 @@ def resolve_instance_path(provenance: dict[str, Any], override: Path | None) -> 
 def _cold_waves(inst: Any) -> tuple[ColdWave, ...]:
     from wrbus_opt.data.coldwaves import daily_minima, detect_cold_waves
 
-    waves = detect_cold_waves(daily_minima(inst.weather), percentile=inst.params.coldwave_percentile)
+    waves = detect_cold_waves(
+        daily_minima(inst.weather), percentile=inst.params.coldwave_percentile
+    )
     return tuple(ColdWave(w.start.isoformat(), w.end.isoformat(), int(w.days), float(w.min_c),
                           w.coldest_date.isoformat()) for w in waves.windows)  # fmt: skip
 
