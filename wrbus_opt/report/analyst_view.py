@@ -121,7 +121,7 @@ def block_charges(doc: Mapping[str, Any]) -> dict[str, int]:
 def chargers_view(doc: Mapping[str, Any], facts: InstanceFacts) -> dict[str, Any]:
     """Chargers by terminal (sited: the plan's ``terminals``; not sited: every terminal has
     one) with the blocks charging at each, and the map when the instance's coordinates are
-    known."""
+    known. Rows: the sited terminals, and any terminal some block charges at."""
     sited = bool(doc.get("site_chargers"))
     using = block_charges(doc)
     known = facts.terminals if facts.ok else None
@@ -134,12 +134,12 @@ def chargers_view(doc: Mapping[str, Any], facts: InstanceFacts) -> dict[str, Any
     names = {} if known is None else dict(zip(known["terminal_id"].astype(str),
                                               known["name"].astype(str), strict=True))  # fmt: skip
     ids = sorted(set(chargers) | set(using))
+    shown = [t for t in ids if using.get(t, 0) or (sited and chargers.get(t, 0))]
     rows = [{"terminal_id": t, "name": names.get(t, ""), "chargers": chargers.get(t, 0),
-             "blocks": using.get(t, 0)} for t in ids if chargers.get(t, 0) or using.get(t, 0)]  # fmt: skip
-    return {
-        "sited": sited, "rows": rows, "total_chargers": sum(chargers.values()),
-        "map": None if known is None or known.empty else figs.terminal_map_figure(known, chargers),
-    }  # fmt: skip
+             "blocks": using.get(t, 0)} for t in shown]  # fmt: skip
+    drawn = None if known is None or known.empty else figs.terminal_map_figure(known, chargers, using)
+    return {"sited": sited, "rows": rows, "total_chargers": sum(chargers.values()),
+            "map": drawn}  # fmt: skip
 
 
 def plan_view(plan: PlanResult, facts: InstanceFacts) -> dict[str, Any]:

@@ -107,7 +107,8 @@ def instance_facts(path: Path | None, plan_hash: str) -> InstanceFacts:
                              "(provenance.instance); report written from OUT alone", plan_hash)  # fmt: skip
     if not (path / "instance.toml").is_file():
         return InstanceFacts(path, STATUS_MISSING, f"instance {path} not found (no "
-                             "instance.toml); report written from OUT alone", plan_hash)  # fmt: skip
+                             "instance.toml); report written from OUT alone (--instance DIR "
+                             "names the folder)", plan_hash)  # fmt: skip
     found = instance_hash(path)
     if found != plan_hash:
         return InstanceFacts(path, STATUS_MISMATCH, f"instance {path} has changed since the "

@@ -84,19 +84,25 @@ def winter_figure(winter_cv: Sequence[Mapping[str, Any]], alpha: float) -> str:
     return png_data_uri(fig)
 
 
-def terminal_map_figure(terminals: pd.DataFrame, chargers: Mapping[str, int]) -> str:
-    """The terminals' coordinates (lon, lat), each marker's area proportional to its
-    chargers; terminals without a charger as small grey dots."""
+def terminal_map_figure(terminals: pd.DataFrame, chargers: Mapping[str, int],
+                        used: Mapping[str, int]) -> str:  # fmt: skip
+    """The terminals' coordinates (lon, lat), each marker's area proportional to its chargers:
+    filled where some block charges (labelled ``id (chargers)``), hollow where none does, a
+    small grey dot without a charger."""
     fig, ax = plt.subplots(figsize=(6.4, 5.0))
     lat = terminals["lat"].astype(float)
     lon = terminals["lon"].astype(float)
-    n = terminals["terminal_id"].astype(str).map(lambda t: int(chargers.get(t, 0)))
+    ids = terminals["terminal_id"].astype(str)
+    n = ids.map(lambda t: int(chargers.get(t, 0)))
+    busy = ids.map(lambda t: int(used.get(t, 0)) > 0) & (n > 0)
+    idle = (n > 0) & ~busy
     off = n == 0
     ax.scatter(lon[off], lat[off], s=12, color="0.6", label="no charger")
-    on = ~off
-    ax.scatter(lon[on], lat[on], s=120 * n[on], color="tab:orange", edgecolor="k", alpha=0.8,
-               label="chargers (area ~ count)")  # fmt: skip
-    for t, x, y, k in zip(terminals["terminal_id"][on], lon[on], lat[on], n[on], strict=True):
+    ax.scatter(lon[idle], lat[idle], s=120 * n[idle], facecolor="none", edgecolor="0.45",
+               label="charger, no block charges")  # fmt: skip
+    ax.scatter(lon[busy], lat[busy], s=120 * n[busy], color="tab:orange", edgecolor="k",
+               alpha=0.85, label="charger used by blocks (area ~ chargers)")  # fmt: skip
+    for t, x, y, k in zip(ids[busy], lon[busy], lat[busy], n[busy], strict=True):
         ax.annotate(f"{t} ({k})", (x, y), xytext=(5, 5), textcoords="offset points", fontsize=7)
     mid = float(lat.mean()) if len(lat) else 0.0
     ax.set_aspect(1.0 / max(math.cos(math.radians(mid)), 1e-6), adjustable="datalim")
