@@ -53,6 +53,7 @@ SCRIPTS = (
     Script("frontier", "bench_frontier.py", "results_frontier.json", (), ("--quick",)),
     Script("frontier_scale", "bench_frontier.py", "results_frontier_scale.json",
            ("--replicate", "6600"), None),
+    Script("winter_cv", "bench_winter_cv.py", "results_winter_cv.json", (), ("--quick",)),
     Script("policy", "bench_policy.py", "results_policy.json", (), ("--quick",)),
     Script("trip_draws", "bench_trip_draws.py", "results_trip_draws.json", (), ("--quick",)),
 )  # fmt: skip

@@ -1,7 +1,11 @@
 """Wall time of the full frontier (``wrbus frontier`` defaults) with out-of-sample menus.
 
-Runs ``wrbus_opt.optimise.api.frontier_instance(INSTANCE, out_dir=tmp)`` (10 alphas, default
-energy model and scenario settings) and records its wall time and the process's peak RSS. The
+Runs ``wrbus_opt.optimise.api.frontier_instance(INSTANCE, out_dir=tmp, winter_cv=False)``
+(10 alphas, default energy model and scenario settings) and records its wall time and the
+process's peak RSS. ``winter_cv=False``: these figures (and issue 14's baseline) were defined
+before the leave-one-winter-out check, which is on by default for a record of >= 3 winters
+(Durham and its replicas: 5) and scores every fold's days too; the frontier with the check is
+``bench_winter_cv.py``'s figure. The
 scoring tasks are run through a timing ``map_fn`` (the default in-process path inside: one
 thread per CPU; or ``--workers N``: a LocalCluster), so the time of the in-sample and
 out-of-sample scoring is reported too.
@@ -111,7 +115,8 @@ def run(instance: Path, alphas, args, out_dir: Path) -> list[dict]:
         timed = TimedMap(engine_map_fn(engine))
         t0 = time.perf_counter()
         table, plans, fixed = api.frontier_instance(instance, alphas, out_dir=out_dir,
-                                                    progress=False, map_fn=timed)  # fmt: skip
+                                                    progress=False, map_fn=timed,
+                                                    winter_cv=False)  # fmt: skip
         total_s = time.perf_counter() - t0
         own_mb, workers_mb = _peak_rss_mb(engine)
     written = sorted(os.listdir(out_dir))
@@ -122,7 +127,7 @@ def run(instance: Path, alphas, args, out_dir: Path) -> list[dict]:
     target_s, target_mb = (900.0, 8192.0) if args.replicate else (TARGET_S, None)
 
     # baseline: one re-simulation of a plan on the whole out-of-sample set
-    prep = api.prepare(instance, keep_energies=False)
+    prep = api.prepare(instance, keep_energies=False, winter_cv=False)
     plan = min((p for p in plans if p.choice is not None and p.alpha > 0), key=lambda p: p.alpha)
     spec = RiskSpec(plan.risk_measure, plan.alpha, plan.joint_k)
     t1 = time.perf_counter()
@@ -144,6 +149,7 @@ def run(instance: Path, alphas, args, out_dir: Path) -> list[dict]:
             "in_sample_scoring_s": in_s, "oos_scoring_s": oos_s,
             "scoring_tasks": {"in_sample": timed.tasks[seeds[0]], "oos": timed.tasks[seeds[-1]]},
             "plans_checked_oos": n_checked, "engine": engine.kind, "workers": args.workers,
+            "winter_cv": False,
             "blocks": len(prep.tt.block_ids), "legs": len(prep.tt.leg_block),
             "n_scenarios_oos": int(prep.oos.n_scenarios), "n_options": int(prep.menu.fail.shape[0]),
             "statuses": list(table["status"]),
