@@ -59,6 +59,11 @@ TABLE_FILES = {name: f"{name}.parquet" for name in TABLE_COLUMNS}
 REJECTED_FILE = "rejected_blocks.csv"
 HASH_EXCLUDED_DIRS = ("energyplus_out", "__pycache__")
 """Scratch folders inside an instance that are not part of its data (not hashed, not shipped)."""
+ENERGY_CACHE_DIRS = ("energyplus", "energy_model")
+"""Top-level folders holding the energy models' derived data (the EnergyPlus reference and the
+Sci-ML ensemble; :mod:`wrbus_opt.energy.ensure`). Shipped with the shipped instances but made on
+first use for a fresh one, so :func:`instance_hash` leaves them out: a plan solved before the cache
+existed replays after it is made. Plans record the caches' own hashes in their provenance."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,12 +104,15 @@ class Instance:
 
         Hours whose RH or wind the record lacks take the instance's typical-year EPW value of the
         same hour of the year (flagged ``<var>_from_template``; see
-        :func:`wrbus_opt.energy.model_weather.model_weather`). Without a template, the record as
-        it is.
+        :func:`wrbus_opt.energy.model_weather.model_weather`). Without a template, hours lacking
+        RH or wind take the record's own climatology (flagged ``<var>_from_climatology``;
+        :func:`wrbus_opt.energy.epw_pvlib.fill_from_climatology`), as the pvlib EPW does.
         """
         name = self.meta.get("epw_template")
         if not name or self.path is None:
-            return self.weather
+            from wrbus_opt.energy.epw_pvlib import fill_from_climatology
+
+            return fill_from_climatology(self.weather, self.timezone)
         from wrbus_opt.energy.model_weather import model_weather
 
         return model_weather(self.weather, Path(self.path) / str(name), self.timezone)
@@ -284,12 +292,18 @@ def replace_dir(stage: Path, folder: Path) -> None:
 
 
 def instance_hash(folder: str | Path) -> str:
-    """SHA-256 over every file of the instance (relative path and bytes), in sorted order."""
+    """SHA-256 over every data file of the instance (relative path and bytes), in sorted order.
+
+    Left out: hidden files and folders, the scratch folders :data:`HASH_EXCLUDED_DIRS` and the
+    energy caches :data:`ENERGY_CACHE_DIRS` at the top level (derived from the data hashed here).
+    """
     folder = Path(folder)
     digest = hashlib.sha256()
     for path in sorted(p for p in folder.rglob("*") if p.is_file()):
         rel = path.relative_to(folder)
         if any(part.startswith(".") or part in HASH_EXCLUDED_DIRS for part in rel.parts):
+            continue
+        if len(rel.parts) > 1 and rel.parts[0] in ENERGY_CACHE_DIRS:
             continue
         rel = rel.as_posix()
         digest.update(rel.encode())

@@ -31,9 +31,17 @@ def _instance_dir(inst: Any) -> Path:
     return Path(inst.path)
 
 
-def reference_service_hours(inst: Any) -> tuple[int, int] | None:
-    """Service hours (start, end) [h, local standard time] of the cached EnergyPlus run."""
-    run = _instance_dir(inst) / "energyplus" / "energyplus_run.json"
+def _reference_dir(inst: Any, cache: Any = None) -> Path:
+    from wrbus_opt.energy.ensure import energy_dirs
+
+    _instance_dir(inst)
+    return energy_dirs(inst, cache).reference
+
+
+def service_hours_of(reference_dir: str | Path) -> tuple[int, int] | None:
+    """Service hours (start, end) [h, local standard time] of the EnergyPlus run cached in
+    ``reference_dir``."""
+    run = Path(reference_dir) / "energyplus_run.json"
     if not run.is_file():
         return None
     spec = json.loads(run.read_text(encoding="utf-8")).get("spec", {})
@@ -42,42 +50,52 @@ def reference_service_hours(inst: Any) -> tuple[int, int] | None:
     return int(spec["service_start_hour"]), int(spec["service_end_hour"])
 
 
-def load_reference(inst: Any):
-    """The instance's cached EnergyPlus hourly reference (``wrbus energyplus run``)."""
+def reference_service_hours(inst: Any, cache: Any = None) -> tuple[int, int] | None:
+    """Service hours (start, end) [h, local standard time] of the cached EnergyPlus run."""
+    return service_hours_of(_reference_dir(inst, cache))
+
+
+def load_reference(inst: Any, cache: Any = None):
+    """The instance's cached EnergyPlus hourly reference (``wrbus energyplus run``; under
+    ``cache`` when given, :func:`~wrbus_opt.energy.ensure.energy_dirs`)."""
     from wrbus_opt.energy.energyplus import load_energyplus_reference
 
-    return load_energyplus_reference(_instance_dir(inst) / "energyplus")
+    return load_energyplus_reference(_reference_dir(inst, cache))
 
 
-def calibrated_gain(inst: Any) -> float:
+def calibrated_gain(inst: Any, cache: Any = None) -> float:
     """gamma* of eq. ``calibration`` on the reference's training support (T >= -2 degC)."""
     from wrbus_opt.energy.validate import ReferenceBackbone, protocol_splits
 
-    ref = load_reference(inst)
+    ref = load_reference(inst, cache)
     time_local = ref["time_local_standard"].to_numpy(dtype="datetime64[s]")
     temp = ref["outdoor_temp_c"].to_numpy(float)
-    backbone = ReferenceBackbone(inst.params, reference_service_hours(inst))
+    backbone = ReferenceBackbone(inst.params, reference_service_hours(inst, cache))
     f = np.asarray(backbone(temp, time_local), float)
     train = protocol_splits(temp, time_local).train
     return float(calibration_gain(f[train], ref["heating_kwh"].to_numpy(float)[train]))
 
 
-def load_energy_model(inst: Any, name: str = DEFAULT_MODEL) -> Any:
-    """The :class:`~wrbus_opt.energy.model.EnergyModel` called ``name`` for ``inst``."""
+def load_energy_model(inst: Any, name: str = DEFAULT_MODEL, cache: Any = None) -> Any:
+    """The :class:`~wrbus_opt.energy.model.EnergyModel` called ``name`` for ``inst`` (its
+    reference and ensemble read from ``cache`` when given; :func:`~wrbus_opt.energy.ensure.
+    ensure_model` makes them when missing)."""
     if name not in MODEL_NAMES:
         raise InputError("--model", None, f"unknown energy model {name!r}; expected {MODEL_NAMES}")
     if name == "physics":
         return PhysicsModel()
     if name == "physics_calibrated":
-        return PhysicsModel(gain=calibrated_gain(inst), name="physics_calibrated")
+        return PhysicsModel(gain=calibrated_gain(inst, cache), name="physics_calibrated")
+    from wrbus_opt.energy.ensure import energy_dirs
     from wrbus_opt.energy.sciml import load_sciml
 
-    folder = _instance_dir(inst) / ENERGY_MODEL_DIR
+    _instance_dir(inst)
+    folder = energy_dirs(inst, cache).sciml
     if not folder.is_dir():
         raise InputError(
             folder,
             None,
-            "no trained Sci-ML ensemble; run `wrbus energy validate DIR --out OUT --install` "
-            "(trains it and caches it here) or choose --model physics_calibrated",
+            "no trained Sci-ML ensemble; `wrbus solve`/`frontier`/`simulate`/`benchmark` train "
+            "it on first use, or run `wrbus energy validate DIR --out OUT --install`",
         )
     return load_sciml(folder)
