@@ -169,19 +169,17 @@ def cmd_gtfs_fetch(args: argparse.Namespace) -> int:
 
 
 def cmd_energyplus_run(args: argparse.Namespace) -> int:
-    from wrbus_opt.energy.energyplus import bus_cabin_spec_from_params, energyplus_reference
+    from wrbus_opt.energy.ensure import epw_source, run_reference
     from wrbus_opt.instance import load_instance
 
     inst = load_instance(args.dir)
-    template = _epw_template(inst)
     outdir = Path(args.dir) / "energyplus"
-    spec = bus_cabin_spec_from_params(inst.params)
-    result = energyplus_reference(inst.weather, template, outdir, spec=spec, year=args.year)
-    _gzip_in_place(outdir / "reference.epw")
+    result = run_reference(inst, outdir, year=args.year)
     hourly = result.hourly
     print(
         f"EnergyPlus {result.energyplus_version}: {len(hourly)} h in {result.elapsed_s:.1f} s, "
-        f"annual heating {hourly['heating_kwh'].sum():,.0f} kWh -> {outdir}"
+        f"annual heating {hourly['heating_kwh'].sum():,.0f} kWh -> {outdir} "
+        f"(weather: {epw_source(outdir)})"
     )
     return 0
 
@@ -193,34 +191,20 @@ SCIML_OUT_DIR = "sciml_model"
 def cmd_energy_validate(args: argparse.Namespace) -> int:
     """Validate every energy model; the ensemble goes to OUT, into the instance only with
     ``--install``."""
-    from wrbus_opt.energy.registry import (
-        ENERGY_MODEL_DIR,
-        load_reference,
-        reference_service_hours,
-    )
-    from wrbus_opt.energy.sciml import SciMLConfig
-    from wrbus_opt.energy.validate import validate_energy, weather_for_reference
+    from wrbus_opt.energy.ensure import replace_tree, energy_dirs, train_sciml
     from wrbus_opt.instance import load_instance
 
-    if args.max_epochs is not None and args.max_epochs < 1:
-        raise InputError("--max-epochs", None, f"expected a positive integer, got {args.max_epochs}")
-    config = SciMLConfig(**({} if args.max_epochs is None else {"max_epochs": args.max_epochs}))
     inst = load_instance(args.dir)
-    ref = load_reference(inst)
-    offset_h = _standard_offset_h(inst.timezone)
-    weather = weather_for_reference(inst.model_weather, ref["time_local_standard"], offset_h)
+    dirs = energy_dirs(inst)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    result = validate_energy(
-        ref, inst.params, out, seed=int(inst.params.seed), weather=weather,
-        service_hours=reference_service_hours(inst), config=config, model_dir=SCIML_OUT_DIR,
-    )  # fmt: skip
+    result = train_sciml(inst, dirs.reference, out, max_epochs=args.max_epochs,
+                         model_dir=SCIML_OUT_DIR)  # fmt: skip
     cols = ["model", "split", "rmse_kwh", "mae_kwh", "mape_pct", "n", "rmse_ci_low",
             "rmse_ci_high"]  # fmt: skip
     print(result.table[cols].round(3).to_string(index=False))
-    cache = Path(args.dir) / ENERGY_MODEL_DIR
+    cache = dirs.sciml
     if args.install:
-        _replace_tree(out / SCIML_OUT_DIR, cache)
+        replace_tree(out / SCIML_OUT_DIR, cache)
         where = f"installed as the instance's cached ensemble {cache}"
     else:
         where = f"{cache} left unchanged (--install replaces it)"
@@ -229,58 +213,26 @@ def cmd_energy_validate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _standard_offset_h(tz: str) -> float:
-    from wrbus_opt.data.weather import standard_offset
-
-    return standard_offset(tz).total_seconds() / 3600.0
-
-
-def _replace_tree(src: Path, dst: Path) -> None:
-    """Copy folder ``src`` to ``dst`` atomically (staged beside it, then renamed)."""
-    import shutil
-    import tempfile
-
-    from wrbus_opt.instance import replace_dir
-
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", dir=dst.parent))
-    shutil.rmtree(stage)
-    shutil.copytree(src, stage)
-    replace_dir(stage, dst)
-
-
-def _gzip_in_place(path: Path) -> Path:
-    """Replace ``path`` by ``path.gz`` (atomically; deterministic bytes)."""
-    import gzip
-
-    from wrbus_opt.io import write_bytes_atomic
-
-    target = write_bytes_atomic(
-        path.with_name(path.name + ".gz"), gzip.compress(path.read_bytes(), 9, mtime=0)
-    )
-    path.unlink()
-    return target
-
-
-def _epw_template(inst) -> Path:
-    name = inst.meta.get("epw_template")
-    if not name:
-        raise InputError(
-            inst.path / "instance.toml",
-            "instance.epw_template",
-            "missing (built without a typical-year EPW); rebuild the instance with "
-            "`wrbus instance build ... --epw-template EPW`",
-        )
-    return Path(inst.path) / str(name)
-
-
 # --- simulation ----------------------------------------------------------------------------
 
 
-def _model(inst, name: str):
-    from wrbus_opt.energy.registry import load_energy_model
+def _model(inst, name: str, args: argparse.Namespace):
+    """The energy model ``name``, its EnergyPlus reference and Sci-ML ensemble made (and cached)
+    first when missing."""
+    from wrbus_opt.energy.ensure import ensure_model
 
-    return load_energy_model(inst, name)
+    return ensure_model(inst, name, args.cache, max_epochs=args.max_epochs)
+
+
+def _plan_model(args: argparse.Namespace):
+    """The energy model a plan was checked with (``--model`` when given), made when missing."""
+    from wrbus_opt.instance import load_instance
+    from wrbus_opt.plan_schema import read_plan
+
+    plan = read_plan(args.plan)
+    rec = plan.out_of_sample or plan.in_sample
+    name = args.model or (rec.energy_model if rec is not None else None)
+    return args.model if name is None else _model(load_instance(args.dir), name, args)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -307,7 +259,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         buffer=args.buffer,
         opportunity_charging=args.opportunity_charging,
         plan=args.plan,
-        model=_model(inst, args.model or DEFAULT_MODEL),
+        model=_model(inst, args.model or DEFAULT_MODEL, args),
         seed=args.seed,
     )
     fleet = res.fleet
@@ -323,10 +275,10 @@ def _simulate_plan_check(args: argparse.Namespace) -> int:
         if args.draws is not None or args.seed is not None:
             raise InputError("--replay-oos", None, "replays the plan's own draws and seed; drop "
                              "--draws/--seed (or use --forecast-error for fresh draws)")  # fmt: skip
-        fleet = replay_out_of_sample(args.dir, args.plan, args.out, model=args.model)
+        fleet = replay_out_of_sample(args.dir, args.plan, args.out, model=_plan_model(args))
     else:
         fleet = simulate_forecast_error(args.dir, args.plan, args.out, draws=args.draws,
-                                        seed=args.seed, model=args.model)  # fmt: skip
+                                        seed=args.seed, model=_plan_model(args))  # fmt: skip
     keys = ("mode", "n_scenarios", "failure_probability", "failure_ci_low", "failure_ci_high",
             "risk_measure", "alpha", "risk_value", "risk_ci_high", "meets_target",
             "plan_out_of_sample_failure", "plan_out_of_sample_ci_high", "plan_meets_target",
@@ -342,7 +294,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
     inst = load_instance(args.dir)
     tables = run_benchmark(
-        inst, _model(inst, args.model), Path(args.out), draws=args.draws, seed=args.seed
+        inst, _model(inst, args.model, args), Path(args.out), draws=args.draws, seed=args.seed
     )
     print(tables["policies"].to_string(index=False))
     print(f"wrote {args.out}/policies.csv, ablation.csv, envelope.csv, figures, summary.md")
@@ -356,6 +308,13 @@ def _add_model_arg(p: argparse.ArgumentParser, default: str | None = "") -> None
         default = DEFAULT_MODEL
     note = f"default {DEFAULT_MODEL}" if default else f"default {DEFAULT_MODEL}, or the plan's"
     p.add_argument("--model", choices=MODEL_NAMES, default=default, help=f"energy model ({note})")
+    p.add_argument("--cache", type=_dir, metavar="DIR",
+                   help="where the EnergyPlus reference and Sci-ML ensemble are cached, made on "
+                        "first use (default: in the instance, energyplus/ and energy_model/; "
+                        "with DIR: DIR/NAME-HASH/, keyed by the instance's data hash)")  # fmt: skip
+    p.add_argument("--max-epochs", type=int, metavar="N",
+                   help="when the Sci-ML ensemble has to be trained: epoch cap per member (a "
+                        "quick, rougher model; default: the full training)")  # fmt: skip
 
 
 # --- optimisation --------------------------------------------------------------------------
@@ -410,12 +369,14 @@ def _engine(args: argparse.Namespace):
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
+    from wrbus_opt.instance import load_instance
     from wrbus_opt.optimise.api import prepare, solve_prepared
     from wrbus_opt.optimise.scoring import engine_map_fn
 
+    model = _model(load_instance(args.dir), args.model, args)
     with _engine(args) as engine:  # open until the out-of-sample scoring is done
         prep = prepare(
-            args.dir, args.model, site_chargers=args.site_chargers, map_fn=engine_map_fn(engine),
+            args.dir, model, cache=args.cache, site_chargers=args.site_chargers, map_fn=engine_map_fn(engine),
             keep_energies=args.formulation == "extensive", selection=args.days,
             winter_cv=False if args.no_winter_cv or args.design_return_years else None,
             design_return_years=args.design_return_years,
@@ -466,13 +427,16 @@ def _say_winter_cv(prep) -> None:
 
 
 def cmd_frontier(args: argparse.Namespace) -> int:
+    from wrbus_opt.instance import load_instance
     from wrbus_opt.optimise.api import DEFAULT_ALPHAS, frontier_instance
     from wrbus_opt.optimise.scoring import engine_map_fn
 
+    model = _model(load_instance(args.dir), args.model, args)
     with _engine(args) as engine:
         table, _, fixed = frontier_instance(
             args.dir, args.alphas or DEFAULT_ALPHAS, args.risk, args.k, args.formulation,
-            args.site_chargers, _profile(args.solver), out_dir=args.out, model=args.model,
+            args.site_chargers, _profile(args.solver), out_dir=args.out, model=model,
+            cache=args.cache,
             map_fn=engine_map_fn(engine), selection=args.days,
             winter_cv=False if args.no_winter_cv or args.design_return_years else None,
             robust=args.robust == "winters", design_return_years=args.design_return_years,

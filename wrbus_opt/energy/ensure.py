@@ -68,7 +68,7 @@ def energy_dirs(inst: Any, cache: str | Path | None = None) -> EnergyDirs:
     return EnergyDirs(root, root / REFERENCE_DIR, root / MODEL_DIR)
 
 
-def _replace_tree(src: Path, dst: Path) -> None:
+def replace_tree(src: Path, dst: Path) -> None:
     """Copy folder ``src`` to ``dst`` atomically (staged beside it, then renamed)."""
     from wrbus_opt.instance import replace_dir
 
@@ -160,7 +160,7 @@ def ensure_reference(inst: Any, cache: str | Path | None = None,
     try:
         result = run_reference(inst, stage)
         shutil.rmtree(stage / "energyplus_out", ignore_errors=True)
-        _replace_tree(stage, dirs.reference)
+        replace_tree(stage, dirs.reference)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     print(f"  EnergyPlus {result.energyplus_version}: {len(result.hourly)} h in "
@@ -219,9 +219,9 @@ def ensure_sciml(inst: Any, cache: str | Path | None = None, max_epochs: int | N
     stage = Path(tempfile.mkdtemp(prefix=".validation.", dir=_mkdir(dirs.sciml.parent)))
     try:
         train_sciml(inst, reference, stage, max_epochs=max_epochs)
-        _replace_tree(stage / "sciml_model", dirs.sciml)
+        replace_tree(stage / "sciml_model", dirs.sciml)
         shutil.rmtree(stage / "sciml_model")
-        _replace_tree(stage, dirs.root / VALIDATION_DIR)
+        replace_tree(stage, dirs.root / VALIDATION_DIR)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return dirs.sciml

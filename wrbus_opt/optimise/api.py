@@ -194,6 +194,7 @@ def frontier_instance(
     winter_cv: bool | None = None,
     robust: bool = False,
     design_return_years: float | None = None,
+    cache: str | Path | None = None,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas`` on ``folder``: every point solved (warm-started) and checked out of
     sample (and, with ``winter_cv``, each fold swept the same way and checked on its held-out
@@ -208,7 +209,8 @@ def frontier_instance(
 
     prep = prepare(folder, model, None, site_chargers, map_fn=map_fn,
                    keep_energies=formulation == "extensive", selection=selection,
-                   winter_cv=winter_cv, design_return_years=design_return_years)  # fmt: skip
+                   winter_cv=winter_cv, design_return_years=design_return_years,
+                   cache=cache)  # fmt: skip
     if prep.oos is not None:
         prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)

@@ -198,6 +198,7 @@ def prepare(
     selection: DaySelection | str | None = None,
     winter_cv: bool | None = False,
     design_return_years: float | None = None,
+    cache: str | Path | None = None,
 ) -> Prepared:
     """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel.
 
@@ -213,9 +214,13 @@ def prepare(
     day's minimum reaches the N-year return level of the winter minimum
     (:mod:`wrbus_opt.data.design`); the winter check is then off (its folds would refit the
     return level; a design plan is checked on fresh draws of its design days).
+    ``cache``: where the energy caches are (:func:`~wrbus_opt.energy.ensure.energy_dirs`); a
+    model given by name is made there first when missing (:func:`~wrbus_opt.energy.ensure.
+    ensure_model`). The provenance records the EPW source and the caches' hashes.
     """
+    from wrbus_opt.energy.ensure import energy_provenance, ensure_model
     from wrbus_opt.energy.legs import day_weather
-    from wrbus_opt.energy.registry import load_energy_model
+    from wrbus_opt.energy.registry import DEFAULT_MODEL
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import instance_hash, load_instance
     from wrbus_opt.optimise.options import check_extensive_size, menu_layout, scoring_tasks
@@ -225,10 +230,8 @@ def prepare(
     folder = Path(folder)
     inst = load_instance(folder)
     params = inst.params
-    if model is None:
-        model = load_energy_model(inst)
-    elif isinstance(model, str):
-        model = load_energy_model(inst, model)
+    if model is None or isinstance(model, str):
+        model = ensure_model(inst, model or DEFAULT_MODEL, cache)
     if design_return_years is not None:
         if winter_cv:
             raise InputError("--design-return-years", None, "the winter check does not apply "
@@ -269,6 +272,7 @@ def prepare(
     prov = {
         "instance": str(folder), "instance_hash": instance_hash(folder),
         "energy_model": model_name(model),
+        **energy_provenance(inst, model_name(model), cache),
         "seed": seed, "oos_seed": seed + 1, "days": [d.isoformat() for d in days],
         "days_selection": days_text,
         "draws_per_day": draws, "oos_draws_per_day": oos_draws, "scenario_draws": "trip-level",
