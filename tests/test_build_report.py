@@ -275,19 +275,26 @@ def test_missing_energyplus_reference_names_the_command(tmp_path, capsys):
     assert "energyplus_reference" not in err
 
 
-def test_missing_epw_template_names_the_command(tmp_path, capsys):
+def test_energyplus_run_without_template_needs_a_full_year(tmp_path, capsys):
+    # no epw_template: the EPW is made with pvlib from the record, which needs one full year
     folder = write_tiny_instance(tmp_path / "tiny")
     code, _, err = run(["energyplus", "run", folder], capsys)
     assert code == 2 and err.count("\n") == 1, err
-    assert "`wrbus instance build ... --epw-template EPW`" in err
+    assert "no calendar year" in err and "temp_c 5.5%" in err
+    assert not (folder / "energyplus" / "heating_hourly.csv.gz").exists()
 
 
-def test_missing_sciml_ensemble_names_the_command(tmp_path, capsys):
+def test_missing_sciml_ensemble_is_made_or_says_why_not(tmp_path, capsys):
+    # the solve tries to make the ensemble (one line), and the tiny record's lack of a full
+    # year is the one-line error
     folder = write_tiny_instance(tmp_path / "tiny")
     code, _, err = run(["solve", folder, "--alpha", "0.2", "--model", "sciml", "--out",
                         tmp_path / "o"], capsys)  # fmt: skip
-    assert code == 2 and err.count("\n") == 1, err
-    assert "`wrbus energy validate" in err
+    lines = err.splitlines()
+    assert code == 2 and len(lines) == 2, err
+    assert lines[0].startswith(f"wrbus: no Sci-ML ensemble for {folder}: running EnergyPlus")
+    assert lines[1].startswith("wrbus: error:") and "no calendar year" in lines[1]
+    assert not (folder / "energy_model" / "sciml").exists()
 
 
 _STEP = re.compile(r"\b(?:run|rerun|call|rebuild|train|retrain)\s+`?([a-z]+_[a-z_]+)\b")

@@ -138,15 +138,19 @@ def fill_from_climatology(weather: pd.DataFrame, tz: str) -> pd.DataFrame:
 def clear_sky(site: Site, year: int) -> pd.DataFrame:
     """Hourly clear-sky irradiance [W/m2] of the 8,760 EPW rows of ``year`` (hour-ending rows,
     evaluated at the middle of the hour): ``ghi, dni, dhi, etr_h, etr_dni, zenith``."""
+    import warnings
+
     import pvlib
 
     mid = epw_instants_lst(year) - pd.Timedelta(minutes=30)
     times = (pd.DatetimeIndex(mid) - pd.Timedelta(hours=site.utc_offset_h)).tz_localize("UTC")
     loc = pvlib.location.Location(site.latitude_deg, site.longitude_deg, tz="UTC",
                                   altitude=site.elevation_m)  # fmt: skip
-    sky = loc.get_clearsky(times, model=CLEARSKY_MODEL)
-    zenith = loc.get_solarposition(times)["apparent_zenith"].to_numpy(float)
-    etr_dni = np.asarray(pvlib.irradiance.get_extra_radiation(times), float)
+    with warnings.catch_warnings():  # pvlib 0.16 still reads DatetimeIndex.dayofyear
+        warnings.filterwarnings("ignore", message=".*dayofyear is deprecated")
+        sky = loc.get_clearsky(times, model=CLEARSKY_MODEL)
+        zenith = loc.get_solarposition(times)["apparent_zenith"].to_numpy(float)
+        etr_dni = np.asarray(pvlib.irradiance.get_extra_radiation(times), float)
     etr_h = np.clip(etr_dni * np.cos(np.radians(zenith)), 0.0, None)
     frame = pd.DataFrame({c: np.clip(sky[c].to_numpy(float), 0.0, None) for c in ("ghi", "dni", "dhi")})
     frame["etr_h"], frame["etr_dni"], frame["zenith"] = etr_h, etr_dni, zenith
