@@ -144,7 +144,9 @@ def test_fresh_instance_solves_in_one_command(tmp_path, capsys):
                     f"(once; cached in {folder / 'energy_model'})"], err  # fmt: skip
     assert (folder / "energyplus" / "heating_hourly.csv.gz").is_file()
     assert (folder / "energy_model" / "sciml" / "sciml.json").is_file()
-    val = json.loads((folder / "energy_model" / "validation" / "energy_validation.json").read_text())
+    val = json.loads(
+        (folder / "energy_model" / "validation" / "energy_validation.json").read_text()
+    )
     assert val["epw_source"].startswith(EPW_SOURCE_PVLIB)
     assert instance_hash(folder) == h  # the cache does not change the instance's hash
     plan = json.loads((out1 / "plan.json").read_text())

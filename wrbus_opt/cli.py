@@ -191,7 +191,7 @@ SCIML_OUT_DIR = "sciml_model"
 def cmd_energy_validate(args: argparse.Namespace) -> int:
     """Validate every energy model; the ensemble goes to OUT, into the instance only with
     ``--install``."""
-    from wrbus_opt.energy.ensure import replace_tree, energy_dirs, train_sciml
+    from wrbus_opt.energy.ensure import energy_dirs, replace_tree, train_sciml
     from wrbus_opt.instance import load_instance
 
     inst = load_instance(args.dir)
@@ -376,8 +376,9 @@ def cmd_solve(args: argparse.Namespace) -> int:
     model = _model(load_instance(args.dir), args.model, args)
     with _engine(args) as engine:  # open until the out-of-sample scoring is done
         prep = prepare(
-            args.dir, model, cache=args.cache, site_chargers=args.site_chargers, map_fn=engine_map_fn(engine),
-            keep_energies=args.formulation == "extensive", selection=args.days,
+            args.dir, model, cache=args.cache, site_chargers=args.site_chargers,
+            map_fn=engine_map_fn(engine), keep_energies=args.formulation == "extensive",
+            selection=args.days,
             winter_cv=False if args.no_winter_cv or args.design_return_years else None,
             design_return_years=args.design_return_years,
         )

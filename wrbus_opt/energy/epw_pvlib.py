@@ -54,7 +54,9 @@ from wrbus_opt.energy.energyplus_epw import (
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_text_atomic
 
-EPW_SOURCE_PVLIB = "pvlib clear-sky (Ineichen, Linke turbidity climatology) from the instance record"
+EPW_SOURCE_PVLIB = (
+    "pvlib clear-sky (Ineichen, Linke turbidity climatology) from the instance record"
+)
 """The ``epw_source`` recorded when the EPW came from :func:`write_pvlib_template`."""
 CLEARSKY_MODEL = "ineichen"
 ELEVATION_M = 0.0
@@ -152,7 +154,9 @@ def clear_sky(site: Site, year: int) -> pd.DataFrame:
         zenith = loc.get_solarposition(times)["apparent_zenith"].to_numpy(float)
         etr_dni = np.asarray(pvlib.irradiance.get_extra_radiation(times), float)
     etr_h = np.clip(etr_dni * np.cos(np.radians(zenith)), 0.0, None)
-    frame = pd.DataFrame({c: np.clip(sky[c].to_numpy(float), 0.0, None) for c in ("ghi", "dni", "dhi")})
+    frame = pd.DataFrame(
+        {c: np.clip(sky[c].to_numpy(float), 0.0, None) for c in ("ghi", "dni", "dhi")}
+    )
     frame["etr_h"], frame["etr_dni"], frame["zenith"] = etr_h, etr_dni, zenith
     frame.index = epw_instants_lst(year)
     return frame
@@ -213,4 +217,6 @@ def pvlib_epw_text(weather: pd.DataFrame, year: int, site: Site, name: str) -> s
 def write_pvlib_template(path: Path, weather: pd.DataFrame, year: int, site: Site,
                          name: str = "wrbus") -> Path:  # fmt: skip
     """Write the EPW template of ``year`` at ``path`` (atomically) and return the path."""
-    return write_text_atomic(Path(path), pvlib_epw_text(weather, year, site, name.replace(",", " ")))
+    return write_text_atomic(
+        Path(path), pvlib_epw_text(weather, year, site, name.replace(",", " "))
+    )
