@@ -132,6 +132,14 @@ def test_durham_default_sciml_plan_replays_exactly(tmp_path, capsys):
     assert fleet["failure_probability"] == plan["out_of_sample_failure"]
     assert fleet["meets_target"] == plan["meets_target"]
     assert plan["meets_target"] == (plan["out_of_sample_ci_high"] <= plan["alpha"])
+    # the instance hash leaves the energy caches out; the plan's own hashes of them guard them
+    assert len(plan["provenance"]["sciml_sha256"]) == 64
+    doc = json.loads((tmp_path / "p" / "plan.json").read_text())
+    doc["provenance"]["sciml_sha256"] = "0" * 64
+    (tmp_path / "other.json").write_text(json.dumps(doc))
+    code, _, err = run(["simulate", DURHAM, "--plan", tmp_path / "other.json", "--replay-oos",
+                        "--out", tmp_path / "x"], capsys)  # fmt: skip
+    assert code == 2 and "provenance.sciml_sha256" in err and "Sci-ML ensemble" in err
 
 
 def test_plan_file_carries_the_schema(kingston_plans):

@@ -275,10 +275,11 @@ def _simulate_plan_check(args: argparse.Namespace) -> int:
         if args.draws is not None or args.seed is not None:
             raise InputError("--replay-oos", None, "replays the plan's own draws and seed; drop "
                              "--draws/--seed (or use --forecast-error for fresh draws)")  # fmt: skip
-        fleet = replay_out_of_sample(args.dir, args.plan, args.out, model=_plan_model(args))
+        fleet = replay_out_of_sample(args.dir, args.plan, args.out, model=_plan_model(args),
+                                     cache=args.cache)
     else:
         fleet = simulate_forecast_error(args.dir, args.plan, args.out, draws=args.draws,
-                                        seed=args.seed, model=_plan_model(args))  # fmt: skip
+                                        seed=args.seed, model=_plan_model(args), cache=args.cache)  # fmt: skip
     keys = ("mode", "n_scenarios", "failure_probability", "failure_ci_low", "failure_ci_high",
             "risk_measure", "alpha", "risk_value", "risk_ci_high", "meets_target",
             "plan_out_of_sample_failure", "plan_out_of_sample_ci_high", "plan_meets_target",

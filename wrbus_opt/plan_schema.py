@@ -178,6 +178,7 @@ class PlanRecord:
     out_of_sample_failure: float | None
     out_of_sample_ci_high: float | None
     meets_target: bool | None
+    provenance: dict[str, Any] | None = None
 
 
 # --- writing --------------------------------------------------------------------------------
@@ -388,7 +389,23 @@ def read_plan(path: str | Path) -> PlanRecord:
         out_of_sample_failure=r.number(doc, "out_of_sample_failure", "", 0.0, 1.0, True),
         out_of_sample_ci_high=r.number(doc, "out_of_sample_ci_high", "", 0.0, 1.0, True),
         meets_target=meets,
+        provenance=doc.get("provenance") if isinstance(doc.get("provenance"), dict) else None,
     )  # fmt: skip
+
+
+ENERGY_HASH_KEYS = {"reference_sha256": "EnergyPlus reference", "sciml_sha256": "Sci-ML ensemble"}
+"""Provenance hashes of the energy data a plan was checked with (the instance hash leaves the
+energy caches out: :data:`wrbus_opt.instance.ENERGY_CACHE_DIRS`)."""
+
+
+def check_plan_energy(plan: PlanRecord, current: dict[str, Any]) -> None:
+    """Refuse ``plan`` when the energy data it was checked with (its provenance hashes) differ
+    from ``current`` (:func:`wrbus_opt.energy.ensure.energy_provenance` of the same model)."""
+    recorded = plan.provenance or {}
+    for key, what in ENERGY_HASH_KEYS.items():
+        if key in recorded and recorded[key] != current.get(key):
+            raise InputError(plan.path, f"provenance.{key}", f"the plan was checked with another "
+                             f"{what} than this instance now holds; re-run `wrbus solve`")  # fmt: skip
 
 
 def check_plan_instance(

@@ -29,7 +29,7 @@ from scipy.stats import norm
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
-from wrbus_opt.plan_schema import PlanRecord, ScenarioRecord, read_plan
+from wrbus_opt.plan_schema import PlanRecord, ScenarioRecord, check_plan_energy, read_plan
 from wrbus_opt.simulate.bounds import (
     DEFAULT_LEVEL,
     MeasureBound,
@@ -86,10 +86,14 @@ def _scenarios(ctx: PlanContext, flag: str) -> ScenarioRecord:
     return rec
 
 
-def plan_model(ctx: PlanContext, rec: ScenarioRecord, model: Any = None) -> Any:
-    """The plan's energy model (``rec.energy_model``); an explicit ``model`` must match it."""
+def plan_model(ctx: PlanContext, rec: ScenarioRecord, model: Any = None,
+               cache: str | Path | None = None) -> Any:  # fmt: skip
+    """The plan's energy model (``rec.energy_model``); an explicit ``model`` must match it, and
+    the energy data it reads must be those the plan was checked with."""
+    from wrbus_opt.energy.ensure import energy_provenance
     from wrbus_opt.energy.registry import load_energy_model
 
+    check_plan_energy(ctx.plan, energy_provenance(ctx.inst, rec.energy_model, cache))
     if model is not None:
         name = model if isinstance(model, str) else getattr(model, "name", None)
         if name != rec.energy_model:
@@ -98,7 +102,7 @@ def plan_model(ctx: PlanContext, rec: ScenarioRecord, model: Any = None) -> Any:
                              f"{rec.energy_model}")  # fmt: skip
         if not isinstance(model, str):
             return model
-    return load_energy_model(ctx.inst, rec.energy_model)
+    return load_energy_model(ctx.inst, rec.energy_model, cache)
 
 
 def _weather(inst: Any, days: tuple[date, ...],
@@ -171,7 +175,7 @@ def _plan_fields(ctx: PlanContext) -> dict[str, Any]:
 
 def replay_out_of_sample(
     folder: str | Path, plan_json: str | Path, out: str | Path, model: Any = None,
-    map_fn: Any = None,
+    map_fn: Any = None, cache: str | Path | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Replay the plan on its own out-of-sample scenarios; write and return ``fleet``.
 
@@ -182,7 +186,7 @@ def replay_out_of_sample(
 
     ctx = load_plan_context(folder, plan_json)
     rec = _scenarios(ctx, "--replay-oos")
-    mdl = plan_model(ctx, rec, model)
+    mdl = plan_model(ctx, rec, model, cache)
     spec = rec.to_spec()
     bp = ctx.block_plan
     charge = block_plan_charge(ctx.tt, ctx.inst.params, bp).charge_kwh
@@ -208,7 +212,7 @@ def replay_out_of_sample(
 
 def simulate_forecast_error(
     folder: str | Path, plan_json: str | Path, out: str | Path, draws: int | None = None,
-    seed: int | None = None, model: Any = None,
+    seed: int | None = None, model: Any = None, cache: str | Path | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """The plan at leg level on the optimiser's scenario distribution (the plan's
     out-of-sample days, forecast error on, fresh seed); write and return ``fleet``.
@@ -221,7 +225,7 @@ def simulate_forecast_error(
 
     ctx = load_plan_context(folder, plan_json)
     rec = _scenarios(ctx, "--forecast-error")
-    mdl = plan_model(ctx, rec, model)
+    mdl = plan_model(ctx, rec, model, cache)
     n_draws = int(rec.draws_per_day if draws is None else draws)
     fresh = int(rec.seed + FRESH_SEED_OFFSET if seed is None else seed)
     spec = dataclasses.replace(rec.to_spec(), draws_per_day=n_draws, seed=fresh, realised=False)
