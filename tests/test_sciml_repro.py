@@ -217,10 +217,10 @@ def test_shipped_sciml_reproduces_its_recorded_member_fit(shipped):
     time_local = ref["time_local_standard"].to_numpy(dtype="datetime64[s]")
     temp = ref["outdoor_temp_c"].to_numpy(float)
     y = ref["heating_kwh"].to_numpy(float)
-    from wrbus_opt.cli import _standard_offset_h
+    from wrbus_opt.data.weather import standard_offset
     from wrbus_opt.energy.validate import weather_for_reference
 
-    offset = _standard_offset_h(shipped.timezone)
+    offset = standard_offset(shipped.timezone).total_seconds() / 3600.0
     weather = weather_for_reference(shipped.model_weather, ref["time_local_standard"], offset)
     val = protocol_splits(temp, time_local).val
     f = ReferenceBackbone(shipped.params, reference_service_hours(shipped))(temp, time_local)
