@@ -188,7 +188,8 @@ def _finite_or_none(v: Any) -> Any:
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
-def _jsonable(v: Any) -> Any:
+def jsonable(v: Any) -> Any:
+    """JSON ``default`` of the tool's outputs: numpy scalars and arrays, dates, else ``str``."""
     if isinstance(v, np.generic):
         return v.item()
     if isinstance(v, np.ndarray):
@@ -214,7 +215,7 @@ def plan_document(fields: Mapping[str, Any], instance_hash: str | None,
 
 def plan_json_text(doc: Mapping[str, Any]) -> str:
     """``plan.json`` text of a :func:`plan_document` (indented, one trailing newline)."""
-    return json.dumps(doc, indent=2, default=_jsonable) + "\n"
+    return json.dumps(doc, indent=2, default=jsonable) + "\n"
 
 
 def block_terminals_text(terminal_ids: Sequence[str]) -> str:

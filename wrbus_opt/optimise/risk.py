@@ -121,15 +121,21 @@ def add_risk_target(
             rule=lambda _m, b: _le(_m, sum(p[s] * f(b, s) for s in range(n_scen)), rhs),
         )
     else:
-        n_can = {s: sum(1 for b in range(n_blocks) if not _is_zero(f(b, s))) for s in range(n_scen)}
-        big_m = {s: n_can[s] - spec.k for s in range(n_scen)}
-        m.S_joint = pyo.Set(initialize=[s for s in range(n_scen) if big_m[s] > 0])
-        m.y = pyo.Var(m.S_joint, domain=pyo.Binary)
-        m.joint_excess = pyo.Constraint(
-            m.S_joint,
-            rule=lambda _m, s: sum(f(b, s) for b in range(n_blocks)) - spec.k <= big_m[s] * _m.y[s],
-        )
+        _add_joint_excess(m, f, n_blocks, n_scen, spec.k)
         m.joint_target = pyo.Constraint(expr=_le(m, sum(p[s] * m.y[s] for s in m.S_joint), rhs))
+
+
+def _add_joint_excess(m: pyo.ConcreteModel, f: Any, n_blocks: int, n_scen: int, k: int) -> None:
+    """``y[s]`` and ``joint_excess[s]``: ``sum_b f[b,s] - k <= M_s y[s]``, ``M_s = n_s - k``
+    (scenarios that cannot exceed ``k`` get no ``y``)."""
+    n_can = {s: sum(1 for b in range(n_blocks) if not _is_zero(f(b, s))) for s in range(n_scen)}
+    big_m = {s: n_can[s] - k for s in range(n_scen)}
+    m.S_joint = pyo.Set(initialize=[s for s in range(n_scen) if big_m[s] > 0])
+    m.y = pyo.Var(m.S_joint, domain=pyo.Binary)
+    m.joint_excess = pyo.Constraint(
+        m.S_joint,
+        rule=lambda _m, s: sum(f(b, s) for b in range(n_blocks)) - k <= big_m[s] * _m.y[s],
+    )
 
 
 def _add_group_rows(m: pyo.ConcreteModel, f: Any, groups: np.ndarray, n_blocks: int,
@@ -147,14 +153,7 @@ def _add_group_rows(m: pyo.ConcreteModel, f: Any, groups: np.ndarray, n_blocks: 
         m.risk_per_block_group = pyo.Constraint(m.GROUPS, range(n_blocks), rule=lambda _m, g,
             b: _le(_m, sum(groups[g, s] * f(b, s) for s in support[g]), rhs))  # fmt: skip
     else:
-        n_can = {s: sum(1 for b in range(n_blocks) if not _is_zero(f(b, s))) for s in range(n_scen)}
-        big_m = {s: n_can[s] - spec.k for s in range(n_scen)}
-        m.S_joint = pyo.Set(initialize=[s for s in range(n_scen) if big_m[s] > 0])
-        m.y = pyo.Var(m.S_joint, domain=pyo.Binary)
-        m.joint_excess = pyo.Constraint(
-            m.S_joint,
-            rule=lambda _m, s: sum(f(b, s) for b in range(n_blocks)) - spec.k <= big_m[s] * _m.y[s],
-        )
+        _add_joint_excess(m, f, n_blocks, n_scen, spec.k)
         m.joint_target_group = pyo.Constraint(m.GROUPS, rule=lambda _m, g: _le(_m, sum(
             groups[g, s] * _m.y[s] for s in _m.S_joint if groups[g, s] > 0), rhs))  # fmt: skip
 
@@ -216,9 +215,7 @@ def add_option_risk_target(
         )  # fmt: skip
         m.risk_fleet_mean = pyo.Constraint(expr=lhs <= rhs)
         return
-    by_block: list[list[int]] = [[] for _ in range(n_blocks)]
-    for o, b in enumerate(blocks):
-        by_block[int(b)].append(o)
+    by_block = _options_by_block(blocks, n_blocks)
 
     def row(_m: pyo.ConcreteModel, b: int) -> Any:
         opts = by_block[b]
@@ -234,9 +231,7 @@ def _add_option_group_rows(m: pyo.ConcreteModel, x: Any, blocks: np.ndarray, pro
     from pyomo.core.expr.numeric_expr import LinearExpression
 
     m.GROUPS = pyo.RangeSet(0, prob.shape[0] - 1)
-    by_block: list[list[int]] = [[] for _ in range(n_blocks)]
-    for o, b in enumerate(blocks):
-        by_block[int(b)].append(o)
+    by_block = _options_by_block(blocks, n_blocks)
     if spec.measure == "fleet-mean":
         m.risk_fleet_mean_group = pyo.Constraint(m.GROUPS, rule=lambda _m, g: LinearExpression(
             constant=0.0, linear_coefs=list(prob[g] / n_blocks),
@@ -245,6 +240,14 @@ def _add_option_group_rows(m: pyo.ConcreteModel, x: Any, blocks: np.ndarray, pro
     m.risk_per_block_group = pyo.Constraint(m.GROUPS, range(n_blocks), rule=lambda _m, g, b: (
         LinearExpression(constant=0.0, linear_coefs=[float(prob[g, o]) for o in by_block[b]],
                          linear_vars=[x[b, o] for o in by_block[b]]) <= rhs))  # fmt: skip
+
+
+def _options_by_block(blocks: np.ndarray, n_blocks: int) -> list[list[int]]:
+    """Option indices of each block, in option order."""
+    out: list[list[int]] = [[] for _ in range(n_blocks)]
+    for o, b in enumerate(blocks):
+        out[int(b)].append(o)
+    return out
 
 
 def _is_zero(v: Any) -> bool:

@@ -130,16 +130,17 @@ def observed_winter_checks(prep: Any, plan: Plan, spec: RiskSpec) -> tuple[list[
     days come from the coldest observed days of the whole record)."""
     if plan.choice is None:
         return [], []
+    from wrbus_opt.plan_schema import scenario_record
+
+    in_sample = prep.scenario_records()["in_sample"]
     plans, checks = [], []
     for fold in prep.observed_folds:
         r = oos_bound(prep.observed_oos.failed(plan.choice, fold.test_days), spec)
         checks.append(FoldCheck(fold.winter, fold.test_days, (), plan.status, r.failure,
                                 r.ci_high, r.meets_target, float(plan.objective_usd_per_day)))  # fmt: skip
-        records = prep.scenario_records()
         oos_spec = dataclasses.replace(prep.observed_oos.spec, days=fold.test_days)
-        from wrbus_opt.plan_schema import scenario_record
-
-        records["out_of_sample"] = scenario_record(oos_spec, records["in_sample"].energy_model)
+        records = {"in_sample": in_sample,
+                   "out_of_sample": scenario_record(oos_spec, in_sample.energy_model)}  # fmt: skip
         plans.append(dataclasses.replace(
             plan.with_oos(r.failure, r.ci_high, r.meets_target), scenarios=records,
             instance_hash=prep.provenance["instance_hash"], winter_cv=None,

@@ -29,7 +29,14 @@ from scipy.stats import norm
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
-from wrbus_opt.plan_schema import PlanRecord, ScenarioRecord, check_plan_energy, read_plan
+from wrbus_opt.plan_schema import (
+    PlanRecord,
+    ScenarioRecord,
+    block_terminals_text,
+    check_plan_energy,
+    jsonable,
+    read_plan,
+)
 from wrbus_opt.simulate.bounds import (
     DEFAULT_LEVEL,
     MeasureBound,
@@ -130,7 +137,7 @@ def _block_rows(ctx: PlanContext, failed: np.ndarray) -> pd.DataFrame:
     bp, tt = ctx.block_plan, ctx.tt
     k = failed.sum(axis=1)
     lo, hi = clopper_pearson(k, failed.shape[1])
-    terms = [";".join(str(tt.terminal_ids[t]) for t in ts) if ts else ""
+    terms = [block_terminals_text(tt.terminal_ids[t] for t in ts) if ts else ""
              for ts in (bp.block_terminals or [None] * len(bp.heater))]  # fmt: skip
     return pd.DataFrame({
         "block_id": np.asarray(tt.block_ids).astype(str), "heater": bp.heater,
@@ -154,15 +161,7 @@ def _write(out: Path, blocks: pd.DataFrame, days: pd.DataFrame, fleet: dict[str,
     headline = {k: fleet[k] for k in ("failure_probability", "risk_value", "risk_ci_high",
                                       "meets_target") if k in fleet}  # fmt: skip
     doc = {**headline, "fleet": fleet, "days": days.to_dict(orient="records")}
-    write_text_atomic(out / "fleet.json", json.dumps(doc, indent=2, default=_jsonable) + "\n")
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, date):
-        return v.isoformat()
-    return str(v)
+    write_text_atomic(out / "fleet.json", json.dumps(doc, indent=2, default=jsonable) + "\n")
 
 
 def _plan_fields(ctx: PlanContext) -> dict[str, Any]:
