@@ -62,14 +62,14 @@ def build_tasks(folder: Path, n_days: int, n_draws: int) -> tuple[list, Any]:
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import load_instance
     from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
-    from wrbus_opt.optimise.prepare import _spec
+    from wrbus_opt.optimise.prepare import scenario_spec
     from wrbus_opt.simulate.experiments import complete_cold_days
 
     inst = load_instance(folder)
     p, tt = inst.params, timetable_from_instance(inst)
     model = load_energy_model(inst)
     days, weather, _ = complete_cold_days(inst, n_days)
-    spec = _spec(p, days, n_draws, int(p.seed) + 1)
+    spec = scenario_spec(p, days, n_draws, int(p.seed) + 1)
     layout = menu_layout(tt, p, OptionSpace())
     return scoring_tasks(tt, weather, p, model, spec, layout), layout
 

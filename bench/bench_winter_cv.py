@@ -125,6 +125,7 @@ def leg_folds(instance: Path, alphas: tuple[float, ...]) -> dict[str, Any]:
     from wrbus_opt.optimise import api
     from wrbus_opt.optimise.frontier import run_frontier
     from wrbus_opt.optimise.oos import OosScorer, oos_bound
+    from wrbus_opt.optimise.prepare import scenario_spec
     from wrbus_opt.optimise.risk import RiskSpec
 
     timed = TimedMap()
@@ -140,7 +141,7 @@ def leg_folds(instance: Path, alphas: tuple[float, ...]) -> dict[str, Any]:
                            winter_cv=False)  # fmt: skip
         weather = {d: day_weather(inst.model_weather, d) for d in fold.test_days}
         test = OosScorer(prep.layout, prep.tt, weather, params, prep.model,
-                         api._spec(params, fold.test_days, int(params.oos_draws_per_day),
+                         scenario_spec(params, fold.test_days, int(params.oos_draws_per_day),
                                    prep.oos_seed), timed)  # fmt: skip
         test.ensure()
 

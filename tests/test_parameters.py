@@ -71,3 +71,17 @@ def test_annuity_by_hand():
     assert annuity_factor(0.05, 2) == pytest.approx(0.05 * 1.1025 / 0.1025)
     assert annuity_factor(0.0, 4) == 0.25
     assert daily_capital_usd(365.0, 0.0, 1.0, 365.0) == pytest.approx(1.0)
+
+
+def test_parameters_class_fields_are_the_catalogue_rows():
+    """The statically typed dataclass and the CSV name the same parameters, in the same order,
+    with the same types: a row added to one without the other fails here."""
+    from wrbus_opt.parameters import Parameters
+
+    fields = dataclasses.fields(Parameters)
+    assert [f.name for f in fields] == list(CATALOGUE)
+    for f in fields:
+        assert f.type == CATALOGUE[f.name].type, f.name  # "float"/"int" (postponed annotations)
+    assert isinstance(make_parameters(), Parameters)
+    with pytest.raises(TypeError):  # every field is required: defaults live in the CSV only
+        Parameters(battery_usable_kwh=350.0)  # type: ignore[call-arg]

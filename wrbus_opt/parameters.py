@@ -2,8 +2,9 @@
 
 ``parameters.csv`` (beside this module) holds, per parameter, its group, unit, type, default,
 valid range, the paper equation it feeds and its source. It is the single source of truth: the
-:class:`Parameters` dataclass is generated from it, ``instance.toml`` files are validated against
-it, and the README's parameter table is rendered from it.
+:class:`Parameters` dataclass has one statically typed field per row (``tests/test_parameters.py``
+checks names, order and types against the CSV), ``instance.toml`` files are validated against it,
+and the README's parameter table is rendered from it.
 """
 
 from __future__ import annotations
@@ -96,27 +97,97 @@ CATALOGUE: dict[str, ParameterSpec] = _read_catalogue()
 GROUPS: tuple[str, ...] = tuple(dict.fromkeys(s.group for s in CATALOGUE.values()))
 
 
-def _make_parameters_class() -> type:
-    fields = [
-        (s.name, int if s.type == "int" else float, dataclasses.field(default=s.default))
-        for s in CATALOGUE.values()
-    ]
-    return dataclasses.make_dataclass(
-        "Parameters",
-        fields,
-        frozen=True,
-        namespace={"__doc__": "All catalogue parameters of an instance (see parameters.csv)."},
-    )
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Parameters:
+    """All catalogue parameters of an instance, one typed field per row of ``parameters.csv``.
 
+    The catalogue is the single source of truth for each field's unit, default, valid range,
+    equation and source; build instances with :func:`make_parameters` (which validates them and
+    fills defaults), not by calling the class. ``tests/test_parameters.py`` checks that these
+    fields are the catalogue's rows, in its order, with its types.
+    """
 
-Parameters = _make_parameters_class()
-Parameters.__module__ = __name__
+    # [parameters.vehicle]
+    battery_usable_kwh: float
+    soc_max: float
+    soc_min: float
+    vehicle_mass_kg: float
+    rolling_coefficient: float
+    drag_coefficient: float
+    frontal_area_m2: float
+    air_pressure_pa: float
+    grade_rad: float
+    drivetrain_efficiency: float
+    regen_efficiency: float
+    accel_m_s2: float
+    decel_m_s2: float
+    max_speed_m_s: float
+    zero_duration_speed_m_s: float
+    aux_power_kw: float
+    # [parameters.cabin]
+    cabin_length_m: float
+    cabin_width_m: float
+    cabin_height_m: float
+    cabin_setpoint_c: float
+    cabin_ua_kw_per_k: float
+    infiltration_base_ach: float
+    door_exchange_m3_per_stop: float
+    air_cp_kj_per_kg_k: float
+    occupants: float
+    occupant_sensible_w: float
+    layover_occupants: float
+    reference_stops_per_hour: float
+    cop_ref: float
+    cop_ref_temp_c: float
+    cop_slope_per_k: float
+    cop_min: float
+    # [parameters.heater]
+    ffh_thermal_kw: float
+    ffh_efficiency: float
+    ffh_parasitic_kw: float
+    fuel_lhv_kwh_per_l: float
+    fuel_co2_kg_per_l: float
+    # [parameters.charging]
+    depot_charger_kw: float
+    opp_charger_kw: float
+    charging_efficiency: float
+    min_chargeable_layover_s: float
+    charger_connect_s: float
+    # [parameters.cost]
+    heater_capital_usd: float
+    heater_lifetime_years: float
+    discount_rate: float
+    fuel_price_usd_per_l: float
+    opp_charging_usd_per_block_day: float
+    buffer_usd_per_hour: float
+    charger_capital_usd: float
+    site_capital_usd: float
+    charger_lifetime_years: float
+    service_days_per_year: float
+    # [parameters.scenario]
+    forecast_error_sd_c: float
+    leg_noise_scale: float
+    traction_cv: float
+    draws_per_day: int
+    oos_draws_per_day: int
+    n_cold_days: int
+    seed: int
+    # [parameters.risk]
+    alpha: float
+    joint_k: int
+    # [parameters.weather]
+    coldwave_percentile: float
+    # [parameters.blocking]
+    deadhead_speed_kmh: float
+    deadhead_detour_factor: float
+    inferred_min_layover_s: float
+    inferred_max_wait_s: float
 
 
 def make_parameters(
     values: Mapping[str, Any] | None = None, source: str | Path | None = None
-) -> Any:
-    """Build validated :data:`Parameters` from a flat ``name -> value`` mapping.
+) -> Parameters:
+    """Build validated :class:`Parameters` from a flat ``name -> value`` mapping.
 
     Unknown names and out-of-range values raise :class:`InputError` naming ``source`` and the key.
     Missing names take the catalogue default.
@@ -126,12 +197,13 @@ def make_parameters(
     if unknown:
         raise InputError(source, unknown[0], "unknown parameter (not in wrbus_opt/parameters.csv)")
     checked = {k: CATALOGUE[k].coerce(v, source, k) for k, v in values.items()}
-    params = Parameters(**checked)
+    defaults: dict[str, Any] = {name: spec.default for name, spec in CATALOGUE.items()}
+    params = Parameters(**(defaults | checked))
     check_consistency(params, source)
     return params
 
 
-def check_consistency(params: Any, source: str | Path | None = None) -> None:
+def check_consistency(params: Parameters, source: str | Path | None = None) -> None:
     """Cross-parameter checks that no single range can express."""
     if params.soc_min >= params.soc_max:
         raise InputError(
@@ -139,13 +211,13 @@ def check_consistency(params: Any, source: str | Path | None = None) -> None:
         )
 
 
-def replace_parameters(params: Any, **changes: Any) -> Any:
+def replace_parameters(params: Parameters, **changes: Any) -> Parameters:
     """A copy of ``params`` with ``changes`` validated against the catalogue."""
     merged = dataclasses.asdict(params) | changes
     return make_parameters(merged)
 
 
-def parameters_from_toml(tables: Mapping[str, Any], source: str | Path | None = None) -> Any:
+def parameters_from_toml(tables: Mapping[str, Any], source: str | Path | None = None) -> Parameters:
     """Read the ``[parameters.<group>]`` tables of an ``instance.toml``.
 
     Each parameter must sit in the table of its catalogue group.
@@ -168,7 +240,7 @@ def parameters_from_toml(tables: Mapping[str, Any], source: str | Path | None = 
     return make_parameters(flat, source)
 
 
-def parameters_to_toml(params: Any) -> dict[str, dict[str, float | int]]:
+def parameters_to_toml(params: Parameters) -> dict[str, dict[str, float | int]]:
     """Group ``params`` into ``{group: {name: value}}`` for writing ``instance.toml``."""
     out: dict[str, dict[str, float | int]] = {g: {} for g in GROUPS}
     for name, spec in CATALOGUE.items():

@@ -40,6 +40,8 @@ DEFAULT_ALPHAS: tuple[float, ...] = (0.5, 0.4, 0.3, 0.2, 0.15, 0.1, 0.05, 0.02, 
 
 def oos_check(prep: Prepared, plan: Plan, spec: RiskSpec) -> Plan:
     """``plan`` with its out-of-sample failure, one-sided 95 % bound and verdict filled in."""
+    if plan.choice is None:
+        raise ValueError("a plan without a choice (no feasible solution) has no out-of-sample check")
     r = oos_bound(_oos_failed(prep, plan.choice), spec)
     return plan.with_oos(r.failure, r.ci_high, r.meets_target)
 
@@ -48,12 +50,7 @@ def _oos_failed(prep: Prepared, choice: tuple[int, ...],
                 days: Sequence[date] | None = None) -> np.ndarray:  # fmt: skip
     """``(B, S_oos)`` kernel failures of ``choice`` on the out-of-sample scenarios of ``days``
     (default: the in-sample days)."""
-    if prep.oos is not None:
-        return prep.oos.failed(choice, prep.days if days is None else tuple(days))
-    from wrbus_opt.optimise.oos import plan_policy, simulate_policy
-
-    h, b, oc, terms = plan_policy(prep.menu, choice)
-    return simulate_policy(prep.tt, prep.draw_oos, prep.inst.params, h, b, oc, terms).failed
+    return prep.oos.failed(choice, prep.days if days is None else tuple(days))
 
 
 def _with_provenance(prep: Prepared, plan: Plan, **extra: Any) -> Plan:
@@ -116,8 +113,7 @@ def solve_prepared(
     for _ in range(CALIBRATE_MAX_ITER if calibrate else 0):
         if plan.choice is None or met(plan, checks):
             break
-        if prep.oos is not None:  # several checks follow: score every option once
-            prep.oos.ensure()
+        prep.oos.ensure()  # several checks follow: score every option once
         tighter = dataclasses.replace(internal, alpha=internal.alpha * CALIBRATE_SHRINK)
         nxt = attempt(tighter, plan.choice)
         if nxt[0].choice is None:
@@ -211,8 +207,7 @@ def frontier_instance(
                    keep_energies=formulation == "extensive", selection=selection,
                    winter_cv=winter_cv, design_return_years=design_return_years,
                    cache=cache)  # fmt: skip
-    if prep.oos is not None:
-        prep.oos.ensure()
+    prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)
     table, plans, fixed = run_frontier(
         prep.menu, prep.energies, alphas, measure, kk, formulation, site_chargers, profile,
@@ -245,6 +240,10 @@ def _fixed_out_of_sample(prep: Prepared, fixed: pd.DataFrame, spec: RiskSpec) ->
     rows = []
     for _, r in fixed.iterrows():
         choice = fixed_policy_choice(prep.menu, by_name[r["policy"]])
+        if choice is None:  # the policy is not in the menu (no option of some block matches)
+            rows.append({**r.to_dict(), "out_of_sample_failure": float("nan"),
+                         "out_of_sample_ci_high": float("nan")})  # fmt: skip
+            continue
         o = oos_bound(_oos_failed(prep, choice), spec)
         rows.append({**r.to_dict(), "out_of_sample_failure": o.failure,
                      "out_of_sample_ci_high": o.ci_high})  # fmt: skip

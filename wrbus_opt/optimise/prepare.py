@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from datetime import date
 from importlib.metadata import version
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,6 +36,18 @@ from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.scoring import MapFn
 from wrbus_opt.plan_schema import ScenarioRecord, scenario_record
 
+if TYPE_CHECKING:
+    from wrbus_opt.energy.legs import DayWeather
+    from wrbus_opt.energy.model import EnergyModel
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.instance import Instance
+    from wrbus_opt.optimise.extensive import OptionEnergies
+    from wrbus_opt.optimise.options import MenuLayout
+    from wrbus_opt.optimise.scoring import PolicyScores
+    from wrbus_opt.parameters import Parameters
+    from wrbus_opt.scenarios import ScenarioSpec
+    from wrbus_opt.trip_scenarios import TripScenarioDraws
+
 
 @dataclass(frozen=True, eq=False)
 class Prepared:
@@ -49,26 +61,28 @@ class Prepared:
     """
 
     folder: Path
-    inst: Any
-    tt: Any
-    model: Any
+    inst: Instance
+    tt: Timetable
+    model: EnergyModel
     days: tuple[date, ...]
     menu: Menu
-    energies: Any
-    draw_oos: Callable[[np.ndarray, np.ndarray], Any]
+    energies: OptionEnergies | None
+    draw_oos: Callable[[np.ndarray, np.ndarray], TripScenarioDraws]
+    """Trip-level out-of-sample draws of a per-block ``(heater, buffer)`` policy on the
+    in-sample days: the direct re-simulation that tests and bench check ``oos`` against."""
     seed: int
     oos_seed: int
     provenance: dict[str, Any]
-    oos: OosScorer | None = None
-    spec_in: Any = None
-    spec_oos: Any = None
-    weather: dict[date, Any] | None = None
-    folds: tuple[WinterFold, ...] = ()
-    winter_of: dict[date, str] | None = None
-    scored_days: tuple[date, ...] = ()
-    layout: Any = None
-    scores: Any = None
-    buffer_base_h: np.ndarray | None = None
+    oos: OosScorer
+    spec_in: ScenarioSpec
+    spec_oos: ScenarioSpec
+    weather: dict[date, DayWeather]
+    folds: tuple[WinterFold, ...]
+    winter_of: dict[date, str]
+    scored_days: tuple[date, ...]
+    layout: MenuLayout
+    scores: PolicyScores
+    buffer_base_h: np.ndarray
     temp_shift_c: dict[date, float] | None = None
     observed_folds: tuple[WinterFold, ...] = ()
     observed_oos: OosScorer | None = None
@@ -85,12 +99,14 @@ class Prepared:
         return {"in_sample": scenario_record(spec_in, name, temp_shift_c=shift),
                 "out_of_sample": scenario_record(spec_oos, name, temp_shift_c=shift)}  # fmt: skip
 
-    def menu_for(self, days: Sequence[date]) -> tuple[Menu, Any]:
+    def menu_for(self, days: Sequence[date]) -> tuple[Menu, OptionEnergies | None]:
         """Menu and option energies of the in-sample scenarios of ``days`` (scored days)."""
         days = tuple(days)
         if days == self.days:
             return self.menu, self.energies
-        return _assemble(self, days)
+        return assemble_days(self.tt, self.inst.params, self.layout, self.scores,
+                             self.scored_days, int(self.spec_in.draws_per_day),
+                             self.buffer_base_h, self.winter_of, days)  # fmt: skip
 
 
 def _day_columns(scored: Sequence[date], days: Sequence[date], draws: int) -> np.ndarray:
@@ -98,23 +114,31 @@ def _day_columns(scored: Sequence[date], days: Sequence[date], draws: int) -> np
     return np.concatenate([np.arange(index[d] * draws, (index[d] + 1) * draws) for d in days])
 
 
-def _assemble(prep: Prepared, days: tuple[date, ...]) -> tuple[Menu, Any]:
+def assemble_days(
+    tt: Timetable, params: Parameters, layout: MenuLayout, scores: PolicyScores,
+    scored_days: Sequence[date], draws_per_day: int, buffer_base_h: np.ndarray,
+    winter_of: dict[date, str], days: tuple[date, ...],
+) -> tuple[Menu, OptionEnergies | None]:  # fmt: skip
+    """Menu and option energies of ``days`` from the scores of ``scored_days`` (their scenario
+    columns), each scenario grouped by its winter."""
     from wrbus_opt.optimise.options import assemble_menu
     from wrbus_opt.optimise.scoring import slice_scores
 
-    r = int(prep.spec_in.draws_per_day)
-    cols = _day_columns(prep.scored_days, days, r)
-    sub = prep.scores if len(cols) == prep.scores.n_scenarios and np.array_equal(
-        cols, np.arange(len(cols))) else slice_scores(prep.scores, cols)  # fmt: skip
+    r = int(draws_per_day)
+    cols = _day_columns(scored_days, days, r)
+    sub = scores if len(cols) == scores.n_scenarios and np.array_equal(
+        cols, np.arange(len(cols))) else slice_scores(scores, cols)  # fmt: skip
     day_index = np.repeat(np.arange(len(days)), r)
-    menu, energies = assemble_menu(prep.tt, prep.inst.params, prep.layout, sub,
-                                   prep.buffer_base_h, None, day_index)  # fmt: skip
-    labels = tuple(sorted({prep.winter_of[d] for d in days}))
-    group = np.repeat([labels.index(prep.winter_of[d]) for d in days], r)
+    menu, energies = assemble_menu(tt, params, layout, sub, buffer_base_h, None, day_index)
+    labels = tuple(sorted({winter_of[d] for d in days}))
+    group = np.repeat([labels.index(winter_of[d]) for d in days], r)
     return dataclasses.replace(menu, scenario_group=group, group_labels=labels), energies
 
 
-def _spec(params: Any, days: Sequence[date], draws: int, seed: int) -> Any:
+def scenario_spec(params: Parameters, days: Sequence[date], draws: int, seed: int
+                  ) -> ScenarioSpec:  # fmt: skip
+    """The scenario spec of ``days`` x ``draws`` with the catalogue's forecast error and leg
+    noise."""
     from wrbus_opt.scenarios import ScenarioSpec
 
     return ScenarioSpec(days=tuple(days), draws_per_day=draws, seed=seed,
@@ -157,7 +181,7 @@ def _observed_check(inst: Any, tt: Any, layout: Any, params: Any, model: Any, se
     days = tuple(d for f in folds for d in f.test_days)
     weather = {d: day_weather(inst.model_weather, d) for d in days}
     return folds, OosScorer(layout, tt, weather, params, model,
-                            _spec(params, days, oos_draws, int(params.seed) + 1), map_fn)  # fmt: skip
+                            scenario_spec(params, days, oos_draws, int(params.seed) + 1), map_fn)  # fmt: skip
 
 
 def _choose_days(
@@ -253,8 +277,8 @@ def prepare(
     oos_draws = int(params.oos_draws_per_day if oos_draws_per_day is None else oos_draws_per_day)
     seed = int(params.seed)
     tt = timetable_from_instance(inst)
-    spec_all = _spec(params, scored_days, draws, seed)
-    spec_in, spec_oos = _spec(params, days, draws, seed), _spec(params, days, oos_draws, seed + 1)
+    spec_all = scenario_spec(params, scored_days, draws, seed)
+    spec_in, spec_oos = scenario_spec(params, days, draws, seed), scenario_spec(params, days, oos_draws, seed + 1)
     space = OptionSpace(buffer_levels=buffer_levels, site_chargers=site_chargers)
     layout = menu_layout(tt, params, space)
     if keep_energies:
@@ -262,11 +286,10 @@ def prepare(
     tasks = scoring_tasks(tt, weather, params, model, spec_all, layout, None, keep_energies)
     scores = score_policies(tasks, map_fn)
     oos = OosScorer(layout, tt, weather, params, model,
-                    _spec(params, scored_days, oos_draws, seed + 1), map_fn)  # fmt: skip
+                    scenario_spec(params, scored_days, oos_draws, seed + 1), map_fn)  # fmt: skip
     if design is not None:
         observed_folds, observed_oos = _observed_check(inst, tt, layout, params, model,
                                                        selection, oos_draws, map_fn)  # fmt: skip
-    draw_oos = _draw_fn(tt, weather, params, model, spec_oos)
     import pyomo
 
     prov = {
@@ -281,15 +304,21 @@ def prepare(
         "torch": version("torch"), "numba": version("numba"),
         "python": platform.python_version(),
     }  # fmt: skip
-    if design is not None:
+    if design is not None and shifts is not None:
         prov["design"] = {**design.to_dict(),
                           "temp_shift_c": {d.isoformat(): v for d, v in shifts.items()}}  # fmt: skip
-    prep = Prepared(folder, inst, tt, model, tuple(days), None, None, draw_oos, seed,  # type: ignore[arg-type]
-                    seed + 1, prov, oos, spec_in, spec_oos, weather, folds, winter_of,
-                    scored_days, layout, scores, buffer_base_hours(tt), shifts, observed_folds,
-                    observed_oos)  # fmt: skip
-    menu, energies = _assemble(prep, prep.days)
-    return dataclasses.replace(prep, menu=menu, energies=energies)
+    base_h = buffer_base_hours(tt)
+    menu, energies = assemble_days(tt, params, layout, scores, scored_days, draws, base_h,
+                                   winter_of, tuple(days))  # fmt: skip
+    return Prepared(
+        folder=folder, inst=inst, tt=tt, model=model, days=tuple(days),
+        menu=menu, energies=energies, draw_oos=_draw_fn(tt, weather, params, model, spec_oos),
+        seed=seed, oos_seed=seed + 1, provenance=prov, oos=oos, spec_in=spec_in,
+        spec_oos=spec_oos, weather=weather, folds=folds, winter_of=winter_of,
+        scored_days=scored_days, layout=layout, scores=scores,
+        buffer_base_h=base_h, temp_shift_c=shifts, observed_folds=observed_folds,
+        observed_oos=observed_oos,
+    )  # fmt: skip
 
 
 def model_name(model: Any) -> str:
