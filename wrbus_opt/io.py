@@ -8,11 +8,15 @@ temporary file is removed and an existing output is left untouched.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
+from datetime import date
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 
 @contextlib.contextmanager
@@ -99,3 +103,34 @@ def npz_bytes(arrays: Mapping[str, Any]) -> bytes:
 def write_npz_atomic(path: str | Path, arrays: Mapping[str, Any]) -> Path:
     """Write :func:`npz_bytes` of ``arrays`` to ``path`` atomically."""
     return write_bytes_atomic(path, npz_bytes(arrays))
+
+
+def json_default(value: Any) -> Any:
+    """The ``default`` of every ``json.dumps`` of the tool's outputs: numpy scalars and arrays
+    as Python numbers and lists, dates as ISO text, paths as text; anything else is an error
+    (an output must not hold an object written as its ``repr``)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, date):
+        return value.isoformat()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` with mappings, sequences and numpy values made plain JSON types and non-finite
+    floats made ``None`` (JSON has no NaN), recursively."""
+    if isinstance(value, Mapping):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray | np.generic):
+        return json_ready(json_default(value))
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, str | int | bool) or value is None:
+        return value
+    return json_default(value)

@@ -23,9 +23,8 @@ from datetime import date
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import json_default
 from wrbus_opt.simulate.bounds import RISK_MEASURES
 
 PLAN_SCHEMA_VERSION = 2
@@ -188,17 +187,6 @@ def _finite_or_none(v: Any) -> Any:
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
-def jsonable(v: Any) -> Any:
-    """JSON ``default`` of the tool's outputs: numpy scalars and arrays, dates, else ``str``."""
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, date):
-        return v.isoformat()
-    return str(v)
-
-
 def plan_document(fields: Mapping[str, Any], instance_hash: str | None,
                   scenarios: Mapping[str, ScenarioRecord | None]) -> dict[str, Any]:  # fmt: skip
     """The ``plan.json`` object: the solve's ``fields`` (the :class:`~wrbus_opt.optimise.plan.
@@ -215,7 +203,7 @@ def plan_document(fields: Mapping[str, Any], instance_hash: str | None,
 
 def plan_json_text(doc: Mapping[str, Any]) -> str:
     """``plan.json`` text of a :func:`plan_document` (indented, one trailing newline)."""
-    return json.dumps(doc, indent=2, default=jsonable) + "\n"
+    return json.dumps(doc, indent=2, default=json_default) + "\n"
 
 
 def block_terminals_text(terminal_ids: Sequence[str]) -> str:

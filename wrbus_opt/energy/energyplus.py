@@ -45,7 +45,7 @@ from wrbus_opt.energy.energyplus_run import (
     run_energyplus,
 )
 from wrbus_opt.errors import InputError
-from wrbus_opt.io import write_bytes_atomic
+from wrbus_opt.io import json_default, write_bytes_atomic
 
 __all__ = [
     "ANNUAL",
@@ -69,12 +69,6 @@ HOURLY_NAME = "heating_hourly.csv.gz"
 RUN_JSON_NAME = "energyplus_run.json"
 RUN_SUBDIR = "energyplus_out"
 HOURS_PER_YEAR = 8760
-
-
-def _json_default(value: object) -> object:
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
 def bus_cabin_spec_from_params(params: Any, base: BusCabinSpec = DEFAULT_BUS_CABIN) -> BusCabinSpec:
@@ -175,7 +169,7 @@ def energyplus_reference(
         "spec": dataclasses.asdict(spec),
         "files": {"idf": IDF_NAME, "epw": EPW_NAME, "hourly": HOURLY_NAME},
     }
-    write_text_atomic(outdir / RUN_JSON_NAME, json.dumps(meta, indent=2, default=_json_default))
+    write_text_atomic(outdir / RUN_JSON_NAME, json.dumps(meta, indent=2, default=json_default))
     return dataclasses.replace(result, hourly=hourly)
 
 

@@ -88,7 +88,7 @@ from wrbus_opt.energy.features import (
     scaling_from_dict,
 )
 from wrbus_opt.errors import InputError
-from wrbus_opt.io import write_npz_atomic, write_with
+from wrbus_opt.io import json_default, write_npz_atomic, write_with
 
 MODEL_JSON = "sciml.json"
 MEMBER_FORMAT = "npz"
@@ -611,7 +611,7 @@ class SciMLEnsemble:
             "member_format": MEMBER_FORMAT,
             "provenance": dict(self.provenance),
         }
-        text = json.dumps(record, indent=2, sort_keys=True, default=_json_default)
+        text = json.dumps(record, indent=2, sort_keys=True, default=json_default)
         write_with(folder / MODEL_JSON, lambda p: Path(p).write_text(text, encoding="utf-8"))
         _remove_stale_members(folder, written)
         return folder / MODEL_JSON
@@ -639,14 +639,6 @@ def _load_member_state(path: Path, member_format: str) -> dict[str, torch.Tensor
         return torch.load(path, weights_only=True)
     with np.load(path, allow_pickle=False) as data:
         return {k: torch.from_numpy(np.array(data[k])) for k in data.files}
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj)}")
 
 
 def load_sciml(folder: Path) -> SciMLEnsemble:

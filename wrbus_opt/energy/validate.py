@@ -41,7 +41,7 @@ from wrbus_opt.energy.baselines import (
 from wrbus_opt.energy.features import hourly_features
 from wrbus_opt.energy.sciml import SciMLConfig, fit_sciml, select_hyperparameters
 from wrbus_opt.errors import InputError
-from wrbus_opt.io import write_with
+from wrbus_opt.io import json_ready, write_with
 
 TRAIN_MIN_TEMP_C = -2.0
 COLD_TAIL_MAX_TEMP_C = -12.0
@@ -577,12 +577,12 @@ def validate_energy(
         "features": list(feats.names),
         "backbone": repr(f_of) if backbone is None else "custom (caller-supplied)",
         "calibration_gain": phys.gain,
-        "physics_fitted": {"skipped": dict(phys.skipped), "info": _jsonable(phys.info)},
+        "physics_fitted": {"skipped": dict(phys.skipped), "info": json_ready(phys.info)},
         "sciml": {
             "grid": {k: list(v) for k, v in (DEFAULT_GRID if grid is None else grid).items()},
             "grid_results": grid_table,
             "chosen": dataclasses.asdict(best_cfg),
-            "training": _jsonable(dict(ens.provenance)),
+            "training": json_ready(dict(ens.provenance)),
             "stability": stability,
             "monotonicity": {
                 "sweep_min_temp_c": mono.min_temp_c,
@@ -594,25 +594,9 @@ def validate_energy(
         "table": json.loads(table.to_json(orient="records")),
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
     }
-    text = json.dumps(_jsonable(summary), indent=2, sort_keys=False)
+    text = json.dumps(json_ready(summary), indent=2, sort_keys=False)
     json_path = write_with(out / JSON_NAME, lambda p: Path(p).write_text(text, encoding="utf-8"))
     return ValidationResult(table, summary, csv_path, json_path, fig_path, cold_path)
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    if isinstance(obj, float):
-        return _finite_or_none(obj)
-    if isinstance(obj, str | int | bool) or obj is None:
-        return obj
-    return str(obj)
 
 
 def weather_for_reference(

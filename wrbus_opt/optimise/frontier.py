@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wrbus_opt.io import save_figure_atomic, write_csv_atomic, write_text_atomic
+from wrbus_opt.io import json_default, save_figure_atomic, write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
@@ -192,7 +192,7 @@ def write_frontier(
         "fixed_policies": fixed.to_dict(orient="records"),
         "provenance": provenance or {},
     }
-    write_text_atomic(out / "frontier.json", json.dumps(doc, indent=2, default=str))
+    write_text_atomic(out / "frontier.json", json.dumps(doc, indent=2, default=json_default))
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11.5, 4.2))
     ok = table[table["status"].isin(["optimal", "time_limit"])]
     have_oos = ok["out_of_sample_failure"].notna()

@@ -28,13 +28,12 @@ import pandas as pd
 from scipy.stats import norm
 
 from wrbus_opt.errors import InputError
-from wrbus_opt.io import write_csv_atomic, write_text_atomic
+from wrbus_opt.io import json_default, write_csv_atomic, write_text_atomic
 from wrbus_opt.plan_schema import (
     PlanRecord,
     ScenarioRecord,
     block_terminals_text,
     check_plan_energy,
-    jsonable,
     read_plan,
 )
 from wrbus_opt.simulate.bounds import (
@@ -161,7 +160,7 @@ def _write(out: Path, blocks: pd.DataFrame, days: pd.DataFrame, fleet: dict[str,
     headline = {k: fleet[k] for k in ("failure_probability", "risk_value", "risk_ci_high",
                                       "meets_target") if k in fleet}  # fmt: skip
     doc = {**headline, "fleet": fleet, "days": days.to_dict(orient="records")}
-    write_text_atomic(out / "fleet.json", json.dumps(doc, indent=2, default=jsonable) + "\n")
+    write_text_atomic(out / "fleet.json", json.dumps(doc, indent=2, default=json_default) + "\n")
 
 
 def _plan_fields(ctx: PlanContext) -> dict[str, Any]:
