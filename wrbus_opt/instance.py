@@ -305,7 +305,6 @@ def instance_hash(folder: str | Path) -> str:
             continue
         if len(rel.parts) > 1 and rel.parts[0] in ENERGY_CACHE_DIRS:
             continue
-        rel = rel.as_posix()
-        digest.update(rel.encode())
+        digest.update(rel.as_posix().encode())
         digest.update(hashlib.sha256(path.read_bytes()).digest())
     return digest.hexdigest()

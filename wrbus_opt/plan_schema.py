@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import date
 from pathlib import Path
@@ -206,7 +206,7 @@ def plan_json_text(doc: Mapping[str, Any]) -> str:
     return json.dumps(doc, indent=2, default=json_default) + "\n"
 
 
-def block_terminals_text(terminal_ids: Sequence[str]) -> str:
+def block_terminals_text(terminal_ids: Iterable[str]) -> str:
     """A block's ``terminals`` field."""
     return TERMINAL_SEP.join(str(t) for t in terminal_ids)
 
@@ -242,15 +242,19 @@ class _Reader:
             raise self.fail(_at(where, key), f"expected an integer >= {low}, got {v!r}")
         return v
 
-    def number(self, obj: Any, key: str, where: str, low: float, high: float = math.inf,
-               nullable: bool = False) -> float | None:  # fmt: skip
+    def number(self, obj: Any, key: str, where: str, low: float, high: float = math.inf
+               ) -> float:  # fmt: skip
         v = self.get(obj, key, where)
-        if v is None and nullable:
-            return None
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
                 or not (low <= v <= high):  # fmt: skip
             raise self.fail(_at(where, key), f"expected a number in [{low:g}, {high:g}], got {v!r}")
         return float(v)
+
+    def number_or_none(self, obj: Any, key: str, where: str, low: float, high: float = math.inf
+                       ) -> float | None:  # fmt: skip
+        """:meth:`number`, or None where the field is ``null``."""
+        return None if self.get(obj, key, where) is None else self.number(obj, key, where, low,
+                                                                          high)  # fmt: skip
 
     def text(self, obj: Any, key: str, where: str) -> str:
         v = self.get(obj, key, where)
@@ -375,8 +379,8 @@ def read_plan(path: str | Path) -> PlanRecord:
         joint_k=r.integer(risk, "k", "risk", 0), site_chargers=site, blocks=blocks,
         terminals=terminals, in_sample=_scenarios(r, doc, "in_sample"),
         out_of_sample=_scenarios(r, doc, "out_of_sample"), status=r.text(doc, "status", ""),
-        out_of_sample_failure=r.number(doc, "out_of_sample_failure", "", 0.0, 1.0, True),
-        out_of_sample_ci_high=r.number(doc, "out_of_sample_ci_high", "", 0.0, 1.0, True),
+        out_of_sample_failure=r.number_or_none(doc, "out_of_sample_failure", "", 0.0, 1.0),
+        out_of_sample_ci_high=r.number_or_none(doc, "out_of_sample_ci_high", "", 0.0, 1.0),
         meets_target=meets,
         provenance=doc.get("provenance") if isinstance(doc.get("provenance"), dict) else None,
     )  # fmt: skip
@@ -414,9 +418,10 @@ def check_plan_instance(
                          f"{plan.instance_hash[:12]}..., this instance {instance_hash[:12]}...); "
                          "re-run `wrbus solve` on this instance")  # fmt: skip
     known_t = {str(t) for t in terminal_ids}
-    for j, t in enumerate(plan.terminals):
-        if t.terminal_id not in known_t:
-            raise InputError(p, f"terminals[{j}].terminal_id", f"unknown terminal {t.terminal_id!r}")
+    for j, site in enumerate(plan.terminals):
+        if site.terminal_id not in known_t:
+            raise InputError(p, f"terminals[{j}].terminal_id",
+                             f"unknown terminal {site.terminal_id!r}")  # fmt: skip
     if len({t.terminal_id for t in plan.terminals}) != len(plan.terminals):
         raise InputError(p, "terminals", "a terminal is listed twice")
     opened = {t.terminal_id for t in plan.terminals}

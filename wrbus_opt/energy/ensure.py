@@ -185,7 +185,7 @@ def train_sciml(inst: Any, reference_dir: str | Path, out: str | Path,
 
     if max_epochs is not None and max_epochs < 1:
         raise InputError("--max-epochs", None, f"expected a positive integer, got {max_epochs}")
-    config = SciMLConfig(**({} if max_epochs is None else {"max_epochs": int(max_epochs)}))
+    config = SciMLConfig() if max_epochs is None else SciMLConfig(max_epochs=int(max_epochs))
     ref = load_energyplus_reference(Path(reference_dir))
     offset_h = standard_offset(inst.timezone).total_seconds() / 3600.0
     weather = weather_for_reference(inst.model_weather, ref["time_local_standard"], offset_h)

@@ -157,9 +157,9 @@ def _write(out: Path, blocks: pd.DataFrame, days: pd.DataFrame, fleet: dict[str,
     out.mkdir(parents=True, exist_ok=True)
     write_csv_atomic(blocks, out / "blocks.csv")
     write_csv_atomic(days, out / "days.csv")
-    headline = {k: fleet[k] for k in ("failure_probability", "risk_value", "risk_ci_high",
+    headline: dict[str, Any] = {k: fleet[k] for k in ("failure_probability", "risk_value", "risk_ci_high",
                                       "meets_target") if k in fleet}  # fmt: skip
-    doc = {**headline, "fleet": fleet, "days": days.to_dict(orient="records")}
+    doc: dict[str, Any] = {**headline, "fleet": fleet, "days": days.to_dict(orient="records")}
     write_text_atomic(out / "fleet.json", json.dumps(doc, indent=2, default=json_default) + "\n")
 
 
@@ -230,6 +230,8 @@ def simulate_forecast_error(
     res = evaluate_plan(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c), ctx.inst.params, mdl,
                         ctx.block_plan, spec)  # fmt: skip
     failed = res.failed
+    if failed is None:
+        raise RuntimeError("evaluate_plan returned no per-scenario failures")
     _, verdict = _verdict(ctx, failed)
     fleet = {**res.fleet, "mode": "forecast-error", **_plan_fields(ctx),
              "scenarios": dataclasses.replace(rec, draws_per_day=n_draws, seed=fresh,

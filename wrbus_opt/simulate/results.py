@@ -120,7 +120,7 @@ class PolicyResult:
 
 
 def block_frame(
-    tt: Timetable, plan: BlockPlan, draws: ScenarioDraws, sim: SimResult, params: Any
+    tt: Timetable, plan: BlockPlan, draws: ScenarioDraws | DrawSummary, sim: SimResult, params: Any
 ) -> pd.DataFrame:
     """Per-block summary over all scenarios.
 
@@ -162,7 +162,7 @@ def block_frame(
 
 
 def day_frame(
-    days: tuple[date, ...], draws: ScenarioDraws, sim: SimResult, params: Any
+    days: tuple[date, ...], draws: ScenarioDraws | DrawSummary, sim: SimResult, params: Any
 ) -> pd.DataFrame:
     """Per-day fleet rows (means over the day's draws; deficit and fuel summed over blocks)."""
     rows = []
@@ -182,7 +182,7 @@ def day_frame(
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class _DrawSummary:
+class DrawSummary:
     """What the summaries read of the draws: block component means and the day of each column."""
 
     component_kwh: dict
@@ -216,7 +216,7 @@ def evaluate_plan(
         f.name: np.concatenate([getattr(r, f.name) for r in sims], axis=1)
         for f in dataclasses.fields(SimResult)
     })  # fmt: skip
-    draws = _DrawSummary(
+    draws = DrawSummary(
         component_kwh={c: np.concatenate([x[c] for x in comps], axis=1) for c in comps[0]},
         day_index=np.concatenate(day_idx),
     )
