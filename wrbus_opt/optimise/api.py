@@ -227,9 +227,41 @@ def frontier_instance(
     fixed = _fixed_out_of_sample(prep, fixed, RiskSpec(measure, 1.0, kk))
     if out_dir is not None:
         from wrbus_opt.optimise.frontier import write_frontier
+        from wrbus_opt.optimise.quantile_padding import baselines_table
 
-        write_frontier(Path(out_dir), table, plans, fixed, prep.provenance)
+        # sited plans buy chargers the padded plans do not price: no baseline there
+        baselines = None if site_chargers else baselines_table(
+            prep, RiskSpec(measure, 1.0, kk),
+            lambda a: _stochastic_peer(prep, RiskSpec(measure, a, kk), formulation, profile))  # fmt: skip
+        write_frontier(Path(out_dir), table, plans, fixed, prep.provenance, baselines)
     return table, plans, fixed
+
+
+PEER_SHRINK, PEER_TRIES = 0.8, 12
+"""The stochastic peer of a padded plan: target its out-of-sample risk, shrunk by this factor
+until the peer's own out-of-sample risk is no higher (at most this many solves)."""
+
+
+def _stochastic_peer(prep: Prepared, spec: RiskSpec, formulation: str, profile: Any
+                     ) -> tuple[float, float, float, float] | None:  # fmt: skip
+    """The cheapest (unsited) plan whose out-of-sample risk is at most ``spec.alpha`` found by
+    targeting ``spec.alpha`` and shrinking the target: (alpha used, cost [USD/day],
+    out-of-sample risk, its 95 % bound); None if no such plan is found."""
+    target = spec.alpha
+    for _ in range(PEER_TRIES):
+        internal = dataclasses.replace(spec, alpha=target)
+        plan = solve_menu(prep.menu, prep.energies, internal, formulation, False, profile)
+        if plan.choice is None or plan.objective_usd_per_day is None:
+            return None
+        plan = oos_check(prep, plan, internal)
+        fail = float(plan.out_of_sample_failure)  # type: ignore[arg-type]
+        if fail <= spec.alpha:
+            return (target, float(plan.objective_usd_per_day), fail,
+                    float(plan.out_of_sample_ci_high))  # type: ignore[arg-type]  # fmt: skip
+        if target == 0.0:
+            return None
+        target = target * PEER_SHRINK if target > 1e-6 else 0.0
+    return None
 
 
 def _fixed_out_of_sample(prep: Prepared, fixed: pd.DataFrame, spec: RiskSpec) -> pd.DataFrame:

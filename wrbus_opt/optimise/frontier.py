@@ -172,9 +172,11 @@ def write_frontier(
     plans: list[Plan],
     fixed: pd.DataFrame,
     provenance: dict[str, Any] | None = None,
+    baselines: pd.DataFrame | None = None,
 ) -> None:
     """Write ``frontier.csv``, ``fixed_policies.csv``, ``frontier.json`` (provenance), one
-    ``plan_alpha_<a>.json/.csv`` per point and ``frontier.png``; every file atomically."""
+    ``plan_alpha_<a>.json/.csv`` per point, ``frontier.png`` and, given ``baselines`` (the
+    quantile-padding plans), ``baselines.csv``; every file atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -183,6 +185,8 @@ def write_frontier(
     out.mkdir(parents=True, exist_ok=True)
     write_csv_atomic(table, out / "frontier.csv")
     write_csv_atomic(fixed, out / "fixed_policies.csv")
+    if baselines is not None:
+        write_csv_atomic(baselines, out / "baselines.csv")
     for p in plans:
         p.to_json(out / f"plan_alpha_{p.alpha:g}.json")
         p.to_csv(out / f"plan_alpha_{p.alpha:g}.csv")
@@ -190,6 +194,7 @@ def write_frontier(
     doc = {
         "points": table.to_dict(orient="records"),
         "fixed_policies": fixed.to_dict(orient="records"),
+        "baselines": None if baselines is None else baselines.to_dict(orient="records"),
         "provenance": provenance or {},
     }
     write_text_atomic(out / "frontier.json", json.dumps(doc, indent=2, default=json_default))
@@ -205,6 +210,12 @@ def write_frontier(
     col = "out_of_sample_failure" if "out_of_sample_failure" in fixed else "in_sample_failure"
     for (_, r), marker in zip(fixed.iterrows(), "sD^v", strict=False):
         ax.plot(r["cost_usd_per_day"], r[col], marker, ms=8, label=f"seed policy: {r['policy']}")
+    if baselines is not None and len(baselines):
+        ax.plot(baselines["cost_usd_per_day"], baselines["out_of_sample_failure"], "x--",
+                color="tab:red", ms=7, label="quantile padding (q-quantile trip energies)")  # fmt: skip
+        for _, r in baselines.iloc[[0, -1]].iterrows():  # the sweep's ends (the rest crowd)
+            ax.annotate(f"q={r['q']:g}", (r["cost_usd_per_day"], r["out_of_sample_failure"]),
+                        fontsize=6, color="tab:red", xytext=(3, 3), textcoords="offset points")  # fmt: skip
     ax.set_xlabel("cost [USD/day]")
     ax.set_ylabel("failure probability (risk measure)")
     ax.set_title("Cost-risk frontier")

@@ -1,0 +1,160 @@
+"""The quantile-padding baseline (ebusopt's ``energy_method = quantile``), formulations/baselines.md.
+
+A planner without a stochastic model pads each trip's energy to a quantile of its distribution
+and plans deterministically. For a level ``q``:
+
+1. each trip's energy (and each layover's) under each (heater, buffer) policy is set to its
+   ``q``-quantile over the in-sample scenarios (the draws the stochastic plan was fitted to);
+2. every option of every block is run once through the simulator's kernel on those padded
+   energies (one deterministic scenario): the option is *feasible at q* when the block does not
+   fail;
+3. each block takes its cheapest feasible option (``cost_usd_per_day`` of the menu, the cost the
+   optimiser pays for the same option); a block with no feasible option takes its most
+   protective one (the option with the most levers, the costliest) and is counted in
+   ``n_blocks_infeasible``.
+
+Every such plan is scored on the out-of-sample draws the frontier's plans are scored on (the
+same scorer), so its risk and the stochastic plans' are comparable point by point.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+
+from wrbus_opt.optimise.menu import Menu
+from wrbus_opt.optimise.oos import oos_bound
+from wrbus_opt.optimise.options import option_fail
+from wrbus_opt.optimise.risk import RiskSpec
+from wrbus_opt.optimise.scoring import PolicyScores, TripDraws, as_trip_draws, score_trip_draws
+
+if TYPE_CHECKING:
+    from wrbus_opt.optimise.prepare import Prepared
+
+DEFAULT_QUANTILES: tuple[float, ...] = (0.5, 0.75, 0.9, 0.95, 0.99)
+"""The padding levels ``q`` swept by ``wrbus frontier`` (ebusopt's range)."""
+
+BASELINE_COLUMNS: tuple[str, ...] = (
+    "method", "q", "cost_usd_per_day", "out_of_sample_failure", "out_of_sample_ci_high",
+    "n_blocks_infeasible", "stochastic_alpha", "stochastic_cost_usd_per_day",
+    "stochastic_out_of_sample_failure",
+    "stochastic_out_of_sample_ci_high", "saving_usd_per_day",
+)  # fmt: skip
+"""Columns of ``baselines.csv``; the first five are the issue's contract."""
+
+
+@dataclass(frozen=True)
+class PaddedPlan:
+    """The quantile-padding plan of one level ``q``.
+
+    Attributes
+    ----------
+    q : float
+        Padding quantile in (0, 1).
+    choice : tuple of int
+        Per block, the chosen option (index into the menu).
+    cost_usd_per_day : float
+        Sum of the chosen options' menu cost [USD/day].
+    n_blocks_infeasible : int
+        Blocks with no option feasible on the padded energies (given their most protective one).
+    """
+
+    q: float
+    choice: tuple[int, ...]
+    cost_usd_per_day: float
+    n_blocks_infeasible: int
+
+
+def padded_draws(draws: TripDraws, q: float) -> TripDraws:
+    """One deterministic scenario: every trip's and layover's energy at its ``q``-quantile over
+    the scenarios (columns) of ``draws``; fuel at its mean (fuel does not enter feasibility)."""
+    if not 0.0 < q < 1.0:
+        raise ValueError(f"padding quantile must be in (0, 1), got {q}")
+
+    def col(a: np.ndarray, quantile: bool) -> np.ndarray:
+        a = np.asarray(a, dtype=np.float64)
+        v = np.quantile(a, q, axis=1) if quantile else a.mean(axis=1)
+        return np.ascontiguousarray(v[:, None])
+
+    return TripDraws(col(draws.leg_kwh, True), col(draws.lay_kwh, True),
+                     col(draws.leg_fuel_l, False), col(draws.lay_fuel_l, False))  # fmt: skip
+
+
+def padded_fail(prep: Prepared, quantiles: Sequence[float]) -> dict[float, np.ndarray]:
+    """``{q: (N,) bool}``: does each menu option fail on the ``q``-padded energies of its
+    (heater, buffer) policy? One in-sample draw per policy serves every ``q``."""
+    from wrbus_opt.trip_scenarios import draw_trip_scenarios
+
+    layout, tt, params = prep.layout, prep.tt, prep.inst.params
+    n_b = len(tt.block_ids)
+    fail: dict[float, dict[tuple[bool, float], np.ndarray]] = {q: {} for q in quantiles}
+    for i, (h, buf) in enumerate(layout.policies):
+        draws = draw_trip_scenarios(tt, prep.weather, params, prep.model, prep.spec_in,
+                                    np.full(n_b, bool(h)), np.full(n_b, float(buf)))  # fmt: skip
+        tds = as_trip_draws(tt, draws)
+        for q in quantiles:
+            f, _ = score_trip_draws(tt, padded_draws(tds, q), layout.charge_kwh[i], params)
+            fail[q][(h, buf)] = f
+    return {q: option_fail(layout, PolicyScores(1, fail[q], {}, None, None))[:, 0]
+            for q in quantiles}  # fmt: skip
+
+
+def cheapest_feasible(menu: Menu, feasible: np.ndarray) -> tuple[tuple[int, ...], int]:
+    """Per block the cheapest option with ``feasible[o]``; a block with none takes its costliest
+    option. Returns (choice, number of blocks with none)."""
+    cost = np.asarray(menu.cost_usd_per_day, dtype=float)
+    out, n_none = [], 0
+    for b in range(menu.n_blocks):
+        opts = np.asarray(menu.block_options(b), dtype=np.int64)
+        ok = opts[feasible[opts]]
+        if len(ok):
+            out.append(int(ok[np.argmin(cost[ok])]))  # argmin: the first of equal costs
+        else:
+            n_none += 1
+            out.append(int(opts[np.argmax(cost[opts])]))
+    return tuple(out), n_none
+
+
+def quantile_padding_plans(prep: Prepared, quantiles: Sequence[float] = DEFAULT_QUANTILES
+                           ) -> list[PaddedPlan]:  # fmt: skip
+    """The :class:`PaddedPlan` of every ``q`` (formulations/baselines.md)."""
+    menu = prep.menu
+    if not np.array_equal(np.asarray(menu.option_block), np.asarray(prep.layout.option_block)):
+        raise RuntimeError("menu and layout enumerate options in different orders")
+    cost = np.asarray(menu.cost_usd_per_day, dtype=float)
+    plans = []
+    for q, fail in padded_fail(prep, quantiles).items():
+        choice, n_none = cheapest_feasible(menu, ~fail)
+        plans.append(PaddedPlan(float(q), choice, float(cost[list(choice)].sum()), n_none))
+    return plans
+
+
+StochasticAt = Callable[[float], "tuple[float, float, float, float] | None"]
+"""``risk -> (alpha used, cost [USD/day], out-of-sample risk, its 95 % bound)``: the cheapest
+stochastic plan found whose out-of-sample risk is at most ``risk`` (None if none)."""
+
+
+def baselines_table(prep: Prepared, spec: RiskSpec, stochastic_at: StochasticAt | None = None,
+                    quantiles: Sequence[float] = DEFAULT_QUANTILES) -> pd.DataFrame:  # fmt: skip
+    """``baselines.csv``: each padded plan's cost and out-of-sample risk (``spec``'s measure on
+    the frontier's out-of-sample scenarios) and, with ``stochastic_at``, its stochastic peer:
+    the optimiser's plan whose out-of-sample risk (same scenarios) is at most the padded
+    plan's, its target alpha, cost, own risk, and the saving (padded cost minus stochastic
+    cost; negative when padding is cheaper)."""
+    rows = []
+    for p in quantile_padding_plans(prep, quantiles):
+        o = oos_bound(prep.oos.failed(p.choice, prep.days), spec)
+        st = None if stochastic_at is None else stochastic_at(float(o.failure))
+        a_used, cost, fail, hi = (float("nan"),) * 4 if st is None else st
+        rows.append({"method": "quantile", "q": p.q, "cost_usd_per_day": p.cost_usd_per_day,
+                     "out_of_sample_failure": o.failure, "out_of_sample_ci_high": o.ci_high,
+                     "n_blocks_infeasible": p.n_blocks_infeasible,
+                     "stochastic_alpha": a_used, "stochastic_cost_usd_per_day": cost,
+                     "stochastic_out_of_sample_failure": fail,
+                     "stochastic_out_of_sample_ci_high": hi,
+                     "saving_usd_per_day": p.cost_usd_per_day - cost})  # fmt: skip
+    return pd.DataFrame(rows, columns=list(BASELINE_COLUMNS))
