@@ -3,7 +3,7 @@
 Cases (each on ONE core: NumPy ufuncs are single-threaded):
 
 - ``durham_real``: the Durham timetable with real scenario draws
-  (:func:`~wrbus_opt.scenarios.draw_scenarios`, observed weather of the coldest cold-wave days,
+  (:func:`~wrbus_opt.scenarios.leg_draws.draw_scenarios`, observed weather of the coldest cold-wave days,
   physics cabin model, no heaters, no opportunity charging: about 58 % of block-draws fail);
 - ``durham_real_oc``: the same draws with opportunity charging at every terminal (about 9 %);
 - ``durham_gamma``: the Durham timetable with gamma leg energies scaled so that about half of
@@ -31,7 +31,7 @@ from _common import machine, write_results
 
 from wrbus_opt.energy.legs import Timetable
 from wrbus_opt.parameters import make_parameters
-from wrbus_opt.scenarios import ScenarioDraws
+from wrbus_opt.scenarios.leg_draws import ScenarioDraws
 from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, simulate, simulate_loop
 
 REPO = Path(__file__).resolve().parents[1]
@@ -91,7 +91,8 @@ def real_draws(folder: str, n_s: int) -> tuple[Timetable, object, ScenarioDraws]
     from wrbus_opt.energy.legs import timetable_from_instance
     from wrbus_opt.energy.model import PhysicsModel
     from wrbus_opt.instance import load_instance
-    from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+    from wrbus_opt.scenarios.leg_draws import draw_scenarios
+    from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.simulate.experiments import complete_cold_days
 
     inst = load_instance(folder)

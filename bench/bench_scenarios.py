@@ -31,11 +31,12 @@ from pathlib import Path
 import numpy as np
 from _common import machine, write_results
 
-import wrbus_opt.scenarios as scenarios
 from wrbus_opt.energy.legs import timetable_from_instance
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.instance import load_instance
-from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+from wrbus_opt.scenarios.leg_draws import draw_scenarios
+from wrbus_opt.scenarios.leg_noise import clear_noise_cache
+from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.simulate.experiments import complete_cold_days
 
 REPO = Path(__file__).resolve().parents[1]
@@ -108,14 +109,14 @@ def main() -> None:
     spec = ScenarioSpec(tuple(days), args.draws, 1, p.forecast_error_sd_c, p.leg_noise_scale,
                         False)  # fmt: skip
     per_s, sub, ref = _per_draw_seconds(tt, weather, p, model, spec, policy, 10)
-    scenarios._NOISE_CACHE.clear()
+    clear_noise_cache()
     t0 = time.perf_counter()
     draw_scenarios(tt, weather, p, model, spec, *policy, workers=args.workers)
     first = time.perf_counter() - t0
     t0 = time.perf_counter()
     draw_scenarios(tt, weather, p, model, spec, *other, workers=args.workers)
     nxt = time.perf_counter() - t0
-    scenarios._NOISE_CACHE.clear()
+    clear_noise_cache()
     agree = _agreement(tt, weather, p, model, sub, policy, ref)
     extra = {**common, "target_s": 3.0, **agree,
              "baseline_is": f"per-draw path, {sub.n_scenarios} draws timed, scaled"}  # fmt: skip
@@ -126,12 +127,12 @@ def main() -> None:
     spec = ScenarioSpec(tuple(days), args.oos_draws, 2, p.forecast_error_sd_c,
                         p.leg_noise_scale, True)  # fmt: skip
     per_s, sub, ref = _per_draw_seconds(tt, weather, p, model, spec, policy, 25)
-    scenarios._NOISE_CACHE.clear()
+    clear_noise_cache()
     t0 = time.perf_counter()
     draw_scenarios(tt, weather, p, model, spec, *policy, workers=args.workers)
     real = time.perf_counter() - t0
     agree = _agreement(tt, weather, p, model, sub, policy, ref)
-    scenarios._NOISE_CACHE.clear()
+    clear_noise_cache()
     extra = {**common, "target_s": 5.0, **agree,
              "baseline_is": f"per-draw path, {sub.n_scenarios} draws timed, scaled"}  # fmt: skip
     out.append(_record("realised", real, per_s * spec.n_scenarios, spec.n_scenarios, extra))

@@ -37,10 +37,10 @@ from wrbus_opt.energy.timetable import timetable_from_instance
 from wrbus_opt.instance import load_instance
 from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
 from wrbus_opt.optimise.scoring import reduce_parts, score_task
-from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+from wrbus_opt.scenarios.leg_draws import draw_scenarios
+from wrbus_opt.scenarios.spec import ScenarioSpec, scenario_realisations, traction_cv
 from wrbus_opt.simulate.experiments import complete_cold_days
 from wrbus_opt.simulate.kernel import ChargePlan, simulate
-from wrbus_opt.trip_scenarios import scenario_realisations, traction_cv
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -65,9 +65,9 @@ def _direct_failed(prep, choice):
     module), kernel on the whole timetable."""
     from wrbus_opt.energy.legs import day_weather
     from wrbus_opt.optimise.scoring import as_trip_draws, trip_timetable
-    from wrbus_opt.scenarios import ScenarioSpec
+    from wrbus_opt.scenarios.spec import ScenarioSpec
+    from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
     from wrbus_opt.simulate.kernel import charge_plan, masked_plan, simulate
-    from wrbus_opt.trip_scenarios import draw_trip_scenarios
 
     m, p, tt = prep.menu, prep.inst.params, prep.tt
     o = np.asarray(choice)

@@ -130,7 +130,8 @@ def test_evaluate_plan_streams_days_without_changing_results(tmp_path):
     from wrbus_opt.energy.legs import day_weather, timetable_from_instance
     from wrbus_opt.energy.model import PhysicsModel
     from wrbus_opt.instance import load_instance
-    from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
+    from wrbus_opt.scenarios.leg_draws import draw_scenarios
+    from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.simulate.kernel import charge_plan, simulate
     from wrbus_opt.simulate.policies import BlockPlan
     from wrbus_opt.simulate.results import evaluate_plan

@@ -14,7 +14,9 @@ from wrbus_opt.energy.legs import leg_energy
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import make_parameters
-from wrbus_opt.scenarios import DEFAULT_TRACTION_CV, ScenarioSpec, draw_scenarios, scenario_normals
+from wrbus_opt.scenarios.leg_draws import draw_scenarios
+from wrbus_opt.scenarios.leg_noise import scenario_normals
+from wrbus_opt.scenarios.spec import DEFAULT_TRACTION_CV, ScenarioSpec
 
 DAY1, DAY2 = date(2019, 1, 21), date(2019, 1, 22)
 PARAMS = make_parameters({})
@@ -183,9 +185,9 @@ def test_batched_realised_is_bit_identical_to_per_draw():
 
 @pytest.mark.parametrize("model", [ThreeMembers(), PhysicsModel(gain=1.1)])
 def test_batched_offsets_equal_per_draw_within_float32(model, monkeypatch):
-    import wrbus_opt.scenarios as scenarios
+    import wrbus_opt.scenarios.leg_draws as leg_draws
 
-    monkeypatch.setattr(scenarios, "DRAW_CHUNK", 4)  # several chunks per day
+    monkeypatch.setattr(leg_draws, "DRAW_CHUNK", 4)  # several chunks per day
     tt = timetable()
     n_b = len(tt.block_ids)
     w = {DAY1: weather(DAY1), DAY2: weather(DAY2, -8.0)}
@@ -207,7 +209,7 @@ def test_batched_offsets_equal_per_draw_within_float32(model, monkeypatch):
 
 
 def test_noise_object_reused_and_checked():
-    from wrbus_opt.scenarios import scenario_noise
+    from wrbus_opt.scenarios.leg_noise import scenario_noise
 
     tt = timetable()
     n_b = len(tt.block_ids)
@@ -232,17 +234,18 @@ def test_noise_object_reused_and_checked():
 
 
 def test_uncached_chunked_generation_equals_reference(monkeypatch):
-    import wrbus_opt.scenarios as scenarios
+    import wrbus_opt.scenarios.leg_draws as leg_draws
+    import wrbus_opt.scenarios.leg_noise as leg_noise
 
-    monkeypatch.setattr(scenarios, "NOISE_CACHE_BYTES", 0)  # generate chunk by chunk
-    monkeypatch.setattr(scenarios, "DRAW_CHUNK", 3)
-    monkeypatch.setattr(scenarios, "_NOISE_CACHE", {})
+    monkeypatch.setattr(leg_noise, "NOISE_CACHE_BYTES", 0)  # generate chunk by chunk
+    monkeypatch.setattr(leg_draws, "DRAW_CHUNK", 3)
+    monkeypatch.setattr(leg_noise, "_NOISE_CACHE", {})
     tt = timetable()
     n_b = len(tt.block_ids)
     w = {DAY1: weather(DAY1)}
     sp = spec(draws=8, realised=True)
     ref = draw_scenarios(tt, w, PARAMS, ThreeMembers(), sp, *_mixed_policy(n_b), batched=False)
     got = draw_scenarios(tt, w, PARAMS, ThreeMembers(), sp, *_mixed_policy(n_b), workers=2)
-    assert scenarios._NOISE_CACHE == {}
+    assert leg_noise._NOISE_CACHE == {}
     np.testing.assert_array_equal(got.leg_kwh, ref.leg_kwh)
     np.testing.assert_array_equal(got.lay_kwh, ref.lay_kwh)

@@ -12,19 +12,15 @@ import pytest
 from synthetic import ThreeMembers, fleet_tables
 from synthetic import sine_weather as weather
 
-import wrbus_opt.trip_scenarios as trip_scenarios
+import wrbus_opt.scenarios.trip_draws as trip_draws
 from wrbus_opt.energy.legs import leg_energy_batch, timetable_from_tables
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.energy.moments import make_day_tables, trip_moments, truncation_mass_kwh
 from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
 from wrbus_opt.parameters import make_parameters
-from wrbus_opt.scenarios import ScenarioSpec, draw_scenarios
-from wrbus_opt.trip_scenarios import (
-    draw_trip_scenarios,
-    scenario_realisations,
-    spec_day_tables,
-    trip_normals,
-)
+from wrbus_opt.scenarios.leg_draws import draw_scenarios
+from wrbus_opt.scenarios.spec import ScenarioSpec, scenario_realisations
+from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios, spec_day_tables, trip_normals
 
 DAY1, DAY2, DAY3 = date(2019, 1, 21), date(2019, 1, 22), date(2019, 2, 3)
 PARAMS = make_parameters({"ffh_thermal_kw": 12.0})  # heater capacity inside the demand range
@@ -87,7 +83,7 @@ def _assert_rows(part, whole, k0, k1, b0, b1, cols=slice(None)):
 
 
 def test_block_chunk_equals_rows_of_whole_small_groups(monkeypatch):
-    monkeypatch.setattr(trip_scenarios, "TRIP_GROUP", 2)
+    monkeypatch.setattr(trip_draws, "TRIP_STREAM_GROUP", 2)
     tt = timetable_from_tables(*fleet_tables(7, 3, 2))
     sp = spec(days=(DAY1, DAY2), draws=5)
     model = ThreeMembers()
@@ -114,7 +110,7 @@ def test_block_chunk_equals_rows_of_whole_small_groups(monkeypatch):
 
 
 def test_block_chunk_straddling_default_trip_group():
-    g = trip_scenarios.TRIP_GROUP  # the shipped group size, whatever it is
+    g = trip_draws.TRIP_STREAM_GROUP  # the shipped group size, whatever it is
     b_mid = g // 5
     tt = timetable_from_tables(*fleet_tables(b_mid + 3, 5, 2))
     sp = spec(days=(DAY1, DAY3), draws=3)

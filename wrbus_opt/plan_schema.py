@@ -55,8 +55,8 @@ class ScenarioRecord:
     energy_model : str
         Name of the cabin-energy model (``wrbus ... --model``).
     draws : str
-        ``trip-level`` (the optimiser's draws, :mod:`wrbus_opt.trip_scenarios`) or
-        ``leg-level`` (:mod:`wrbus_opt.scenarios`).
+        ``trip-level`` (the optimiser's draws, :mod:`wrbus_opt.scenarios.trip_draws`) or
+        ``leg-level`` (:mod:`wrbus_opt.scenarios.leg_draws`).
     temp_shift_c : dict of date to float or None [K]
         Design days: every hour of day ``d`` shifted by this much (``--design-return-years``;
         :mod:`wrbus_opt.data.design`); None: the observed weather.
@@ -78,7 +78,7 @@ class ScenarioRecord:
 
     def to_spec(self) -> Any:
         """The :class:`~wrbus_opt.scenarios.ScenarioSpec` of these scenarios."""
-        from wrbus_opt.scenarios import ScenarioSpec
+        from wrbus_opt.scenarios.spec import ScenarioSpec
 
         return ScenarioSpec(self.days, self.draws_per_day, self.seed, self.forecast_error_sd_c,
                             self.leg_noise_scale, self.realised)  # fmt: skip

@@ -264,7 +264,8 @@ def check_policy(
     return heater.astype(bool), buffer
 
 
-def _hour_index(t_s: np.ndarray, weather: DayWeather, what: str) -> np.ndarray:
+def hour_index(t_s: np.ndarray, weather: DayWeather, what: str) -> np.ndarray:
+    """Hour of ``weather`` in which each time ``t_s`` [s after midnight] falls (checked)."""
     h = np.floor(t_s / 3600.0).astype(np.int64)
     bad = (h < 0) | (h >= weather.hours)
     if bad.any():
@@ -330,7 +331,7 @@ def leg_energy(
     occ_lay = getattr(params, "layover_occupants", LAYOVER_OCCUPANTS)
 
     # legs
-    h = _hour_index(tt.leg_depart_s, weather, "leg")
+    h = hour_index(tt.leg_depart_s, weather, "leg")
     temp = temp_h[h]
     tr = traction_energy(
         tt.leg_distance_km, tt.leg_duration_s, temp, params, _leg_profile(tt, params)
@@ -351,7 +352,7 @@ def leg_energy(
     lay_s = np.where(
         lay, tt.lay_duration_s + (buffer[tt.trip_block] - 1.0) * tt.trip_running_s, 0.0
     )
-    hl = np.where(lay, _hour_index(np.where(lay, tt.lay_start_s, 0.0), weather, "layover"), 0)
+    hl = np.where(lay, hour_index(np.where(lay, tt.lay_start_s, 0.0), weather, "layover"), 0)
     temp_l = temp_h[hl]
     q_lay = cabin_demand_kw(temp_l, params, 0.0, occ_lay)
     lay_h = lay_s / 3600.0
@@ -567,7 +568,7 @@ def _leg_constants(
     from wrbus_opt.energy.cabin import cabin_volume_m3
 
     occ_lay = getattr(params, "layover_occupants", LAYOVER_OCCUPANTS)
-    h = _hour_index(tt.leg_depart_s, weather, "leg")
+    h = hour_index(tt.leg_depart_s, weather, "leg")
     profile = _leg_profile(tt, params)
     lin = drag_linear_traction(profile, params, k_max)
     t_s = tt.leg_duration_s + tt.leg_dwell_s
@@ -727,7 +728,7 @@ def layover_batch(
     lay_s = np.where(
         lay, tt.lay_duration_s + (buffer[tt.trip_block] - 1.0) * tt.trip_running_s, 0.0
     )
-    hl = np.where(lay, _hour_index(np.where(lay, tt.lay_start_s, 0.0), weather, "layover"), 0)
+    hl = np.where(lay, hour_index(np.where(lay, tt.lay_start_s, 0.0), weather, "layover"), 0)
     temp_l = temp_rh[:, hl]
     q_lay = cabin_demand_kw(temp_l, params, 0.0, occ_lay)
     lay_h = lay_s / 3600.0

@@ -66,8 +66,9 @@ class DayTables:
                          {k: v[r0:r1] for k, v in self.tabs.items()}, self.with_sd)  # fmt: skip
 
 
-def _check_tables(tables: DayTables, weather: DayWeather, what: str) -> None:
-    """The compiled loops index the tables by the weather's hours: their shapes must agree."""
+def check_tables(tables: DayTables, weather: DayWeather, what: str) -> None:
+    """The compiled loops index the tables by the weather's hours: their shapes must agree
+    (:class:`~wrbus_opt.errors.InputError` naming ``what`` otherwise)."""
     from wrbus_opt.errors import InputError
 
     shape = np.shape(tables.tabs["k"])
@@ -207,7 +208,7 @@ def trip_moments(
     same trips. The result does not depend on how the timetable's blocks are chunked.
     """
     heater, _ = check_policy(tt, heater, np.ones(len(tt.block_ids)))
-    _check_tables(tables, weather, "trip_moments")
+    check_tables(tables, weather, "trip_moments")
     tabs = tables.tabs
     const = _leg_constants(tt, weather, params, heater, float(tabs["k"].max()))
     pl = const["per_leg"]
@@ -258,11 +259,14 @@ def truncation_mass_kwh(mu_kwh: np.ndarray, sd_kwh: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def _layover_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
+def layover_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
     ta_, tb_, tf_, ticop, tg, tsd, tsdf,  # (H, R) tables
     hour, heat, lay_h, vol, occ_kw, inv_eff_lhv, aux_kw, trip_block, cap, par, with_sd, k,
     sat, w, out, fuel,
 ):  # fmt: skip
+    """Layover energies ``out (K, R)`` [kWh] and block fuel ``fuel (B, R)`` [L] for standard
+    normals ``w (K, R)`` (the compiled pass of
+    :func:`~wrbus_opt.scenarios.trip_draws.layover_draws`, which prepares its arguments)."""
     n_r = ta_.shape[1]
     for j in range(hour.shape[0]):
         hrs = lay_h[j]
@@ -284,53 +288,3 @@ def _layover_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
             mu = e * hrs + aux_kw * hrs
             x = mu + k * (s * hrs) * w[j, r]
             out[j, r] = x if x > 0.0 else 0.0
-
-
-def layover_draws(
-    tt: Any,
-    weather: DayWeather,
-    params: Any,
-    heater: np.ndarray,
-    buffer: np.ndarray,
-    tables: DayTables,
-    leg_noise_scale: float,
-    w: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Drawn layover energies ``(K, R)`` [kWh] and each block's layover fuel ``(B, R)`` [L].
-
-    ``max(0, mu_k + k sd_k W_k)`` with ``mu_k, sd_k`` the layover's electric energy and its sd
-    (the arithmetic of :func:`~wrbus_opt.energy.legs.leg_energy`'s layovers: doors closed,
-    ``layover_occupants`` aboard, lengthened by ``(buffer - 1) trip_running_s``) at each
-    realisation of ``tables``; ``w`` ``(K, R)`` standard normals. One fused compiled pass.
-    """
-    from wrbus_opt.energy.cabin import LAYOVER_OCCUPANTS, cabin_volume_m3
-    from wrbus_opt.energy.legs import _hour_index
-
-    heater, buffer = check_policy(tt, heater, buffer)
-    _check_tables(tables, weather, "layover_draws")
-    occ_lay = getattr(params, "layover_occupants", LAYOVER_OCCUPANTS)
-    lay = np.asarray(tt.lay_after_trip, dtype=bool)
-    trip_block = np.asarray(tt.trip_block, dtype=np.int64)
-    lay_s = np.where(lay, tt.lay_duration_s + (buffer[trip_block] - 1.0) * tt.trip_running_s, 0.0)
-    hl = np.where(lay, _hour_index(np.where(lay, tt.lay_start_s, 0.0), weather, "layover"), 0)
-    tabs = tables.tabs
-    ht = {name: np.ascontiguousarray(tabs[name].T) for name in
-          ("a", "b", "f", "icop", "g", "sd", "sdf")}  # fmt: skip
-    n_k, n_r = len(trip_block), tables.n_realisations
-    out = np.empty((n_k, n_r))
-    fuel = np.zeros((len(tt.block_ids), n_r))
-    w = np.ascontiguousarray(w, dtype=np.float64)
-    if w.shape != (n_k, n_r):
-        raise ValueError(f"w must be (K, R) = {(n_k, n_r)}, got {w.shape}")
-    _layover_kernel(
-        ht["a"], ht["b"], ht["f"], ht["icop"], ht["g"], ht["sd"], ht["sdf"],
-        np.asarray(hl, np.int64), np.asarray(heater[trip_block], bool),
-        np.ascontiguousarray(lay_s / 3600.0),
-        float(params.infiltration_base_ach * cabin_volume_m3(params)),
-        float(occ_lay * params.occupant_sensible_w / 1000.0),
-        float(1.0 / (params.ffh_efficiency * params.fuel_lhv_kwh_per_l)),
-        float(params.aux_power_kw), trip_block,
-        float(params.ffh_efficiency * params.ffh_thermal_kw), float(params.ffh_parasitic_kw),
-        bool(tables.with_sd), float(leg_noise_scale), float(NDTR_SATURATION), w, out, fuel,
-    )  # fmt: skip
-    return out, fuel

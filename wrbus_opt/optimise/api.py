@@ -3,7 +3,7 @@ days, scoring, menus -- is :mod:`wrbus_opt.optimise.prepare`).
 
 Pipeline: instance -> Timetable -> scenarios (the ``n_cold_days`` coldest cold-wave days with
 complete weather x ``draws_per_day``, forecast error on; trip-level draws,
-:mod:`wrbus_opt.trip_scenarios`) per (heater, buffer) -> kernel-scored menu (streamed scoring
+:mod:`wrbus_opt.scenarios.trip_draws`) per (heater, buffer) -> kernel-scored menu (streamed scoring
 tasks by day x block chunk, :mod:`wrbus_opt.optimise.scoring`) -> MILP -> plan ->
 out-of-sample re-simulation by the same kernel on fresh draws of the same distribution
 (seed + 1, ``oos_draws_per_day`` >= 10x in-sample): every needed option is scored once on the

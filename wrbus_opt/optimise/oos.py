@@ -1,7 +1,7 @@
 """Out-of-sample check of a plan on fresh draws (formulations/risk.md, "Out of sample").
 
 The plan's per-block policy is re-simulated by the kernel on a fresh scenario set (different
-seed, >= 10x the in-sample count) of trip-level draws (:mod:`wrbus_opt.trip_scenarios`).
+seed, >= 10x the in-sample count) of trip-level draws (:mod:`wrbus_opt.scenarios.trip_draws`).
 Since blocks are independent given the scenario and the draws use common random numbers keyed
 by ``(seed, day, draw)`` and trip group, block ``b``'s failure
 row under a plan is the row of its option scored on the fresh scenarios exactly as the
@@ -121,7 +121,7 @@ class OosScorer:
     def day_tables(self, days: Iterable[date]) -> dict[date, Any]:
         """Weather tables of ``days``' fresh realisations (computed once per day, on demand:
         each day's tables depend on that day alone)."""
-        from wrbus_opt.trip_scenarios import spec_day_tables
+        from wrbus_opt.scenarios.trip_draws import spec_day_tables
 
         if self._tables is None:
             self._tables = {}

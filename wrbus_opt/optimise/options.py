@@ -40,8 +40,8 @@ EXTENSIVE_MAX_BYTES = 4 << 30
 
 DrawFn = Callable[[np.ndarray, np.ndarray], Any]
 """``draw_fn(heater (B,) bool, buffer (B,) float)`` -> draws on fixed scenarios: trip-level
-(:class:`~wrbus_opt.trip_scenarios.TripScenarioDraws`) or leg-level
-(:class:`~wrbus_opt.scenarios.ScenarioDraws`)."""
+(:class:`~wrbus_opt.scenarios.trip_draws.TripScenarioDraws`) or leg-level
+(:class:`~wrbus_opt.scenarios.leg_draws.ScenarioDraws`)."""
 
 
 @dataclass(frozen=True)

@@ -115,7 +115,7 @@ def _assemble(prep: Prepared, days: tuple[date, ...]) -> tuple[Menu, Any]:
 
 
 def _spec(params: Any, days: Sequence[date], draws: int, seed: int) -> Any:
-    from wrbus_opt.scenarios import ScenarioSpec
+    from wrbus_opt.scenarios.spec import ScenarioSpec
 
     return ScenarioSpec(days=tuple(days), draws_per_day=draws, seed=seed,
                         forecast_error_sd_c=params.forecast_error_sd_c,
@@ -125,7 +125,7 @@ def _spec(params: Any, days: Sequence[date], draws: int, seed: int) -> Any:
 def _draw_fn(tt: Any, weather: dict, params: Any, model: Any, spec: Any
              ) -> Callable[[np.ndarray, np.ndarray], Any]:  # fmt: skip
     """Trip-level draws of a per-block policy on ``spec`` (the optimiser's scenarios)."""
-    from wrbus_opt.trip_scenarios import draw_trip_scenarios
+    from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 
     return lambda h, b: draw_trip_scenarios(tt, weather, params, model, spec, h, b)
 

@@ -2,10 +2,9 @@
 "Scoring"; formulations/trips.md).
 
 A :class:`ScoringTask` is one pure, picklable unit: one service day x one contiguous chunk of
-blocks x a set of policies. It draws its trips' energies once per heater choice
-(:func:`~wrbus_opt.energy.moments.trip_moments` then
-:func:`~wrbus_opt.trip_scenarios.trip_energy`; trip energies do not depend on the buffer),
-the layovers of every policy (:func:`~wrbus_opt.energy.moments.layover_draws`), runs the
+blocks x a set of policies. It draws its trips' energies once per heater choice and the
+layovers of every policy with the reference generator's own per-day step
+(:func:`~wrbus_opt.scenarios.trip_draws.day_trip_draws`), runs the
 simulator kernel's SoC recursion on the per-trip energies
 (:func:`~wrbus_opt.simulate.kernel.failures`: the flags of ``simulate``, bit for bit) and returns
 only packed failure bits and per-block fuel (and, for the extensive formulation, the trip and
@@ -209,9 +208,8 @@ class ScoringPart:
 
 def score_task(task: ScoringTask) -> ScoringPart:
     """Run one :class:`ScoringTask` (pure; importable for remote executors)."""
-    from wrbus_opt.energy.moments import layover_draws, trip_moments
     from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
-    from wrbus_opt.trip_scenarios import spec_day_tables, traction_cv, trip_energy, trip_normals
+    from wrbus_opt.scenarios.trip_draws import day_trip_draws, spec_day_tables
 
     spec, params = task.spec, task.params
     n_b_all = len(task.tt.block_ids)
@@ -223,9 +221,6 @@ def score_task(task: ScoringTask) -> ScoringPart:
         tables = spec_day_tables(spec, task.weather_by_day, params, task.model)
     vecs = [tuple(v[b0:b1] for v in policy_vectors(pol, n_b_all)) for pol in task.policies]
     charges = [np.ascontiguousarray(np.atleast_2d(c)[:, k0:k1]) for c in task.charge_kwh]
-    by_heater: dict[bytes, list[int]] = {}  # trip energies depend on the heater vector only
-    for i, (h, _) in enumerate(vecs):
-        by_heater.setdefault(h.tobytes(), []).append(i)
     n_p, n_s, n_r = len(vecs), spec.n_scenarios, spec.draws_per_day
     n_k, n_bc = k1 - k0, b1 - b0
     fail = [np.empty((c.shape[0], n_bc, n_s), dtype=bool) for c in charges]
@@ -233,24 +228,17 @@ def score_task(task: ScoringTask) -> ScoringPart:
     keep = task.keep_energies
     trips = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else None
     lays = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else None
-    k, cv = float(spec.leg_noise_scale), traction_cv(params)
     for d, day in enumerate(spec.days):
         cols = slice(d * n_r, (d + 1) * n_r)
-        w, tab = task.weather_by_day[day], tables[day]
-        z, wz = trip_normals(spec.seed, day, range(n_r), k0, n_k)
-        wz = np.ascontiguousarray(wz.T)  # (K_c, R), once for every policy
-        for idx in by_heater.values():
-            mom = trip_moments(tt, w, params, vecs[idx[0]][0], tab, k, cv)
-            trip = trip_energy(mom, z)
-            for i in idx:
-                lay, lay_fuel = layover_draws(tt, w, params, *vecs[i], tab, k, wz)
-                f, fu = score_trip_draws(tt, TripDraws(trip, lay, mom.fuel_l, lay_fuel),
-                                         charges[i], params)  # fmt: skip
-                fail[i][:, :, cols] = f
-                if fuel is not None:
-                    fuel[i][:, cols] = fu
-                if keep:
-                    trips[i][:, cols], lays[i][:, cols] = trip, lay
+        for i, dd in day_trip_draws(tt, task.weather_by_day[day], params, spec, day,
+                                    tables[day], vecs, trip0=k0):  # fmt: skip
+            f, fu = score_trip_draws(tt, TripDraws(dd.trip_kwh, dd.lay_kwh, dd.leg_fuel_l,
+                                                   dd.lay_fuel_l), charges[i], params)  # fmt: skip
+            fail[i][:, :, cols] = f
+            if fuel is not None:
+                fuel[i][:, cols] = fu
+            if keep:
+                trips[i][:, cols], lays[i][:, cols] = dd.trip_kwh, dd.lay_kwh
     return ScoringPart(
         column0=int(task.column0), n_scenarios=n_s, block0=b0, n_blocks=n_bc,
         policies=task.policies, fail_bits=tuple(np.packbits(f, axis=-1) for f in fail),
@@ -284,10 +272,10 @@ def chunk_tasks(
     """:class:`ScoringTask` s of explicit policies (see :attr:`ScoringTask.policies`) and their
     ``(V, K)`` charging variants: one per (day, block chunk of :func:`block_chunks`).
 
-    ``tables``: the spec's :func:`~wrbus_opt.trip_scenarios.spec_day_tables` (computed here
+    ``tables``: the spec's :func:`~wrbus_opt.scenarios.trip_draws.spec_day_tables` (computed here
     once, in the caller's process, and shared by the tasks of each day).
     """
-    from wrbus_opt.trip_scenarios import spec_day_tables
+    from wrbus_opt.scenarios.trip_draws import spec_day_tables
 
     if tables is None:
         tables = spec_day_tables(spec, weather_by_day, params, model)

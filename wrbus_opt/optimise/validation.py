@@ -38,7 +38,7 @@ from wrbus_opt.simulate.results import buffer_base_hours
 
 @dataclass(frozen=True)
 class SyntheticDraws:
-    """Draws in the :class:`~wrbus_opt.scenarios.ScenarioDraws` layout."""
+    """Draws in the :class:`~wrbus_opt.scenarios.leg_draws.ScenarioDraws` layout."""
 
     leg_kwh: np.ndarray
     lay_kwh: np.ndarray

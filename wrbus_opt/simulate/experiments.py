@@ -40,7 +40,7 @@ from wrbus_opt.energy.legs import DayWeather, day_weather, timetable_from_instan
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
-from wrbus_opt.scenarios import ScenarioSpec
+from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.simulate.policies import SEED_POLICIES, Policy, policy_arrays
 from wrbus_opt.simulate.results import PolicyResult, evaluate_plan, heater_ranking_demand
 

@@ -1,10 +1,10 @@
 """Vectorised Monte Carlo block-feasibility kernel (SoC recursion over blocks x scenarios).
 
 The kernel is pure NumPy on the arrays of a :class:`~wrbus_opt.energy.legs.Timetable`
-(it reads only its fields) and of a :class:`~wrbus_opt.scenarios.ScenarioDraws`:
+(it reads only its fields) and of a :class:`~wrbus_opt.scenarios.leg_draws.ScenarioDraws`:
 
-1. per-trip energy ``E_k^(s) = sum_{i in k} E_i^(s)``: groups of :data:`TRIP_GROUP` trips are
-   widened to float64 (cache-resident) and summed with :func:`numpy.add.reduceat`;
+1. per-trip energy ``E_k^(s) = sum_{i in k} E_i^(s)``: groups of :data:`KERNEL_TRIP_BLOCK`
+   trips are widened to float64 (cache-resident) and summed with :func:`numpy.add.reduceat`;
 2. a loop over trip *position* ``p = 0 .. max trips per block - 1`` on ``(B, S)`` arrays: after
    trip ``p`` the SoC drops by ``E/C`` and is tested against ``s_min``; in the layover after it
    the SoC becomes ``min(s_max, s - E_lay/C + E_chg/C)`` (paper eq. soc);
@@ -41,8 +41,14 @@ CHUNK_BYTES = 64 * 2**20
 DEFICIT_CHUNK_ELEMENTS = 1_000_000
 """Leg-scenario pairs of trips crossing ``s_min`` expanded at once in the deficit pass."""
 
-TRIP_GROUP = 64
-"""Trips whose legs are widened to float64 together when summing trip energies."""
+KERNEL_TRIP_BLOCK = 64
+"""Trips whose float32 legs are widened to float64 together when summing trip energies
+(:func:`trip_sums`) [trips].
+
+A cache/memory bound only: each trip is summed sequentially over its own legs whatever the
+block, so the trip sums, failures, SoC and fuel do not depend on it
+(``tests/test_kernel.py::test_chunked_deficit_equals_unchunked``). Not the trip-level draws'
+stream group (:data:`wrbus_opt.scenarios.trip_draws.TRIP_STREAM_GROUP`)."""
 
 EPS_KWH = 1e-9
 """epsilon_E of paper eq. deficit [kWh]."""
@@ -429,12 +435,12 @@ def trip_sums(
 ) -> np.ndarray:
     """Per-trip energy ``(k1 - k0, S)`` float64: sequential float64 sums of the float32 legs.
 
-    Groups of :data:`TRIP_GROUP` trips are widened to float64 and reduced (cache-resident;
+    Groups of :data:`KERNEL_TRIP_BLOCK` trips are widened to float64 and reduced (cache-resident;
     the same numbers as ``numpy.add.reduceat(..., dtype=float64)`` on the whole chunk).
     """
     out = np.empty((k1 - k0, leg_kwh.shape[1]))
-    for a in range(k0, k1, TRIP_GROUP):
-        b = min(k1, a + TRIP_GROUP)
+    for a in range(k0, k1, KERNEL_TRIP_BLOCK):
+        b = min(k1, a + KERNEL_TRIP_BLOCK)
         l0, l1 = int(first_leg[a]), int(last_leg[b - 1]) + 1
         wide = leg_kwh[l0:l1].astype(np.float64)
         out[a - k0 : b - k0] = np.add.reduceat(wide, first_leg[a:b] - l0, axis=0)

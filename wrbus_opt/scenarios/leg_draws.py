@@ -1,9 +1,9 @@
-"""Pure-data scenarios: drawn leg and layover energies for (cold-wave day, draw) pairs.
+"""Leg-level scenario draws: drawn leg and layover energies for (cold-wave day, draw) pairs.
 
 A scenario ``s = day_index * draws_per_day + r`` is one realisation of a service day's energy
-use. No Pyomo, no global RNG: every random number of scenario ``(day, r)`` comes from
-``numpy.random.default_rng(SeedSequence(seed, spawn_key=(day.toordinal(), r)))`` in a fixed
-order, so any subset of scenarios is reproducible and every policy sees the same standard
+use. No Pyomo, no global RNG: every random number of scenario ``(day, r)`` comes from the
+draw's stream ``default_rng(draw_seed(seed, day, r))`` (:mod:`wrbus_opt.scenarios.spec`) in a
+fixed order, so any subset of scenarios is reproducible and every policy sees the same standard
 normals (common random numbers; a policy changes only the means and scales they multiply).
 
 Stochastic model (per scenario; documented choice)
@@ -11,13 +11,14 @@ Stochastic model (per scenario; documented choice)
 1. forecast offset ``o = forecast_error_sd_c * z0`` [K], ``z0 ~ N(0, 1)``, added to every hour
    and shared by the fleet; ``realised=True`` sets ``o = 0`` (the observed weather);
 2. ensemble member ``m = floor(u M)``, ``u ~ U(0, 1)``: the model error of that member is
-   shared by all legs and blocks of the scenario;
+   shared by all legs and blocks of the scenario (1 and 2:
+   :func:`~wrbus_opt.scenarios.spec.realisations`, the first two numbers of the stream);
 3. per leg ``i``: ``E_i = max(0, mu_i(o, m) + k sigma_i(o, m) z_i + cv T_i y_i)`` with
    ``mu_i`` the leg's total energy (eq. energy_total), ``sigma_i`` the member's cabin sd
    (``cabin_sd_kwh``), ``k = leg_noise_scale``, ``T_i`` the traction energy, ``cv`` the
    traction coefficient of variation (``params.traction_cv``, default
-   :data:`DEFAULT_TRACTION_CV` until the catalogue has it) and ``z_i, y_i ~ N(0, 1)``
-   independent across legs;
+   :data:`~wrbus_opt.scenarios.spec.DEFAULT_TRACTION_CV` until the catalogue has it) and
+   ``z_i, y_i ~ N(0, 1)`` independent across legs;
 4. per layover ``k``: ``E_k = max(0, mu_k(o, m) + k sigma_k(o, m) w_k)``, ``w_k ~ N(0, 1)``.
 
 Legs of one scenario are therefore positively correlated through ``o`` and ``m``; the
@@ -25,9 +26,10 @@ independent noise averages out over a block. Truncation at zero (paper, after eq
 the only non-Gaussian step. Heater fuel is not noised (the mean at ``(o, m)``).
 
 Efficiency (:func:`draw_scenarios`): the random numbers of a spec are generated once
-(:func:`scenario_noise`, threaded by draw) and reused for every policy (explicit ``noise=`` or
-a one-entry cache up to :data:`NOISE_CACHE_BYTES`). With forecast offsets a day's draws are
-evaluated together by :func:`~wrbus_opt.energy.legs.leg_energy_affine` (each leg affine in a
+(:func:`~wrbus_opt.scenarios.leg_noise.scenario_noise`, threaded by draw) and reused for every
+policy (explicit ``noise=`` or a one-entry cache up to
+:data:`~wrbus_opt.scenarios.leg_noise.NOISE_CACHE_BYTES`). With forecast offsets a day's draws
+are evaluated together by :func:`~wrbus_opt.energy.legs.leg_energy_affine` (each leg affine in a
 few per-(hour, draw) tables: one small float32 matrix product per hour; legs near a branch
 point elementwise by :func:`~wrbus_opt.energy.legs.leg_energy_batch`); legs agree with the
 per-draw path within float32 rounding, layovers and offsets/members exactly; with
@@ -39,75 +41,39 @@ the per-draw arithmetic make the draws bit-identical to the per-draw path
 from __future__ import annotations
 
 import contextlib
-import os
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from datetime import date
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from wrbus_opt.energy.legs import DayWeather, LegEnergy, leg_energy, leg_energy_affine
+from wrbus_opt.energy.legs import (
+    AffineLegEnergy,
+    DayWeather,
+    LegEnergy,
+    leg_energy,
+    leg_energy_affine,
+)
 from wrbus_opt.errors import InputError
+from wrbus_opt.scenarios.leg_noise import (
+    ScenarioNoise,
+    day_noise,
+    noise_rows,
+    scenario_normals,
+    spec_noise,
+    thread_count,
+)
+from wrbus_opt.scenarios.spec import ScenarioSpec, realisations, traction_cv
 
-DEFAULT_TRACTION_CV = 0.05
-"""Per-leg coefficient of variation of traction energy (traffic, driver, load) [1]; proposed
-catalogue row ``traction_cv`` (scenario group, 0..1)."""
-
-def traction_cv(params: Any) -> float:
-    """``params.traction_cv`` or :data:`DEFAULT_TRACTION_CV` [1]."""
-    return float(getattr(params, "traction_cv", DEFAULT_TRACTION_CV))
-
+if TYPE_CHECKING:
+    from wrbus_opt.energy.model import EnergyModel
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.parameters import Parameters
 
 COMPONENTS = ("traction", "regen", "aux", "cabin", "layover")
 """Energy components reported per block (means at the scenario's offset and member)."""
-
-
-@dataclass(frozen=True)
-class ScenarioSpec:
-    """Which scenarios to draw.
-
-    Attributes
-    ----------
-    days : tuple of datetime.date
-        Service days (cold-wave days), in scenario order.
-    draws_per_day : int
-        Draws ``R`` per day.
-    seed : int
-        Base seed of every stream.
-    forecast_error_sd_c : float [K]
-        SD of the fleet-wide temperature offset (ignored when ``realised``).
-    leg_noise_scale : float [1]
-        Multiplier on the member's per-leg cabin sd.
-    realised : bool
-        Observed weather (offset 0) instead of a forecast with error.
-    """
-
-    days: tuple[date, ...]
-    draws_per_day: int
-    seed: int
-    forecast_error_sd_c: float
-    leg_noise_scale: float
-    realised: bool
-
-    def __post_init__(self) -> None:
-        if len(self.days) == 0:
-            raise InputError("ScenarioSpec", "days", "expected at least one day")
-        if len(set(self.days)) != len(self.days):
-            raise InputError("ScenarioSpec", "days", "duplicate days")
-        if not (isinstance(self.draws_per_day, int | np.integer) and self.draws_per_day >= 1):
-            raise InputError("ScenarioSpec", "draws_per_day", "expected an integer >= 1")
-        if not (isinstance(self.seed, int | np.integer) and self.seed >= 0):
-            raise InputError("ScenarioSpec", "seed", "expected an integer >= 0")
-        for name in ("forecast_error_sd_c", "leg_noise_scale"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise InputError("ScenarioSpec", name, f"expected a finite value >= 0, got {value}")
-
-    @property
-    def n_scenarios(self) -> int:
-        """``S = len(days) * draws_per_day``."""
-        return len(self.days) * self.draws_per_day
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,161 +105,19 @@ class ScenarioDraws:
     component_kwh: dict[str, np.ndarray] = field(default_factory=dict)
 
 
-@dataclass(frozen=True, eq=False)
-class ScenarioNormals:
-    """The policy-independent random numbers of one scenario ``(day, r)``."""
-
-    offset_z: float
-    member_u: float
-    leg_z: np.ndarray  # (L,) float32, cabin noise
-    leg_y: np.ndarray  # (L,) float32, traction noise
-    lay_z: np.ndarray  # (K,) float32, layover noise
-
-
-def scenario_normals(seed: int, day: date, draw: int, n_legs: int, n_trips: int) -> ScenarioNormals:
-    """Random numbers of scenario ``(day, draw)``; depend only on ``(seed, day, draw)``.
-
-    Draw order: offset normal, member uniform, ``n_legs`` cabin normals, ``n_legs`` traction
-    normals, ``n_trips`` layover normals (float32).
-    """
-    ss = np.random.SeedSequence(int(seed), spawn_key=(day.toordinal(), int(draw)))
-    rng = np.random.default_rng(ss)
-    return ScenarioNormals(
-        offset_z=float(rng.standard_normal()),
-        member_u=float(rng.random()),
-        leg_z=rng.standard_normal(n_legs, dtype=np.float32),
-        leg_y=rng.standard_normal(n_legs, dtype=np.float32),
-        lay_z=rng.standard_normal(n_trips, dtype=np.float32),
-    )
+DRAW_CHUNK = 100
+"""Draws of one day evaluated together by the batched path (bounds its ``(R, L)`` memory)."""
 
 
 def _by_block(values: np.ndarray, index: np.ndarray, n_blocks: int) -> np.ndarray:
     return np.bincount(index, weights=values, minlength=n_blocks)
 
 
-@dataclass(frozen=True, eq=False)
-class ScenarioNoise:
-    """All policy-independent random numbers of a :class:`ScenarioSpec` (scenario-major).
-
-    Row ``s`` equals :func:`scenario_normals` of scenario ``s``; build once with
-    :func:`scenario_noise` and pass to :func:`draw_scenarios` for every policy to skip the
-    generation (common random numbers at no cost).
-
-    Attributes
-    ----------
-    key : tuple
-        ``(seed, days, draws_per_day, n_legs, n_trips)`` the numbers belong to.
-    offset_z, member_u : numpy.ndarray (S,) float64
-    leg_z, leg_y : numpy.ndarray (S, L) float32
-    lay_z : numpy.ndarray (S, K) float32
-    """
-
-    key: tuple
-    offset_z: np.ndarray
-    member_u: np.ndarray
-    leg_z: np.ndarray
-    leg_y: np.ndarray
-    lay_z: np.ndarray
-
-    @property
-    def nbytes(self) -> int:
-        """Memory held [bytes]."""
-        return int(self.leg_z.nbytes + self.leg_y.nbytes + self.lay_z.nbytes)
-
-
-def _noise_key(spec: ScenarioSpec, n_legs: int, n_trips: int) -> tuple:
-    return (int(spec.seed), tuple(spec.days), int(spec.draws_per_day), n_legs, n_trips)
-
-
-def _fill_normals(
-    seed: int, day: date, draws: range, rows: tuple[np.ndarray, ...], workers: int | None = None
-) -> None:
-    """Write the numbers of :func:`scenario_normals` of ``draws`` of one day into ``rows``.
-
-    ``rows = (offset_z (n,), member_u (n,), leg_z (n, L), leg_y (n, L), lay_z (n, K))``; row
-    ``i`` belongs to draw ``draws[i]``. Every draw has its own generator, so the draws are
-    filled by ``workers`` threads (NumPy fills arrays without the GIL) with identical results.
-    """
-    off, uni, z, y, w = rows
-
-    def one(i: int) -> None:
-        ss = np.random.SeedSequence(int(seed), spawn_key=(day.toordinal(), int(draws[i])))
-        rng = np.random.default_rng(ss)
-        off[i] = rng.standard_normal()
-        uni[i] = rng.random()
-        rng.standard_normal(dtype=np.float32, out=z[i])
-        rng.standard_normal(dtype=np.float32, out=y[i])
-        rng.standard_normal(dtype=np.float32, out=w[i])
-
-    n_workers = _workers(workers, len(draws))
-    if n_workers <= 1:
-        for i in range(len(draws)):
-            one(i)
-        return
-    with ThreadPoolExecutor(n_workers) as ex:
-        list(ex.map(one, range(len(draws))))
-
-
-def _workers(workers: int | None, n_tasks: int) -> int:
-    n = (os.cpu_count() or 1) if workers is None else int(workers)
-    return max(1, min(n, n_tasks))
-
-
-def _noise_rows(n: int, n_legs: int, n_trips: int) -> tuple[np.ndarray, ...]:
-    return (np.empty(n), np.empty(n), np.empty((n, n_legs), dtype=np.float32),
-            np.empty((n, n_legs), dtype=np.float32), np.empty((n, n_trips), dtype=np.float32))  # fmt: skip
-
-
-def scenario_noise(
-    spec: ScenarioSpec, n_legs: int, n_trips: int, workers: int | None = None
-) -> ScenarioNoise:
-    """Generate every scenario's random numbers (same streams as :func:`scenario_normals`).
-
-    Memory: ``S (2 L + K) 4`` bytes (Durham, 8 days x 50 draws: about 0.3 GB).
-    ``workers``: threads (None = one per CPU); the numbers do not depend on it.
-    """
-    rows = _noise_rows(spec.n_scenarios, n_legs, n_trips)
-    n_r = spec.draws_per_day
-    for d, day in enumerate(spec.days):
-        sl = slice(d * n_r, (d + 1) * n_r)
-        _fill_normals(spec.seed, day, range(n_r), tuple(x[sl] for x in rows), workers)
-    return ScenarioNoise(_noise_key(spec, n_legs, n_trips), *rows)
-
-
-NOISE_CACHE_BYTES = 1 << 30
-"""Largest :class:`ScenarioNoise` that :func:`draw_scenarios` keeps between calls (one entry;
-the benchmark draws the same spec for every policy)."""
-
-_NOISE_CACHE: dict[tuple, ScenarioNoise] = {}
-
-DRAW_CHUNK = 100
-"""Draws of one day evaluated together by the batched path (bounds its ``(R, L)`` memory)."""
-
-
-def _day_noise(
-    spec: ScenarioSpec,
-    noise: ScenarioNoise | None,
-    d: int,
-    r0: int,
-    r1: int,
-    buf: tuple[np.ndarray, ...],
-    workers: int | None,
-) -> tuple[np.ndarray, ...]:
-    """Random numbers of draws ``r0 .. r1 - 1`` of day ``d`` (views of ``noise`` or ``buf``)."""
-    if noise is not None:
-        sl = slice(d * spec.draws_per_day + r0, d * spec.draws_per_day + r1)
-        return noise.offset_z[sl], noise.member_u[sl], noise.leg_z[sl], noise.leg_y[sl], \
-            noise.lay_z[sl]  # fmt: skip
-    rows = tuple(x[: r1 - r0] for x in buf)
-    _fill_normals(spec.seed, spec.days[d], range(r0, r1), rows, workers)
-    return rows
-
-
 def draw_scenarios(
-    tt: Any,
+    tt: Timetable,
     weather_by_day: dict[date, DayWeather],
-    params: Any,
-    model: Any,
+    params: Parameters,
+    model: EnergyModel,
     spec: ScenarioSpec,
     heater: np.ndarray,
     buffer: np.ndarray,
@@ -314,9 +138,10 @@ def draw_scenarios(
     heater : numpy.ndarray (B,) bool
     buffer : numpy.ndarray (B,) float >= 1
     noise : ScenarioNoise or None
-        Precomputed random numbers of ``spec`` (:func:`scenario_noise`); None = reuse the
-        cached ones of the previous call with the same spec and sizes, or generate (and cache
-        when below :data:`NOISE_CACHE_BYTES`).
+        Precomputed random numbers of ``spec``
+        (:func:`~wrbus_opt.scenarios.leg_noise.scenario_noise`); None = reuse the cached ones
+        of the previous call with the same spec and sizes, or generate (and cache when below
+        :data:`~wrbus_opt.scenarios.leg_noise.NOISE_CACHE_BYTES`).
     batched : bool
         False = the per-draw reference path (one :func:`~wrbus_opt.energy.legs.leg_energy`
         call per scenario; slow, for tests and benchmarks).
@@ -347,21 +172,13 @@ def draw_scenarios(
     if not batched:
         return _draw_per_draw(tt, weather_by_day, params, model, spec, heater, buffer)
     n_legs, n_trips = len(tt.leg_block), len(tt.trip_block)
-    key = _noise_key(spec, n_legs, n_trips)
-    if noise is not None and noise.key != key:
-        raise InputError("draw_scenarios", "noise", "random numbers of a different spec or size")
-    if noise is None:
-        noise = _NOISE_CACHE.get(key)
-    if noise is None and spec.n_scenarios * (2 * n_legs + n_trips) * 4 <= NOISE_CACHE_BYTES:
-        noise = scenario_noise(spec, n_legs, n_trips, workers)
-        _NOISE_CACHE.clear()
-        _NOISE_CACHE[key] = noise
+    noise = spec_noise(spec, n_legs, n_trips, noise, workers)
     with _single_threaded_blas():  # tiny matrix products in threads: no BLAS thread pools
         return _draw_batched(tt, weather_by_day, params, model, spec, heater, buffer, noise,
                              workers)  # fmt: skip
 
 
-def _single_threaded_blas() -> Any:
+def _single_threaded_blas() -> AbstractContextManager[object]:
     """``threadpoolctl.threadpool_limits(1, "blas")`` when available, else a no-op context.
 
     The batched path calls many small matrix products (and runs days in threads); multi-
@@ -374,7 +191,7 @@ def _single_threaded_blas() -> Any:
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def _scenario_arrays(tt: Any, spec: ScenarioSpec) -> dict[str, np.ndarray]:
+def _scenario_arrays(tt: Timetable, spec: ScenarioSpec) -> dict[str, np.ndarray]:
     n_legs, n_trips, n_blocks = len(tt.leg_block), len(tt.trip_block), len(tt.block_ids)
     n_scen = spec.n_scenarios
     return {
@@ -401,20 +218,15 @@ def _finish(spec: ScenarioSpec, a: dict[str, np.ndarray]) -> ScenarioDraws:
     )
 
 
-def _member_index(member_u: np.ndarray, n_members: int) -> np.ndarray:
-    """``min(floor(u M), M - 1)`` exactly as the reference (``int(u * M)``)."""
-    return np.minimum((np.asarray(member_u) * n_members).astype(np.int64), n_members - 1)
-
-
 TILE_LEGS = 2048
 """Legs per cache-resident tile when writing draws into the ``(L, S)`` output."""
 
 
 def _draw_batched(
-    tt: Any,
+    tt: Timetable,
     weather_by_day: dict[date, DayWeather],
-    params: Any,
-    model: Any,
+    params: Parameters,
+    model: EnergyModel,
     spec: ScenarioSpec,
     heater: np.ndarray,
     buffer: np.ndarray,
@@ -428,28 +240,26 @@ def _draw_batched(
     idx = {"leg": np.asarray(tt.leg_block), "trip": np.asarray(tt.trip_block)}
     a = _scenario_arrays(tt, spec)
     n_r = spec.draws_per_day
-    n_workers = _workers(workers, len(spec.days))
+    n_workers = thread_count(workers, len(spec.days))
 
     def one_day(d: int) -> None:  # writes only day d's columns of ``a``
         w = weather_by_day[spec.days[d]]
         by_member: dict[int, LegEnergy] = {}
-        buf = None if noise is not None else _noise_rows(min(DRAW_CHUNK, n_r), n_legs, n_trips)
+        buf = None if noise is not None else noise_rows(min(DRAW_CHUNK, n_r), n_legs, n_trips)
         for r0 in range(0, n_r, DRAW_CHUNK):
             r1 = min(r0 + DRAW_CHUNK, n_r)
             c0 = d * n_r + r0
             cols = slice(c0, d * n_r + r1)
-            rows = _day_noise(spec, noise, d, r0, r1, buf, 1 if n_workers > 1 else workers)
+            rows = day_noise(spec, noise, d, r0, r1, buf, 1 if n_workers > 1 else workers)
             off_z, mem_u, z, y, lz = rows
-            mem = _member_index(mem_u, n_members)
+            off, mem = realisations(spec, off_z, mem_u, n_members)
             if spec.realised:
-                off = np.zeros(r1 - r0)
                 for m in np.unique(mem):
                     if int(m) not in by_member:
                         by_member[int(m)] = leg_energy(tt, w, params, model, heater, buffer,
                                                        temp_offset_c=0.0, member=int(m))  # fmt: skip
                 _realised_chunk(by_member, k, cv, mem, z, y, lz, c0, a, idx, n_blocks)
             else:
-                off = spec.forecast_error_sd_c * np.asarray(off_z, dtype=float)
                 af = leg_energy_affine(tt, w, params, model, heater, buffer, off, mem)
                 _offset_chunk(af, k, cv, z, y, lz, c0, a)
                 sums = af.block_sums(("fuel_l", "traction_kwh", "regen_kwh", "cabin_kwh"),
@@ -478,7 +288,7 @@ def _draw_batched(
 
 
 def _offset_chunk(
-    af: Any,
+    af: AffineLegEnergy,
     k: float,
     cv: float,
     z: np.ndarray,
@@ -580,10 +390,10 @@ def _realised_chunk(
 
 
 def _draw_per_draw(
-    tt: Any,
+    tt: Timetable,
     weather_by_day: dict[date, DayWeather],
-    params: Any,
-    model: Any,
+    params: Parameters,
+    model: EnergyModel,
     spec: ScenarioSpec,
     heater: np.ndarray,
     buffer: np.ndarray,
@@ -603,8 +413,8 @@ def _draw_per_draw(
     for s in range(n_scen):
         day = spec.days[day_index[s]]
         z = scenario_normals(spec.seed, day, s % spec.draws_per_day, n_legs, n_trips)
-        off = 0.0 if spec.realised else spec.forecast_error_sd_c * z.offset_z
-        m = min(int(z.member_u * n_members), n_members - 1)
+        offs, mems = realisations(spec, np.array([z.offset_z]), np.array([z.member_u]), n_members)
+        off, m = float(offs[0]), int(mems[0])
         key = (day, off, m)
         le = cache.get(key)
         if le is None:
