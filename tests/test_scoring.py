@@ -1,8 +1,9 @@
 """Streamed option scoring: tasks chunked by day and block equal the unchunked draws.
 
-Expected values come from an independent path: ``draw_trip_scenarios`` on the whole scenario
-set and the whole timetable (no chunks, weather tables computed inside) and the simulator
-kernel on those draws, per (heater, buffer) policy and charging variant.
+Expected values come from the unchunked path: ``draw_trip_scenarios`` (the same per-day step,
+``day_trip_draws``, one policy at a time) on the whole scenario set and the whole timetable (no
+chunks, weather tables computed inside) and the simulator kernel on those draws, per (heater,
+buffer) policy and charging variant.
 """
 
 from __future__ import annotations

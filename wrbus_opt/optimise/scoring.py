@@ -24,11 +24,16 @@ import dataclasses
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 from datetime import date
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wrbus_opt.simulate.kernel import contiguous_chunks, failures, fuel_by_block
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.legs import DayWeather
+    from wrbus_opt.energy.moments import DayTables
+    from wrbus_opt.scenarios.spec import ScenarioSpec
 
 MapFn = Callable[[Callable[[Any], Any], Iterable[Any]], Iterable[Any]]
 """``map_fn(score_task, tasks)``: results in task order (builtin :func:`map`, a thread pool's
@@ -162,16 +167,16 @@ class ScoringTask:
     """
 
     tt: Any
-    weather_by_day: dict[date, Any]
+    weather_by_day: dict[date, DayWeather]
     params: Any
     model: Any
-    spec: Any
+    spec: ScenarioSpec
     column0: int
     blocks: tuple[int, int]
     policies: tuple[tuple[Any, Any], ...]
     charge_kwh: tuple[np.ndarray, ...]
     keep_energies: bool = False
-    tables: dict[date, Any] | None = None
+    tables: dict[date, DayTables] | None = None
     keep_fuel: bool = True
 
 
@@ -258,15 +263,15 @@ def block_chunks(tt: Any, draws_per_day: int, task_bytes: int) -> list[tuple[int
 
 def chunk_tasks(
     tt: Any,
-    weather_by_day: dict[date, Any],
+    weather_by_day: dict[date, DayWeather],
     params: Any,
     model: Any,
-    spec: Any,
+    spec: ScenarioSpec,
     policies: Sequence[tuple[Any, Any]],
     charge_kwh: Sequence[np.ndarray],
     keep_energies: bool = False,
     task_bytes: int = SCORING_TASK_BYTES,
-    tables: dict[date, Any] | None = None,
+    tables: dict[date, DayTables] | None = None,
     keep_fuel: bool = True,
 ) -> list[ScoringTask]:
     """:class:`ScoringTask` s of explicit policies (see :attr:`ScoringTask.policies`) and their
@@ -385,10 +390,10 @@ class ScoringContext:
     """The read-only inputs every :class:`ScoringTask` of one call shares (uploaded once)."""
 
     tt: Any
-    weather_by_day: dict[date, Any]
+    weather_by_day: dict[date, DayWeather]
     params: Any
     model: Any
-    tables: dict[date, Any]
+    tables: dict[date, DayTables]
     charge_kwh: tuple[np.ndarray, ...]
 
 
@@ -419,8 +424,8 @@ def _shared_context(tasks: list[ScoringTask]) -> ScoringContext | None:
     )  # fmt: skip
     if not same:
         return None
-    weather: dict[date, Any] = {}
-    tables: dict[date, Any] = {}
+    weather: dict[date, DayWeather] = {}
+    tables: dict[date, DayTables] = {}
     for t in tasks:
         weather.update(t.weather_by_day)
         tables.update(t.tables)

@@ -106,7 +106,14 @@ class ScenarioDraws:
 
 
 DRAW_CHUNK = 100
-"""Draws of one day evaluated together by the batched path (bounds its ``(R, L)`` memory)."""
+"""Draws of one day evaluated together by the batched path [draws] (bounds its ``(R, L)``
+working memory; not part of the random streams).
+
+Observed weather (``realised``): the draws are bit-identical whatever the chunk (the per-draw
+float64 arithmetic; ``tests/test_scenarios.py``). With forecast offsets the legs go through
+float32 matrix products over the chunk's draws, whose rounding may depend on the chunk width:
+leg draws then agree across chunk sizes within float32 rounding (a few ulp), layovers,
+offsets and members exactly."""
 
 
 def _by_block(values: np.ndarray, index: np.ndarray, n_blocks: int) -> np.ndarray:

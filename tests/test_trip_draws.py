@@ -20,7 +20,12 @@ from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.leg_draws import draw_scenarios
 from wrbus_opt.scenarios.spec import ScenarioSpec, scenario_realisations
-from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios, spec_day_tables, trip_normals
+from wrbus_opt.scenarios.trip_draws import (
+    day_trip_draws,
+    draw_trip_scenarios,
+    spec_day_tables,
+    trip_normals,
+)
 
 DAY1, DAY2, DAY3 = date(2019, 1, 21), date(2019, 1, 22), date(2019, 2, 3)
 PARAMS = make_parameters({"ffh_thermal_kw": 12.0})  # heater capacity inside the demand range
@@ -70,6 +75,36 @@ def test_realisations_equal_leg_level_offsets_and_members(realised):
     np.testing.assert_array_equal(t.day_index, d.day_index)
 
 
+# the per-day step -------------------------------------------------------------------------
+
+
+def test_day_step_shares_trips_by_heater_and_equals_single_policy_draws():
+    """``day_trip_draws`` on several policies (as a scoring task calls it) gives each policy
+    exactly the draws of ``draw_trip_scenarios`` of that policy alone; trip energies are
+    computed once per heater vector (policies with the same heater share the array)."""
+    tt = timetable_from_tables(*fleet_tables(5, 3, 2))
+    n_b = tt.n_blocks
+    sp = spec(days=(DAY1, DAY3), draws=4)
+    model = ThreeMembers()
+    h_mixed, b_mixed = policy(n_b)
+    pols = [(h_mixed, b_mixed), (np.ones(n_b, bool), np.full(n_b, 1.2)),
+            (h_mixed.copy(), np.ones(n_b)), (np.ones(n_b, bool), np.ones(n_b))]  # fmt: skip
+    tables = spec_day_tables(sp, WEATHER, PARAMS, model)
+    for d, day in enumerate(sp.days):
+        got = list(day_trip_draws(tt, WEATHER[day], PARAMS, sp, day, tables[day], pols))
+        assert [i for i, _ in got] == [0, 2, 1, 3]  # grouped by heater, first appearance
+        by = dict(got)
+        assert by[0].trip_kwh is by[2].trip_kwh and by[1].trip_kwh is by[3].trip_kwh
+        assert not np.array_equal(by[0].lay_kwh, by[2].lay_kwh)  # buffers lengthen layovers
+        cols = slice(d * sp.draws_per_day, (d + 1) * sp.draws_per_day)
+        for i, pol in enumerate(pols):
+            ref = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, *pol, tables=tables)
+            np.testing.assert_array_equal(by[i].trip_kwh, ref.trip_kwh[:, cols])
+            np.testing.assert_array_equal(by[i].lay_kwh, ref.lay_kwh[:, cols])
+            np.testing.assert_array_equal(by[i].leg_fuel_l, ref.leg_fuel_l[:, cols])
+            np.testing.assert_array_equal(by[i].lay_fuel_l, ref.lay_fuel_l[:, cols])
+
+
 # chunking and subsets ----------------------------------------------------------------------
 
 
@@ -83,6 +118,8 @@ def _assert_rows(part, whole, k0, k1, b0, b1, cols=slice(None)):
 
 
 def test_block_chunk_equals_rows_of_whole_small_groups(monkeypatch):
+    """With a stream group of 2 trips, chunks cut across groups: each chunk's draws are its
+    rows of the whole timetable's (the group size keys the streams; the chunking does not)."""
     monkeypatch.setattr(trip_draws, "TRIP_STREAM_GROUP", 2)
     tt = timetable_from_tables(*fleet_tables(7, 3, 2))
     sp = spec(days=(DAY1, DAY2), draws=5)
