@@ -1,8 +1,9 @@
 """Streamed option scoring: tasks chunked by day and block equal the unchunked draws.
 
-Expected values come from an independent path: ``draw_trip_scenarios`` on the whole scenario
-set and the whole timetable (no chunks, weather tables computed inside) and the simulator
-kernel on those draws, per (heater, buffer) policy and charging variant.
+Expected values come from the unchunked path: ``draw_trip_scenarios`` (the same per-day step,
+``day_trip_draws``, one policy at a time) on the whole scenario set and the whole timetable (no
+chunks, weather tables computed inside) and the simulator kernel on those draws, per (heater,
+buffer) policy and charging variant.
 """
 
 from __future__ import annotations
@@ -35,10 +36,10 @@ from wrbus_opt.optimise.scoring import (
     score_task,
     trip_timetable,
 )
-from wrbus_opt.scenarios import ScenarioSpec
+from wrbus_opt.scenarios.spec import ScenarioSpec
+from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 from wrbus_opt.simulate.kernel import ChargePlan, simulate
 from wrbus_opt.simulate.results import buffer_base_hours
-from wrbus_opt.trip_scenarios import draw_trip_scenarios
 
 DAYS = (date(2017, 1, 9), date(2017, 1, 10), date(2017, 1, 11))
 SPACE = OptionSpace(buffer_levels=(1.0, 1.2))

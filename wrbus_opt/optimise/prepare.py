@@ -45,8 +45,8 @@ if TYPE_CHECKING:
     from wrbus_opt.optimise.options import MenuLayout
     from wrbus_opt.optimise.scoring import PolicyScores
     from wrbus_opt.parameters import Parameters
-    from wrbus_opt.scenarios import ScenarioSpec
-    from wrbus_opt.trip_scenarios import TripScenarioDraws
+    from wrbus_opt.scenarios.spec import ScenarioSpec
+    from wrbus_opt.scenarios.trip_draws import TripScenarioDraws
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,7 +139,7 @@ def scenario_spec(params: Parameters, days: Sequence[date], draws: int, seed: in
                   ) -> ScenarioSpec:  # fmt: skip
     """The scenario spec of ``days`` x ``draws`` with the catalogue's forecast error and leg
     noise."""
-    from wrbus_opt.scenarios import ScenarioSpec
+    from wrbus_opt.scenarios.spec import ScenarioSpec
 
     return ScenarioSpec(days=tuple(days), draws_per_day=draws, seed=seed,
                         forecast_error_sd_c=params.forecast_error_sd_c,
@@ -149,7 +149,7 @@ def scenario_spec(params: Parameters, days: Sequence[date], draws: int, seed: in
 def _draw_fn(tt: Any, weather: dict, params: Any, model: Any, spec: Any
              ) -> Callable[[np.ndarray, np.ndarray], Any]:  # fmt: skip
     """Trip-level draws of a per-block policy on ``spec`` (the optimiser's scenarios)."""
-    from wrbus_opt.trip_scenarios import draw_trip_scenarios
+    from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 
     return lambda h, b: draw_trip_scenarios(tt, weather, params, model, spec, h, b)
 

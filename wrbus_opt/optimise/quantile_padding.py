@@ -87,7 +87,7 @@ def padded_draws(draws: TripDraws, q: float) -> TripDraws:
 def padded_fail(prep: Prepared, quantiles: Sequence[float]) -> dict[float, np.ndarray]:
     """``{q: (N,) bool}``: does each menu option fail on the ``q``-padded energies of its
     (heater, buffer) policy? One in-sample draw per policy serves every ``q``."""
-    from wrbus_opt.trip_scenarios import draw_trip_scenarios
+    from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 
     layout, tt, params = prep.layout, prep.tt, prep.inst.params
     n_b = len(tt.block_ids)
