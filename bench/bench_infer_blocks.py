@@ -76,11 +76,11 @@ def peak_blocks(blocks: pd.DataFrame) -> int:
 
 def published_violations(tables, feed, rules) -> dict:
     """Consecutive published trips whose connection breaks the rules, by rule."""
-    from wrbus_opt.data.gtfs_blocks import _stop_coordinates
+    from wrbus_opt.data.gtfs_blocks import stop_coordinates
     from wrbus_opt.data.gtfs_infer import connection_slack_s, deadhead_km, trip_ends_from_table
 
     tt = tables.trips.sort_values(["block_id", "trip_seq"]).set_index("trip_id")
-    ends = trip_ends_from_table(tt, _stop_coordinates(feed))
+    ends = trip_ends_from_table(tt, stop_coordinates(feed))
     pos = np.arange(len(tt))
     same = tt["block_id"].to_numpy()[1:] == tt["block_id"].to_numpy()[:-1]
     i, j = pos[:-1][same], pos[1:][same]
@@ -100,7 +100,7 @@ def published_violations(tables, feed, rules) -> dict:
 def measure_feed(name: str, zip_path: Path, networkx: bool) -> dict:
     from wrbus_opt.build import build_instance
     from wrbus_opt.data.gtfs import build_block_tables, read_feed
-    from wrbus_opt.data.gtfs_blocks import _stop_coordinates
+    from wrbus_opt.data.gtfs_blocks import stop_coordinates
     from wrbus_opt.data.gtfs_infer import (
         default_rules,
         feasible_connections,
@@ -126,7 +126,7 @@ def measure_feed(name: str, zip_path: Path, networkx: bool) -> dict:
     same = ignored.inferred.block_of.sort_index().equals(inf.inferred.block_of.sort_index())
 
     usable = inf.trips.set_index("trip_id")  # every trip of the day is usable in these feeds
-    ends = trip_ends_from_table(usable, _stop_coordinates(bare))
+    ends = trip_ends_from_table(usable, stop_coordinates(bare))
     t0 = time.perf_counter()
     res = infer_blocks(ends, rules)
     solve_s = time.perf_counter() - t0

@@ -184,7 +184,9 @@ class BlockTables:
         return self.inferred is not None
 
 
-def _stop_coordinates(feed: GtfsFeed) -> pd.DataFrame:
+def stop_coordinates(feed: GtfsFeed) -> pd.DataFrame:
+    """``stop_id``, ``lat``, ``lon``, ``stop_name``, ``parent_station`` of every stop of ``feed``
+    (coordinates checked in range for the stops that trips use)."""
     stops = feed.stops
     src = feed.source("stops.txt")
     out = pd.DataFrame({"stop_id": stops["stop_id"].to_numpy()})
@@ -556,7 +558,7 @@ def build_block_tables(
     if infer is None:
         trips = trips[trips["block_id"] != ""]
 
-    stops = _stop_coordinates(feed)
+    stops = stop_coordinates(feed)
     rows = _trip_stop_rows(feed, pd.Index(trips["trip_id"]))
     tt = _trip_table(feed, trips, rows, stops)
     inferred = None

@@ -7,7 +7,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from wrbus_opt.data.weather.parsing import _norm, _read_text
+from wrbus_opt.data.weather.parsing import normalise_name, read_text
 from wrbus_opt.errors import InputError
 
 
@@ -30,11 +30,12 @@ def detect_format(path: str | Path) -> str:
         Empty file, ECCC daily (not hourly) file, or unknown layout.
     """
     path = Path(path)
-    text = _read_text(path)
-    return _detect_from_text(text, path)
+    text = read_text(path)
+    return detect_from_text(text, path)
 
 
-def _detect_from_text(text: str, path: Path) -> str:
+def detect_from_text(text: str, path: Path) -> str:
+    """Format name of a weather file from its text (``path`` names it in errors)."""
     stripped = text.lstrip()
     if stripped.startswith("{"):
         return "nasa_power_json"
@@ -44,7 +45,7 @@ def _detect_from_text(text: str, path: Path) -> str:
         return "nasa_power_csv"
     if first.upper().startswith("LOCATION,"):
         return "epw"
-    first_fields = [_norm(f) for f in next(csv.reader([first]))]
+    first_fields = [normalise_name(f) for f in next(csv.reader([first]))]
     if "date_time_local" in first_fields:
         return "weatherstats"
     if "longitude(x)" in first_fields and any(f.startswith("date/time") for f in first_fields):
@@ -52,7 +53,7 @@ def _detect_from_text(text: str, path: Path) -> str:
             return "eccc_current"
         raise InputError(path, "row 1", "ECCC daily or monthly file; expected an hourly file")
     for line in lines[:60]:
-        fields = [_norm(f) for f in next(csv.reader([line]), [])]
+        fields = [normalise_name(f) for f in next(csv.reader([line]), [])]
         if fields and fields[0].startswith("date/time"):
             if "time" in fields or "time(lst)" in fields:
                 return "eccc_legacy"

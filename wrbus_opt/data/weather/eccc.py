@@ -11,14 +11,14 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 from wrbus_opt.data.weather.parsing import (
-    _check_whole_hour,
-    _csv_rows,
-    _field,
-    _find_column,
-    _norm,
-    _parse_value,
+    check_whole_hour,
+    csv_rows,
+    field_at,
+    find_column,
+    normalise_name,
+    parse_value,
 )
-from wrbus_opt.data.weather.records import KMH_TO_MS, _Rows
+from wrbus_opt.data.weather.records import KMH_TO_MS, ParsedRows
 from wrbus_opt.data.weather.timezones import standard_offset
 from wrbus_opt.errors import InputError
 
@@ -29,29 +29,29 @@ _ECCC_VARS = (
 )
 
 
-def _read_eccc(text: str, path: Path, tz: str) -> tuple[_Rows, set[str], list[str]]:
+def read_eccc(text: str, path: Path, tz: str) -> tuple[ParsedRows, set[str], list[str]]:
     lines = text.splitlines()
     header_line = None
     for i, line in enumerate(lines[:60]):
-        fields = [_norm(f) for f in next(csv.reader([line]), [])]
+        fields = [normalise_name(f) for f in next(csv.reader([line]), [])]
         if any(f.startswith("date/time") for f in fields):
             header_line = i + 1
             break
     if header_line is None:
         raise InputError(path, None, "missing required column 'Date/Time' (ECCC header row)")
     header = next(csv.reader([lines[header_line - 1]]))
-    i_time = _find_column(header, ("Date/Time (LST)", "Date/Time"), path, header_line, True)
+    i_time = find_column(header, ("Date/Time (LST)", "Date/Time"), path, header_line, True)
     cols = {}
     for var, names, flags, factor in _ECCC_VARS:
-        i_val = _find_column(header, names, path, header_line, var == "temp_c")
-        i_flag = _find_column(header, flags, path, header_line, False)
+        i_val = find_column(header, names, path, header_line, var == "temp_c")
+        i_flag = find_column(header, flags, path, header_line, False)
         cols[var] = (i_val, i_flag, factor, names[0])
     present = {v for v, (i_val, _, _, _) in cols.items() if i_val is not None}
-    rows = _Rows()
+    rows = ParsedRows()
     offset: timedelta | None = None
     time_name = header[i_time]
-    for line_no, fields in _csv_rows(text, header_line + 1):
-        stamp = _field(fields, i_time).strip()
+    for line_no, fields in csv_rows(text, header_line + 1):
+        stamp = field_at(fields, i_time).strip()
         try:
             local = datetime.strptime(stamp, "%Y-%m-%d %H:%M")
         except ValueError:
@@ -60,7 +60,7 @@ def _read_eccc(text: str, path: Path, tz: str) -> tuple[_Rows, set[str], list[st
                 f"row {line_no}, column {time_name!r}",
                 f"expected time 'YYYY-MM-DD HH:MM', got {stamp!r}",
             ) from None
-        _check_whole_hour(local, path, line_no, time_name)
+        check_whole_hour(local, path, line_no, time_name)
         if offset is None:
             offset = standard_offset(tz, local.year)
         rows.times_utc.append((local - offset).replace(tzinfo=UTC))
@@ -69,8 +69,8 @@ def _read_eccc(text: str, path: Path, tz: str) -> tuple[_Rows, set[str], list[st
             if i_val is None:
                 rows.values[var].append(math.nan)
                 continue
-            flag = _field(fields, i_flag).strip().upper()
-            value = _parse_value(_field(fields, i_val), path, line_no, name)
+            flag = field_at(fields, i_flag).strip().upper()
+            value = parse_value(field_at(fields, i_val), path, line_no, name)
             rows.values[var].append(math.nan if flag == "M" else value * factor)
     notes = []
     if offset is not None:

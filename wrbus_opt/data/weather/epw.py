@@ -10,8 +10,8 @@ import math
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
-from wrbus_opt.data.weather.parsing import _parse_value
-from wrbus_opt.data.weather.records import VARIABLES, _Rows
+from wrbus_opt.data.weather.parsing import parse_value
+from wrbus_opt.data.weather.records import VARIABLES, ParsedRows
 from wrbus_opt.errors import InputError
 
 _EPW_FIELDS = 35
@@ -20,9 +20,9 @@ _EPW_VARS = (("temp_c", 6, "dry bulb temperature"), ("rh_pct", 8, "relative humi
 _EPW_MISSING = {"temp_c": (99.9,), "rh_pct": (999.0,), "wind_ms": (999.0,)}
 
 
-def _read_epw(
+def read_epw(
     text: str, path: Path, epw_year: int | None = None
-) -> tuple[_Rows, set[str], list[str]]:
+) -> tuple[ParsedRows, set[str], list[str]]:
     lines = text.splitlines()
     location = next(csv.reader([lines[0]]))
     if len(location) < 10:
@@ -57,7 +57,7 @@ def _read_epw(
         stamps.append((line_no, y, mo, d, h))
         vals = {}
         for var, col, name in _EPW_VARS:
-            v = _parse_value(fields[col], path, line_no, f"field {col + 1} ({name})")
+            v = parse_value(fields[col], path, line_no, f"field {col + 1} ({name})")
             vals[var] = math.nan if v in _EPW_MISSING[var] or v >= 9999 else v
         values.append(vals)
     notes = [f"EPW hour N stamped at N:00 local standard time, UTC offset {offset_h:+g} h"]
@@ -67,7 +67,7 @@ def _read_epw(
         epw_year = 2000 if leap else 2001
         notes.append(f"typical-year EPW (mixed years): rows given year {epw_year}")
     offset = timedelta(hours=offset_h)
-    rows = _Rows()
+    rows = ParsedRows()
     for (line_no, y, mo, d, h), vals in zip(stamps, values, strict=True):
         try:
             day = datetime(epw_year if epw_year is not None else y, mo, d)

@@ -14,7 +14,7 @@ from wrbus_opt.data.weather.records import (
     WeatherRecord,
     WeatherSeries,
 )
-from wrbus_opt.data.weather.timezones import _tz
+from wrbus_opt.data.weather.timezones import zone_info
 from wrbus_opt.errors import InputError
 
 
@@ -51,7 +51,7 @@ def merge_weather(
     if max_gap_h < 0:
         raise InputError("max_gap_h", None, f"expected >= 0, got {max_gap_h}")
     zone_name = tz
-    _tz(zone_name)
+    zone_info(zone_name)
     starts, ends = [], []
     for rec in records:
         valid = rec.frame[list(VARIABLES)].notna().any(axis=1)
@@ -97,7 +97,7 @@ def merge_weather(
     )
 
 
-def _nan_runs(values: np.ndarray) -> list[tuple[int, int]]:
+def nan_runs(values: np.ndarray) -> list[tuple[int, int]]:
     """(first, last) index of every run of NaN, inclusive."""
     isnan = np.isnan(values).astype(np.int8)
     edges = np.diff(np.concatenate(([0], isnan, [0])))
@@ -114,7 +114,7 @@ def _fill_short_gaps(
     flags = np.zeros(len(values), dtype=bool)
     gaps = []
     n = len(values)
-    for a, b in _nan_runs(values):
+    for a, b in nan_runs(values):
         length = b - a + 1
         interior = a > 0 and b < n - 1
         if interior and length <= max_gap_h:

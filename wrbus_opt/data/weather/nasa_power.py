@@ -12,8 +12,8 @@ import re
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
-from wrbus_opt.data.weather.parsing import _csv_rows, _field, _find_column, _parse_value
-from wrbus_opt.data.weather.records import _Rows
+from wrbus_opt.data.weather.parsing import csv_rows, field_at, find_column, parse_value
+from wrbus_opt.data.weather.records import ParsedRows
 from wrbus_opt.errors import InputError
 
 _NASA_VARS = {"temp_c": "T2M", "rh_pct": "RH2M", "wind_ms": "WS2M"}
@@ -24,7 +24,7 @@ def _lst_offset_from_longitude(lon_deg: float) -> timedelta:
     return timedelta(hours=math.floor(lon_deg / 15.0 + 0.5))
 
 
-def _read_nasa_csv(text: str, path: Path, tz: str) -> tuple[_Rows, set[str], list[str]]:
+def read_nasa_csv(text: str, path: Path, tz: str) -> tuple[ParsedRows, set[str], list[str]]:
     lines = text.splitlines()
     try:
         end = next(i for i, ln in enumerate(lines) if ln.strip() == "-END HEADER-")
@@ -50,14 +50,14 @@ def _read_nasa_csv(text: str, path: Path, tz: str) -> tuple[_Rows, set[str], lis
     if len(lines) < header_line:
         raise InputError(path, None, "no column header after '-END HEADER-'")
     header = next(csv.reader([lines[header_line - 1]]))
-    idx = [_find_column(header, (c,), path, header_line, True) for c in ("YEAR", "MO", "DY", "HR")]
-    cols = {v: _find_column(header, (p,), path, header_line, False) for v, p in _NASA_VARS.items()}
+    idx = [find_column(header, (c,), path, header_line, True) for c in ("YEAR", "MO", "DY", "HR")]
+    cols = {v: find_column(header, (p,), path, header_line, False) for v, p in _NASA_VARS.items()}
     if all(i is None for i in cols.values()):
         raise InputError(path, f"row {header_line}", "missing required column 'T2M'")
-    rows = _Rows()
-    for line_no, fields in _csv_rows(text, header_line + 1):
+    rows = ParsedRows()
+    for line_no, fields in csv_rows(text, header_line + 1):
         try:
-            y, mo, d, h = (int(_field(fields, i)) for i in idx)
+            y, mo, d, h = (int(field_at(fields, i)) for i in idx)
             local = datetime(y, mo, d) + timedelta(hours=h)
         except ValueError:
             raise InputError(
@@ -66,13 +66,13 @@ def _read_nasa_csv(text: str, path: Path, tz: str) -> tuple[_Rows, set[str], lis
         rows.times_utc.append((local - offset).replace(tzinfo=UTC))
         rows.lines.append(line_no)
         for var, i in cols.items():
-            v = math.nan if i is None else _parse_value(_field(fields, i), path, line_no, header[i])
+            v = math.nan if i is None else parse_value(field_at(fields, i), path, line_no, header[i])
             rows.values[var].append(math.nan if v == fill else v)
     notes = [f"NASA POWER {m_std.group(1)}, UTC = time {0.0 - offset.total_seconds() / 3600:+g} h"]
     return rows, {v for v, i in cols.items() if i is not None}, notes
 
 
-def _read_nasa_json(text: str, path: Path, tz: str) -> tuple[_Rows, set[str], list[str]]:
+def read_nasa_json(text: str, path: Path, tz: str) -> tuple[ParsedRows, set[str], list[str]]:
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -100,7 +100,7 @@ def _read_nasa_json(text: str, path: Path, tz: str) -> tuple[_Rows, set[str], li
     if not present:
         raise InputError(path, "properties.parameter", "missing required parameter 'T2M'")
     keys = sorted({k for p in _NASA_VARS.values() if p in params for k in params[p]})
-    rows = _Rows()
+    rows = ParsedRows()
     for key in keys:
         try:
             local = datetime.strptime(key, "%Y%m%d%H")

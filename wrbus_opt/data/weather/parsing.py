@@ -14,7 +14,7 @@ from pathlib import Path
 from wrbus_opt.errors import InputError
 
 
-def _read_text(path: Path) -> str:
+def read_text(path: Path) -> str:
     """File content as text (gunzipped if ``.gz``): UTF-8 (BOM stripped) or, failing that, latin-1."""
     try:
         raw = path.read_bytes()
@@ -34,20 +34,20 @@ def _read_text(path: Path) -> str:
     return text.lstrip("\ufeff")
 
 
-def _norm(name: str) -> str:
+def normalise_name(name: str) -> str:
     """Column name reduced for matching: ASCII only, lower case, no spaces or quotes."""
     name = name.replace("\u00c2", "")  # mojibake of the degree sign in latin-1 read UTF-8
     return "".join(ch for ch in name.lower() if ch.isascii() and ch not in ' "\t')
 
 
-def _find_column(
+def find_column(
     header: list[str], candidates: tuple[str, ...], path: Path, line: int, required: bool
 ) -> int | None:
     """Index of the first header field matching one of ``candidates`` (normalised)."""
-    normed = [_norm(h) for h in header]
+    normed = [normalise_name(h) for h in header]
     for cand in candidates:
-        if _norm(cand) in normed:
-            return normed.index(_norm(cand))
+        if normalise_name(cand) in normed:
+            return normed.index(normalise_name(cand))
     if required:
         raise InputError(
             path, f"row {line}", f"missing required column {candidates[0]!r}; header is {header}"
@@ -58,7 +58,7 @@ def _find_column(
 _MISSING_TOKENS = frozenset({"", "M", "NA", "N/A", "NAN", "NULL", "-"})
 
 
-def _parse_value(text: str, path: Path, line: int, column: str) -> float:
+def parse_value(text: str, path: Path, line: int, column: str) -> float:
     """A numeric field; blanks and missing tokens give NaN, other text is an error."""
     token = text.strip()
     if token.upper() in _MISSING_TOKENS:
@@ -71,14 +71,15 @@ def _parse_value(text: str, path: Path, line: int, column: str) -> float:
         ) from None
 
 
-def _check_whole_hour(t: datetime, path: Path, line: int, column: str) -> None:
+def check_whole_hour(t: datetime, path: Path, line: int, column: str) -> None:
+    """InputError naming the row and column unless ``t`` is a whole hour."""
     if t.minute or t.second or t.microsecond:
         raise InputError(
             path, f"row {line}, column {column!r}", f"expected a whole hour, got {t:%H:%M:%S}"
         )
 
 
-def _csv_rows(text: str, start_line: int) -> list[tuple[int, list[str]]]:
+def csv_rows(text: str, start_line: int) -> list[tuple[int, list[str]]]:
     """(1-based physical line, fields) for every non-blank CSV line from ``start_line``."""
     out = []
     lines = text.splitlines()
@@ -90,7 +91,8 @@ def _csv_rows(text: str, start_line: int) -> list[tuple[int, list[str]]]:
     return out
 
 
-def _field(fields: list[str], i: int | None) -> str:
+def field_at(fields: list[str], i: int | None) -> str:
+    """Field ``i`` of a CSV row; ``""`` when ``i`` is None or past the end."""
     if i is None or i >= len(fields):
         return ""
     return fields[i]

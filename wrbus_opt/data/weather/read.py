@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from wrbus_opt.data.weather.detect import _detect_from_text
-from wrbus_opt.data.weather.eccc import _read_eccc
-from wrbus_opt.data.weather.epw import _read_epw
-from wrbus_opt.data.weather.nasa_power import _read_nasa_csv, _read_nasa_json
-from wrbus_opt.data.weather.parsing import _read_text
-from wrbus_opt.data.weather.records import FORMATS, VARIABLES, WeatherRecord, _Rows
-from wrbus_opt.data.weather.timezones import _tz
-from wrbus_opt.data.weather.weatherstats import _read_weatherstats
+from wrbus_opt.data.weather.detect import detect_from_text
+from wrbus_opt.data.weather.eccc import read_eccc
+from wrbus_opt.data.weather.epw import read_epw
+from wrbus_opt.data.weather.nasa_power import read_nasa_csv, read_nasa_json
+from wrbus_opt.data.weather.parsing import read_text
+from wrbus_opt.data.weather.records import FORMATS, VARIABLES, WeatherRecord, ParsedRows
+from wrbus_opt.data.weather.timezones import zone_info
+from wrbus_opt.data.weather.weatherstats import read_weatherstats
 from wrbus_opt.errors import InputError
 
 
@@ -59,28 +59,28 @@ def read_weather(
         the file, row and column.
     """
     path = Path(path)
-    text = _read_text(path)
+    text = read_text(path)
     if fmt is None:
-        fmt = _detect_from_text(text, path)
+        fmt = detect_from_text(text, path)
     if fmt not in FORMATS:
         raise InputError("fmt", None, f"unknown weather format {fmt!r}; expected one of {FORMATS}")
-    _tz(tz)
+    zone_info(tz)
     if fmt == "epw":
-        rows, present, notes = _read_epw(text, path, epw_year)
+        rows, present, notes = read_epw(text, path, epw_year)
     else:
         reader = {
-            "eccc_legacy": _read_eccc,
-            "eccc_current": _read_eccc,
-            "weatherstats": _read_weatherstats,
-            "nasa_power_csv": _read_nasa_csv,
-            "nasa_power_json": _read_nasa_json,
+            "eccc_legacy": read_eccc,
+            "eccc_current": read_eccc,
+            "weatherstats": read_weatherstats,
+            "nasa_power_csv": read_nasa_csv,
+            "nasa_power_json": read_nasa_json,
         }[fmt]
         rows, present, notes = reader(text, path, tz)
     return _finish_record(path, fmt, rows, present, notes)
 
 
 def _finish_record(
-    path: Path, fmt: str, rows: _Rows, present: set[str], notes: list[str]
+    path: Path, fmt: str, rows: ParsedRows, present: set[str], notes: list[str]
 ) -> WeatherRecord:
     if not rows.times_utc:
         raise InputError(path, None, "no data rows; expected hourly weather data")

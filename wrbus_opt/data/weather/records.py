@@ -1,7 +1,7 @@
 """Weather data types and constants: the variables, column lists, format names, the
 km/h -> m/s factor, :class:`WeatherRecord` (one file read), :class:`Gap`,
 :class:`WeatherSeries` (records merged on one hourly grid) and the readers' row
-accumulator ``_Rows``.
+accumulator ``ParsedRows``.
 """
 
 from __future__ import annotations
@@ -122,8 +122,8 @@ class WeatherSeries:
 
 
 @dataclass
-class _Rows:
-    """Mutable accumulator used by the readers (not public)."""
+class ParsedRows:
+    """Mutable accumulator the format readers fill (times, source lines, values per variable)."""
 
     times_utc: list[datetime] = field(default_factory=list)
     lines: list[int] = field(default_factory=list)

@@ -13,7 +13,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from wrbus_opt.data.weather.merge import _nan_runs
+from wrbus_opt.data.weather.merge import nan_runs
 from wrbus_opt.data.weather.records import SERIES_COLUMNS, VARIABLES, Gap, WeatherSeries
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_with
@@ -40,7 +40,7 @@ def frame_to_weather(
     present = tuple(v for v in VARIABLES if frame[v].notna().any())
     for v in present:
         vals = frame[v].to_numpy(dtype="float64")
-        gaps.extend(Gap(grid[a], grid[b], b - a + 1, v) for a, b in _nan_runs(vals))
+        gaps.extend(Gap(grid[a], grid[b], b - a + 1, v) for a, b in nan_runs(vals))
     gaps.sort(key=lambda g: (g.start_utc, VARIABLES.index(g.variable)))
     if not sources:
         sources = tuple(dict.fromkeys(s for s in frame["source"] if isinstance(s, str)))

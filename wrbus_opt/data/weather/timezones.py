@@ -14,7 +14,8 @@ import numpy as np
 from wrbus_opt.errors import InputError
 
 
-def _tz(tz: str) -> ZoneInfo:
+def zone_info(tz: str) -> ZoneInfo:
+    """The IANA zone ``tz``; InputError naming ``tz`` when it is unknown."""
     try:
         return ZoneInfo(tz)
     except (ZoneInfoNotFoundError, ValueError) as exc:
@@ -36,7 +37,7 @@ def standard_offset(tz: str, year: int = 2020) -> timedelta:
     datetime.timedelta
         ``local standard time - UTC`` (``-5 h`` for Toronto).
     """
-    zone = _tz(tz)
+    zone = zone_info(tz)
     probe = datetime(year, 1, 15, 12, tzinfo=zone)
     offset = probe.utcoffset()
     dst = probe.dst()
@@ -46,7 +47,7 @@ def standard_offset(tz: str, year: int = 2020) -> timedelta:
 
 def _zone_abbreviations(tz: str, year: int) -> dict[str, timedelta]:
     """Abbreviation -> UTC offset for the standard and daylight time of ``tz``."""
-    zone = _tz(tz)
+    zone = zone_info(tz)
     out: dict[str, timedelta] = {"UTC": timedelta(0), "GMT": timedelta(0)}
     for month in (1, 7):
         probe = datetime(year, month, 15, 12, tzinfo=zone)
@@ -67,7 +68,7 @@ def _is_nonexistent(local: datetime, zone: ZoneInfo) -> bool:
     return back.replace(tzinfo=None) != local
 
 
-def _resolve_local_times(
+def resolve_local_times(
     parsed: list[tuple[int, datetime, str | None, dict[str, float]]],
     zone: ZoneInfo,
     tz: str,
