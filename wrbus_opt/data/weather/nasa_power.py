@@ -66,7 +66,11 @@ def read_nasa_csv(text: str, path: Path, tz: str) -> tuple[ParsedRows, set[str],
         rows.times_utc.append((local - offset).replace(tzinfo=UTC))
         rows.lines.append(line_no)
         for var, i in cols.items():
-            v = math.nan if i is None else parse_value(field_at(fields, i), path, line_no, header[i])
+            v = (
+                math.nan
+                if i is None
+                else parse_value(field_at(fields, i), path, line_no, header[i])
+            )
             rows.values[var].append(math.nan if v == fill else v)
     notes = [f"NASA POWER {m_std.group(1)}, UTC = time {0.0 - offset.total_seconds() / 3600:+g} h"]
     return rows, {v for v, i in cols.items() if i is not None}, notes

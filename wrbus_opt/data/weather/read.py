@@ -15,7 +15,7 @@ from wrbus_opt.data.weather.eccc import read_eccc
 from wrbus_opt.data.weather.epw import read_epw
 from wrbus_opt.data.weather.nasa_power import read_nasa_csv, read_nasa_json
 from wrbus_opt.data.weather.parsing import read_text
-from wrbus_opt.data.weather.records import FORMATS, VARIABLES, WeatherRecord, ParsedRows
+from wrbus_opt.data.weather.records import FORMATS, VARIABLES, ParsedRows, WeatherRecord
 from wrbus_opt.data.weather.timezones import zone_info
 from wrbus_opt.data.weather.weatherstats import read_weatherstats
 from wrbus_opt.errors import InputError
