@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from _common import machine, write_results
 
-from wrbus_opt.energy.legs import leg_energy_batch
+from wrbus_opt.energy.batch import leg_energy_batch
 from wrbus_opt.energy.moments import truncation_mass_kwh
 from wrbus_opt.energy.registry import load_energy_model
 from wrbus_opt.energy.timetable import timetable_from_instance

@@ -217,7 +217,7 @@ BATCH_FIELDS = ("traction_kwh", "regen_kwh", "cabin_kwh", "cabin_sd_kwh", "fuel_
 
 
 def _assert_batch_matches(tt, w, p, model, heater, buffer, offsets, members):
-    from wrbus_opt.energy.legs import leg_energy_batch
+    from wrbus_opt.energy.batch import leg_energy_batch
 
     be = leg_energy_batch(tt, w, p, model, heater, buffer, offsets, members)
     for r, (o, m) in enumerate(zip(offsets, members, strict=True)):
@@ -247,11 +247,12 @@ def test_batch_equals_per_realisation_calls(tt):
 
 
 def test_drag_linear_traction_equals_general_formula(tt):
-    from wrbus_opt.energy.legs import _leg_profile, drag_linear_traction
+    from wrbus_opt.energy.leg_constants import drag_linear_traction
+    from wrbus_opt.energy.legs import leg_profile
     from wrbus_opt.energy.traction import air_density_kg_m3
 
     p = make_parameters()
-    prof = _leg_profile(tt, p)
+    prof = leg_profile(tt, p)
     for temp in (-30.0, -5.0, 20.0):
         k = (
             0.5
@@ -269,17 +270,18 @@ def test_drag_linear_traction_equals_general_formula(tt):
 
 
 def test_batch_falls_back_on_nonlinear_legs(tt):
-    from wrbus_opt.energy.legs import _leg_profile, drag_linear_traction
+    from wrbus_opt.energy.leg_constants import drag_linear_traction
+    from wrbus_opt.energy.legs import leg_profile
 
     # steep descent: cruise force R + k v^2 < 0 and braking regenerates differently
     p = make_parameters({"grade_rad": -0.15})
-    assert not drag_linear_traction(_leg_profile(tt, p), p, 1.0).linear.any()
+    assert not drag_linear_traction(leg_profile(tt, p), p, 1.0).linear.any()
     _assert_batch_matches(tt, _weather(-10.0), p, PhysicsModel(), np.array([False, True]),
                           np.ones(2), np.array([-1.0, 0.5]), np.zeros(2, dtype=int))  # fmt: skip
 
 
 def test_batch_rejects_bad_member(tt):
-    from wrbus_opt.energy.legs import leg_energy_batch
+    from wrbus_opt.energy.batch import leg_energy_batch
 
     with pytest.raises(InputError, match="member"):
         leg_energy_batch(tt, _weather(), make_parameters(), _Ensemble(), *_policy(tt),
@@ -287,12 +289,8 @@ def test_batch_rejects_bad_member(tt):
 
 
 def test_affine_form_equals_elementwise_batch(tt):
-    from wrbus_opt.energy.legs import (
-        AFFINE_FIELDS,
-        AFFINE_TABLES,
-        leg_energy_affine,
-        leg_energy_batch,
-    )
+    from wrbus_opt.energy.affine import AFFINE_FIELDS, AFFINE_TABLES, leg_energy_affine
+    from wrbus_opt.energy.batch import leg_energy_batch
 
     w = _weather(-12.0 + 6.0 * np.sin(np.arange(36) / 3.0))
     offsets = np.array([-3.0, -1.0, 0.0, 0.5, 2.5, 4.0])

@@ -12,14 +12,11 @@ from synthetic import const_weather as _weather
 from synthetic import fleet_tables
 from synthetic import leg_tables as _tables
 
-from wrbus_opt.energy.legs import (
-    _leg_profile,
-    drag_linear_traction,
-    leg_energy,
-    timetable_from_tables,
-)
+from wrbus_opt.energy.leg_constants import drag_linear_traction
+from wrbus_opt.energy.legs import leg_energy, leg_profile, timetable_from_tables
 from wrbus_opt.energy.model import PhysicsModel
-from wrbus_opt.energy.moments import make_day_tables, trip_moments, truncation_mass_kwh
+from wrbus_opt.energy.moments import trip_moments, truncation_mass_kwh
+from wrbus_opt.energy.tables import make_day_tables
 from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
 from wrbus_opt.energy.traction import air_density_kg_m3
 from wrbus_opt.errors import InputError
@@ -139,7 +136,7 @@ def test_trip_moments_with_non_drag_linear_legs(tt, thermal_kw):
     # the case really mixes drag-linear and general-formula legs (k at the coldest hour)
     k_max = 0.5 * air_density_kg_m3((WEATHER.temp_c + OFFSETS.min()).min(), p.air_pressure_pa)
     k_max *= p.frontal_area_m2 * p.drag_coefficient
-    lin = drag_linear_traction(_leg_profile(tt, p), p, k_max).linear
+    lin = drag_linear_traction(leg_profile(tt, p), p, k_max).linear
     assert lin.any() and not lin.all()
     assert not lin[tt.trip_first_leg[0] : tt.trip_last_leg[0] + 1].all()  # a mixed trip
     assert lin[tt.trip_first_leg[0] : tt.trip_last_leg[0] + 1].any()
@@ -228,7 +225,7 @@ def test_block_slice_with_non_drag_linear_legs():
     full = timetable_from_tables(*fleet_tables(5, 2, 3, seed=5))
     p = make_parameters({**NONLINEAR, "ffh_thermal_kw": 16.0})
     tables = make_day_tables(WEATHER, p, _Ensemble(), OFFSETS, np.array([0, 1, 2, -1, 0, 2, 1]))
-    lin = drag_linear_traction(_leg_profile(full, p), p, float(tables.tabs["k"].max())).linear
+    lin = drag_linear_traction(leg_profile(full, p), p, float(tables.tabs["k"].max())).linear
     assert lin.any() and not lin.all()
     heater = np.array([True, False, True, True, False])
     mom = trip_moments(full, WEATHER, p, heater, tables, K_NOISE, CV)

@@ -27,9 +27,9 @@ the only non-Gaussian step. Heater fuel is not noised (the mean at ``(o, m)``).
 Efficiency (:func:`draw_scenarios`): the random numbers of a spec are generated once
 (:func:`scenario_noise`, threaded by draw) and reused for every policy (explicit ``noise=`` or
 a one-entry cache up to :data:`NOISE_CACHE_BYTES`). With forecast offsets a day's draws are
-evaluated together by :func:`~wrbus_opt.energy.legs.leg_energy_affine` (each leg affine in a
+evaluated together by :func:`~wrbus_opt.energy.affine.leg_energy_affine` (each leg affine in a
 few per-(hour, draw) tables: one small float32 matrix product per hour; legs near a branch
-point elementwise by :func:`~wrbus_opt.energy.legs.leg_energy_batch`); legs agree with the
+point elementwise by :func:`~wrbus_opt.energy.batch.leg_energy_batch`); legs agree with the
 per-draw path within float32 rounding, layovers and offsets/members exactly; with
 ``realised=True`` one float64 :func:`~wrbus_opt.energy.legs.leg_energy` per (day, member) and
 the per-draw arithmetic make the draws bit-identical to the per-draw path
@@ -47,7 +47,8 @@ from typing import Any
 
 import numpy as np
 
-from wrbus_opt.energy.legs import DayWeather, LegEnergy, leg_energy, leg_energy_affine
+from wrbus_opt.energy.affine import leg_energy_affine
+from wrbus_opt.energy.legs import DayWeather, LegEnergy, leg_energy
 from wrbus_opt.errors import InputError
 
 DEFAULT_TRACTION_CV = 0.05
@@ -336,7 +337,7 @@ def draw_scenarios(
     Batched path. ``realised``: one float64 :func:`leg_energy` per (day, member) and the noise
     in float64, exactly the reference's arithmetic: results are bit-identical to
     ``batched=False``. With forecast offsets: one
-    :func:`~wrbus_opt.energy.legs.leg_energy_affine` per day and chunk of draws (float32 leg
+    :func:`~wrbus_opt.energy.affine.leg_energy_affine` per day and chunk of draws (float32 leg
     arithmetic) and the noise in float32; leg draws agree with the reference within float32 rounding (a few ulp),
     layover draws are bit-identical, per-block leg fuel and components are float32 values
     summed in float64 (relative differences ~1e-7).

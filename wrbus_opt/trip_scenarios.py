@@ -33,13 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from wrbus_opt.energy.moments import (
-    DayTables,
-    TripMoments,
-    layover_draws,
-    make_day_tables,
-    trip_moments,
-)
+from wrbus_opt.energy.moments import TripMoments, layover_draws, trip_moments
+from wrbus_opt.energy.tables import DayTables, make_day_tables
 from wrbus_opt.errors import InputError
 from wrbus_opt.scenarios import ScenarioSpec, _member_index, traction_cv
 
@@ -75,7 +70,7 @@ def scenario_realisations(
 def spec_day_tables(
     spec: ScenarioSpec, weather_by_day: dict[date, Any], params: Any, model: Any
 ) -> dict[date, DayTables]:
-    """:class:`~wrbus_opt.energy.moments.DayTables` of each day's ``draws_per_day``
+    """:class:`~wrbus_opt.energy.tables.DayTables` of each day's ``draws_per_day``
     realisations (one energy-model evaluation per realisation; shared by every block chunk
     and policy)."""
     missing = [d for d in spec.days if d not in weather_by_day]

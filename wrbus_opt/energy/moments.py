@@ -10,8 +10,9 @@ at zero that sum is exactly normal with
 
 given the scenario's forecast offset and ensemble member. :func:`trip_moments` computes
 ``(M_k, V_k)`` and each block's heater fuel for ``R`` weather realisations of one day in one
-fused pass over (leg, realisation) pairs (``numba``; float64, the arithmetic of
-:func:`~wrbus_opt.energy.legs.leg_energy`) without forming any ``(L, R)`` array.
+fused pass over (leg, realisation) pairs (the compiled loops of :mod:`wrbus_opt.energy.kernels`;
+float64, the arithmetic of :func:`~wrbus_opt.energy.legs.leg_energy`) without forming any
+``(L, R)`` array; :func:`layover_draws` likewise for the layovers.
 :func:`truncation_mass_kwh` bounds what the truncation at zero adds to a trip.
 """
 
@@ -22,69 +23,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 
-from wrbus_opt.energy.legs import (
-    NDTR_SATURATION,
-    DayWeather,
-    _batch_core,
-    _leg_constants,
-    check_policy,
-)
-
-_SQRT1_2 = 1.0 / math.sqrt(2.0)
-
-
-@dataclass(frozen=True, eq=False)
-class DayTables:
-    """Per (hour, realisation) tables of one day (:func:`~wrbus_opt.energy.legs.day_tables`).
-
-    Attributes
-    ----------
-    temp_offset_c : numpy.ndarray (R,) [K]
-    member : numpy.ndarray (R,) int
-    temp_rh : numpy.ndarray (R, H) [degC]
-    tabs : dict of str to numpy.ndarray (R, H) float64
-        ``k, a, b, f, icop, g, sd, sdf`` (see ``day_tables``).
-    with_sd : bool
-        Any factor sd is positive.
-    """
-
-    temp_offset_c: np.ndarray
-    member: np.ndarray
-    temp_rh: np.ndarray
-    tabs: dict[str, np.ndarray]
-    with_sd: bool
-
-    @property
-    def n_realisations(self) -> int:
-        return len(self.temp_offset_c)
-
-    def rows(self, r0: int, r1: int) -> DayTables:
-        """The tables of realisations ``r0 .. r1 - 1``."""
-        return DayTables(self.temp_offset_c[r0:r1], self.member[r0:r1], self.temp_rh[r0:r1],
-                         {k: v[r0:r1] for k, v in self.tabs.items()}, self.with_sd)  # fmt: skip
-
-
-def _check_tables(tables: DayTables, weather: DayWeather, what: str) -> None:
-    """The compiled loops index the tables by the weather's hours: their shapes must agree."""
-    from wrbus_opt.errors import InputError
-
-    shape = np.shape(tables.tabs["k"])
-    if len(shape) != 2 or shape[1] != weather.hours or shape[0] != tables.n_realisations:
-        raise InputError(what, "tables", f"expected (R, {weather.hours}) tables of this day's "
-                         f"weather, got {shape}")  # fmt: skip
-
-
-def make_day_tables(
-    weather: DayWeather, params: Any, model: Any, temp_offset_c: np.ndarray, member: np.ndarray
-) -> DayTables:
-    """:class:`DayTables` of the realisations ``(temp_offset_c[r], member[r])``."""
-    from wrbus_opt.energy.legs import check_realisations, day_tables
-
-    offs, members = check_realisations(temp_offset_c, member)
-    temp_rh, tabs, with_sd = day_tables(weather, params, model, offs, members)
-    return DayTables(offs, members, temp_rh, tabs, with_sd)
+from wrbus_opt.energy.batch import batch_legs
+from wrbus_opt.energy.cabin import cabin_volume_m3
+from wrbus_opt.energy.kernels import layover_kernel, moments_kernel
+from wrbus_opt.energy.leg_constants import leg_constants
+from wrbus_opt.energy.legs import DayWeather, check_policy, hour_index
+from wrbus_opt.energy.tables import NDTR_SATURATION, DayTables, check_tables
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,77 +51,6 @@ class TripMoments:
     fuel_l: np.ndarray
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _cabin_point(qn, f, icop, g, sd, sdf, is_heat, cap, par, with_sd, sat):
-    """Electric cabin power, heater-delivered heat and the power's sd at one (hour,
-    realisation) for a nominal demand ``qn`` [kW] (``_cabin`` of legs.py, per unit time).
-
-    Returns ``(electric_kw, delivered_kw, sd_kw)``: with a heater ``D = min(Q, cap)``,
-    electric ``(Q - D) / COP + P_par [Q > 0]``; without, ``Q / COP``; sd ``sd_f Q_nom / COP``,
-    times the smoothed slope ``Phi((Q - cap) / sd_Q)`` with a heater (0 or 1 beyond
-    ``|z| >= sat``).
-    """
-    q = f * qn
-    if is_heat:
-        d = q if q < cap else cap
-        e = (q - d) * icop
-        if q > 0.0:
-            e += par
-    else:
-        d = 0.0
-        e = qn * g
-    s = 0.0
-    if with_sd:
-        s = sdf * qn
-        if is_heat:
-            sdq = sd * qn
-            if sdq > 0.0:
-                z = (q - cap) / sdq
-                if z <= -sat:
-                    s = 0.0
-                elif z < sat:
-                    s *= 0.5 * math.erfc(-z * _SQRT1_2)
-            elif q < cap:
-                s = 0.0
-    return e, d, s
-
-
-@njit(cache=True, nogil=True)
-def _moments_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
-    tk, ta_, tb_, tf_, ticop, tg, tsd, tsdf,  # (H, R) tables
-    hour, heat, use, c_ta, c_tb, c_alpha, c_beta, vol, occ_kw, t_h, tf,
-    leg_trip, leg_block, cap, par, with_sd, k2, cv2, sat,
-    mean, var, fuel,
-):  # fmt: skip
-    n_r = tk.shape[1]
-    for i in range(hour.shape[0]):
-        if not use[i]:
-            continue
-        h = hour[i]
-        j = leg_trip[i]
-        b = leg_block[i]
-        is_heat = heat[i]
-        for r in range(n_r):
-            k = tk[h, r]
-            qn = ta_[h, r] + tb_[h, r] * vol[i] - occ_kw[i]  # eq. hvac_demand, [.]_+
-            if qn < 0.0:
-                qn = 0.0
-            cab, d, s = _cabin_point(qn, tf_[h, r], ticop[h, r], tg[h, r], tsd[h, r],
-                                     tsdf[h, r], is_heat, cap, par, with_sd, sat)  # fmt: skip
-            if is_heat:
-                fuel[b, r] += d * tf[i]
-            tot = c_alpha[i] + c_beta[i] * k + cab * t_h[i]
-            if tot < 0.0:
-                tot = 0.0
-            trac = c_ta[i] + c_tb[i] * k
-            s2 = cv2 * trac * trac
-            if with_sd:
-                s *= t_h[i]
-                s2 += k2 * s * s
-            mean[j, r] += tot
-            var[j, r] += s2
-
-
 def trip_moments(
     tt: Any,
     weather: DayWeather,
@@ -195,7 +69,7 @@ def trip_moments(
     params : Parameters
     heater : numpy.ndarray (B,) bool
     tables : DayTables
-        Of the day's realisations (:func:`make_day_tables`).
+        Of the day's realisations (:func:`~wrbus_opt.energy.tables.make_day_tables`).
     leg_noise_scale, traction_cv : float [1]
         ``k`` and ``cv`` of the leg noise (``ScenarioSpec.leg_noise_scale``,
         ``params.traction_cv``).
@@ -207,11 +81,11 @@ def trip_moments(
     same trips. The result does not depend on how the timetable's blocks are chunked.
     """
     heater, _ = check_policy(tt, heater, np.ones(len(tt.block_ids)))
-    _check_tables(tables, weather, "trip_moments")
+    check_tables(tables, weather, "trip_moments")
     tabs = tables.tabs
-    const = _leg_constants(tt, weather, params, heater, float(tabs["k"].max()))
-    pl = const["per_leg"]
-    lin = np.asarray(const["lin"].linear, dtype=bool)
+    const = leg_constants(tt, weather, params, heater, float(tabs["k"].max()))
+    pl = const.per_leg
+    lin = np.asarray(const.drag.linear, dtype=bool)
     n_r, n_k, n_b = tables.n_realisations, len(tt.trip_block), len(tt.block_ids)
     mean = np.zeros((n_k, n_r))
     var = np.zeros((n_k, n_r))
@@ -219,9 +93,9 @@ def trip_moments(
     k2, cv2 = float(leg_noise_scale) ** 2, float(traction_cv) ** 2
     ht = {name: np.ascontiguousarray(tabs[name].T) for name in
           ("k", "a", "b", "f", "icop", "g", "sd", "sdf")}  # fmt: skip
-    _moments_kernel(
+    moments_kernel(
         ht["k"], ht["a"], ht["b"], ht["f"], ht["icop"], ht["g"], ht["sd"], ht["sdf"],
-        np.asarray(const["h"], np.int64), np.asarray(const["heater"], bool), lin,
+        np.asarray(const.hour, np.int64), np.asarray(const.heater, bool), lin,
         pl["ta"], pl["tb"], pl["alpha"], pl["beta"], pl["vol"], pl["c"], pl["t"], pl["tf"],
         np.asarray(tt.leg_trip, np.int64), np.asarray(tt.leg_block, np.int64),
         float(params.ffh_efficiency * params.ffh_thermal_kw), float(params.ffh_parasitic_kw),
@@ -229,8 +103,8 @@ def trip_moments(
     )  # fmt: skip
     nonlin = np.flatnonzero(~lin)
     if nonlin.size:
-        be = _batch_core(tt, weather, params, heater, np.ones(n_b), tables.temp_offset_c,
-                         tables.member, tables.temp_rh, tabs, tables.with_sd, const, nonlin)  # fmt: skip
+        be = batch_legs(tt, weather, params, heater, np.ones(n_b), tables.temp_offset_c,
+                        tables.member, tables.temp_rh, tabs, tables.with_sd, const, nonlin)  # fmt: skip
         trips = np.asarray(tt.leg_trip)[nonlin]
         s2 = k2 * be.cabin_sd_kwh.astype(float) ** 2 + cv2 * be.traction_kwh.astype(float) ** 2
         np.add.at(mean, trips, be.total_kwh.T.astype(float))
@@ -257,35 +131,6 @@ def truncation_mass_kwh(mu_kwh: np.ndarray, sd_kwh: np.ndarray) -> np.ndarray:
     return np.maximum(out, 0.0)
 
 
-@njit(cache=True, nogil=True)
-def _layover_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
-    ta_, tb_, tf_, ticop, tg, tsd, tsdf,  # (H, R) tables
-    hour, heat, lay_h, vol, occ_kw, inv_eff_lhv, aux_kw, trip_block, cap, par, with_sd, k,
-    sat, w, out, fuel,
-):  # fmt: skip
-    n_r = ta_.shape[1]
-    for j in range(hour.shape[0]):
-        hrs = lay_h[j]
-        if hrs == 0.0:  # no layover after this trip (or zero length): nothing is drawn
-            for r in range(n_r):
-                out[j, r] = 0.0
-            continue
-        h = hour[j]
-        b = trip_block[j]
-        is_heat = heat[j]
-        for r in range(n_r):
-            qn = ta_[h, r] + tb_[h, r] * vol - occ_kw  # eq. hvac_demand, doors closed
-            if qn < 0.0:
-                qn = 0.0
-            e, d, s = _cabin_point(qn, tf_[h, r], ticop[h, r], tg[h, r], tsd[h, r],
-                                   tsdf[h, r], is_heat, cap, par, with_sd, sat)  # fmt: skip
-            if is_heat:
-                fuel[b, r] += d * inv_eff_lhv * hrs
-            mu = e * hrs + aux_kw * hrs
-            x = mu + k * (s * hrs) * w[j, r]
-            out[j, r] = x if x > 0.0 else 0.0
-
-
 def layover_draws(
     tt: Any,
     weather: DayWeather,
@@ -303,16 +148,12 @@ def layover_draws(
     ``layover_occupants`` aboard, lengthened by ``(buffer - 1) trip_running_s``) at each
     realisation of ``tables``; ``w`` ``(K, R)`` standard normals. One fused compiled pass.
     """
-    from wrbus_opt.energy.cabin import LAYOVER_OCCUPANTS, cabin_volume_m3
-    from wrbus_opt.energy.legs import _hour_index
-
     heater, buffer = check_policy(tt, heater, buffer)
-    _check_tables(tables, weather, "layover_draws")
-    occ_lay = getattr(params, "layover_occupants", LAYOVER_OCCUPANTS)
+    check_tables(tables, weather, "layover_draws")
     lay = np.asarray(tt.lay_after_trip, dtype=bool)
     trip_block = np.asarray(tt.trip_block, dtype=np.int64)
-    lay_s = np.where(lay, tt.lay_duration_s + (buffer[trip_block] - 1.0) * tt.trip_running_s, 0.0)
-    hl = np.where(lay, _hour_index(np.where(lay, tt.lay_start_s, 0.0), weather, "layover"), 0)
+    lay_s = tt.buffered_layover_s(buffer)
+    hl = np.where(lay, hour_index(np.where(lay, tt.lay_start_s, 0.0), weather, "layover"), 0)
     tabs = tables.tabs
     ht = {name: np.ascontiguousarray(tabs[name].T) for name in
           ("a", "b", "f", "icop", "g", "sd", "sdf")}  # fmt: skip
@@ -322,12 +163,12 @@ def layover_draws(
     w = np.ascontiguousarray(w, dtype=np.float64)
     if w.shape != (n_k, n_r):
         raise ValueError(f"w must be (K, R) = {(n_k, n_r)}, got {w.shape}")
-    _layover_kernel(
+    layover_kernel(
         ht["a"], ht["b"], ht["f"], ht["icop"], ht["g"], ht["sd"], ht["sdf"],
         np.asarray(hl, np.int64), np.asarray(heater[trip_block], bool),
         np.ascontiguousarray(lay_s / 3600.0),
         float(params.infiltration_base_ach * cabin_volume_m3(params)),
-        float(occ_lay * params.occupant_sensible_w / 1000.0),
+        float(params.layover_occupants * params.occupant_sensible_w / 1000.0),
         float(1.0 / (params.ffh_efficiency * params.fuel_lhv_kwh_per_l)),
         float(params.aux_power_kw), trip_block,
         float(params.ffh_efficiency * params.ffh_thermal_kw), float(params.ffh_parasitic_kw),

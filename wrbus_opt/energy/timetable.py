@@ -83,6 +83,38 @@ class Timetable:
         """``L``."""
         return len(self.leg_block)
 
+    def layover_extension_s(self, buffer: Any, trips: slice = slice(None)) -> np.ndarray:
+        """How much a schedule buffer lengthens the layover after each trip [s].
+
+        ``(buffer_b - 1) trip_running_s[k]`` for trip ``k`` of block ``b`` where a layover
+        follows it, 0 elsewhere (paper: the buffer lengthens layovers in proportion to the
+        running time before them).
+
+        Parameters
+        ----------
+        buffer : numpy.ndarray (B,) or float [1]
+            Buffer factor ``>= 1`` of each block, or one factor for the blocks of ``trips``.
+        trips : slice
+            The trips to return (default all ``K``).
+
+        Returns
+        -------
+        numpy.ndarray (len(trips),) float64 [s]
+        """
+        buf = np.asarray(buffer, dtype=np.float64)
+        per_trip = buf if buf.ndim == 0 else buf[self.trip_block[trips]]
+        ext = (per_trip - 1.0) * self.trip_running_s[trips]
+        return np.where(self.lay_after_trip[trips], ext, 0.0)
+
+    def buffered_layover_s(self, buffer: Any, trips: slice = slice(None)) -> np.ndarray:
+        """Layover duration after each trip under schedule buffers [s].
+
+        ``lay_duration_s[k] + (buffer_b - 1) trip_running_s[k]`` where a layover follows trip
+        ``k`` (block ``b``), 0 elsewhere; arguments as in :meth:`layover_extension_s`.
+        """
+        ext = self.layover_extension_s(buffer, trips)
+        return np.where(self.lay_after_trip[trips], self.lay_duration_s[trips] + ext, 0.0)
+
 
 def _first(mask: np.ndarray) -> int:
     return int(np.flatnonzero(mask)[0])

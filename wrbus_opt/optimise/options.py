@@ -102,8 +102,9 @@ def option_intervals(
     k0, n_k = int(tt.block_first_trip[b]), int(tt.block_n_trips[b])
     out: list[tuple[int, float, float]] = []
     shift = 0.0
+    ext = tt.layover_extension_s(buffer, slice(k0, k0 + n_k))
     for k in range(k0, k0 + n_k):
-        extra = (buffer - 1.0) * float(tt.trip_running_s[k]) if tt.lay_after_trip[k] else 0.0
+        extra = float(ext[k - k0])
         t = int(tt.lay_terminal[k])
         if charge_kwh[k] > 0 and t in terminals:
             start = float(tt.lay_start_s[k]) + shift

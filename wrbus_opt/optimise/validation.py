@@ -101,7 +101,7 @@ def synthetic_draws(case: SyntheticCase, heater: np.ndarray, buffer: np.ndarray,
     cabin = case.leg_cabin_kwh[:, None] * np.exp(case.sigma * (z_leg + z_day))
     cut = np.where(h_leg, case.heater_cut, 0.0)[:, None]
     leg = case.leg_base_kwh[:, None] * np.exp(0.3 * case.sigma * z_leg) + cabin * (1 - cut)
-    dur = tt.lay_duration_s + (np.asarray(buffer, float)[tt.trip_block] - 1) * tt.trip_running_s
+    dur = tt.buffered_layover_s(buffer)
     dur = np.where(tt.lay_after_trip, dur, 0.0)
     h_trip = np.asarray(heater, bool)[tt.trip_block]
     lay_cabin = (case.lay_kw * dur / 3600.0)[:, None] * np.exp(case.sigma * (z_lay + z_day))

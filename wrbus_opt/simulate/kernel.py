@@ -148,9 +148,7 @@ def charge_plan(
     if not np.all(buf >= 1.0):
         raise InputError("charge_plan", "buffer", "every buffer must be >= 1")
     trip_block = np.asarray(tt.trip_block)
-    duration_s = np.asarray(tt.lay_duration_s, dtype=np.float64) + (
-        buf[trip_block] - 1.0
-    ) * np.asarray(tt.trip_running_s, dtype=np.float64)
+    duration_s = tt.buffered_layover_s(buf)
     term = np.asarray(tt.lay_terminal)
     has_lay = np.asarray(tt.lay_after_trip, dtype=bool) & (term >= 0)
     if terminal_open is None:
