@@ -17,6 +17,9 @@ from wrbus_opt.energy.traction import (
 )
 from wrbus_opt.parameters import make_parameters
 
+#: The catalogue's running speed for zero-duration legs [m/s] (irrelevant where T > 0).
+V_TYP = make_parameters().zero_duration_speed_m_s
+
 REL = 1e-9
 
 
@@ -42,7 +45,7 @@ def test_profile_covers_distance_in_scheduled_time():
     d = np.array([400.0, 1500.0, 50.0])
     t = np.array([60.0, 150.0, 100.0])
     a, dec = 0.9, 1.1
-    prof = speed_profile(d, t, a, dec, 22.2)
+    prof = speed_profile(d, t, a, dec, 22.2, V_TYP)
     covered = (
         prof.cruise_speed_m_s**2 / (2 * a)
         + prof.cruise_distance_m
@@ -55,7 +58,7 @@ def test_profile_covers_distance_in_scheduled_time():
 
 def test_triangle_when_schedule_too_tight_and_cap():
     a, dec = 1.0, 1.0  # beta = 1
-    prof = speed_profile(np.array([100.0, 5000.0]), np.array([10.0, 100.0]), a, dec, 20.0)
+    prof = speed_profile(np.array([100.0, 5000.0]), np.array([10.0, 100.0]), a, dec, 20.0, V_TYP)
     # 100 m in 10 s needs T >= 2 sqrt(beta D) = 20 s: triangle with peak sqrt(D / beta) = 10 m/s
     assert prof.kind[0] == TRIANGLE
     assert prof.cruise_speed_m_s[0] == pytest.approx(10.0, REL)
@@ -82,7 +85,7 @@ def test_cruise_only_leg_is_rolling_plus_drag():
     m, crr, cda, rho = 15000.0, 0.008, 0.7 * 8.2, 1.3
     d_m, t_s = 2000.0, 200.0
     a = 1e7
-    prof = speed_profile(np.array([d_m]), np.array([t_s]), a, a, 30.0)
+    prof = speed_profile(np.array([d_m]), np.array([t_s]), a, a, 30.0, V_TYP)
     v = d_m / t_s
     w = wheel_energy_j(prof, rho, m, crr, cda, 0.0, a, a)
     resist = (crr * m * GRAVITY_M_S2 + 0.5 * rho * cda * v**2) * d_m
@@ -122,7 +125,7 @@ def test_accelerate_then_brake_leg_by_hand():
 def test_closed_form_matches_numeric_quadrature(decel, grade, mass):
     # includes sign changes of F during braking (low decel, light bus) and a downhill cruise
     a, vmax, rho, crr, cda = 0.9, 30.0, 1.35, 0.012, 1.2 * 9.0
-    prof = speed_profile(np.array([3000.0, 800.0]), np.array([140.0, 80.0]), a, decel, vmax)
+    prof = speed_profile(np.array([3000.0, 800.0]), np.array([140.0, 80.0]), a, decel, vmax, V_TYP)
     w = wheel_energy_j(prof, rho, mass, crr, cda, grade, a, decel)
     for i in range(2):
         pos, neg = _numeric_wheel_energy(prof, i, rho, mass, crr, cda, grade, a, decel)

@@ -19,10 +19,6 @@ import numpy as np
 
 from wrbus_opt.energy.traction import air_density_kg_m3
 
-#: Occupants aboard during layovers and deadheads (the driver). Catalogue row proposed:
-#: ``layover_occupants``; read with ``getattr(params, ..., default)`` until it exists.
-LAYOVER_OCCUPANTS = 1.0
-
 
 def cabin_volume_m3(params: Any) -> float:
     """Cabin air volume ``length x width x height`` [m3]."""

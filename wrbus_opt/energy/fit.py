@@ -25,7 +25,6 @@ import casadi as ca
 import numpy as np
 
 from wrbus_opt.energy.cabin import cabin_demand_kw, cabin_heat_balance_kw, cabin_volume_m3
-from wrbus_opt.energy.model import REFERENCE_STOPS_PER_HOUR
 from wrbus_opt.energy.traction import air_density_kg_m3
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import CATALOGUE, replace_parameters
@@ -118,7 +117,7 @@ def fit_cabin(
     temp_c: np.ndarray,
     y_kwh: np.ndarray,
     params: Any,
-    stops_per_hour: np.ndarray | float = REFERENCE_STOPS_PER_HOUR,
+    stops_per_hour: np.ndarray | float | None = None,
     occupants: np.ndarray | float | None = None,
     fit_occupant_gain: bool = False,
 ) -> FittedCabin:
@@ -132,9 +131,10 @@ def fit_cabin(
         Reference heating energy.
     params : Parameters
         Nominal parameters (start point; every other cabin constant is held).
-    stops_per_hour, occupants : numpy.ndarray (H,) or float
+    stops_per_hour, occupants : numpy.ndarray (H,) or float or None
         Schedule of the reference cabin (as in
-        :func:`~wrbus_opt.energy.model.physics_cabin_hourly_kwh`).
+        :func:`~wrbus_opt.energy.model.physics_cabin_hourly_kwh`; ``None`` = the catalogue's
+        ``reference_stops_per_hour``, ``occupants``).
     fit_occupant_gain : bool
         Also fit ``occupant_sensible_w``.
 
@@ -151,6 +151,8 @@ def fit_cabin(
     temp = np.asarray(temp_c, dtype=float)
     y = np.asarray(y_kwh, dtype=float)
     n = _check_series(temp_c=temp, y_kwh=y)
+    if stops_per_hour is None:
+        stops_per_hour = params.reference_stops_per_hour
     stops = np.broadcast_to(np.asarray(stops_per_hour, dtype=float), (n,))
     occ = np.broadcast_to(
         np.asarray(params.occupants if occupants is None else occupants, dtype=float), (n,)
@@ -231,13 +233,14 @@ class FittedPhysicsModel:
         Nominal parameters (what ``leg_energy`` is called with).
     fitted : FittedCabin
     stops_per_hour, occupants : float or None
-        Reference-cabin schedule used for the ratio (``None`` occupants = ``params.occupants``).
+        Reference-cabin schedule used for the ratio (``None`` = the catalogue's
+        ``reference_stops_per_hour`` and ``occupants`` of ``params``).
     name : str
     """
 
     params: Any
     fitted: FittedCabin
-    stops_per_hour: float = REFERENCE_STOPS_PER_HOUR
+    stops_per_hour: float | None = None
     occupants: float | None = None
     name: str = "fitted-physics"
 
@@ -256,7 +259,12 @@ class FittedPhysicsModel:
         """``(Q_fit / Q_nom)[None, :]`` and zeros, shape (1, H)."""
         temp = np.asarray(temp_c, dtype=float)
         occ = self.params.occupants if self.occupants is None else self.occupants
-        nominal = cabin_demand_kw(temp, self.params, self.stops_per_hour, occ)
-        fitted = cabin_demand_kw(temp, self.fitted.apply(self.params), self.stops_per_hour, occ)
+        stops = (
+            self.params.reference_stops_per_hour
+            if self.stops_per_hour is None
+            else (self.stops_per_hour)
+        )
+        nominal = cabin_demand_kw(temp, self.params, stops, occ)
+        fitted = cabin_demand_kw(temp, self.fitted.apply(self.params), stops, occ)
         ratio = np.divide(fitted, nominal, out=np.ones_like(nominal), where=nominal > 0.0)
         return ratio[None, :], np.zeros((1, temp.shape[-1]))

@@ -16,9 +16,6 @@ import numpy as np
 from wrbus_opt.energy.cabin import cabin_demand_kw
 from wrbus_opt.errors import InputError
 
-#: Door cycles per hour of the stationary reference cabin in service (a stop every 2 min).
-REFERENCE_STOPS_PER_HOUR = 30.0
-
 
 @runtime_checkable
 class EnergyModel(Protocol):
@@ -97,7 +94,7 @@ class PhysicsModel:
 def physics_cabin_hourly_kwh(
     temp_c: np.ndarray,
     params: Any,
-    stops_per_hour: np.ndarray | float = REFERENCE_STOPS_PER_HOUR,
+    stops_per_hour: np.ndarray | float | None = None,
     occupants: np.ndarray | float | None = None,
 ) -> np.ndarray:
     """Hourly thermal heating demand of the stationary reference cabin: the backbone
@@ -109,8 +106,9 @@ def physics_cabin_hourly_kwh(
         Hourly outdoor temperature.
     params : Parameters
         Cabin catalogue parameters.
-    stops_per_hour : numpy.ndarray (H,) or float [1/h]
-        Door cycles per hour (0 outside service).
+    stops_per_hour : numpy.ndarray (H,) or float or None [1/h]
+        Door cycles per hour (0 outside service); ``None`` = the catalogue's
+        ``reference_stops_per_hour`` every hour.
     occupants : numpy.ndarray (H,) or float or None [-]
         People aboard; ``None`` = ``params.occupants`` every hour.
 
@@ -124,7 +122,8 @@ def physics_cabin_hourly_kwh(
         bad = int(np.flatnonzero(~np.isfinite(temp))[0])
         raise InputError("temp_c", f"hour {bad}", "expected finite hourly temperatures")
     occ = params.occupants if occupants is None else occupants
-    return cabin_demand_kw(temp, params, stops_per_hour, occ) * 1.0
+    stops = params.reference_stops_per_hour if stops_per_hour is None else stops_per_hour
+    return cabin_demand_kw(temp, params, stops, occ) * 1.0
 
 
 def calibration_gain(f: np.ndarray, y: np.ndarray) -> float:

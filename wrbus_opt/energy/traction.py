@@ -28,11 +28,6 @@ J_PER_KWH = 3.6e6
 #: Profile kinds of :class:`SpeedProfile`.
 TRAPEZOID, TRIANGLE, CAPPED = 0, 1, 2
 
-#: Fallback running speed [m/s] for legs whose scheduled running time is zero (GTFS often
-#: gives two consecutive stops the same time). Catalogue row proposed:
-#: ``zero_duration_speed_m_s``; read with ``getattr(params, ..., default)`` until it exists.
-ZERO_DURATION_SPEED_M_S = 8.0
-
 
 def air_density_kg_m3(temp_c: np.ndarray | float, pressure_pa: float) -> np.ndarray:
     """Dry-air density from the ideal gas law.
@@ -94,7 +89,7 @@ def speed_profile(
     accel_m_s2: float,
     decel_m_s2: float,
     max_speed_m_s: float,
-    zero_duration_speed_m_s: float = ZERO_DURATION_SPEED_M_S,
+    zero_duration_speed_m_s: float,
 ) -> SpeedProfile:
     """Synthesise the accelerate - cruise - brake profile of each leg in closed form.
 
@@ -110,7 +105,8 @@ def speed_profile(
         Cap ``v_max`` on the cruise speed.
     zero_duration_speed_m_s : float [m/s]
         Typical running speed ``v_typ``: a leg with ``T == 0`` and ``D > 0`` is given
-        ``T = D / v_typ``.
+        ``T = D / v_typ`` (GTFS often gives two consecutive stops the same time; catalogue
+        ``zero_duration_speed_m_s``).
 
     Returns
     -------
@@ -289,7 +285,7 @@ def profile_from_params(
         params.accel_m_s2,
         params.decel_m_s2,
         params.max_speed_m_s,
-        getattr(params, "zero_duration_speed_m_s", ZERO_DURATION_SPEED_M_S),
+        params.zero_duration_speed_m_s,
     )
 
 
@@ -312,8 +308,8 @@ def traction_energy(
     params : Parameters
         Catalogue: ``vehicle_mass_kg``, ``rolling_coefficient``, ``drag_coefficient``,
         ``frontal_area_m2``, ``air_pressure_pa``, ``grade_rad``, ``accel_m_s2``,
-        ``decel_m_s2``, ``max_speed_m_s``, ``drivetrain_efficiency``, ``regen_efficiency``
-        (and ``zero_duration_speed_m_s`` when the catalogue has it).
+        ``decel_m_s2``, ``max_speed_m_s``, ``drivetrain_efficiency``, ``regen_efficiency``,
+        ``zero_duration_speed_m_s``.
     profile : SpeedProfile or None
         Precomputed :func:`profile_from_params` of the same legs (weather-independent).
 
