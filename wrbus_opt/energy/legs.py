@@ -17,7 +17,7 @@ Implementations of the same arithmetic (each checked against :func:`leg_energy`)
 * :func:`wrbus_opt.energy.batch.leg_energy_batch`: float32 elementwise over ``(R, L)``
   realisations x legs, on the per-(realisation, hour) tables of
   :mod:`wrbus_opt.energy.tables` and the per-leg constants of
-  :mod:`wrbus_opt.energy.leg_constants` (tests/test_legs.py: ``rtol`` 1e-5 against this
+  :mod:`wrbus_opt.energy.leg_constants` (tests/test_legs.py: ``rtol`` 2e-6 against this
   function; tests/test_energy_reference.py on Kingston legs).
 * :func:`wrbus_opt.energy.affine.leg_energy_affine`: the float32 batch factored as per-leg
   coefficients times per-hour tables, exact float32 batch for the legs near a branch point
@@ -375,6 +375,7 @@ def leg_energy(
     aux = params.aux_power_kw * t_h
     total = np.maximum(tr.traction_kwh + cabin + aux - tr.regen_kwh, 0.0)
 
+    # layovers
     lay_kwh, lay_sd, lay_fuel = layover_energy(tt, weather, params, heater, buffer, temp_h,
                                                factor_h, sd_h)  # fmt: skip
     return LegEnergy(

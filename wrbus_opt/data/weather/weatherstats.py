@@ -1,6 +1,6 @@
 """Reader of weatherstats.ca hourly CSV files: ``date_time_local`` stamps in local civil
 time with DST, with or without a zone abbreviation, resolved to UTC by
-:func:`~wrbus_opt.data.weather.timezones._resolve_local_times`; wind km/h -> m/s.
+:func:`~wrbus_opt.data.weather.timezones.resolve_local_times`; wind km/h -> m/s.
 """
 
 from __future__ import annotations
