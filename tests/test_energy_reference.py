@@ -62,8 +62,9 @@ def kingston():
 
 def _reference(tt, w, p, model, heater, buffer):
     return [
-        leg_energy(tt, w, p, model, heater, buffer, temp_offset_c=o,
-                   member=None if m < 0 else int(m))  # fmt: skip
+        leg_energy(
+            tt, w, p, model, heater, buffer, temp_offset_c=o, member=None if m < 0 else int(m)
+        )  # fmt: skip
         for o, m in zip(OFFSETS, MEMBERS if model.n_members > 1 else 0 * MEMBERS, strict=True)
     ]
 
