@@ -321,3 +321,22 @@ def test_affine_form_equals_elementwise_batch(tt):
                 seen["heater_sd_affine"] += int(np.setdiff1d(heat_legs, af.fallback).size)
     # the cases exercise both heater regimes and the elementwise fallback
     assert all(v > 0 for v in seen.values()), seen
+
+
+def test_buffered_layover_by_hand(tt):
+    buffer = np.resize(np.array([1.25, 1.0]), tt.n_blocks)
+    got = tt.buffered_layover_s(buffer)
+    ext = tt.layover_extension_s(buffer)
+    for k in range(tt.n_trips):
+        b = int(tt.trip_block[k])
+        if tt.lay_after_trip[k]:
+            want_ext = (buffer[b] - 1.0) * tt.trip_running_s[k]
+            assert ext[k] == want_ext
+            assert got[k] == tt.lay_duration_s[k] + want_ext
+        else:
+            assert got[k] == 0.0 and ext[k] == 0.0
+    assert np.any(tt.lay_after_trip & (ext > 0.0))
+    k0, n_k = int(tt.block_first_trip[0]), int(tt.block_n_trips[0])
+    one = slice(k0, k0 + n_k)  # one block, one scalar factor
+    np.testing.assert_array_equal(tt.buffered_layover_s(1.25, one), got[one])
+    np.testing.assert_array_equal(tt.layover_extension_s(1.25, one), ext[one])
