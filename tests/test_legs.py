@@ -217,7 +217,7 @@ BATCH_FIELDS = ("traction_kwh", "regen_kwh", "cabin_kwh", "cabin_sd_kwh", "fuel_
 
 
 def _assert_batch_matches(tt, w, p, model, heater, buffer, offsets, members):
-    from wrbus_opt.energy.legs import leg_energy_batch
+    from wrbus_opt.energy.batch import leg_energy_batch
 
     be = leg_energy_batch(tt, w, p, model, heater, buffer, offsets, members)
     for r, (o, m) in enumerate(zip(offsets, members, strict=True)):
@@ -247,11 +247,12 @@ def test_batch_equals_per_realisation_calls(tt):
 
 
 def test_drag_linear_traction_equals_general_formula(tt):
-    from wrbus_opt.energy.legs import _leg_profile, drag_linear_traction
+    from wrbus_opt.energy.leg_constants import drag_linear_traction
+    from wrbus_opt.energy.legs import leg_profile
     from wrbus_opt.energy.traction import air_density_kg_m3
 
     p = make_parameters()
-    prof = _leg_profile(tt, p)
+    prof = leg_profile(tt, p)
     for temp in (-30.0, -5.0, 20.0):
         k = (
             0.5
@@ -269,17 +270,18 @@ def test_drag_linear_traction_equals_general_formula(tt):
 
 
 def test_batch_falls_back_on_nonlinear_legs(tt):
-    from wrbus_opt.energy.legs import _leg_profile, drag_linear_traction
+    from wrbus_opt.energy.leg_constants import drag_linear_traction
+    from wrbus_opt.energy.legs import leg_profile
 
     # steep descent: cruise force R + k v^2 < 0 and braking regenerates differently
     p = make_parameters({"grade_rad": -0.15})
-    assert not drag_linear_traction(_leg_profile(tt, p), p, 1.0).linear.any()
+    assert not drag_linear_traction(leg_profile(tt, p), p, 1.0).linear.any()
     _assert_batch_matches(tt, _weather(-10.0), p, PhysicsModel(), np.array([False, True]),
                           np.ones(2), np.array([-1.0, 0.5]), np.zeros(2, dtype=int))  # fmt: skip
 
 
 def test_batch_rejects_bad_member(tt):
-    from wrbus_opt.energy.legs import leg_energy_batch
+    from wrbus_opt.energy.batch import leg_energy_batch
 
     with pytest.raises(InputError, match="member"):
         leg_energy_batch(tt, _weather(), make_parameters(), _Ensemble(), *_policy(tt),
@@ -287,12 +289,8 @@ def test_batch_rejects_bad_member(tt):
 
 
 def test_affine_form_equals_elementwise_batch(tt):
-    from wrbus_opt.energy.legs import (
-        AFFINE_FIELDS,
-        AFFINE_TABLES,
-        leg_energy_affine,
-        leg_energy_batch,
-    )
+    from wrbus_opt.energy.affine import AFFINE_FIELDS, AFFINE_TABLES, leg_energy_affine
+    from wrbus_opt.energy.batch import leg_energy_batch
 
     w = _weather(-12.0 + 6.0 * np.sin(np.arange(36) / 3.0))
     offsets = np.array([-3.0, -1.0, 0.0, 0.5, 2.5, 4.0])
@@ -323,3 +321,22 @@ def test_affine_form_equals_elementwise_batch(tt):
                 seen["heater_sd_affine"] += int(np.setdiff1d(heat_legs, af.fallback).size)
     # the cases exercise both heater regimes and the elementwise fallback
     assert all(v > 0 for v in seen.values()), seen
+
+
+def test_buffered_layover_by_hand(tt):
+    buffer = np.resize(np.array([1.25, 1.0]), tt.n_blocks)
+    got = tt.buffered_layover_s(buffer)
+    ext = tt.layover_extension_s(buffer)
+    for k in range(tt.n_trips):
+        b = int(tt.trip_block[k])
+        if tt.lay_after_trip[k]:
+            want_ext = (buffer[b] - 1.0) * tt.trip_running_s[k]
+            assert ext[k] == want_ext
+            assert got[k] == tt.lay_duration_s[k] + want_ext
+        else:
+            assert got[k] == 0.0 and ext[k] == 0.0
+    assert np.any(tt.lay_after_trip & (ext > 0.0))
+    k0, n_k = int(tt.block_first_trip[0]), int(tt.block_n_trips[0])
+    one = slice(k0, k0 + n_k)  # one block, one scalar factor
+    np.testing.assert_array_equal(tt.buffered_layover_s(1.25, one), got[one])
+    np.testing.assert_array_equal(tt.layover_extension_s(1.25, one), ext[one])

@@ -32,7 +32,7 @@ from wrbus_opt.simulate.kernel import contiguous_chunks, failures, fuel_by_block
 
 if TYPE_CHECKING:
     from wrbus_opt.energy.legs import DayWeather
-    from wrbus_opt.energy.moments import DayTables
+    from wrbus_opt.energy.tables import DayTables
     from wrbus_opt.scenarios.spec import ScenarioSpec
 
 MapFn = Callable[[Callable[[Any], Any], Iterable[Any]], Iterable[Any]]

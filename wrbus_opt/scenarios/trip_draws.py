@@ -39,14 +39,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from wrbus_opt.energy.moments import (
-    DayTables,
-    TripMoments,
-    check_tables,
-    layover_kernel,
-    make_day_tables,
-    trip_moments,
-)
+from wrbus_opt.energy.cabin import cabin_volume_m3
+from wrbus_opt.energy.kernels import layover_kernel
+from wrbus_opt.energy.legs import check_policy, hour_index
+from wrbus_opt.energy.moments import TripMoments, trip_moments
+from wrbus_opt.energy.tables import NDTR_SATURATION, DayTables, check_tables, make_day_tables
 from wrbus_opt.errors import InputError
 from wrbus_opt.scenarios.spec import (
     ScenarioSpec,
@@ -78,7 +75,7 @@ def spec_day_tables(
     params: Parameters,
     model: EnergyModel,
 ) -> dict[date, DayTables]:
-    """:class:`~wrbus_opt.energy.moments.DayTables` of each day's ``draws_per_day``
+    """:class:`~wrbus_opt.energy.tables.DayTables` of each day's ``draws_per_day``
     realisations (:func:`~wrbus_opt.scenarios.spec.day_realisations`; one energy-model
     evaluation per realisation; shared by every block chunk and policy)."""
     missing = [d for d in spec.days if d not in weather_by_day]
@@ -158,17 +155,13 @@ def layover_draws(
     (the arithmetic of :func:`~wrbus_opt.energy.legs.leg_energy`'s layovers: doors closed,
     ``layover_occupants`` aboard, lengthened by ``(buffer - 1) trip_running_s``) at each
     realisation of ``tables``; ``w`` ``(K, R)`` standard normals. One fused compiled pass
-    (:func:`~wrbus_opt.energy.moments.layover_kernel`).
+    (:func:`~wrbus_opt.energy.kernels.layover_kernel`).
     """
-    from wrbus_opt.energy.cabin import LAYOVER_OCCUPANTS, cabin_volume_m3
-    from wrbus_opt.energy.legs import NDTR_SATURATION, check_policy, hour_index
-
     heater, buffer = check_policy(tt, heater, buffer)
     check_tables(tables, weather, "layover_draws")
-    occ_lay = getattr(params, "layover_occupants", LAYOVER_OCCUPANTS)
     lay = np.asarray(tt.lay_after_trip, dtype=bool)
     trip_block = np.asarray(tt.trip_block, dtype=np.int64)
-    lay_s = np.where(lay, tt.lay_duration_s + (buffer[trip_block] - 1.0) * tt.trip_running_s, 0.0)
+    lay_s = tt.buffered_layover_s(buffer)
     hl = np.where(lay, hour_index(np.where(lay, tt.lay_start_s, 0.0), weather, "layover"), 0)
     tabs = tables.tabs
     ht = {name: np.ascontiguousarray(tabs[name].T) for name in
@@ -184,7 +177,7 @@ def layover_draws(
         np.asarray(hl, np.int64), np.asarray(heater[trip_block], bool),
         np.ascontiguousarray(lay_s / 3600.0),
         float(params.infiltration_base_ach * cabin_volume_m3(params)),
-        float(occ_lay * params.occupant_sensible_w / 1000.0),
+        float(params.layover_occupants * params.occupant_sensible_w / 1000.0),
         float(1.0 / (params.ffh_efficiency * params.fuel_lhv_kwh_per_l)),
         float(params.aux_power_kw), trip_block,
         float(params.ffh_efficiency * params.ffh_thermal_kw), float(params.ffh_parasitic_kw),
