@@ -13,6 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 from datetime import date
 from pathlib import Path
+from typing import Any
 
 from wrbus_opt import __version__
 from wrbus_opt.errors import InputError
@@ -210,6 +211,29 @@ def cmd_energy_validate(args: argparse.Namespace) -> int:
         where = f"{cache} left unchanged (--install replaces it)"
     print(f"wrote {out}/energy_validation.csv, .json and the cold-tail figure; "
           f"Sci-ML ensemble in {out / SCIML_OUT_DIR}, {where}")  # fmt: skip
+    return 0
+
+
+def cmd_energy_calibrate(args: argparse.Namespace) -> int:
+    """Fit the energy level to telemetry or one fleet figure; install only with --install."""
+    from wrbus_opt.energy.calibrate_run import CalibrateRequest, run_calibration
+
+    doc = run_calibration(CalibrateRequest(
+        folder=Path(args.dir), out=Path(args.out), telemetry=args.telemetry,
+        fleet_kwh_per_km=args.fleet_kwh_per_km, period=args.period,
+        includes_non_operating=args.includes_non_operating, model=args.model,
+        heater_mode=args.heater_mode, holdout_share=args.holdout_share,
+        n_bootstrap=args.bootstrap, seed=args.seed, install=args.install, cache=args.cache))  # fmt: skip
+    for name, e in doc["parameters"].items():
+        iv = e["interval"]
+        span = f" [{iv[0]:.4g}, {iv[1]:.4g}]" if iv else f" (held: {e.get('reason', '')})"
+        print(f"{name} = {e['value']:.4g} {e['unit']} (before {e['before']:.4g}){span}")
+    mape = doc["heldout_mape_pct"]
+    print(f"kWh/km on {doc['evaluated_on']}: observed {doc['kwh_per_km_observed']:.3f}, model "
+          f"before {doc['kwh_per_km_model_before']:.3f}, after {doc['kwh_per_km_model_after']:.3f}"
+          + ("" if mape is None else f"; held-out MAPE {mape:.1f} %"))  # fmt: skip
+    where = doc.get("installed") or "instance unchanged (--install writes DIR/calibration.toml)"
+    print(f"wrote {args.out}/calibration.json and calibration.png; {where}")
     return 0
 
 
@@ -516,6 +540,36 @@ def _add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None)
 # --- parser ---------------------------------------------------------------------------------
 
 
+def _add_calibrate_parser(ensub: Any) -> None:
+    from wrbus_opt.energy.cabin import HEATER_MODES
+    from wrbus_opt.energy.registry import MODEL_NAMES
+
+    ec = ensub.add_parser("calibrate", help="fit the energy level to telemetry or a fleet figure")
+    ec.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)
+    ec.add_argument("--out", required=True, type=_dir)
+    ec.add_argument("--telemetry", type=Path, metavar="FILE.csv",
+                    help="rows date, vehicle_id, km, kwh [, block_id, ambient_c, soc_start_pct, "
+                         "soc_end_pct, battery_kwh]")  # fmt: skip
+    ec.add_argument("--fleet-kwh-per-km", type=float, metavar="X",
+                    help="one-number mode: the fleet's mean kWh/km over --period")
+    ec.add_argument("--period", type=int, metavar="YYYY", help="weather year of the figure")
+    ec.add_argument("--includes-non-operating", action="store_true",
+                    help="the figure is energy at the charger (model / charging_efficiency)")
+    ec.add_argument("--model", choices=MODEL_NAMES, default="physics",
+                    help="energy model the scales apply to (default physics)")
+    ec.add_argument("--heater-mode", choices=tuple(HEATER_MODES),
+                    help="cabin heat source (default: the instance's cabin_heater_mode)")
+    ec.add_argument("--holdout-share", type=float, default=0.25,
+                    help="share of dates never used in the fit (default 0.25)")
+    ec.add_argument("--bootstrap", type=int, default=200, metavar="N",
+                    help="bootstrap resamples over fit dates (default 200)")
+    ec.add_argument("--seed", type=int, help="default: the instance's seed")
+    ec.add_argument("--install", action="store_true",
+                    help="write DIR/calibration.toml (changes the instance hash)")
+    ec.add_argument("--cache", type=Path, help="energy cache folder (as for wrbus solve)")
+    ec.set_defaults(func=cmd_energy_calibrate)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full ``wrbus`` argument parser."""
     parser = _Parser(prog="wrbus", description=__doc__.splitlines()[0])
@@ -595,6 +649,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="Sci-ML epoch cap per member, for a quick check (default: the full "
                          "training; early stopping may end sooner)")  # fmt: skip
     ev.set_defaults(func=cmd_energy_validate)
+    _add_calibrate_parser(ensub)
 
     sim = sub.add_parser("simulate", help="Monte Carlo block feasibility of one policy or plan")
     sim.add_argument("dir", type=_dir, nargs="?", default=DEFAULT_INSTANCE)

@@ -13,6 +13,8 @@ Layout of an instance folder::
     build_report.json    what the build did: blocks built and rejected (counts per reason),
                          orphan stop_times rows and dangling references (built instances only)
     SOURCE.md            attribution of the real data the instance was built from
+    calibration.toml     parameters fitted by ``wrbus energy calibrate --install`` (optional;
+                         applied over instance.toml, part of the instance hash)
     energyplus/          cached EnergyPlus cabin reference (optional)
 
 Times in the timetable tables are integer seconds after the service day's midnight (GTFS
@@ -57,6 +59,9 @@ TABLE_COLUMNS: dict[str, tuple[str, ...]] = {
 }  # fmt: skip
 TABLE_FILES = {name: f"{name}.parquet" for name in TABLE_COLUMNS}
 REJECTED_FILE = "rejected_blocks.csv"
+CALIBRATION_FILE = "calibration.toml"
+"""Optional ``[parameters.<group>]`` overrides and a ``[calibration]`` provenance table written by
+``wrbus energy calibrate --install``; hashed like every data file."""
 HASH_EXCLUDED_DIRS = ("energyplus_out", "__pycache__")
 """Scratch folders inside an instance that are not part of its data (not hashed, not shipped)."""
 ENERGY_CACHE_DIRS = ("energyplus", "energy_model")
@@ -188,6 +193,9 @@ def load_instance(folder: str | Path) -> Instance:
     except ValueError:
         raise InputError(toml_path, "instance.service_date", "expected YYYY-MM-DD") from None
     params = parameters_from_toml(doc.get("parameters", {}), toml_path)
+    calib_path = folder / CALIBRATION_FILE
+    if calib_path.is_file():
+        params, meta = _apply_calibration(calib_path, params, meta)
     tables: dict[str, pd.DataFrame] = {}
     for name, file in TABLE_FILES.items():
         path = folder / file
@@ -216,6 +224,21 @@ def load_instance(folder: str | Path) -> Instance:
         meta=meta,
         **tables,
     )
+
+
+def _apply_calibration(path: Path, params: Any, meta: Mapping[str, Any]) -> tuple[Any, dict]:
+    """``params`` with ``calibration.toml``'s parameters over them; its ``[calibration]`` table
+    as ``meta["calibration"]``."""
+    from wrbus_opt.parameters import replace_parameters
+
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(path, None, f"invalid TOML: {exc}") from None
+    override = parameters_from_toml(doc.get("parameters", {}), path)
+    names = {n for table in doc.get("parameters", {}).values() for n in table}
+    params = replace_parameters(params, **{n: getattr(override, n) for n in sorted(names)})
+    return params, {**meta, "calibration": dict(doc.get("calibration", {}))}
 
 
 def _toml_value(value: Any) -> str:

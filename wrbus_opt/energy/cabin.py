@@ -171,9 +171,19 @@ def cop(
     return np.maximum(cop_min, cop_ref - cop_slope_per_k * below_k)
 
 
+#: Values of the catalogue's ``cabin_heater_mode``: heat pump on the COP curve, resistive heat,
+#: fuel-fired heater on every bus.
+HEATER_HEAT_PUMP, HEATER_RESISTIVE, HEATER_FUEL_FIRED = 0, 1, 2
+HEATER_MODES: dict[str, int] = {
+    "heat_pump": HEATER_HEAT_PUMP, "resistive": HEATER_RESISTIVE, "fuel_fired": HEATER_FUEL_FIRED,
+}  # fmt: skip
+
+
 def cop_from_params(temp_c: np.ndarray | float, params: Any) -> np.ndarray:
     """:func:`cop` with the catalogue's ``cop_ref``, ``cop_ref_temp_c``, ``cop_slope_per_k``,
-    ``cop_min``."""
+    ``cop_min``; 1 everywhere when ``cabin_heater_mode`` is :data:`HEATER_RESISTIVE`."""
+    if int(getattr(params, "cabin_heater_mode", HEATER_HEAT_PUMP)) == HEATER_RESISTIVE:
+        return np.ones_like(np.asarray(temp_c, dtype=float))
     return cop(
         temp_c, params.cop_ref, params.cop_ref_temp_c, params.cop_slope_per_k, params.cop_min
     )

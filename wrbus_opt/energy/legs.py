@@ -248,6 +248,23 @@ def _leg_profile(tt: Timetable, params: Any) -> SpeedProfile:
     return profile
 
 
+def cabin_heat_scale_of(params: Any) -> float:
+    """The catalogue's calibration multiplier ``cabin_heat_scale`` on the energy model's cabin
+    factor (1 when the parameters predate it)."""
+    return float(getattr(params, "cabin_heat_scale", 1.0))
+
+
+def fleet_heaters(heater: np.ndarray, params: Any) -> np.ndarray:
+    """Heater deployed per block: the policy's, or every block when the catalogue's
+    ``cabin_heater_mode`` is :data:`~wrbus_opt.energy.cabin.HEATER_FUEL_FIRED` (the fleet heats
+    with fuel-fired heaters already)."""
+    from wrbus_opt.energy.cabin import HEATER_FUEL_FIRED
+
+    if int(getattr(params, "cabin_heater_mode", 0)) == HEATER_FUEL_FIRED:
+        return np.ones_like(heater, dtype=bool)
+    return heater
+
+
 def check_policy(
     tt: Timetable, heater: np.ndarray, buffer: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -320,10 +337,13 @@ def leg_energy(
     the members' electric energies; they agree where the conversion is linear).
     """
     heater, buffer = check_policy(tt, heater, buffer)
+    heater = fleet_heaters(heater, params)
     if not np.isfinite(temp_offset_c):
         raise InputError("temp_offset_c", None, f"expected a finite offset, got {temp_offset_c!r}")
     temp_h = weather.temp_c + float(temp_offset_c)
     factor_h, var_h = _member_factor(model, weather, temp_h, member)
+    scale = cabin_heat_scale_of(params)
+    factor_h, var_h = factor_h * scale, var_h * scale**2
     if not (np.all(np.isfinite(factor_h)) and np.all(var_h >= 0.0)):
         raise InputError(f"model {model.name!r}", "cabin_factor", "non-finite factor or var < 0")
     sd_h = np.sqrt(var_h)
@@ -457,7 +477,7 @@ def drag_linear_traction(
     ``= -c_b v^2 / (2 d) - k v^4 / (4 d)``. Other legs (steep descents, very low braking
     rates) are flagged ``linear = False`` and evaluated with the general formula.
     """
-    from wrbus_opt.energy.traction import GRAVITY_M_S2, J_PER_KWH
+    from wrbus_opt.energy.traction import GRAVITY_M_S2, J_PER_KWH, traction_scale_of
 
     m, a, d = params.vehicle_mass_kg, params.accel_m_s2, params.decel_m_s2
     resist = m * GRAVITY_M_S2 * (np.sin(params.grade_rad)
@@ -466,7 +486,7 @@ def drag_linear_traction(
     v = profile.cruise_speed_m_s
     v2 = v * v
     dc = profile.cruise_distance_m
-    to_tr = 1.0 / params.drivetrain_efficiency / J_PER_KWH
+    to_tr = traction_scale_of(params) / params.drivetrain_efficiency / J_PER_KWH
     to_rg = params.regen_efficiency / J_PER_KWH
     linear = (
         np.full(v.shape, (c_a >= 0.0) and (resist >= 0.0))
@@ -542,6 +562,8 @@ def day_tables(
 
     temp_rh = weather.temp_c[None, :] + offs[:, None]
     factor_rh, sd_rh = _batch_factors(model, weather, temp_rh, offs, members)
+    scale = cabin_heat_scale_of(params)
+    factor_rh, sd_rh = factor_rh * scale, sd_rh * scale
     if not (np.all(np.isfinite(factor_rh)) and np.all(np.isfinite(sd_rh))):
         raise InputError(f"model {model.name!r}", "cabin_factor", "non-finite factor or var < 0")
     rho_rh = air_density_kg_m3(temp_rh, params.air_pressure_pa)
@@ -644,6 +666,7 @@ def leg_energy_batch(
     about :data:`BATCH_CHUNK_ELEMENTS` (draw, leg) pairs so temporaries stay in cache.
     """
     heater, buffer = check_policy(tt, heater, buffer)
+    heater = fleet_heaters(heater, params)
     offs, members = check_realisations(temp_offset_c, member)
     temp_rh, tabs64, with_sd = day_tables(weather, params, model, offs, members)
     const = _leg_constants(tt, weather, params, heater, float(tabs64["k"].max()))
@@ -920,6 +943,7 @@ def leg_energy_affine(
     with :func:`leg_energy_batch` within float32 rounding.
     """
     heater, buffer = check_policy(tt, heater, buffer)
+    heater = fleet_heaters(heater, params)
     offs, members = check_realisations(temp_offset_c, member)
     temp_rh, tabs64, with_sd = day_tables(weather, params, model, offs, members)
     const = _leg_constants(tt, weather, params, heater, float(tabs64["k"].max()))

@@ -30,6 +30,7 @@ from wrbus_opt.energy.legs import (
     _batch_core,
     _leg_constants,
     check_policy,
+    fleet_heaters,
 )
 
 _SQRT1_2 = 1.0 / math.sqrt(2.0)
@@ -207,6 +208,7 @@ def trip_moments(
     same trips. The result does not depend on how the timetable's blocks are chunked.
     """
     heater, _ = check_policy(tt, heater, np.ones(len(tt.block_ids)))
+    heater = fleet_heaters(heater, params)
     _check_tables(tables, weather, "trip_moments")
     tabs = tables.tabs
     const = _leg_constants(tt, weather, params, heater, float(tabs["k"].max()))
@@ -307,6 +309,7 @@ def layover_draws(
     from wrbus_opt.energy.legs import _hour_index
 
     heater, buffer = check_policy(tt, heater, buffer)
+    heater = fleet_heaters(heater, params)
     _check_tables(tables, weather, "layover_draws")
     occ_lay = getattr(params, "layover_occupants", LAYOVER_OCCUPANTS)
     lay = np.asarray(tt.lay_after_trip, dtype=bool)

@@ -279,6 +279,12 @@ class TractionEnergy:
     profile: SpeedProfile
 
 
+def traction_scale_of(params: Any) -> float:
+    """The catalogue's calibration multiplier ``traction_scale`` on traction energy (1 when the
+    parameters predate it)."""
+    return float(getattr(params, "traction_scale", 1.0))
+
+
 def profile_from_params(
     distance_km: np.ndarray, run_time_s: np.ndarray, params: Any
 ) -> SpeedProfile:
@@ -313,7 +319,8 @@ def traction_energy(
         Catalogue: ``vehicle_mass_kg``, ``rolling_coefficient``, ``drag_coefficient``,
         ``frontal_area_m2``, ``air_pressure_pa``, ``grade_rad``, ``accel_m_s2``,
         ``decel_m_s2``, ``max_speed_m_s``, ``drivetrain_efficiency``, ``regen_efficiency``
-        (and ``zero_duration_speed_m_s`` when the catalogue has it).
+        (and ``zero_duration_speed_m_s`` when the catalogue has it), ``traction_scale``
+        (calibration multiplier on the traction energy; regeneration is not scaled).
     profile : SpeedProfile or None
         Precomputed :func:`profile_from_params` of the same legs (weather-independent).
 
@@ -334,7 +341,8 @@ def traction_energy(
         params.decel_m_s2,
     )
     return TractionEnergy(
-        traction_kwh=wheel.positive_j / params.drivetrain_efficiency / J_PER_KWH,
+        traction_kwh=traction_scale_of(params) * wheel.positive_j
+        / (params.drivetrain_efficiency * J_PER_KWH),
         regen_kwh=params.regen_efficiency * wheel.negative_j / J_PER_KWH,
         profile=profile,
     )

@@ -273,6 +273,7 @@ def prepare(
         "instance": str(folder), "instance_hash": instance_hash(folder),
         "energy_model": model_name(model),
         **energy_provenance(inst, model_name(model), cache),
+        "calibration": dict(inst.meta.get("calibration") or {}) or None,
         "seed": seed, "oos_seed": seed + 1, "days": [d.isoformat() for d in days],
         "days_selection": days_text,
         "draws_per_day": draws, "oos_draws_per_day": oos_draws, "scenario_draws": "trip-level",
