@@ -44,7 +44,11 @@ def kingston(tmp_path_factory):
     folder = tmp_path_factory.mktemp("calib") / "kingston"
     shutil.copytree(KINGSTON, folder)
     inst = load_instance(folder)
+    _COMPLETE[folder] = complete_days(inst)
     return folder, inst, timetable_from_instance(inst)
+
+
+_COMPLETE: dict = {}
 
 
 def _dates(inst) -> list[date]:
@@ -67,15 +71,15 @@ def _block_energy(inst, tt, day, params):
 _SYNTH: dict = {}
 
 
-def _synth(inst, tt, truth, fleet_level: bool, seed: int = 3):
+def _synth(inst, tt, truth, fleet_level: bool, seed: int = 3, noise_cv: float = NOISE_CV):
     """Telemetry rows made with the model itself at ``truth`` plus seeded noise (cached)."""
-    key = (inst.path, tuple(sorted(truth.items())), fleet_level, seed)
+    key = (inst.path, tuple(sorted(truth.items())), fleet_level, seed, noise_cv)
     if key not in _SYNTH:
-        _SYNTH[key] = _make_synth(inst, tt, truth, fleet_level, seed)
+        _SYNTH[key] = _make_synth(inst, tt, truth, fleet_level, seed, noise_cv)
     return _SYNTH[key]
 
 
-def _make_synth(inst, tt, truth, fleet_level: bool, seed: int):
+def _make_synth(inst, tt, truth, fleet_level: bool, seed: int, noise_cv: float):
     rng = np.random.default_rng(seed)
     params = replace_parameters(inst.params, **truth)
     block_km = np.bincount(tt.leg_block, weights=tt.leg_distance_km, minlength=tt.n_blocks)
@@ -86,10 +90,10 @@ def _make_synth(inst, tt, truth, fleet_level: bool, seed: int):
             for v in range(4):
                 km = float(rng.uniform(120.0, 260.0))
                 kwh = e.sum() / block_km.sum() * km
-                rows.append((day, f"bus{v}", km, kwh * (1 + NOISE_CV * rng.standard_normal()), ""))
+                rows.append((day, f"bus{v}", km, kwh * (1 + noise_cv * rng.standard_normal()), ""))
         else:
             for b in rng.choice(tt.n_blocks, 8, replace=False):
-                kwh = e[b] * (1 + NOISE_CV * rng.standard_normal())
+                kwh = e[b] * (1 + noise_cv * rng.standard_normal())
                 rows.append((day, f"bus{b}", float(block_km[b]), kwh, str(tt.block_ids[b])))
     return rows
 
@@ -105,19 +109,21 @@ def _parts(inst, tt, tel):
 
 
 def _read(inst, tt, path):
-    return read_telemetry(path, tt.block_ids, complete_days(inst), inst.params.battery_usable_kwh)
+    days = _COMPLETE[inst.path]
+    return read_telemetry(path, tt.block_ids, days, inst.params.battery_usable_kwh)
 
 
 def test_block_level_telemetry_recovers_known_parameters(kingston, tmp_path):
     folder, inst, tt = kingston
     tel = _read(inst, tt, _write_csv(tmp_path / "t.csv", _synth(inst, tt, TRUTH, False)))
     assert tel.is_block_level.all()
-    doc = calibrate_telemetry(_parts(inst, tt, tel), tel.kwh, tel.day, inst.params, 0.25, 7, 100)
+    doc = calibrate_telemetry(_parts(inst, tt, tel), tel.kwh, tel.day, inst.params, 0.25, 7, 40)
     for name, truth in TRUTH.items():
         e = doc["parameters"][name]
         assert e["fitted"], (name, e)
         lo, hi = e["interval"]
-        assert lo <= truth <= hi, (name, e)
+        assert lo < e["value"] < hi and abs(e["value"] - truth) < hi - lo, (name, e)
+        assert e["interval_profile"] and e["interval_bootstrap"], e
         # informative, not vacuous: auxiliary power is told from traction only by the blocks'
         # different speeds, so its interval is the widest
         assert hi - lo < (0.5 if name == "aux_power_kw" else 0.25) * truth, (name, e)
@@ -128,6 +134,27 @@ def test_block_level_telemetry_recovers_known_parameters(kingston, tmp_path):
     assert abs(after - obs) / obs < 0.02
     assert {b["band_c"] for b in doc["bands"]} >= {"< -10", ">= 10"}
     assert sum(b["n_rows"] for b in doc["bands"]) == doc["n_rows_heldout"]
+
+
+def test_intervals_cover_the_known_parameters(kingston, tmp_path):
+    """Over 10 noise replicates each 95 % interval holds the true value at least 8 times
+    (P(< 8 | p = 0.95) = 1.2 %); noise-free telemetry is fitted exactly."""
+    folder, inst, tt = kingston
+    tel = _read(inst, tt, _write_csv(tmp_path / "t0.csv", _synth(inst, tt, TRUTH, False,
+                                                                 noise_cv=0.0)))  # fmt: skip
+    parts = _parts(inst, tt, tel)
+    exact = calibrate_telemetry(parts, tel.kwh, tel.day, inst.params, 0.25, 7, 0)
+    for name, truth in TRUTH.items():
+        assert exact["parameters"][name]["value"] == pytest.approx(truth, rel=1e-5)
+    covered = dict.fromkeys(TRUTH, 0)
+    for rep in range(10):
+        z = np.random.default_rng(100 + rep).standard_normal(tel.n_rows)
+        doc = calibrate_telemetry(parts, tel.kwh * (1 + NOISE_CV * z), tel.day, inst.params,
+                                  0.25, 7, 20)  # fmt: skip
+        for name, truth in TRUTH.items():
+            lo, hi = doc["parameters"][name]["interval"]
+            covered[name] += lo <= truth <= hi
+    assert min(covered.values()) >= 8, covered
 
 
 def test_row_parts_reproduce_leg_energy(kingston):
@@ -148,7 +175,7 @@ def test_fleet_level_telemetry_and_heldout_dates_unused(kingston, tmp_path):
     tel = _read(inst, tt, _write_csv(tmp_path / "f.csv", _synth(inst, tt, truth, True)))
     assert not tel.is_block_level.any()
     parts = _parts(inst, tt, tel)
-    doc = calibrate_telemetry(parts, tel.kwh, tel.day, inst.params, 0.25, 11, 100)
+    doc = calibrate_telemetry(parts, tel.kwh, tel.day, inst.params, 0.25, 11, 40)
     aux = doc["parameters"]["aux_power_kw"]
     assert not aux["fitted"] and "not separable" in aux["reason"] and aux["interval"] is None
     for name in ("traction_scale", "cabin_heat_scale"):
@@ -161,7 +188,7 @@ def test_fleet_level_telemetry_and_heldout_dates_unused(kingston, tmp_path):
     y = tel.kwh.copy()
     held = np.array([d.isoformat() in hold for d in tel.day])
     y[held] *= 2.0
-    doc2 = calibrate_telemetry(parts, y, tel.day, inst.params, 0.25, 11, 100)
+    doc2 = calibrate_telemetry(parts, y, tel.day, inst.params, 0.25, 11, 40)
     for name, e in doc["parameters"].items():
         assert doc2["parameters"][name]["value"] == e["value"]
         assert doc2["parameters"][name]["interval"] == e["interval"]

@@ -129,7 +129,7 @@ def profile_intervals(
     ``s^2 = sum_r ((y_r - E_r) / km_r)^2 / (N - P)`` and ``t`` the Student quantile with
     ``N - P`` degrees of freedom.
     """
-    from scipy.stats import t as student_t
+    from scipy.special import stdtrit
 
     column = {"traction_scale": parts.traction_kwh, "aux_power_kw": parts.aux_h,
               "cabin_heat_scale": parts.cabin_kwh}  # fmt: skip
@@ -141,7 +141,7 @@ def profile_intervals(
         return {p: (-np.inf, np.inf) for p in free}
     s2 = float(np.sum(w * resid * resid) / dof)
     cov = s2 * np.linalg.pinv(x.T @ (w[:, None] * x))
-    q = float(student_t.ppf(0.5 + INTERVAL_LEVEL / 2.0, dof))
+    q = float(stdtrit(dof, 0.5 + INTERVAL_LEVEL / 2.0))
     half = q * np.sqrt(np.maximum(np.diag(cov), 0.0))
     return {p: (values[p] - h, values[p] + h) for p, h in zip(free, half, strict=True)}
 
