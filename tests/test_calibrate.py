@@ -339,3 +339,26 @@ def test_scales_and_heater_modes_agree_on_every_energy_path():
                 np.testing.assert_allclose(af.materialize(f)[r], want, rtol=3e-6, atol=atol)
             np.testing.assert_allclose(be.lay_kwh[r], ref.lay_kwh, rtol=1e-12)
 
+
+
+def test_cli_calibrate_prints_and_bad_input_is_one_line(kingston, tmp_path, capsys):
+    from wrbus_opt.cli import main
+
+    folder, inst, tt = kingston
+    code = main(["energy", "calibrate", str(folder), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "--fleet-kwh-per-km" in err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("date,vehicle_id,km,kwh\n2019-01-20,b1,100,120\n2019-01-21,b1,x,1\n")
+    code = main(["energy", "calibrate", str(folder), "--telemetry", str(bad), "--out",
+                 str(tmp_path / "o")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "row 2, km" in err
+    assert not (tmp_path / "o" / "calibration.json").exists()
+    csv = _write_csv(tmp_path / "t.csv", [r for r in _synth(inst, tt, TRUTH, False)
+                                          if r[0] <= date(2019, 2, 5)])  # fmt: skip
+    code = main(["energy", "calibrate", str(folder), "--telemetry", str(csv), "--out",
+                 str(tmp_path / "o"), "--bootstrap", "10"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0 and "traction_scale = " in out and "held-out MAPE" in out
+    assert "instance unchanged" in out and not (folder / CALIBRATION_FILE).exists()

@@ -226,7 +226,8 @@ def cmd_energy_calibrate(args: argparse.Namespace) -> int:
         n_bootstrap=args.bootstrap, seed=args.seed, install=args.install, cache=args.cache))  # fmt: skip
     for name, e in doc["parameters"].items():
         iv = e["interval"]
-        span = f" [{iv[0]:.4g}, {iv[1]:.4g}]" if iv else f" (held: {e.get('reason', '')})"
+        span = (f" [{iv[0]:.4g}, {iv[1]:.4g}]" if iv else
+                f" ({'' if e['fitted'] else 'held: '}{e.get('reason', '')})")  # fmt: skip
         print(f"{name} = {e['value']:.4g} {e['unit']} (before {e['before']:.4g}){span}")
     mape = doc["heldout_mape_pct"]
     print(f"kWh/km on {doc['evaluated_on']}: observed {doc['kwh_per_km_observed']:.3f}, model "

@@ -20,13 +20,19 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from datetime import date, timedelta
+from datetime import date
 from typing import Any
 
 import numpy as np
 
 from wrbus_opt.energy.cabin import HEATER_FUEL_FIRED
-from wrbus_opt.energy.legs import DayWeather, Timetable, day_weather, leg_energy_batch
+from wrbus_opt.energy.legs import (
+    WEATHER_VARIABLES,
+    DayWeather,
+    Timetable,
+    day_weather,
+    leg_energy_batch,
+)
 from wrbus_opt.errors import InputError
 
 #: Parameters the calibration fits, in this order (catalogue names).
@@ -178,27 +184,28 @@ def row_parts(
 
 
 def complete_days(inst: Any, first: date | None = None, last: date | None = None) -> list[date]:
-    """Dates (between ``first`` and ``last``) whose 36 h of model weather are complete.
+    """Dates (between ``first`` and ``last``) whose 36 h of model weather are complete: the
+    days :func:`~wrbus_opt.energy.legs.day_weather` accepts (same time origin: local noon
+    minus 12 h, else local midnight; every hour present with finite temperature, RH, wind)."""
+    import pandas as pd
 
-    :func:`~wrbus_opt.energy.legs.day_weather` is asked only about the days it could refuse
-    (a NaN temperature on the day or the next, and the record's first and last two days).
-    """
     weather = inst.model_weather
-    local = np.asarray(weather["time_local"], dtype="datetime64[D]")
-    temp = weather["temp_c"].to_numpy(float)
-    days = [d for d in np.unique(local).astype(object).tolist()
-            if (first is None or d >= first) and (last is None or d <= last)]  # fmt: skip
-    if not days:
-        return []
-    bad = set(np.unique(local[~np.isfinite(temp)]).astype(object).tolist())
-    all_days = np.unique(local).astype(object).tolist()
-    edges = set(all_days[:1] + all_days[-2:])
-    ok: list[date] = []
-    for d in days:
-        if d in bad or (d + timedelta(days=1)) in bad or d in edges:
-            try:
-                day_weather(weather, d)
-            except InputError:
-                continue
-        ok.append(d)
-    return ok
+    utc = pd.to_datetime(weather["time_utc"], utc=True).dt.tz_convert(None)
+    utc = utc.to_numpy("datetime64[s]")
+    local = pd.to_datetime(weather["time_local"]).to_numpy("datetime64[s]")
+    finite = np.all(np.isfinite(weather[list(WEATHER_VARIABLES)].to_numpy(float)), axis=1)
+    good = pd.Index(utc[finite])
+    by_local = pd.Series(utc, index=local)
+    by_local = by_local[~by_local.index.duplicated()]
+    days = np.unique(local.astype("datetime64[D]"))
+    if first is not None:
+        days = days[days >= np.datetime64(first)]
+    if last is not None:
+        days = days[days <= np.datetime64(last)]
+    noon = by_local.reindex(days + np.timedelta64(12, "h")).to_numpy("datetime64[s]")
+    midnight = by_local.reindex(days.astype("datetime64[s]")).to_numpy("datetime64[s]")
+    origin = np.where(np.isnat(noon), midnight, noon - np.timedelta64(12, "h"))
+    hours = origin[:, None] + np.arange(36) * np.timedelta64(1, "h")
+    present = good.get_indexer(hours.ravel()).reshape(hours.shape) >= 0
+    ok = ~np.isnat(origin) & present.all(axis=1)
+    return [d for d in days[ok].astype(object).tolist()]

@@ -131,7 +131,8 @@ def run_calibration(req: CalibrateRequest) -> dict[str, Any]:
     doc["provenance"] = {
         "instance": str(req.folder), "instance_hash": instance_hash(req.folder),
         "energy_model": req.model, **source, "seed": seed,
-        "holdout_share": req.holdout_share, "n_bootstrap": req.n_bootstrap,
+        **({"holdout_share": req.holdout_share, "n_bootstrap": req.n_bootstrap}
+           if req.telemetry is not None else {}),
         "wrbus_opt": version("wrbus_opt"), "casadi": version("casadi"),
         "numpy": np.__version__, "python": platform.python_version(),
     }  # fmt: skip
