@@ -132,7 +132,7 @@ def test_block_level_telemetry_recovers_known_parameters(kingston, tmp_path):
     assert doc["heldout_mape_pct"] < 4.0 < doc["heldout_mape_before_pct"]
     obs, after = doc["kwh_per_km_observed"], doc["kwh_per_km_model_after"]
     assert abs(after - obs) / obs < 0.02
-    assert {b["band_c"] for b in doc["bands"]} >= {"< -10", ">= 10"}
+    assert [b["band_c"] for b in doc["bands"]] == ["< -10", "-10 .. 0", "0 .. 10", ">= 10"]
     assert sum(b["n_rows"] for b in doc["bands"]) == doc["n_rows_heldout"]
 
 

@@ -164,13 +164,17 @@ def split_dates(dates: list[date], holdout_share: float, seed: int) -> tuple[set
     return set(dates) - hold, hold
 
 
+def band_names() -> list[str]:
+    """Temperature band labels, coldest first (:data:`BAND_EDGES_C`)."""
+    edges = BAND_EDGES_C
+    inner = [f"{a:g} .. {b:g}" for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    return [f"< {edges[0]:g}", *inner, f">= {edges[-1]:g}"]
+
+
 def band_labels(temp_c: np.ndarray) -> np.ndarray:
     """Temperature band label of each value (:data:`BAND_EDGES_C`)."""
-    edges = BAND_EDGES_C
-    names = [f"< {edges[0]:g}"] + [f"{a:g} .. {b:g}" for a, b in zip(edges[:-1], edges[1:],
-                                                                     strict=True)]
-    names.append(f">= {edges[-1]:g}")
-    return np.array(names, dtype=object)[np.searchsorted(edges, temp_c, side="right")]
+    idx = np.searchsorted(BAND_EDGES_C, temp_c, side="right")
+    return np.array(band_names(), dtype=object)[idx]
 
 
 def _ratio(a: np.ndarray, km: np.ndarray) -> float | None:
@@ -186,10 +190,8 @@ def bands_table(temp_c: np.ndarray, km: np.ndarray, observed: np.ndarray | None,
                 before: np.ndarray, after: np.ndarray) -> list[dict[str, Any]]:  # fmt: skip
     """Rows per temperature band: kWh/km observed (None without), model before and after."""
     labels = band_labels(temp_c)
-    order = [f"< {BAND_EDGES_C[0]:g}"] + sorted(set(labels) - {f"< {BAND_EDGES_C[0]:g}"},
-                                                key=lambda s: float(s.split()[-1]))  # fmt: skip
     out = []
-    for lab in order:
+    for lab in band_names():
         m = labels == lab
         if not m.any():
             continue
