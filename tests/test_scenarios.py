@@ -16,10 +16,11 @@ from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.leg_draws import draw_scenarios
 from wrbus_opt.scenarios.leg_noise import scenario_normals
-from wrbus_opt.scenarios.spec import DEFAULT_TRACTION_CV, ScenarioSpec
+from wrbus_opt.scenarios.spec import ScenarioSpec
 
 DAY1, DAY2 = date(2019, 1, 21), date(2019, 1, 22)
 PARAMS = make_parameters({})
+DEFAULT_TRACTION_CV = PARAMS.traction_cv  # the catalogue default
 
 
 def timetable():

@@ -123,6 +123,7 @@ class Parameters:
     decel_m_s2: float
     max_speed_m_s: float
     zero_duration_speed_m_s: float
+    traction_scale: float
     aux_power_kw: float
     # [parameters.cabin]
     cabin_length_m: float
@@ -137,11 +138,13 @@ class Parameters:
     occupant_sensible_w: float
     layover_occupants: float
     reference_stops_per_hour: float
+    cabin_heat_scale: float
     cop_ref: float
     cop_ref_temp_c: float
     cop_slope_per_k: float
     cop_min: float
     # [parameters.heater]
+    cabin_heater_mode: int
     ffh_thermal_kw: float
     ffh_efficiency: float
     ffh_parasitic_kw: float

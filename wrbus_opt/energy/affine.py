@@ -18,7 +18,7 @@ import numpy as np
 
 from wrbus_opt.energy.batch import LegEnergyBatch, batch_legs
 from wrbus_opt.energy.leg_constants import leg_constants
-from wrbus_opt.energy.legs import DayWeather, check_policy
+from wrbus_opt.energy.legs import DayWeather, check_policy, fleet_heaters
 from wrbus_opt.energy.model import EnergyModel
 from wrbus_opt.energy.tables import NDTR_SATURATION, check_realisations, day_tables
 from wrbus_opt.energy.timetable import Timetable
@@ -146,6 +146,7 @@ def leg_energy_affine(
     with :func:`~wrbus_opt.energy.batch.leg_energy_batch` within float32 rounding.
     """
     heater, buffer = check_policy(tt, heater, buffer)
+    heater = fleet_heaters(heater, params)
     offs, members = check_realisations(temp_offset_c, member)
     temp_rh, tabs64, with_sd = day_tables(weather, params, model, offs, members)
     const = leg_constants(tt, weather, params, heater, float(tabs64["k"].max()))

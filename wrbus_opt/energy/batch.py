@@ -17,7 +17,7 @@ import numpy as np
 from scipy.special import ndtr
 
 from wrbus_opt.energy.leg_constants import LegConstants, leg_constants, subset_profile
-from wrbus_opt.energy.legs import DayWeather, check_policy, layover_energy
+from wrbus_opt.energy.legs import DayWeather, check_policy, fleet_heaters, layover_energy
 from wrbus_opt.energy.model import EnergyModel
 from wrbus_opt.energy.tables import NDTR_SATURATION, check_realisations, day_tables
 from wrbus_opt.energy.timetable import Timetable
@@ -105,6 +105,7 @@ def leg_energy_batch(
     about :data:`BATCH_CHUNK_ELEMENTS` (draw, leg) pairs so temporaries stay in cache.
     """
     heater, buffer = check_policy(tt, heater, buffer)
+    heater = fleet_heaters(heater, params)
     offs, members = check_realisations(temp_offset_c, member)
     temp_rh, tabs64, with_sd = day_tables(weather, params, model, offs, members)
     const = leg_constants(tt, weather, params, heater, float(tabs64["k"].max()))

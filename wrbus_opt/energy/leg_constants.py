@@ -69,7 +69,7 @@ def drag_linear_traction(
     v = profile.cruise_speed_m_s
     v2 = v * v
     dc = profile.cruise_distance_m
-    to_tr = 1.0 / params.drivetrain_efficiency / J_PER_KWH
+    to_tr = float(params.traction_scale) / params.drivetrain_efficiency / J_PER_KWH
     to_rg = params.regen_efficiency / J_PER_KWH
     linear = (
         np.full(v.shape, (c_a >= 0.0) and (resist >= 0.0))

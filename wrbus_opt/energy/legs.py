@@ -275,6 +275,17 @@ def leg_profile(tt: Timetable, params: Any) -> SpeedProfile:
     return profile
 
 
+def fleet_heaters(heater: np.ndarray, params: Any) -> np.ndarray:
+    """Heater deployed per block: the policy's, or every block when the catalogue's
+    ``cabin_heater_mode`` is :data:`~wrbus_opt.energy.cabin.HEATER_FUEL_FIRED` (the fleet heats
+    with fuel-fired heaters already)."""
+    from wrbus_opt.energy.cabin import HEATER_FUEL_FIRED
+
+    if int(params.cabin_heater_mode) == HEATER_FUEL_FIRED:
+        return np.ones_like(heater, dtype=bool)
+    return heater
+
+
 def check_policy(
     tt: Timetable, heater: np.ndarray, buffer: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -350,10 +361,13 @@ def leg_energy(
     the members' electric energies; they agree where the conversion is linear).
     """
     heater, buffer = check_policy(tt, heater, buffer)
+    heater = fleet_heaters(heater, params)
     if not np.isfinite(temp_offset_c):
         raise InputError("temp_offset_c", None, f"expected a finite offset, got {temp_offset_c!r}")
     temp_h = weather.temp_c + float(temp_offset_c)
     factor_h, var_h = _reference_factor(model, weather, temp_h, member)
+    scale = float(params.cabin_heat_scale)  # calibration multiplier on the model's factor
+    factor_h, var_h = factor_h * scale, var_h * scale**2
     if not (np.all(np.isfinite(factor_h)) and np.all(var_h >= 0.0)):
         raise InputError(f"model {model.name!r}", "cabin_factor", "non-finite factor or var < 0")
     sd_h = np.sqrt(var_h)

@@ -27,7 +27,7 @@ import numpy as np
 from wrbus_opt.energy.batch import batch_legs
 from wrbus_opt.energy.kernels import moments_kernel
 from wrbus_opt.energy.leg_constants import leg_constants
-from wrbus_opt.energy.legs import DayWeather, check_policy
+from wrbus_opt.energy.legs import DayWeather, check_policy, fleet_heaters
 from wrbus_opt.energy.tables import NDTR_SATURATION, DayTables, check_tables
 
 
@@ -80,6 +80,7 @@ def trip_moments(
     same trips. The result does not depend on how the timetable's blocks are chunked.
     """
     heater, _ = check_policy(tt, heater, np.ones(len(tt.block_ids)))
+    heater = fleet_heaters(heater, params)
     check_tables(tables, weather, "trip_moments")
     tabs = tables.tabs
     const = leg_constants(tt, weather, params, heater, float(tabs["k"].max()))

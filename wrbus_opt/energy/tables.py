@@ -63,6 +63,8 @@ def day_tables(
 
     temp_rh = weather.temp_c[None, :] + offs[:, None]
     factor_rh, sd_rh = _batch_factors(model, weather, temp_rh, offs, members)
+    scale = float(params.cabin_heat_scale)  # calibration multiplier on the model's factor
+    factor_rh, sd_rh = factor_rh * scale, sd_rh * scale
     if not (np.all(np.isfinite(factor_rh)) and np.all(np.isfinite(sd_rh))):
         raise InputError(f"model {model.name!r}", "cabin_factor", "non-finite factor or var < 0")
     rho_rh = air_density_kg_m3(temp_rh, params.air_pressure_pa)

@@ -330,7 +330,9 @@ def traction_energy(
         params.decel_m_s2,
     )
     return TractionEnergy(
-        traction_kwh=wheel.positive_j / params.drivetrain_efficiency / J_PER_KWH,
+        # ``traction_scale``: calibration multiplier (1 exactly reproduces the uncalibrated)
+        traction_kwh=wheel.positive_j / params.drivetrain_efficiency / J_PER_KWH
+        * float(params.traction_scale),
         regen_kwh=params.regen_efficiency * wheel.negative_j / J_PER_KWH,
         profile=profile,
     )

@@ -18,7 +18,6 @@ from wrbus_opt.scenarios.leg_noise import (
     scenario_normals,
 )
 from wrbus_opt.scenarios.spec import (
-    DEFAULT_TRACTION_CV,
     DayRealisations,
     ScenarioSpec,
     day_realisations,
@@ -40,7 +39,6 @@ from wrbus_opt.scenarios.trip_draws import (
 
 __all__ = [
     "COMPONENTS",
-    "DEFAULT_TRACTION_CV",
     "TRIP_STREAM_GROUP",
     "DayRealisations",
     "ScenarioDraws",

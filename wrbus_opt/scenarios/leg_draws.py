@@ -16,8 +16,7 @@ Stochastic model (per scenario; documented choice)
 3. per leg ``i``: ``E_i = max(0, mu_i(o, m) + k sigma_i(o, m) z_i + cv T_i y_i)`` with
    ``mu_i`` the leg's total energy (eq. energy_total), ``sigma_i`` the member's cabin sd
    (``cabin_sd_kwh``), ``k = leg_noise_scale``, ``T_i`` the traction energy, ``cv`` the
-   traction coefficient of variation (``params.traction_cv``, default
-   :data:`~wrbus_opt.scenarios.spec.DEFAULT_TRACTION_CV` until the catalogue has it) and
+   traction coefficient of variation (the catalogue's ``traction_cv``) and
    ``z_i, y_i ~ N(0, 1)`` independent across legs;
 4. per layover ``k``: ``E_k = max(0, mu_k(o, m) + k sigma_k(o, m) w_k)``, ``w_k ~ N(0, 1)``.
 

@@ -36,17 +36,13 @@ from wrbus_opt.errors import InputError
 if TYPE_CHECKING:
     from wrbus_opt.parameters import Parameters
 
-DEFAULT_TRACTION_CV = 0.05
-"""Per-leg coefficient of variation of traction energy (traffic, driver, load) [1]; proposed
-catalogue row ``traction_cv`` (scenario group, 0..1)."""
-
 TRIP_STREAM = 1
 """Third spawn-key entry of the trip-level streams (a draw's own stream has two entries)."""
 
 
 def traction_cv(params: Parameters) -> float:
-    """``params.traction_cv`` or :data:`DEFAULT_TRACTION_CV` [1]."""
-    return float(getattr(params, "traction_cv", DEFAULT_TRACTION_CV))
+    """The catalogue's per-leg coefficient of variation of traction energy ``traction_cv`` [1]."""
+    return float(params.traction_cv)
 
 
 @dataclass(frozen=True)

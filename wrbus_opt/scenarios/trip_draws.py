@@ -41,7 +41,7 @@ import numpy as np
 
 from wrbus_opt.energy.cabin import cabin_volume_m3
 from wrbus_opt.energy.kernels import layover_kernel
-from wrbus_opt.energy.legs import check_policy, hour_index
+from wrbus_opt.energy.legs import check_policy, fleet_heaters, hour_index
 from wrbus_opt.energy.moments import TripMoments, trip_moments
 from wrbus_opt.energy.tables import NDTR_SATURATION, DayTables, check_tables, make_day_tables
 from wrbus_opt.errors import InputError
@@ -158,6 +158,7 @@ def layover_draws(
     (:func:`~wrbus_opt.energy.kernels.layover_kernel`).
     """
     heater, buffer = check_policy(tt, heater, buffer)
+    heater = fleet_heaters(heater, params)
     check_tables(tables, weather, "layover_draws")
     lay = np.asarray(tt.lay_after_trip, dtype=bool)
     trip_block = np.asarray(tt.trip_block, dtype=np.int64)
