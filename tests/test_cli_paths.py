@@ -147,8 +147,10 @@ def test_instance_replicate_bad_arguments_exit_2(kingston, tmp_path, extra, flag
 
 @pytest.fixture
 def cases(tmp_path: Path) -> Path:
+    """The synthetic tiny-* cases alone (a folder without validation instances runs them)."""
     dst = tmp_path / "validation"
-    shutil.copytree(REPO / "instances" / "validation", dst)
+    for src in sorted((REPO / "instances" / "validation").glob("tiny-*")):
+        shutil.copytree(src, dst / src.name)
     return dst
 
 

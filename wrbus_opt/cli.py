@@ -35,7 +35,7 @@ def _default_instance() -> Path:
 
 
 DEFAULT_INSTANCE = _default_instance()
-DEFAULT_CASES = _checkout_default("instances/validation", "tiny-*/case.json")
+DEFAULT_CASES = _checkout_default("instances/validation", "*/*")
 
 
 def _require_default(value: Path, default: Path, marker: str, what: str, flag: str) -> None:
@@ -450,20 +450,37 @@ def cmd_frontier(args: argparse.Namespace) -> int:
 
 
 def cmd_validate_solver(args: argparse.Namespace) -> int:
-    from wrbus_opt.optimise.validation import validate_solver
+    from wrbus_opt.optimise.validation_instances import run_validate_solver
 
-    _require_default(args.cases, DEFAULT_CASES, "tiny-*/case.json", "validation cases",
-                     "--cases DIR")  # fmt: skip
-    folders = sorted(Path(args.cases).glob("tiny-*"))
-    if not folders:
-        raise InputError(args.cases, None, "no tiny-* validation cases found")
-    table = validate_solver(
-        folders, site_chargers=args.site_chargers, profile=_profile(args.solver)
-    )
+    if args.derive_optima is not None:
+        return cmd_instance_known_optima(argparse.Namespace(dir=args.derive_optima,
+                                                            model=None, alphas=None))
+    _require_default(args.cases, DEFAULT_CASES, "*/*", "validation cases", "--cases DIR")
+    table, summary = run_validate_solver(
+        args.cases, args.synthetic, args.site_chargers, _profile(args.solver),
+        brute=not args.no_brute, scip=not args.no_scip, out=args.out,
+    )  # fmt: skip
     print(table.to_string(index=False))
-    n_ok = int(table["agree"].sum())
-    print(f"brute force, menu and extensive agree on {n_ok}/{len(table)} cases")
-    return 0 if n_ok == len(table) else 1
+    print(summary + (f"; wrote {args.out}/validate_solver.csv and .json" if args.out else ""))
+    return 0 if bool(table["agree"].all()) else 1
+
+
+def cmd_instance_slice(args: argparse.Namespace) -> int:
+    from wrbus_opt.data.slice import SliceSpec, parse_block_ids, slice_instance
+
+    spec = SliceSpec(parse_block_ids(args.blocks), args.weather_from, args.weather_to,
+                     args.draws_per_day, args.oos_draws_per_day, args.n_cold_days)  # fmt: skip
+    print(f"wrote instance slice {slice_instance(args.dir, spec, args.out, args.name)}")
+    return 0
+
+
+def cmd_instance_known_optima(args: argparse.Namespace) -> int:
+    from wrbus_opt.simulate.known_optima import ALPHAS, write_known_optima
+
+    table = write_known_optima(args.dir, args.model, tuple(args.alphas or ALPHAS))
+    print(table.drop(columns=["derived_by"]).to_string(index=False))
+    print(f"wrote {Path(args.dir) / 'known_optima.csv'} and known_optima.json")
+    return 0
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -552,6 +569,25 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", required=True, type=_dir)
     rp.set_defaults(func=cmd_instance_replicate)
 
+    sl = isub.add_parser("slice", help="a few real blocks of DIR with its weather and energy "
+                         "model (validation instances)")  # fmt: skip
+    sl.add_argument("dir", type=_dir)
+    sl.add_argument("--blocks", required=True, help="comma-separated block ids")
+    sl.add_argument("--weather-from", type=_date, help="first local date of weather kept")
+    sl.add_argument("--weather-to", type=_date, help="last local date of weather kept")
+    sl.add_argument("--draws-per-day", type=int)
+    sl.add_argument("--oos-draws-per-day", type=int)
+    sl.add_argument("--n-cold-days", type=int)
+    sl.add_argument("--name", help="instance name (default: the --out folder name)")
+    sl.add_argument("--out", required=True, type=_dir)
+    sl.set_defaults(func=cmd_instance_slice)
+    ko = isub.add_parser("known-optima", help="DIR/known_optima.csv by brute force over the raw "
+                         "levers, scored by the simulator")  # fmt: skip
+    ko.add_argument("dir", type=_dir)
+    ko.add_argument("--model", help="energy model (default sciml)")
+    ko.add_argument("--alphas", type=_alphas, help="comma-separated (default 0,0.05,0.1,0.2,0.3,0.5)")
+    ko.set_defaults(func=cmd_instance_known_optima)
+
     wea = sub.add_parser("weather", help="weather tools")
     wsub = wea.add_subparsers(dest="weather_command", required=True, parser_class=_Parser)
     cw = wsub.add_parser("coldwaves", help="list the cold-wave windows of an instance")
@@ -634,11 +670,20 @@ def build_parser() -> argparse.ArgumentParser:
     _add_solve_args(fr, default_out=Path("out/frontier"))
     fr.set_defaults(func=cmd_frontier)
 
-    vs = sub.add_parser("validate-solver", help="brute force vs menu vs extensive on tiny cases")
+    vs = sub.add_parser("validate-solver", help="known optima vs menu, extensive, brute force "
+                        "and SCIP on the validation instances")  # fmt: skip
     vs.add_argument("--cases", type=_dir, default=DEFAULT_CASES,
-                    help="folder of tiny-*/case.json (default: the repository's "
-                         "instances/validation)")  # fmt: skip
-    vs.add_argument("--site-chargers", action="store_true")
+                    help="folder of validation instances (*/instance.toml) or tiny-*/case.json "
+                         "(default: the repository's instances/validation)")  # fmt: skip
+    vs.add_argument("--site-chargers", action="store_true",
+                    help="the synthetic tiny-* cases with terminal siting")
+    vs.add_argument("--synthetic", action="store_true", help="the synthetic tiny-* cases only")
+    vs.add_argument("--no-brute", action="store_true",
+                    help="compare with known_optima.csv without re-deriving it")
+    vs.add_argument("--no-scip", action="store_true", help="skip the SCIP cross-check")
+    vs.add_argument("--out", type=_dir, help="write validate_solver.csv and .json here")
+    vs.add_argument("--derive-optima", type=_dir, metavar="DIR",
+                    help="(re)write DIR/known_optima.csv by brute force and exit")
     vs.add_argument("--solver", help=SOLVER_HELP)
     vs.set_defaults(func=cmd_validate_solver)
 

@@ -28,13 +28,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wrbus_opt.simulate.oracle import BruteTable, LeverGrid, brute_force_levers
+from wrbus_opt.simulate.oracle import DEFAULT_GRID, BruteTable, LeverGrid, brute_force_levers
 
 CSV_NAME = "known_optima.csv"
 JSON_NAME = "known_optima.json"
 COLUMNS = ("measure", "alpha", "cost_usd_per_day", "option_choice", "derived_by")
 MEASURES = ("fleet-mean", "per-block", "joint")
-ALPHAS = (0.0, 0.05, 0.1, 0.2, 0.3)
+ALPHAS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5)
 DERIVED_BY = "brute-force raw levers; simulator kernel; simulator daily_cost_usd"
 MAX_COMBINATIONS = 70_000
 """Largest enumeration the oracle accepts (16 levers per block: 4 blocks)."""
@@ -71,7 +71,7 @@ def in_sample_setup(folder: str | Path, model: str | None = None) -> tuple[Any, 
 
 
 def run_oracle(folder: str | Path, model: str | None = None,
-               grid: LeverGrid = LeverGrid()) -> OracleRun:  # fmt: skip
+               grid: LeverGrid = DEFAULT_GRID) -> OracleRun:  # fmt: skip
     """Brute force over the raw levers of the instance ``folder`` (refuses more than
     :data:`MAX_COMBINATIONS` combinations with a one-line error)."""
     from wrbus_opt.energy.registry import DEFAULT_MODEL
@@ -116,7 +116,7 @@ def known_optima(run: OracleRun, alphas: tuple[float, ...] = ALPHAS,
 
 def write_known_optima(folder: str | Path, model: str | None = None,
                        alphas: tuple[float, ...] = ALPHAS, out: str | Path | None = None,
-                       grid: LeverGrid = LeverGrid()) -> pd.DataFrame:  # fmt: skip
+                       grid: LeverGrid = DEFAULT_GRID) -> pd.DataFrame:  # fmt: skip
     """Derive and write ``known_optima.csv`` and ``known_optima.json`` (into ``out``, default
     the instance folder; atomic writes). Returns the table."""
     from wrbus_opt.io import write_text_atomic

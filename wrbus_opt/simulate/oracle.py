@@ -56,6 +56,9 @@ class LeverGrid:
         return len(self.buffer_levels) * len(self.heater_choices) * len(self.charging_choices)
 
 
+DEFAULT_GRID = LeverGrid()
+
+
 @dataclass(frozen=True)
 class _TripsAsLegs:
     """A timetable with one "leg" per trip, for the kernel on trip-level draws."""
@@ -141,7 +144,7 @@ class BruteTable:
 
 
 def brute_force_levers(tt: Any, weather_by_day: dict[date, Any], params: Any, model: Any,
-                       spec: Any, grid: LeverGrid = LeverGrid()) -> BruteTable:  # fmt: skip
+                       spec: Any, grid: LeverGrid = DEFAULT_GRID) -> BruteTable:  # fmt: skip
     """Score and price every combination of ``grid``'s levers over the blocks of ``tt``
     (``grid.per_block ** B`` kernel runs; draws once per (heater, buffer) combination)."""
     from wrbus_opt.trip_scenarios import draw_trip_scenarios, spec_day_tables

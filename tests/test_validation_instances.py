@@ -1,0 +1,156 @@
+"""Validation instances (instances/validation/NAME/): real slices whose known optima are derived
+by brute force over the raw levers, scored by the simulator (formulations/validation.md).
+
+Every check runs on a tmp copy (tests never write into shipped instances). The known optima are
+re-derived here by the oracle, never copied from a run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tomllib
+from datetime import date
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from wrbus_opt import cli
+from wrbus_opt.data.slice import SliceSpec, slice_instance, table_digests
+from wrbus_opt.simulate.known_optima import COLUMNS, read_known_optima, write_known_optima
+
+REPO = Path(__file__).resolve().parents[1]
+VALIDATION = REPO / "instances" / "validation"
+SHIPPED = sorted(p for p in VALIDATION.iterdir() if (p / "instance.toml").is_file())
+SMALLEST = VALIDATION / "kingston-3"
+REL_TOL = 1e-6  # wrbus_opt.optimise.validation_instances.REL_TOL
+
+
+def _copy(src: Path, tmp_path: Path) -> Path:
+    dst = tmp_path / src.name
+    shutil.copytree(src, dst)
+    return dst
+
+
+def _close(a: float, b: float) -> bool:
+    if math.isinf(a) or math.isinf(b):
+        return math.isinf(a) and math.isinf(b)
+    return abs(a - b) <= REL_TOL * max(1.0, abs(b))
+
+
+def test_three_to_five_real_instances_shipped() -> None:
+    assert 3 <= len(SHIPPED) <= 5
+    for folder in SHIPPED:
+        meta = tomllib.loads((folder / "instance.toml").read_text())["instance"]
+        assert meta["sliced_from"] in ("kingston", "durham")
+        assert 3 <= len(meta["slice_blocks"]) <= 5
+        assert (folder / "energy_model" / "sciml" / "sciml.json").is_file()
+        size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+        assert size < 400_000, (folder.name, size)  # KB, not MB
+        assert "Attribution of the source instance" in (folder / "SOURCE.md").read_text()
+
+
+@pytest.mark.parametrize("folder", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_optimum_changes_with_alpha(folder: Path) -> None:
+    """Non-degenerate: every measure has >= 2 distinct optima over the alpha grid, the
+    fleet-mean >= 3; costs never rise with alpha; alpha 0 is feasible."""
+    ko = read_known_optima(folder)
+    assert list(ko.columns) == list(COLUMNS)
+    for measure, rows in ko.groupby("measure"):
+        rows = rows.sort_values("alpha")
+        costs = rows["cost_usd_per_day"].to_numpy()
+        assert math.isfinite(costs[0]), measure
+        assert all(a >= b - 1e-9 for a, b in zip(costs, costs[1:], strict=False)), measure
+        distinct = {round(c, 6) for c in costs}
+        assert len(distinct) >= (3 if measure == "fleet-mean" else 2), (measure, costs)
+        assert rows["option_choice"].nunique() >= len(distinct)
+
+
+def test_rederived_optima_match_shipped_and_every_solver(tmp_path: Path) -> None:
+    """The oracle re-run on a copy reproduces known_optima.csv; menu, extensive and SCIP hit
+    those optima (validate_instance, without a second brute-force pass)."""
+    from wrbus_opt.optimise.validation_instances import validate_instance
+
+    inst = _copy(SMALLEST, tmp_path)
+    (inst / "known_optima.csv").unlink()
+    fresh = write_known_optima(inst)
+    shipped = read_known_optima(SMALLEST)
+    assert len(fresh) == len(shipped)
+    for a, b in zip(fresh.itertuples(), shipped.itertuples(), strict=True):
+        assert (a.measure, a.alpha) == (b.measure, b.alpha)
+        assert _close(a.cost_usd_per_day, b.cost_usd_per_day), (a, b)
+        assert a.option_choice == b.option_choice
+    prov = json.loads((inst / "known_optima.json").read_text())
+    assert prov["combinations"] == 16**3 and prov["seed"] == 20260101
+    table = validate_instance(inst, brute=False, scip=True)
+    assert len(table) == len(shipped) and table["agree"].all(), table.to_string()
+    assert (table["menu_usd_per_day"] - table["known_usd_per_day"]).abs().max() <= 1e-4
+
+
+def test_wrong_known_optimum_disagrees(tmp_path: Path) -> None:
+    """A known optimum off by 1 USD/day is flagged (the comparison can fail)."""
+    from wrbus_opt.optimise.validation_instances import validate_instance
+
+    inst = _copy(SMALLEST, tmp_path)
+    ko = read_known_optima(inst)
+    ko = ko[(ko["measure"] == "fleet-mean") & (ko["alpha"].isin([0.0, 0.2]))].copy()
+    ko.loc[ko["alpha"] == 0.2, "cost_usd_per_day"] += 1.0
+    ko.to_csv(inst / "known_optima.csv", index=False)
+    table = validate_instance(inst, brute=False, scip=False)
+    assert table.set_index("alpha")["agree"].to_dict() == {0.0: True, 0.2: False}
+
+
+def test_solve_cli_matches_known_optimum(tmp_path: Path, capsys) -> None:
+    inst = _copy(SMALLEST, tmp_path)
+    ko = read_known_optima(inst).set_index(["measure", "alpha"])["cost_usd_per_day"]
+    out = tmp_path / "out"
+    code = cli.main(["solve", str(inst), "--alpha", "0.2", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["status"] == "optimal"
+    assert _close(plan["objective_usd_per_day"], ko[("fleet-mean", 0.2)])
+    code = cli.main(["solve", str(inst), "--alpha", "0.2", "--model", "physics",
+                     "--out", str(tmp_path / "phys")])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    assert json.loads((tmp_path / "phys" / "plan.json").read_text())["status"] == "optimal"
+
+
+@pytest.mark.parametrize("folder", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_slice_reproduces_shipped_tables(folder: Path, tmp_path: Path) -> None:
+    doc = tomllib.loads((folder / "instance.toml").read_text())
+    meta, scen = doc["instance"], doc["parameters"]["scenario"]
+    spec = SliceSpec(tuple(meta["slice_blocks"]), date.fromisoformat(meta["weather_from"]),
+                     date.fromisoformat(meta["weather_to"]), scen["draws_per_day"],
+                     scen["oos_draws_per_day"], scen["n_cold_days"])  # fmt: skip
+    out = slice_instance(REPO / "instances" / meta["sliced_from"], spec, tmp_path / folder.name)
+    assert table_digests(out) == table_digests(folder)
+    assert (out / "instance.toml").read_text() == (folder / "instance.toml").read_text()
+
+
+def test_slice_unknown_block_is_one_line(tmp_path: Path, capsys) -> None:
+    code = cli.main(["instance", "slice", str(REPO / "instances" / "kingston"),
+                     "--blocks", "568442,NO_SUCH_BLOCK", "--out", str(tmp_path / "x")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "NO_SUCH_BLOCK" in err and "blocks.parquet" in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_slice_keeps_blocks_terminals_and_weather_window(tmp_path: Path) -> None:
+    src = REPO / "instances" / "kingston"
+    spec = SliceSpec(("568442", "568571"), date(2017, 12, 20), date(2017, 12, 29))
+    out = slice_instance(src, spec, tmp_path / "s")
+    blocks = pd.read_parquet(out / "blocks.parquet")
+    assert sorted(blocks["block_id"]) == ["568442", "568571"]
+    lay = pd.read_parquet(out / "layovers.parquet")
+    src_lay = pd.read_parquet(src / "layovers.parquet")
+    assert len(lay) == src_lay["block_id"].isin(["568442", "568571"]).sum()
+    terms = pd.read_parquet(out / "terminals.parquet")
+    assert set(terms["terminal_id"]) == set(lay["terminal_id"])
+    assert terms["n_layovers"].sum() == len(lay)
+    w = pd.read_parquet(out / "weather.parquet")
+    assert w["time_local"].dt.date.min() == date(2017, 12, 20)
+    assert w["time_local"].dt.date.max() == date(2017, 12, 29)
+    assert len(w) == 10 * 24
