@@ -19,7 +19,7 @@ import pytest
 
 from wrbus_opt import cli
 from wrbus_opt.data.slice import SliceSpec, slice_instance, table_digests
-from wrbus_opt.simulate.known_optima import COLUMNS, read_known_optima, write_known_optima
+from wrbus_opt.simulate.known_optima import COLUMNS, read_known_optima
 
 REPO = Path(__file__).resolve().parents[1]
 VALIDATION = REPO / "instances" / "validation"
@@ -68,25 +68,81 @@ def test_optimum_changes_with_alpha(folder: Path) -> None:
         assert rows["option_choice"].nunique() >= len(distinct)
 
 
-def test_rederived_optima_match_shipped_and_every_solver(tmp_path: Path) -> None:
-    """The oracle re-run on a copy reproduces known_optima.csv; menu, extensive and SCIP hit
-    those optima (validate_instance, without a second brute-force pass)."""
-    from wrbus_opt.optimise.validation_instances import validate_instance
-
-    inst = _copy(SMALLEST, tmp_path)
+@pytest.fixture(scope="module")
+def derived(tmp_path_factory) -> Path:
+    """A copy of the smallest instance whose known optima were re-derived by the CLI."""
+    inst = _copy(SMALLEST, tmp_path_factory.mktemp("validation"))
     (inst / "known_optima.csv").unlink()
-    fresh = write_known_optima(inst)
-    shipped = read_known_optima(SMALLEST)
-    assert len(fresh) == len(shipped)
+    (inst / "known_optima.json").unlink()
+    assert cli.main(["validate-solver", "--derive-optima", str(inst)]) == 0
+    return inst
+
+
+def test_rederived_optima_match_shipped(derived: Path) -> None:
+    """The oracle re-run on a copy reproduces the shipped known_optima.csv."""
+    fresh, shipped = read_known_optima(derived), read_known_optima(SMALLEST)
+    assert len(fresh) == len(shipped) == 3 * 6
     for a, b in zip(fresh.itertuples(), shipped.itertuples(), strict=True):
         assert (a.measure, a.alpha) == (b.measure, b.alpha)
-        assert _close(a.cost_usd_per_day, b.cost_usd_per_day), (a, b)
+        assert a.cost_usd_per_day == b.cost_usd_per_day
         assert a.option_choice == b.option_choice
-    prov = json.loads((inst / "known_optima.json").read_text())
+    prov = json.loads((derived / "known_optima.json").read_text())
     assert prov["combinations"] == 16**3 and prov["seed"] == 20260101
-    table = validate_instance(inst, brute=False, scip=True)
-    assert len(table) == len(shipped) and table["agree"].all(), table.to_string()
-    assert (table["menu_usd_per_day"] - table["known_usd_per_day"]).abs().max() <= 1e-4
+    assert prov["instance_hash"] == json.loads((SMALLEST / "known_optima.json").read_text())[
+        "instance_hash"]  # fmt: skip
+
+
+def test_optimum_rows_are_single_simulator_runs(derived: Path) -> None:
+    """Each known optimum re-run alone -- the public generator's draws (draw_trip_scenarios),
+    one kernel run, the simulator's daily cost -- has the CSV's cost and meets its alpha, and
+    at alpha 0 every block is protected in every scenario."""
+    import numpy as np
+
+    from wrbus_opt.simulate.kernel import simulate
+    from wrbus_opt.simulate.known_optima import in_sample_setup, parse_choice
+    from wrbus_opt.simulate.oracle import TripDrawArrays, trips_as_legs
+    from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge
+    from wrbus_opt.simulate.results import daily_cost_usd
+    from wrbus_opt.trip_scenarios import draw_trip_scenarios
+
+    inst, tt, weather, model, spec = in_sample_setup(derived)
+    ko = read_known_optima(derived)
+    for choice, rows in ko.groupby("option_choice"):
+        levers = parse_choice(choice)
+        h, b, u = (np.array([levers[str(x)][i] for x in tt.block_ids]) for i in range(3))
+        d = draw_trip_scenarios(tt, weather, inst.params, model, spec, h, b.astype(float))
+        plan = BlockPlan("known", h.astype(bool), b.astype(float), u.astype(bool))
+        res = simulate(trips_as_legs(tt), TripDrawArrays(d.trip_kwh, d.lay_kwh, d.leg_fuel_l,
+                                                         d.lay_fuel_l),
+                       block_plan_charge(tt, inst.params, plan), inst.params)  # fmt: skip
+        cost = daily_cost_usd(tt, plan, float(res.fuel_l.mean(axis=1).sum()), inst.params)
+        risk = {"fleet-mean": res.failed.mean(), "per-block": res.failed.mean(axis=1).max(),
+                "joint": (res.failed.sum(axis=0) > int(inst.params.joint_k)).mean()}  # fmt: skip
+        for r in rows.itertuples():
+            assert cost["cost_usd_per_day"] == pytest.approx(r.cost_usd_per_day, rel=1e-12)
+            assert risk[r.measure] <= r.alpha + 1e-9, (r.measure, r.alpha, risk)
+            if r.alpha == 0.0:
+                assert not res.failed.any()
+
+
+def test_validate_solver_cli_on_a_validation_instance(tmp_path: Path, capsys) -> None:
+    """Menu, extensive and SCIP reach the shipped known optima; the table is printed and
+    written with provenance (brute force already re-derived above: --no-brute)."""
+    from wrbus_opt.optimise.validation_instances import TABLE_COLUMNS
+
+    cases, out = tmp_path / "cases", tmp_path / "out"
+    _copy(SMALLEST, cases)
+    code = cli.main(["validate-solver", "--cases", str(cases), "--no-brute", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    n = len(read_known_optima(SMALLEST))
+    assert f"known optimum, menu, extensive, SCIP agree on {n}/{n} rows" in text
+    table = pd.read_csv(out / "validate_solver.csv")
+    assert list(table.columns) == list(TABLE_COLUMNS) and len(table) == n
+    assert table["agree"].all() and table["scip_usd_per_day"].notna().all()
+    doc = json.loads((out / "validate_solver.json").read_text())
+    assert set(doc["provenance"]["instances"]) == {"kingston-3"}
+    assert doc["provenance"]["rel_tol"] == REL_TOL and "pyscipopt" in doc["provenance"]
 
 
 def test_wrong_known_optimum_disagrees(tmp_path: Path) -> None:

@@ -125,7 +125,9 @@ def write_known_optima(folder: str | Path, model: str | None = None,
     table = known_optima(run, alphas)
     target = Path(out) if out is not None else Path(folder)
     target.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(target / CSV_NAME, table.to_csv(index=False, float_format="%.10g"))
+    text = table.assign(alpha=table["alpha"].map(repr),  # shortest exact round trip
+                        cost_usd_per_day=table["cost_usd_per_day"].map(repr)).to_csv(index=False)
+    write_text_atomic(target / CSV_NAME, text)
     doc = {**run.provenance, "alphas": list(alphas), "measures": list(MEASURES),
            "columns": list(COLUMNS)}  # fmt: skip
     write_text_atomic(target / JSON_NAME, json.dumps(doc, indent=2) + "\n")
@@ -145,3 +147,19 @@ def read_known_optima(folder: str | Path) -> pd.DataFrame:
         raise InputError(path, f"column {missing[0]!r}", f"missing; expected {list(COLUMNS)}")
     df["cost_usd_per_day"] = df["cost_usd_per_day"].astype(float)
     return df
+
+
+def parse_choice(text: str) -> dict[str, tuple[bool, float, bool]]:
+    """``option_choice`` text -> ``{block_id: (heater, buffer, opportunity_charging)}``."""
+    from wrbus_opt.errors import InputError
+
+    out = {}
+    for part in str(text).split(";"):
+        block, _, levers = part.rpartition(":")
+        try:
+            kv = dict(item.split("=") for item in levers.split(","))
+            out[block] = (kv["heater"] == "1", float(kv["buffer"]), kv["opp"] == "1")
+        except (KeyError, ValueError):
+            raise InputError(CSV_NAME, "option_choice", f"expected block:heater=H,buffer=B,"
+                             f"opp=U;..., got {part!r}") from None  # fmt: skip
+    return out

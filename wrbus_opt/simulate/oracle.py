@@ -60,7 +60,7 @@ DEFAULT_GRID = LeverGrid()
 
 
 @dataclass(frozen=True)
-class _TripsAsLegs:
+class TripsAsLegs:
     """A timetable with one "leg" per trip, for the kernel on trip-level draws."""
 
     block_ids: np.ndarray
@@ -75,18 +75,18 @@ class _TripsAsLegs:
 
 
 @dataclass(frozen=True)
-class _Draws:
+class TripDrawArrays:
     leg_kwh: np.ndarray
     lay_kwh: np.ndarray
     leg_fuel_l: np.ndarray
     lay_fuel_l: np.ndarray
 
 
-def trips_as_legs(tt: Any) -> _TripsAsLegs:
+def trips_as_legs(tt: Any) -> TripsAsLegs:
     """The kernel's timetable view of trip-level draws: leg ``k`` is trip ``k``."""
     k = np.arange(len(tt.trip_block), dtype=np.int64)
     km = np.add.reduceat(np.asarray(tt.leg_distance_km, float), np.asarray(tt.trip_first_leg))
-    return _TripsAsLegs(
+    return TripsAsLegs(
         np.asarray(tt.block_ids), np.asarray(tt.trip_block), np.asarray(tt.trip_block), k, k,
         np.asarray(tt.block_first_trip), np.asarray(tt.block_n_trips), km,
         np.asarray(tt.lay_after_trip, bool),
@@ -143,32 +143,94 @@ class BruteTable:
         )
 
 
+def policy_draws(tt: Any, weather_by_day: dict[date, Any], params: Any, spec: Any,
+                 tables: dict[date, Any], heater: np.ndarray,
+                 buffers: list[np.ndarray]) -> list[TripDrawArrays]:  # fmt: skip
+    """The in-sample draws of the mixed policies ``(heater, buffers[i])``: exactly
+    :func:`~wrbus_opt.trip_scenarios.draw_trip_scenarios` of each (the same generator steps --
+    ``trip_normals``, ``trip_moments``, ``trip_energy``, ``layover_draws`` -- with the normals
+    drawn once per day and the trip energies once per heater vector, as they depend on nothing
+    else; ``tests/test_validation_instances.py`` checks the equality bit for bit)."""
+    from wrbus_opt.energy.moments import layover_draws, trip_moments
+    from wrbus_opt.trip_scenarios import traction_cv, trip_energy, trip_normals
+
+    n_k, n_b, n_r, n_s = len(tt.trip_block), len(tt.block_ids), spec.draws_per_day, spec.n_scenarios
+    k, cv = float(spec.leg_noise_scale), traction_cv(params)
+    trip, leg_fuel = np.empty((n_k, n_s)), np.empty((n_b, n_s))
+    lay = [np.empty((n_k, n_s)) for _ in buffers]
+    lay_fuel = [np.empty((n_b, n_s)) for _ in buffers]
+    for d, day in enumerate(spec.days):
+        cols = slice(d * n_r, (d + 1) * n_r)
+        tab, w = tables[day], weather_by_day[day]
+        z, wz = trip_normals(spec.seed, day, range(n_r), 0, n_k)
+        wz = np.ascontiguousarray(wz.T)
+        mom = trip_moments(tt, w, params, heater, tab, k, cv)
+        trip[:, cols], leg_fuel[:, cols] = trip_energy(mom, z), mom.fuel_l
+        for i, bv in enumerate(buffers):
+            lay[i][:, cols], lay_fuel[i][:, cols] = layover_draws(tt, w, params, heater, bv,
+                                                                  tab, k, wz)  # fmt: skip
+    return [TripDrawArrays(trip, lay[i], leg_fuel, lay_fuel[i]) for i in range(len(buffers))]
+
+
+def replicate_view(view: TripsAsLegs, n_copies: int) -> TripsAsLegs:
+    """``n_copies`` copies of the timetable view side by side (copy ``c``'s block ``b`` is
+    block ``c B + b``): one kernel run simulates ``n_copies`` independent fleets."""
+    n_b, n_k = len(view.block_ids), len(view.trip_block)
+    cb = np.repeat(np.arange(n_copies), n_k) * n_b
+    ck = np.repeat(np.arange(n_copies), n_b) * n_k
+    k = np.arange(n_copies * n_k, dtype=np.int64)
+    trip_block = np.tile(view.trip_block, n_copies) + cb
+    return TripsAsLegs(
+        np.arange(n_copies * n_b), trip_block, trip_block, k, k,
+        np.tile(view.block_first_trip, n_copies) + ck, np.tile(view.block_n_trips, n_copies),
+        np.tile(view.leg_distance_km, n_copies), np.tile(view.lay_after_trip, n_copies),
+    )  # fmt: skip
+
+
 def brute_force_levers(tt: Any, weather_by_day: dict[date, Any], params: Any, model: Any,
                        spec: Any, grid: LeverGrid = DEFAULT_GRID) -> BruteTable:  # fmt: skip
-    """Score and price every combination of ``grid``'s levers over the blocks of ``tt``
-    (``grid.per_block ** B`` kernel runs; draws once per (heater, buffer) combination)."""
-    from wrbus_opt.trip_scenarios import draw_trip_scenarios, spec_day_tables
+    """Score and price every combination of ``grid``'s levers over the blocks of ``tt``.
+
+    Per heater vector, the draws of every buffer vector (:func:`policy_draws`) are laid
+    side by side with every charging vector as copies of the fleet (:func:`replicate_view`), so
+    one :func:`~wrbus_opt.simulate.kernel.simulate` call runs ``(#buffers * #charging)^B``
+    independent fleets; each copy is exactly the kernel run of that combination alone (blocks
+    never interact in the SoC recursion).
+    """
+    from wrbus_opt.simulate.kernel import ChargePlan
+    from wrbus_opt.trip_scenarios import spec_day_tables
 
     n_b = len(tt.block_ids)
     view = trips_as_legs(tt)
     tables = spec_day_tables(spec, weather_by_day, params, model)
     heaters, buffers, ocs, fails, costs = [], [], [], [], []
+    oc_vectors = [np.array(oc, dtype=bool)
+                  for oc in itertools.product(grid.charging_choices, repeat=n_b)]  # fmt: skip
     for h in itertools.product(grid.heater_choices, repeat=n_b):
         hv = np.array(h, dtype=bool)
-        for b in itertools.product(grid.buffer_levels, repeat=n_b):
-            bv = np.array(b, dtype=float)
-            d = draw_trip_scenarios(tt, weather_by_day, params, model, spec, hv, bv, tables)
-            draws = _Draws(d.trip_kwh, d.lay_kwh, d.leg_fuel_l, d.lay_fuel_l)
-            for oc in itertools.product(grid.charging_choices, repeat=n_b):
-                plan = BlockPlan("brute", hv, bv, np.array(oc, dtype=bool))
-                res = simulate(view, draws, block_plan_charge(tt, params, plan), params)
-                fuel_l_per_day = float(res.fuel_l.mean(axis=1).sum())
-                cost = daily_cost_usd(tt, plan, fuel_l_per_day, params)["cost_usd_per_day"]
-                heaters.append(hv)
-                buffers.append(bv)
-                ocs.append(plan.opportunity_charging)
-                fails.append(res.failed)
-                costs.append(cost)
+        plans, trip, lay, fuel = [], [], [], []
+        bvs = [np.array(b, dtype=float) for b in itertools.product(grid.buffer_levels, repeat=n_b)]
+        for bv, d in zip(bvs, policy_draws(tt, weather_by_day, params, spec, tables, hv, bvs),
+                         strict=True):  # fmt: skip
+            for oc in oc_vectors:
+                plans.append(BlockPlan("brute", hv, bv, oc))
+                trip.append(d.leg_kwh)  # trip energies, one "leg" per trip
+                lay.append(d.lay_kwh)
+                fuel.append(d.leg_fuel_l + d.lay_fuel_l)
+        draws = TripDrawArrays(np.concatenate(trip), np.concatenate(lay), np.concatenate(fuel),
+                       np.zeros((len(plans) * n_b, trip[0].shape[1])))  # fmt: skip
+        charge = ChargePlan(np.concatenate([block_plan_charge(tt, params, p).charge_kwh
+                                            for p in plans]))  # fmt: skip
+        res = simulate(replicate_view(view, len(plans)), draws, charge, params)
+        failed = res.failed.reshape(len(plans), n_b, -1)
+        fuel_b = res.fuel_l.reshape(len(plans), n_b, -1)
+        for i, plan in enumerate(plans):
+            fuel_l_per_day = float(fuel_b[i].mean(axis=1).sum())
+            heaters.append(plan.heater)
+            buffers.append(plan.buffer)
+            ocs.append(plan.opportunity_charging)
+            fails.append(failed[i])
+            costs.append(daily_cost_usd(tt, plan, fuel_l_per_day, params)["cost_usd_per_day"])
     return BruteTable(np.array(heaters), np.array(buffers), np.array(ocs), np.array(fails),
                       np.array(costs, dtype=float),
                       tuple(str(b) for b in tt.block_ids))  # fmt: skip
