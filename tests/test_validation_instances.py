@@ -19,6 +19,7 @@ import pytest
 
 from wrbus_opt import cli
 from wrbus_opt.data.slice import SliceSpec, slice_instance, table_digests
+from wrbus_opt.instance import instance_hash
 from wrbus_opt.simulate.known_optima import COLUMNS, read_known_optima
 
 REPO = Path(__file__).resolve().parents[1]
@@ -89,7 +90,7 @@ def test_rederived_optima_match_shipped(derived: Path) -> None:
     prov = json.loads((derived / "known_optima.json").read_text())
     assert prov["combinations"] == 16**3 and prov["seed"] == 20260101
     assert prov["instance_hash"] == json.loads((SMALLEST / "known_optima.json").read_text())[
-        "instance_hash"]  # fmt: skip
+        "instance_hash"] == instance_hash(SMALLEST)  # fmt: skip
 
 
 def test_optimum_rows_are_single_simulator_runs(derived: Path) -> None:

@@ -64,6 +64,9 @@ ENERGY_CACHE_DIRS = ("energyplus", "energy_model")
 Sci-ML ensemble; :mod:`wrbus_opt.energy.ensure`). Shipped with the shipped instances but made on
 first use for a fresh one, so :func:`instance_hash` leaves them out: a plan solved before the cache
 existed replays after it is made. Plans record the caches' own hashes in their provenance."""
+DERIVED_FILES = ("known_optima.csv", "known_optima.json")
+"""Top-level files derived from an instance's data by ``wrbus instance known-optima`` (validation
+instances): not hashed, so deriving them does not change the hash they record."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -295,7 +298,8 @@ def instance_hash(folder: str | Path) -> str:
     """SHA-256 over every data file of the instance (relative path and bytes), in sorted order.
 
     Left out: hidden files and folders, the scratch folders :data:`HASH_EXCLUDED_DIRS` and the
-    energy caches :data:`ENERGY_CACHE_DIRS` at the top level (derived from the data hashed here).
+    energy caches :data:`ENERGY_CACHE_DIRS` and the files :data:`DERIVED_FILES` at the top level
+    (derived from the data hashed here).
     """
     folder = Path(folder)
     digest = hashlib.sha256()
@@ -304,6 +308,8 @@ def instance_hash(folder: str | Path) -> str:
         if any(part.startswith(".") or part in HASH_EXCLUDED_DIRS for part in rel.parts):
             continue
         if len(rel.parts) > 1 and rel.parts[0] in ENERGY_CACHE_DIRS:
+            continue
+        if len(rel.parts) == 1 and rel.name in DERIVED_FILES:
             continue
         rel = rel.as_posix()
         digest.update(rel.encode())
