@@ -126,6 +126,29 @@ def test_optimum_rows_are_single_simulator_runs(derived: Path) -> None:
                 assert not res.failed.any()
 
 
+def test_policy_draws_are_the_generators(derived: Path) -> None:
+    """The oracle's batched draws equal draw_trip_scenarios of each mixed policy, bit for bit."""
+    import numpy as np
+
+    from wrbus_opt.simulate.known_optima import in_sample_setup
+    from wrbus_opt.simulate.oracle import policy_draws
+    from wrbus_opt.trip_scenarios import draw_trip_scenarios, spec_day_tables
+
+    inst, tt, weather, model, spec = in_sample_setup(derived)
+    tables = spec_day_tables(spec, weather, inst.params, model)
+    rng = np.random.default_rng(5)
+    for _ in range(2):
+        h = rng.random(len(tt.block_ids)) < 0.5
+        bvs = [rng.choice([1.0, 1.05, 1.1, 1.2], len(tt.block_ids)) for _ in range(3)]
+        for bv, got in zip(bvs, policy_draws(tt, weather, inst.params, spec, tables, h, bvs),
+                           strict=True):  # fmt: skip
+            ref = draw_trip_scenarios(tt, weather, inst.params, model, spec, h, bv)
+            assert np.array_equal(got.leg_kwh, ref.trip_kwh)
+            assert np.array_equal(got.lay_kwh, ref.lay_kwh)
+            assert np.array_equal(got.leg_fuel_l, ref.leg_fuel_l)
+            assert np.array_equal(got.lay_fuel_l, ref.lay_fuel_l)
+
+
 def test_validate_solver_cli_on_a_validation_instance(tmp_path: Path, capsys) -> None:
     """Menu, extensive and SCIP reach the shipped known optima; the table is printed and
     written with provenance (brute force already re-derived above: --no-brute)."""

@@ -8,9 +8,9 @@ For every combination of per-block levers
 
     (heater_b, buffer_b, opportunity_charging_b)  for b = 1 .. B
 
-it draws the in-sample scenarios of that *mixed* policy with the public trip-level scenario
-generator (:func:`~wrbus_opt.trip_scenarios.draw_trip_scenarios`, the plan's seed, days and
-draws), runs the simulator kernel (:func:`~wrbus_opt.simulate.kernel.simulate`, the full SoC
+it draws the in-sample scenarios of that *mixed* policy as the public trip-level scenario
+generator does (:func:`~wrbus_opt.trip_scenarios.draw_trip_scenarios`, the plan's seed, days and
+draws; :func:`policy_draws` runs its steps, the normals once per day), runs the simulator kernel (:func:`~wrbus_opt.simulate.kernel.simulate`, the full SoC
 recursion, not the menu's compiled failure scorer) with the simulator's charge plan
 (:func:`~wrbus_opt.simulate.policies.block_plan_charge`), and prices it with the simulator's
 daily cost (:func:`~wrbus_opt.simulate.results.daily_cost_usd`, eq. cost of
@@ -76,6 +76,9 @@ class TripsAsLegs:
 
 @dataclass(frozen=True)
 class TripDrawArrays:
+    """Trip-level draws in the kernel's layout: ``leg_kwh`` ``(K, S)`` trip energies [kWh],
+    ``lay_kwh`` ``(K, S)`` [kWh], ``leg_fuel_l``/``lay_fuel_l`` ``(B, S)`` [L]."""
+
     leg_kwh: np.ndarray
     lay_kwh: np.ndarray
     leg_fuel_l: np.ndarray
