@@ -99,12 +99,12 @@ def test_optimum_rows_are_single_simulator_runs(derived: Path) -> None:
     at alpha 0 every block is protected in every scenario."""
     import numpy as np
 
+    from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
     from wrbus_opt.simulate.kernel import simulate
     from wrbus_opt.simulate.known_optima import in_sample_setup, parse_choice
     from wrbus_opt.simulate.oracle import TripDrawArrays, trips_as_legs
     from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge
     from wrbus_opt.simulate.results import daily_cost_usd
-    from wrbus_opt.trip_scenarios import draw_trip_scenarios
 
     inst, tt, weather, model, spec = in_sample_setup(derived)
     ko = read_known_optima(derived)
@@ -130,9 +130,9 @@ def test_policy_draws_are_the_generators(derived: Path) -> None:
     """The oracle's batched draws equal draw_trip_scenarios of each mixed policy, bit for bit."""
     import numpy as np
 
+    from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios, spec_day_tables
     from wrbus_opt.simulate.known_optima import in_sample_setup
     from wrbus_opt.simulate.oracle import policy_draws
-    from wrbus_opt.trip_scenarios import draw_trip_scenarios, spec_day_tables
 
     inst, tt, weather, model, spec = in_sample_setup(derived)
     tables = spec_day_tables(spec, weather, inst.params, model)

@@ -9,7 +9,7 @@ For every combination of per-block levers
     (heater_b, buffer_b, opportunity_charging_b)  for b = 1 .. B
 
 it draws the in-sample scenarios of that *mixed* policy as the public trip-level scenario
-generator does (:func:`~wrbus_opt.trip_scenarios.draw_trip_scenarios`, the plan's seed, days and
+generator does (:func:`~wrbus_opt.scenarios.trip_draws.draw_trip_scenarios`, the plan's seed, days and
 draws; :func:`policy_draws` runs its steps, the normals once per day), runs the simulator kernel (:func:`~wrbus_opt.simulate.kernel.simulate`, the full SoC
 recursion, not the menu's compiled failure scorer) with the simulator's charge plan
 (:func:`~wrbus_opt.simulate.policies.block_plan_charge`), and prices it with the simulator's
@@ -149,29 +149,24 @@ class BruteTable:
 def policy_draws(tt: Any, weather_by_day: dict[date, Any], params: Any, spec: Any,
                  tables: dict[date, Any], heater: np.ndarray,
                  buffers: list[np.ndarray]) -> list[TripDrawArrays]:  # fmt: skip
-    """The in-sample draws of the mixed policies ``(heater, buffers[i])``: exactly
-    :func:`~wrbus_opt.trip_scenarios.draw_trip_scenarios` of each (the same generator steps --
-    ``trip_normals``, ``trip_moments``, ``trip_energy``, ``layover_draws`` -- with the normals
-    drawn once per day and the trip energies once per heater vector, as they depend on nothing
-    else; ``tests/test_validation_instances.py`` checks the equality bit for bit)."""
-    from wrbus_opt.energy.moments import layover_draws, trip_moments
-    from wrbus_opt.trip_scenarios import traction_cv, trip_energy, trip_normals
+    """The in-sample draws of the mixed policies ``(heater, buffers[i])``: the generator's own
+    per-day step (:func:`~wrbus_opt.scenarios.trip_draws.day_trip_draws`, the one step of
+    ``draw_trip_scenarios`` and of the optimiser's scoring) on every day, the trip energies
+    computed once for the shared heater vector; ``tests/test_validation_instances.py`` checks
+    the equality with ``draw_trip_scenarios`` of each policy alone, bit for bit."""
+    from wrbus_opt.scenarios.trip_draws import day_trip_draws
 
     n_k, n_b, n_r, n_s = len(tt.trip_block), len(tt.block_ids), spec.draws_per_day, spec.n_scenarios
-    k, cv = float(spec.leg_noise_scale), traction_cv(params)
     trip, leg_fuel = np.empty((n_k, n_s)), np.empty((n_b, n_s))
     lay = [np.empty((n_k, n_s)) for _ in buffers]
     lay_fuel = [np.empty((n_b, n_s)) for _ in buffers]
+    policies = [(heater, bv) for bv in buffers]
     for d, day in enumerate(spec.days):
         cols = slice(d * n_r, (d + 1) * n_r)
-        tab, w = tables[day], weather_by_day[day]
-        z, wz = trip_normals(spec.seed, day, range(n_r), 0, n_k)
-        wz = np.ascontiguousarray(wz.T)
-        mom = trip_moments(tt, w, params, heater, tab, k, cv)
-        trip[:, cols], leg_fuel[:, cols] = trip_energy(mom, z), mom.fuel_l
-        for i, bv in enumerate(buffers):
-            lay[i][:, cols], lay_fuel[i][:, cols] = layover_draws(tt, w, params, heater, bv,
-                                                                  tab, k, wz)  # fmt: skip
+        for i, dd in day_trip_draws(tt, weather_by_day[day], params, spec, day, tables[day],
+                                    policies):  # fmt: skip
+            trip[:, cols], leg_fuel[:, cols] = dd.trip_kwh, dd.leg_fuel_l
+            lay[i][:, cols], lay_fuel[i][:, cols] = dd.lay_kwh, dd.lay_fuel_l
     return [TripDrawArrays(trip, lay[i], leg_fuel, lay_fuel[i]) for i in range(len(buffers))]
 
 
@@ -200,8 +195,8 @@ def brute_force_levers(tt: Any, weather_by_day: dict[date, Any], params: Any, mo
     independent fleets; each copy is exactly the kernel run of that combination alone (blocks
     never interact in the SoC recursion).
     """
+    from wrbus_opt.scenarios.trip_draws import spec_day_tables
     from wrbus_opt.simulate.kernel import ChargePlan
-    from wrbus_opt.trip_scenarios import spec_day_tables
 
     n_b = len(tt.block_ids)
     view = trips_as_legs(tt)
