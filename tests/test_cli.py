@@ -189,13 +189,13 @@ def test_threads_flag_is_in_process_only(tmp_path, capsys):
 
 
 def test_default_instance_found_outside_the_checkout(tmp_path, monkeypatch):
-    from wrbus_opt.cli import _default_instance
+    from wrbus_opt.cli.common import default_instance
 
     monkeypatch.chdir(tmp_path)  # no instances/ here: the checkout's Durham instance
-    assert _default_instance() == REPO / "instances" / "durham"
+    assert default_instance() == REPO / "instances" / "durham"
     (tmp_path / "instances" / "durham").mkdir(parents=True)
     (tmp_path / "instances" / "durham" / "instance.toml").write_text("")
-    assert _default_instance() == Path("instances/durham")  # the working directory's wins
+    assert default_instance() == Path("instances/durham")  # the working directory's wins
 
 
 def tree_bytes(folder: Path) -> dict[str, bytes]:

@@ -95,7 +95,7 @@ def test_solver_help_names_the_shipped_profiles(command, capsys):
 def test_missing_default_instance_is_one_line(tmp_path, monkeypatch, capsys):
     """Installed without a checkout: the default instances/durham is not there."""
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(cli, "DEFAULT_INSTANCE", Path("instances/durham"))
+    monkeypatch.setattr(cli.common, "DEFAULT_INSTANCE", Path("instances/durham"))
     code = cli.main(["solve", "--alpha", "0.1", "--model", "physics", "--out", "o"])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1, err
@@ -105,7 +105,7 @@ def test_missing_default_instance_is_one_line(tmp_path, monkeypatch, capsys):
 
 def test_missing_default_validation_cases_is_one_line(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(cli, "DEFAULT_CASES", Path("instances/validation"))
+    monkeypatch.setattr(cli.common, "DEFAULT_CASES", Path("instances/validation"))
     code = cli.main(["validate-solver"])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1, err
@@ -114,10 +114,10 @@ def test_missing_default_validation_cases_is_one_line(tmp_path, monkeypatch, cap
 
 def test_checkout_defaults_found_from_another_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert cli._checkout_default("instances/durham", "instance.toml") == (
+    assert cli.common.checkout_default("instances/durham", "instance.toml") == (
         REPO / "instances" / "durham"
     )
-    assert cli._checkout_default("instances/validation", "tiny-*/case.json") == (
+    assert cli.common.checkout_default("instances/validation", "tiny-*/case.json") == (
         REPO / "instances" / "validation"
     )
-    assert cli._checkout_default("instances/nowhere", "instance.toml") == Path("instances/nowhere")
+    assert cli.common.checkout_default("instances/nowhere", "instance.toml") == Path("instances/nowhere")

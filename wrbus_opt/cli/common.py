@@ -1,0 +1,162 @@
+"""What every ``wrbus`` subcommand shares: the parser class, argument types, checkout defaults,
+the energy model, solver profile and engine of a run, and the solve arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+from datetime import date
+from pathlib import Path
+
+from wrbus_opt.errors import InputError
+
+
+def checkout_default(relative: str, marker: str) -> Path:
+    """``relative`` in the working directory if ``marker`` exists there, else in the checkout this
+    package runs from (an editable install), else the relative path itself: an installed package
+    has no checkout, and :func:`require_default` then names what is missing."""
+    here = Path(relative)
+    if any(here.glob(marker)):
+        return here
+    repo = Path(__file__).resolve().parents[2] / relative  # wrbus_opt/cli/common.py
+    return repo if any(repo.glob(marker)) else here
+
+def default_instance() -> Path:
+    """``instances/durham`` of the working directory, else of the checkout."""
+    return checkout_default("instances/durham", "instance.toml")
+
+DEFAULT_INSTANCE = default_instance()
+DEFAULT_CASES = checkout_default("instances/validation", "*/*")
+
+
+def require_default(value: Path, default: Path, marker: str, what: str, flag: str) -> None:
+    """A one-line error when a default folder of the repository (not shipped in the package)
+    is used but absent."""
+    if value is default and not any(default.glob(marker)):
+        raise InputError(default, None, f"{what} not found: the default is the repository's "
+                         f"{default.as_posix()}; run from the checkout or pass {flag}")
+
+class Parser(argparse.ArgumentParser):
+    """argparse that reports errors as InputError (exit 2, one line)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise InputError(self.prog, None, message)
+
+def iso_date(value: str) -> date:
+    try:
+        return date.fromisoformat(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected YYYY-MM-DD, got {value!r}") from None
+
+def path_arg(value: str) -> Path:
+    return Path(value)
+
+def probability(value: str) -> float:
+    try:
+        a = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability, got {value!r}") from None
+    if not 0.0 <= a <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {a}")
+    return a
+
+def return_years(value: str) -> float:
+    try:
+        n = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of years > 1, got {value!r}") from None
+    if not n > 1:
+        raise argparse.ArgumentTypeError(f"expected a number of years > 1, got {value!r}")
+    return n
+
+def day_selection(value: str):
+    from wrbus_opt.data.winters import DaySelection
+
+    try:
+        return DaySelection.parse(value)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(exc.one_line()) from None
+
+def alpha_list(value: str) -> list[float]:
+    return [probability(v) for v in value.split(",") if v.strip()]
+
+def solver_profile(value: str | None):
+    from wrbus_opt.optimise.solve import load_profile
+
+    return load_profile(value or "highs")
+
+def cli_engine(args: argparse.Namespace):
+    from wrbus_opt.engine import make_engine
+
+    if args.threads is not None and (args.workers is not None or args.scheduler is not None):
+        raise InputError("--threads", None, "applies in process only (not with --workers or "
+                         "--scheduler)")  # fmt: skip
+    return make_engine(workers=args.workers, scheduler=args.scheduler, progress=True,
+                       threads=args.threads)
+
+def energy_model(inst, name: str, args: argparse.Namespace):
+    """The energy model ``name``, its EnergyPlus reference and Sci-ML ensemble made (and cached)
+    first when missing."""
+    from wrbus_opt.energy.ensure import ensure_model
+
+    return ensure_model(inst, name, args.cache, max_epochs=args.max_epochs)
+
+def plan_energy_model(args: argparse.Namespace):
+    """The energy model a plan was checked with (``--model`` when given), made when missing."""
+    from wrbus_opt.instance import load_instance
+    from wrbus_opt.plan_schema import read_plan
+
+    plan = read_plan(args.plan)
+    rec = plan.out_of_sample or plan.in_sample
+    name = args.model or (rec.energy_model if rec is not None else None)
+    return args.model if name is None else energy_model(load_instance(args.dir), name, args)
+
+def add_model_arg(p: argparse.ArgumentParser, default: str | None = "") -> None:
+    from wrbus_opt.energy.registry import DEFAULT_MODEL, MODEL_NAMES
+
+    if default == "":
+        default = DEFAULT_MODEL
+    note = f"default {DEFAULT_MODEL}" if default else f"default {DEFAULT_MODEL}, or the plan's"
+    p.add_argument("--model", choices=MODEL_NAMES, default=default, help=f"energy model ({note})")
+    p.add_argument("--cache", type=path_arg, metavar="DIR",
+                   help="where the EnergyPlus reference and Sci-ML ensemble are cached, made on "
+                        "first use (default: in the instance, energyplus/ and energy_model/; "
+                        "with DIR: DIR/NAME-HASH/, keyed by the instance's data hash)")  # fmt: skip
+    p.add_argument("--max-epochs", type=int, metavar="N",
+                   help="when the Sci-ML ensemble has to be trained: epoch cap per member (a "
+                        "quick, rougher model; default: the full training)")
+
+SOLVER_HELP = ("solver profile: a TOML file, or the name of one shipped with the package: highs "
+               "(default), highs-fast (the same files as the repository's solvers/)")
+
+
+def add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None) -> None:
+    p.add_argument("dir", type=path_arg, nargs="?", default=DEFAULT_INSTANCE)
+    from wrbus_opt.simulate.bounds import RISK_MEASURES
+
+    p.add_argument("--risk", choices=RISK_MEASURES, default="fleet-mean", help="risk measure")
+    p.add_argument("--k", type=int, help="joint risk: P(more than k blocks fail) <= alpha")
+    p.add_argument("--formulation", choices=("menu", "extensive"), default="menu")
+    p.add_argument("--site-chargers", action="store_true", help="choose terminal chargers too")
+    p.add_argument("--days", type=day_selection, default=None,
+                   help="in-sample days: coldest:N (default N: the catalogue's n_cold_days) or "
+                        "cold-waves (every cold-wave day of the record)")  # fmt: skip
+    p.add_argument("--no-winter-cv", action="store_true",
+                   help="skip the leave-one-winter-out check (on when the record has >= 3 "
+                        "winters with cold-wave days)")  # fmt: skip
+    p.add_argument("--design-return-years", type=return_years, metavar="N",
+                   help="fit to design days: the in-sample days shifted so that each day's "
+                        "minimum reaches the N-year return level of the winter minimum (GEV)")  # fmt: skip
+    p.add_argument("--robust", choices=("winters",),
+                   help="winters: the risk target holds in every observed winter")
+    p.add_argument("--solver", help=SOLVER_HELP)
+    add_model_arg(p)
+    p.add_argument("--workers", type=int, help="start a local Dask cluster of N workers")
+    p.add_argument("--scheduler", help="join an existing Dask cluster at tcp://HOST:PORT")
+    p.add_argument("--threads", type=int,
+                   help="in process (no --workers/--scheduler): scoring threads (default: one "
+                        "per CPU; results do not depend on it)")  # fmt: skip
+    if default_out is None:
+        p.add_argument("--out", required=True, type=path_arg)
+    else:
+        p.add_argument("--out", type=path_arg, default=default_out, help=f"default {default_out}")
