@@ -178,7 +178,7 @@ def slice_instance(src_dir: str | Path, spec: SliceSpec, out: str | Path,
     params = dataclasses.replace(
         inst.params, **{k: int(getattr(spec, k)) for k in SCENARIO_OVERRIDES
                         if getattr(spec, k) is not None})  # fmt: skip
-    drop = ("built_utc", "name", "sampled_blocks", "sample_seed")
+    drop: tuple[str, ...] = ("built_utc", "name", "sampled_blocks", "sample_seed")
     if not needs_template(tables["weather"]):
         drop += ("epw_template", "epw_template_source")
     meta: dict[str, Any] = {k: v for k, v in inst.meta.items()

@@ -240,7 +240,7 @@ def calibrate_telemetry(
     fit_days = days[fit_rows]
     fit_date_list = sorted(fit_dates)
     rng = np.random.default_rng(seed + 1)
-    draws = {p: [] for p in ident.free}
+    draws: dict[str, list[float]] = {p: [] for p in ident.free}
     for _ in range(int(n_bootstrap)):
         pick = rng.integers(0, len(fit_date_list), len(fit_date_list))
         counts = np.bincount(pick, minlength=len(fit_date_list))

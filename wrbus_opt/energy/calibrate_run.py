@@ -112,9 +112,10 @@ def run_calibration(req: CalibrateRequest) -> dict[str, Any]:
         doc["rows_block_level"] = int(tel.is_block_level.sum())
         doc["rows_fleet_level"] = int((~tel.is_block_level).sum())
         doc["rows_kwh_from_soc"] = int((tel.kwh_source == "soc").sum())
-        source = {"telemetry": str(req.telemetry), "telemetry_sha256": _file_sha256(req.telemetry)}
+        source: dict[str, Any] = {"telemetry": str(req.telemetry),
+                                  "telemetry_sha256": _file_sha256(req.telemetry)}  # fmt: skip
     else:
-        if req.period is None:
+        if req.period is None or req.fleet_kwh_per_km is None:
             raise InputError("--period", None, "--fleet-kwh-per-km needs --period YYYY")
         days = np.array(period_days(inst, req.period), dtype=object)
         n = len(days)

@@ -237,12 +237,13 @@ def _parse_location(path: Path, line: str) -> EpwLocation:
         ) from exc
     if not -12 <= tz <= 14:
         raise InputError(path, "line 1 (LOCATION)", f"time zone {tz} h outside -12..14")
-    return EpwLocation(*parts[1:6], lat, lon, tz, elev)
+    city, state, country, source, wmo = parts[1:6]
+    return EpwLocation(city, state, country, source, wmo, lat, lon, tz, elev)
 
 
 def epw_hour_keys(year: int) -> list[tuple[int, int, int]]:
     """The 8,760 ``(month, day, hour_ending)`` EPW keys of ``year`` (Feb 29 dropped)."""
-    keys = []
+    keys: list[tuple[int, int, int]] = []
     for month in range(1, 13):
         n_days = 28 if month == 2 else calendar.monthrange(year, month)[1]
         for day in range(1, n_days + 1):

@@ -229,6 +229,10 @@ class ResidualNet(nn.Module):
         """The trunk's linear layers, input first."""
         return [m for m in self.trunk if isinstance(m, nn.Linear)]
 
+    def buffer_tensor(self, name: str) -> torch.Tensor:
+        """A registered (non-persistent) buffer, typed."""
+        return self.get_buffer(name)
+
     def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         if self.monotone_index is None:
             out = self.head(self.trunk(z))
@@ -236,11 +240,12 @@ class ResidualNet(nn.Module):
         x = z
         for k, lin in enumerate(self._linears()):
             if k == 0:  # only the delta column is sign-constrained
-                w = torch.where(self._first_mask, lin.weight.abs(), lin.weight)
+                w = torch.where(self.buffer_tensor("_first_mask"), lin.weight.abs(), lin.weight)
             else:
                 w = lin.weight.abs()
             x = torch.tanh(nn.functional.linear(x, w, lin.bias))
-        w_head = torch.where(self._head_mask, self.head.weight.abs(), self.head.weight)
+        w_head = torch.where(self.buffer_tensor("_head_mask"), self.head.weight.abs(),
+                             self.head.weight)  # fmt: skip
         out = nn.functional.linear(x, w_head, self.head.bias)
         return out[:, 0], out[:, 1]
 

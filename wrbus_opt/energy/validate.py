@@ -250,7 +250,7 @@ def monotonicity_check(
         falls |= (drop > tol_kwh).any(axis=0)
         worst = max(worst, float(drop.max()))
         prev = cur
-    return MonotonicityCheck(falls_1k, falls, worst, float(min_temp_c), float(step_k))
+    return MonotonicityCheck(np.asarray(falls_1k), falls, worst, float(min_temp_c), float(step_k))
 
 
 @dataclass(frozen=True)
@@ -328,7 +328,7 @@ def _column(frame: pd.DataFrame, name: str, source: str) -> np.ndarray:
 
 def _reference_arrays(
     reference: pd.DataFrame, weather: pd.DataFrame | None
-) -> tuple[np.ndarray, ...]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     src = "EnergyPlus reference"
     if "time_local_standard" not in reference.columns:
         raise InputError(src, "column 'time_local_standard'", "missing")

@@ -224,15 +224,16 @@ def score_task(task: ScoringTask) -> ScoringPart:
     tables = task.tables
     if tables is None:
         tables = spec_day_tables(spec, task.weather_by_day, params, task.model)
-    vecs = [tuple(v[b0:b1] for v in policy_vectors(pol, n_b_all)) for pol in task.policies]
+    vecs = [(h[b0:b1], b[b0:b1])
+            for h, b in (policy_vectors(pol, n_b_all) for pol in task.policies)]  # fmt: skip
     charges = [np.ascontiguousarray(np.atleast_2d(c)[:, k0:k1]) for c in task.charge_kwh]
     n_p, n_s, n_r = len(vecs), spec.n_scenarios, spec.draws_per_day
     n_k, n_bc = k1 - k0, b1 - b0
     fail = [np.empty((c.shape[0], n_bc, n_s), dtype=bool) for c in charges]
     fuel = [np.empty((n_bc, n_s)) for _ in range(n_p)] if task.keep_fuel else None
     keep = task.keep_energies
-    trips = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else None
-    lays = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else None
+    trips = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else []
+    lays = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else []
     for d, day in enumerate(spec.days):
         cols = slice(d * n_r, (d + 1) * n_r)
         for i, dd in day_trip_draws(tt, task.weather_by_day[day], params, spec, day,
@@ -321,11 +322,21 @@ def slice_scores(scores: PolicyScores, columns: np.ndarray) -> PolicyScores:
     in the last bit from scoring those columns alone)."""
     cols = np.asarray(columns, dtype=np.int64)
 
-    def cut(d: dict[Any, np.ndarray] | None) -> dict[Any, np.ndarray] | None:
-        return None if d is None else {k: np.ascontiguousarray(v[..., cols]) for k, v in d.items()}
+    def cut(d: dict[Any, np.ndarray]) -> dict[Any, np.ndarray]:
+        return {k: np.ascontiguousarray(v[..., cols]) for k, v in d.items()}
 
-    return PolicyScores(len(cols), cut(scores.fail), cut(scores.fuel_l), cut(scores.trip_kwh),
-                        cut(scores.lay_kwh))  # fmt: skip
+    def cut_optional(d: dict[Any, np.ndarray] | None) -> dict[Any, np.ndarray] | None:
+        return None if d is None else cut(d)
+
+    return PolicyScores(len(cols), cut(scores.fail), cut_optional(scores.fuel_l),
+                        cut_optional(scores.trip_kwh), cut_optional(scores.lay_kwh))  # fmt: skip
+
+
+def present(value: tuple[np.ndarray, ...] | None) -> tuple[np.ndarray, ...]:
+    """``value``, which the parts of one reduction all carry (an error if one does not)."""
+    if value is None:
+        raise ValueError("scoring parts disagree on which arrays they keep")
+    return value
 
 
 def reduce_parts(parts: Iterable[ScoringPart]) -> PolicyScores:
@@ -369,9 +380,9 @@ def reduce_parts(parts: Iterable[ScoringPart]) -> PolicyScores:
     with_fuel = parts[0].fuel_l is not None
     return PolicyScores(
         n_scenarios=col, fail=fail,
-        fuel_l=cat(lambda p, i: p.fuel_l[i], 0, 1) if with_fuel else None,
-        trip_kwh=cat(lambda p, i: p.trip_kwh[i], 0, 1) if keep else None,
-        lay_kwh=cat(lambda p, i: p.lay_kwh[i], 0, 1) if keep else None,
+        fuel_l=cat(lambda p, i: present(p.fuel_l)[i], 0, 1) if with_fuel else None,
+        trip_kwh=cat(lambda p, i: present(p.trip_kwh)[i], 0, 1) if keep else None,
+        lay_kwh=cat(lambda p, i: present(p.lay_kwh)[i], 0, 1) if keep else None,
     )  # fmt: skip
 
 
@@ -428,7 +439,7 @@ def _shared_context(tasks: list[ScoringTask]) -> ScoringContext | None:
     tables: dict[date, DayTables] = {}
     for t in tasks:
         weather.update(t.weather_by_day)
-        tables.update(t.tables)
+        tables.update(t.tables or {})
     return ScoringContext(first.tt, weather, first.params, first.model, tables,
                           first.charge_kwh)  # fmt: skip
 

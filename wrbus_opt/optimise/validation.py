@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -123,8 +124,16 @@ def random_case(seed: int, n_blocks: int = 2, n_trips: int = 3, n_terminals: int
                 energy_scale: float = 1.0) -> SyntheticCase:  # fmt: skip
     """A random tiny case; energies scaled so that failures are neither rare nor certain."""
     rng = np.random.default_rng(seed)
-    leg_block, leg_trip, trip_block, first, last = [], [], [], [], []
-    lay_after, lay_dur, lay_start, lay_term, running = [], [], [], [], []
+    leg_block: list[int] = []
+    leg_trip: list[int] = []
+    trip_block: list[int] = []
+    first: list[int] = []
+    last: list[int] = []
+    lay_after: list[bool] = []
+    lay_dur: list[float] = []
+    lay_start: list[float] = []
+    lay_term: list[int] = []
+    running: list[float] = []
     k = 0
     for b in range(n_blocks):
         t_s = 6 * 3600 + rng.uniform(0, 1800)
@@ -265,7 +274,7 @@ def load_case(folder: str | Path) -> SyntheticCase:
 
 
 def validate_solver(
-    folders: list[str | Path],
+    folders: Sequence[str | Path],
     alphas: tuple[float, ...] = (0.0, 0.1, 0.3, 1.0),
     measures: tuple[str, ...] = ("fleet-mean", "per-block", "joint"),
     site_chargers: bool = False,

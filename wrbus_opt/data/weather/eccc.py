@@ -41,6 +41,8 @@ def read_eccc(text: str, path: Path, tz: str) -> tuple[ParsedRows, set[str], lis
         raise InputError(path, None, "missing required column 'Date/Time' (ECCC header row)")
     header = next(csv.reader([lines[header_line - 1]]))
     i_time = find_column(header, ("Date/Time (LST)", "Date/Time"), path, header_line, True)
+    if i_time is None:  # find_column raises for a required column; this is for the type checker
+        raise InputError(path, f"line {header_line}", "missing required column 'Date/Time'")
     cols = {}
     for var, names, flags, factor in _ECCC_VARS:
         i_val = find_column(header, names, path, header_line, var == "temp_c")

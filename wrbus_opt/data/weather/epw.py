@@ -78,6 +78,6 @@ def read_epw(
         local = day + timedelta(hours=h)
         rows.times_utc.append((local - offset).replace(tzinfo=UTC))
         rows.lines.append(line_no)
-        for v in VARIABLES:
-            rows.values[v].append(vals[v])
+        for name in VARIABLES:
+            rows.values[name].append(vals[name])
     return rows, set(VARIABLES), notes
