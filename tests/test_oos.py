@@ -64,10 +64,11 @@ def _direct_failed(prep, choice):
     out-of-sample set (unchunked, weather tables and random numbers of the trip-level scenario
     module), kernel on the whole timetable."""
     from wrbus_opt.energy.legs import day_weather
-    from wrbus_opt.optimise.scoring import as_trip_draws, trip_timetable
+    from wrbus_opt.optimise.scoring import as_trip_draws
     from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
     from wrbus_opt.simulate.kernel import charge_plan, masked_plan, simulate
+    from wrbus_opt.simulate.trip_view import trip_timetable
 
     m, p, tt = prep.menu, prep.inst.params, prep.tt
     o = np.asarray(choice)

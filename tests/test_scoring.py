@@ -34,12 +34,12 @@ from wrbus_opt.optimise.scoring import (
     reduce_parts,
     score_policies,
     score_task,
-    trip_timetable,
 )
 from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 from wrbus_opt.simulate.kernel import ChargePlan, simulate
 from wrbus_opt.simulate.results import buffer_base_hours
+from wrbus_opt.simulate.trip_view import trip_timetable
 
 DAYS = (date(2017, 1, 9), date(2017, 1, 10), date(2017, 1, 11))
 SPACE = OptionSpace(buffer_levels=(1.0, 1.2))

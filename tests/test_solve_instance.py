@@ -21,12 +21,13 @@ from wrbus_opt.cli import main
 from wrbus_opt.energy.legs import day_weather
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.optimise.api import prepare, solve_prepared
-from wrbus_opt.optimise.scoring import as_trip_draws, trip_timetable
+from wrbus_opt.optimise.scoring import as_trip_draws
 from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 from wrbus_opt.simulate.kernel import charge_plan, simulate
 from wrbus_opt.simulate.policies import BlockPlan
 from wrbus_opt.simulate.results import daily_cost_usd
+from wrbus_opt.simulate.trip_view import trip_timetable
 
 LEVELS = (1.0, 1.1)
 TOL_USD = 1e-6

@@ -102,9 +102,10 @@ def test_optimum_rows_are_single_simulator_runs(derived: Path) -> None:
     from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
     from wrbus_opt.simulate.kernel import simulate
     from wrbus_opt.simulate.known_optima import in_sample_setup, parse_choice
-    from wrbus_opt.simulate.oracle import TripDrawArrays, trips_as_legs
+    from wrbus_opt.simulate.oracle import TripDrawArrays
     from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge
     from wrbus_opt.simulate.results import daily_cost_usd
+    from wrbus_opt.simulate.trip_view import trip_timetable
 
     inst, tt, weather, model, spec = in_sample_setup(derived)
     ko = read_known_optima(derived)
@@ -113,7 +114,7 @@ def test_optimum_rows_are_single_simulator_runs(derived: Path) -> None:
         h, b, u = (np.array([levers[str(x)][i] for x in tt.block_ids]) for i in range(3))
         d = draw_trip_scenarios(tt, weather, inst.params, model, spec, h, b.astype(float))
         plan = BlockPlan("known", h.astype(bool), b.astype(float), u.astype(bool))
-        res = simulate(trips_as_legs(tt), TripDrawArrays(d.trip_kwh, d.lay_kwh, d.leg_fuel_l,
+        res = simulate(trip_timetable(tt), TripDrawArrays(d.trip_kwh, d.lay_kwh, d.leg_fuel_l,
                                                          d.lay_fuel_l),
                        block_plan_charge(tt, inst.params, plan), inst.params)  # fmt: skip
         cost = daily_cost_usd(tt, plan, float(res.fuel_l.mean(axis=1).sum()), inst.params)

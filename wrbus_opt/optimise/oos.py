@@ -58,9 +58,10 @@ def simulate_policy(
     block_terminals: list[tuple[int, ...] | None],
 ) -> Any:  # fmt: skip
     """Kernel result of one per-block policy on the scenarios of ``draw_fn`` (trip-level
-    draws run on the timetable's :class:`~wrbus_opt.optimise.scoring.TripTimetable`)."""
-    from wrbus_opt.optimise.scoring import as_trip_draws, trip_timetable
+    draws run on the timetable's :class:`~wrbus_opt.simulate.trip_view.TripTimetable`)."""
+    from wrbus_opt.optimise.scoring import as_trip_draws
     from wrbus_opt.simulate.kernel import charge_plan, masked_plan, simulate
+    from wrbus_opt.simulate.trip_view import trip_timetable
 
     draws = draw_fn(np.asarray(heater, bool), np.asarray(buffer, float))
     plan = masked_plan(

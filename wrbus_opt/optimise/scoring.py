@@ -47,41 +47,6 @@ TASK_BYTES_PER_TRIP_DRAW = 96
 layover energies, normals and kernel temporaries (float64)."""
 
 
-@dataclass(frozen=True)
-class TripTimetable:
-    """The kernel's view of a timetable with one "leg" per trip (leg ``k`` = trip ``k``).
-
-    With per-trip energies as leg draws, the kernel's SoC recursion (which reads only trip
-    sums) and hence its failure flags, first failing trips, SoC and fuel are those of a
-    leg-level run with these trip sums; deficit kilometres are trip-level (unused here).
-    """
-
-    block_ids: np.ndarray
-    leg_block: np.ndarray
-    trip_block: np.ndarray
-    trip_first_leg: np.ndarray
-    trip_last_leg: np.ndarray
-    block_first_trip: np.ndarray
-    block_n_trips: np.ndarray
-    leg_distance_km: np.ndarray
-    lay_after_trip: np.ndarray
-
-
-def trip_timetable(tt: Any) -> TripTimetable:
-    """:class:`TripTimetable` of ``tt`` (trip distances summed over legs)."""
-    n_k = len(tt.trip_block)
-    trips = np.arange(n_k, dtype=np.int64)
-    km = np.add.reduceat(np.asarray(tt.leg_distance_km, dtype=np.float64),
-                         np.asarray(tt.trip_first_leg))  # fmt: skip
-    return TripTimetable(
-        block_ids=np.asarray(tt.block_ids), leg_block=np.asarray(tt.trip_block),
-        trip_block=np.asarray(tt.trip_block), trip_first_leg=trips, trip_last_leg=trips,
-        block_first_trip=np.asarray(tt.block_first_trip),
-        block_n_trips=np.asarray(tt.block_n_trips), leg_distance_km=km,
-        lay_after_trip=np.asarray(tt.lay_after_trip, dtype=bool),
-    )  # fmt: skip
-
-
 @dataclass(frozen=True, eq=False)
 class TripDraws:
     """Per-trip draws in the layout the kernel reads.

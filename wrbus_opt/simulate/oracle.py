@@ -30,6 +30,7 @@ import numpy as np
 from wrbus_opt.simulate.kernel import simulate
 from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge
 from wrbus_opt.simulate.results import daily_cost_usd
+from wrbus_opt.simulate.trip_view import TripTimetable, trip_timetable
 
 RISK_TOL = 1e-9
 """A combination meets ``alpha`` when its measure is ``<= alpha + RISK_TOL`` [1] (the MILP's
@@ -60,21 +61,6 @@ DEFAULT_GRID = LeverGrid()
 
 
 @dataclass(frozen=True)
-class TripsAsLegs:
-    """A timetable with one "leg" per trip, for the kernel on trip-level draws."""
-
-    block_ids: np.ndarray
-    leg_block: np.ndarray
-    trip_block: np.ndarray
-    trip_first_leg: np.ndarray
-    trip_last_leg: np.ndarray
-    block_first_trip: np.ndarray
-    block_n_trips: np.ndarray
-    leg_distance_km: np.ndarray
-    lay_after_trip: np.ndarray
-
-
-@dataclass(frozen=True)
 class TripDrawArrays:
     """Trip-level draws in the kernel's layout: ``leg_kwh`` ``(K, S)`` trip energies [kWh],
     ``lay_kwh`` ``(K, S)`` [kWh], ``leg_fuel_l``/``lay_fuel_l`` ``(B, S)`` [L]."""
@@ -83,17 +69,6 @@ class TripDrawArrays:
     lay_kwh: np.ndarray
     leg_fuel_l: np.ndarray
     lay_fuel_l: np.ndarray
-
-
-def trips_as_legs(tt: Any) -> TripsAsLegs:
-    """The kernel's timetable view of trip-level draws: leg ``k`` is trip ``k``."""
-    k = np.arange(len(tt.trip_block), dtype=np.int64)
-    km = np.add.reduceat(np.asarray(tt.leg_distance_km, float), np.asarray(tt.trip_first_leg))
-    return TripsAsLegs(
-        np.asarray(tt.block_ids), np.asarray(tt.trip_block), np.asarray(tt.trip_block), k, k,
-        np.asarray(tt.block_first_trip), np.asarray(tt.block_n_trips), km,
-        np.asarray(tt.lay_after_trip, bool),
-    )  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,7 +145,7 @@ def policy_draws(tt: Any, weather_by_day: dict[date, Any], params: Any, spec: An
     return [TripDrawArrays(trip, lay[i], leg_fuel, lay_fuel[i]) for i in range(len(buffers))]
 
 
-def replicate_view(view: TripsAsLegs, n_copies: int) -> TripsAsLegs:
+def replicate_view(view: TripTimetable, n_copies: int) -> TripTimetable:
     """``n_copies`` copies of the timetable view side by side (copy ``c``'s block ``b`` is
     block ``c B + b``): one kernel run simulates ``n_copies`` independent fleets."""
     n_b, n_k = len(view.block_ids), len(view.trip_block)
@@ -178,7 +153,7 @@ def replicate_view(view: TripsAsLegs, n_copies: int) -> TripsAsLegs:
     ck = np.repeat(np.arange(n_copies), n_b) * n_k
     k = np.arange(n_copies * n_k, dtype=np.int64)
     trip_block = np.tile(view.trip_block, n_copies) + cb
-    return TripsAsLegs(
+    return TripTimetable(
         np.arange(n_copies * n_b), trip_block, trip_block, k, k,
         np.tile(view.block_first_trip, n_copies) + ck, np.tile(view.block_n_trips, n_copies),
         np.tile(view.leg_distance_km, n_copies), np.tile(view.lay_after_trip, n_copies),
@@ -199,7 +174,7 @@ def brute_force_levers(tt: Any, weather_by_day: dict[date, Any], params: Any, mo
     from wrbus_opt.simulate.kernel import ChargePlan
 
     n_b = len(tt.block_ids)
-    view = trips_as_legs(tt)
+    view = trip_timetable(tt)
     tables = spec_day_tables(spec, weather_by_day, params, model)
     heaters, buffers, ocs, fails, costs = [], [], [], [], []
     oc_vectors = [np.array(oc, dtype=bool)
