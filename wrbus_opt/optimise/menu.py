@@ -20,6 +20,7 @@ import pyomo.environ as pyo
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.chargers import add_terminal_chargers, terminal_cliques
+from wrbus_opt.optimise.joint import JointBounds, joint_bounds
 from wrbus_opt.optimise.risk import (
     RiskSpec,
     add_option_risk_target,
@@ -232,7 +233,7 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
     else:
         add_risk_target(
             m, failure_expressions(m, menu), menu.weights, menu.n_blocks, opts.risk,
-            opts.min_risk, groups,
+            opts.min_risk, groups, menu_joint_bounds(menu, opts),
         )  # fmt: skip
     if opts.site_chargers:
         add_menu_chargers(m, menu, "x")
@@ -241,6 +242,21 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
         m.cost.deactivate()
         m.min_risk = pyo.Objective(expr=m.risk_level, sense=pyo.minimize)
     return m
+
+
+def strengthened_joint(opts: ModelOptions) -> bool:
+    """The joint measure with ``joint_formulation = "strengthened"`` (risk.md)."""
+    return opts.risk.measure == "joint" and opts.risk.joint_formulation == "strengthened"
+
+
+def menu_joint_bounds(menu: Menu, opts: ModelOptions) -> JointBounds | None:
+    """The strengthened joint rows' bounds (risk.md) when ``opts.risk`` asks for them; the
+    quantile bound uses the overall weights (a plan meeting the target in every winter group
+    meets it overall) and is off in the min-risk problem (no target)."""
+    if not strengthened_joint(opts):
+        return None
+    return joint_bounds(menu.fail, menu.option_block, menu.n_blocks, menu.weights, opts.risk.k,
+                        None if opts.min_risk else opts.risk.alpha)  # fmt: skip
 
 
 def risk_groups(menu: Menu, opts: ModelOptions) -> np.ndarray | None:

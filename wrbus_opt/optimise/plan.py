@@ -14,7 +14,8 @@ import pyomo.environ as pyo
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise import extensive
 from wrbus_opt.optimise import menu as menu_mod
-from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options
+from wrbus_opt.optimise.dominance import dominators, prune_menu
+from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options, strengthened_joint
 from wrbus_opt.optimise.risk import RiskSpec, group_weights, risk_value
 from wrbus_opt.optimise.solve import Deadline, SolverProfile, load_profile, solve_model
 from wrbus_opt.plan_schema import (
@@ -128,18 +129,31 @@ def _solve(
 ) -> Plan:  # fmt: skip
     prof = load_profile(profile)
     opts = ModelOptions(risk=spec, site_chargers=site_chargers, robust=robust)
-    m, var = build_formulation(menu, en, opts, formulation)
+    model_menu, kept = menu, None
+    if formulation == "menu" and strengthened_joint(opts):
+        dom = dominators(menu, site_chargers)  # risk.md, "Dominated options"
+        kept = np.nonzero(dom < 0)[0]
+        model_menu = prune_menu(menu, kept)
+        if warm_choice is not None:
+            new_index = np.cumsum(dom < 0) - 1
+            warm_choice = tuple(int(new_index[o if dom[o] < 0 else dom[o]]) for o in warm_choice)
+    m, var = build_formulation(model_menu, en, opts, formulation)
     if warm_choice is not None:
         x = getattr(m, var)
         for b, o in m.BO:
             x[b, o].set_value(1.0 if warm_choice[b] == o else 0.0)
     out = solve_model(m, prof, deadline, warm_start=warm_choice is not None)
+
+    def chosen(model: pyo.ConcreteModel, v: str) -> np.ndarray:
+        c = chosen_options(model, model_menu, v)
+        return c if kept is None else kept[c]
+
     min_risk: float | None = None
     if out.status == "infeasible":
-        mr, var_r = build_formulation(menu, en, replace(opts, min_risk=True), formulation)
+        mr, var_r = build_formulation(model_menu, en, replace(opts, min_risk=True), formulation)
         out_r = solve_model(mr, prof, deadline)
         if out_r.has_solution:
-            fail_r = _chosen_fail(menu, chosen_options(mr, menu, var_r))
+            fail_r = _chosen_fail(menu, chosen(mr, var_r))
             by_group = per_group_risk(menu, fail_r, spec) if robust else {}
             min_risk = max(by_group.values()) if by_group else float(
                 risk_value(fail_r, menu.weights, spec))  # fmt: skip
@@ -148,7 +162,7 @@ def _solve(
     if not out.has_solution:
         return _plan(menu, spec, formulation, out.status, math.nan, math.nan, out.solve_seconds,
                      None, None, m, prof)  # fmt: skip
-    choice = chosen_options(m, menu, var)
+    choice = chosen(m, var)
     return _plan(menu, spec, formulation, out.status, out.objective, out.mip_gap,
                  out.solve_seconds, choice, None, m, prof)  # fmt: skip
 

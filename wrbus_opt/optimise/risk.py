@@ -15,6 +15,7 @@ import numpy as np
 import pyomo.environ as pyo
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.optimise.joint import JOINT_FORMULATIONS, JointBounds, add_joint_strengthened
 from wrbus_opt.simulate.bounds import RISK_MEASURES
 
 RISK_RHS_TOL = 1e-9
@@ -36,11 +37,16 @@ class RiskSpec:
         Target in [0, 1].
     k : int
         Joint measure only: number of failing blocks tolerated in a scenario.
+    joint_formulation : str
+        Joint measure, menu formulation only: ``strengthened`` (dominated options removed,
+        quantile big-M, k = 0 disaggregated; risk.md) or ``bigm`` (the aggregated rows with
+        ``M_s = n_s - k``). Both give the same optimum.
     """
 
     measure: str = "fleet-mean"
     alpha: float = 0.10
     k: int = 0
+    joint_formulation: str = "strengthened"
 
     def __post_init__(self) -> None:
         if self.measure not in RISK_MEASURES:
@@ -49,6 +55,9 @@ class RiskSpec:
             raise InputError("--alpha", None, f"expected 0 <= alpha <= 1, got {self.alpha}")
         if self.k < 0:
             raise InputError("--k", None, f"expected an integer k >= 0, got {self.k!r}")
+        if self.joint_formulation not in JOINT_FORMULATIONS:
+            raise InputError("joint_formulation", None, f"expected one of {JOINT_FORMULATIONS}, "
+                             f"got {self.joint_formulation!r}")  # fmt: skip
 
 
 def risk_value(failed: np.ndarray, weights: np.ndarray, spec: RiskSpec) -> float:
@@ -73,6 +82,7 @@ def add_risk_target(
     spec: RiskSpec,
     min_risk: bool = False,
     groups: np.ndarray | None = None,
+    joint: JointBounds | None = None,
 ) -> None:
     """Risk rows (risk.md): ``risk_fleet_mean``, ``risk_per_block[b]`` or ``joint_excess[s]``
     with ``joint_target``; with ``groups`` (robust over winters) the target rows are written
@@ -90,6 +100,10 @@ def add_risk_target(
     groups : numpy.ndarray or None
         ``(G, S)`` within-group scenario weights ``p^g_s`` (each row sums to 1, zero outside
         group ``g``; :func:`group_weights`): the measure must hold in every group.
+    joint : JointBounds or None
+        Joint measure: the strengthened rows of
+        :func:`~wrbus_opt.optimise.joint.add_joint_strengthened` with these bounds (computed
+        for the same target and groups); None: the big-M rows below.
 
     Notes
     -----
@@ -110,7 +124,7 @@ def add_risk_target(
         return fail.get((b, s), 0)
 
     if groups is not None:
-        _add_group_rows(m, f, np.asarray(groups, dtype=float), n_blocks, spec, rhs)
+        _add_group_rows(m, f, np.asarray(groups, dtype=float), n_blocks, spec, rhs, joint)
         return
     if spec.measure == "fleet-mean":
         expr = sum(p[s] / n_blocks * f(b, s) for b in range(n_blocks) for s in range(n_scen))
@@ -121,8 +135,16 @@ def add_risk_target(
             rule=lambda _m, b: _le(_m, sum(p[s] * f(b, s) for s in range(n_scen)), rhs),
         )
     else:
-        _add_joint_excess(m, f, n_blocks, n_scen, spec.k)
+        _add_joint_rows(m, f, n_blocks, n_scen, spec.k, joint)
         m.joint_target = pyo.Constraint(expr=_le(m, sum(p[s] * m.y[s] for s in m.S_joint), rhs))
+
+
+def _add_joint_rows(m: pyo.ConcreteModel, f: Any, n_blocks: int, n_scen: int, k: int,
+                    joint: JointBounds | None) -> None:  # fmt: skip
+    if joint is None:
+        _add_joint_excess(m, f, n_blocks, n_scen, k)
+    else:
+        add_joint_strengthened(m, f, joint, n_blocks, k)
 
 
 def _add_joint_excess(m: pyo.ConcreteModel, f: Any, n_blocks: int, n_scen: int, k: int) -> None:
@@ -139,7 +161,7 @@ def _add_joint_excess(m: pyo.ConcreteModel, f: Any, n_blocks: int, n_scen: int, 
 
 
 def _add_group_rows(m: pyo.ConcreteModel, f: Any, groups: np.ndarray, n_blocks: int,
-                    spec: RiskSpec, rhs: Any) -> None:  # fmt: skip
+                    spec: RiskSpec, rhs: Any, joint: JointBounds | None) -> None:  # fmt: skip
     """The target rows of :func:`add_risk_target`, once per group ``g`` (risk.md, "Robust over
     winters")."""
     n_g, n_scen = groups.shape
@@ -153,7 +175,7 @@ def _add_group_rows(m: pyo.ConcreteModel, f: Any, groups: np.ndarray, n_blocks: 
         m.risk_per_block_group = pyo.Constraint(m.GROUPS, range(n_blocks), rule=lambda _m, g,
             b: _le(_m, sum(groups[g, s] * f(b, s) for s in support[g]), rhs))  # fmt: skip
     else:
-        _add_joint_excess(m, f, n_blocks, n_scen, spec.k)
+        _add_joint_rows(m, f, n_blocks, n_scen, spec.k, joint)
         m.joint_target_group = pyo.Constraint(m.GROUPS, rule=lambda _m, g: _le(_m, sum(
             groups[g, s] * _m.y[s] for s in _m.S_joint if groups[g, s] > 0), rhs))  # fmt: skip
 
