@@ -132,8 +132,8 @@ def add_joint_strengthened(m: pyo.ConcreteModel, f: Any, bounds: JointBounds,
     m.joint_cap = pyo.Constraint(capped, rule=lambda _m, s: total(s) <= k)
     if k == 0:
         pairs = [(int(b), s) for s in open_s for b in blocks_of[s]]
-        m.joint_excess_block = pyo.Constraint(
-            pairs, rule=lambda _m, b, s: f(b, s) <= _m.y[s])
+        m.joint_excess_block = pyo.Constraint(pairs, rule=lambda _m, b, s: f(b, s) <= _m.y[s])
     else:
         m.joint_excess = pyo.Constraint(
-            open_s, rule=lambda _m, s: total(s) - k <= int(q[s] - k) * _m.y[s])
+            open_s, rule=lambda _m, s: total(s) - k <= int(q[s] - k) * _m.y[s]
+        )
