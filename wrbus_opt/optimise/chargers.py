@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import networkx as nx
 import numpy as np
 import pyomo.environ as pyo
 
@@ -29,21 +28,33 @@ def interval_cliques(starts_s: np.ndarray, ends_s: np.ndarray) -> list[tuple[int
 
     Notes
     -----
-    Edges: ``a.start < b.end and b.start < a.end``, found by a sort-and-sweep; cliques by
-    :func:`networkx.find_cliques` (an interval graph is chordal, so there are at most ``n``).
+    Edges: ``a.start < b.end and b.start < a.end``. A sweep over the start and end events
+    (ends before starts at equal times: half-open intervals touching at a point do not
+    overlap) emits the active set at every end that follows a start: exactly the maximal
+    cliques of an interval graph (each is the cover set of an instant, at most ``n`` of
+    them), in ``O(n log n + total clique size)``.
     """
     starts_s = np.asarray(starts_s, dtype=float)
     ends_s = np.asarray(ends_s, dtype=float)
     keep = np.nonzero(ends_s > starts_s)[0]
-    graph = nx.Graph()
-    graph.add_nodes_from(int(i) for i in keep)
-    order = keep[np.argsort(starts_s[keep], kind="stable")]
-    active: list[int] = []
-    for i in order:
-        active = [j for j in active if ends_s[j] > starts_s[i]]
-        graph.add_edges_from((int(i), int(j)) for j in active)
-        active.append(int(i))
-    return sorted(tuple(sorted(c)) for c in nx.find_cliques(graph))
+    times = np.concatenate([ends_s[keep], starts_s[keep]])
+    kinds = np.concatenate([np.zeros(len(keep), np.int8), np.ones(len(keep), np.int8)])
+    idx = np.concatenate([keep, keep])
+    order = np.lexsort((idx, kinds, times))
+    active: set[int] = set()
+    grown = False
+    out: list[tuple[int, ...]] = []
+    for e in order:
+        i = int(idx[e])
+        if kinds[e] == 1:
+            active.add(i)
+            grown = True
+        else:
+            if grown:
+                out.append(tuple(sorted(active)))
+                grown = False
+            active.discard(i)
+    return sorted(out)
 
 
 def terminal_cliques(
@@ -61,14 +72,26 @@ def terminal_cliques(
             continue
         cl = interval_cliques(np.asarray(starts_s)[idx], np.asarray(ends_s)[idx])
         opts = {tuple(sorted({int(interval_option[idx[i]]) for i in c})) for c in cl}
-        # drop option sets contained in another (dominated rows)
-        sets = sorted(opts, key=len, reverse=True)
-        kept: list[tuple[int, ...]] = []
-        for c in sets:
-            if not any(set(c) <= set(k) for k in kept):
-                kept.append(c)
-        out[t] = sorted(kept)
+        out[t] = _maximal_sets(opts)
     return out
+
+
+def _maximal_sets(sets: set[tuple[int, ...]]) -> list[tuple[int, ...]]:
+    """The sets not contained in another (dominated rows dropped), sorted. A set can only be
+    contained in a larger one sharing its first element, so each is compared with those."""
+    by_size = sorted(sets, key=len, reverse=True)
+    kept: list[frozenset[int]] = []
+    containing: dict[int, list[frozenset[int]]] = {}
+    out: list[tuple[int, ...]] = []
+    for c in by_size:
+        fc = frozenset(c)
+        if c and any(fc <= k for k in containing.get(c[0], ())):
+            continue
+        kept.append(fc)
+        for o in c:
+            containing.setdefault(o, []).append(fc)
+        out.append(c)
+    return sorted(out)
 
 
 def add_terminal_chargers(
