@@ -34,3 +34,23 @@ def test_terminal_cliques_dedupe_options() -> None:
     term = np.array([0, 0, 0])
     cl = terminal_cliques(opt, term, np.array([0, 50, 60.0]), np.array([10, 70, 80.0]), 1)
     assert cl == {0: [(0, 1)]}
+
+
+def _networkx_cliques(a: np.ndarray, z: np.ndarray) -> list[tuple[int, ...]]:
+    """Reference: the interval graph built pairwise, maximal cliques by networkx."""
+    import networkx as nx
+
+    keep = [i for i in range(len(a)) if z[i] > a[i]]
+    g = nx.Graph()
+    g.add_nodes_from(keep)
+    g.add_edges_from((i, j) for i in keep for j in keep if i < j and a[i] < z[j] and a[j] < z[i])
+    return sorted(tuple(sorted(c)) for c in nx.find_cliques(g))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_sweep_cliques_equal_networkx(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 40))
+    a = rng.integers(0, 30, n).astype(float)  # integer ends: many touching intervals
+    z = a + rng.integers(0, 8, n)  # some empty intervals (ignored)
+    assert interval_cliques(a, z) == _networkx_cliques(a, z)
