@@ -54,6 +54,7 @@ SCRIPTS = (
     Script("frontier_scale", "bench_frontier.py", "results_frontier_scale.json",
            ("--replicate", "6600"), None),
     Script("winter_cv", "bench_winter_cv.py", "results_winter_cv.json", (), ("--quick",)),
+    Script("hard_risk", "bench_hard_risk.py", "results_hard_risk.json", (), None),
     Script("policy", "bench_policy.py", "results_policy.json", (), ("--quick",)),
     Script("trip_draws", "bench_trip_draws.py", "results_trip_draws.json", (), ("--quick",)),
     Script("infer_blocks", "bench_infer_blocks.py", "results_infer_blocks.json", (), ("--quick",)),

@@ -388,6 +388,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         plan = solve_prepared(
             prep, args.alpha, args.risk, k, args.formulation, args.site_chargers,
             _profile(args.solver), calibrate=args.calibrate, robust=args.robust == "winters",
+            joint_formulation=args.joint_formulation,
         )  # fmt: skip
     from wrbus_opt.optimise.frontier import write_fold_plans
 
@@ -627,6 +628,11 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--alpha", type=_alpha, required=True, help="risk target in [0, 1]")
     so.add_argument("--calibrate", action="store_true", help="tighten until out-of-sample meets")
     _add_solve_args(so)
+    from wrbus_opt.optimise.joint import JOINT_FORMULATIONS
+
+    so.add_argument("--joint-formulation", choices=JOINT_FORMULATIONS, default="strengthened",
+                    help="--risk joint rows: strengthened (default) or bigm (the aggregated "
+                         "big-M rows; same optimum, slower; formulations/risk.md)")  # fmt: skip
     so.set_defaults(func=cmd_solve)
 
     fr = sub.add_parser("frontier", help="sweep alpha into the cost-risk Pareto frontier")

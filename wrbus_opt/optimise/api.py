@@ -74,6 +74,7 @@ def solve_prepared(
     calibrate: bool = False,
     warm_choice: tuple[int, ...] | None = None,
     robust: bool = False,
+    joint_formulation: str = "strengthened",
 ) -> Plan:
     """Solve the prepared instance for one ``alpha``, check the plan out of sample and, when
     ``prep`` has folds, leave one winter out at a time (:mod:`~wrbus_opt.optimise.winter_cv`).
@@ -82,7 +83,8 @@ def solve_prepared(
     until the out-of-sample bound and every fold's bound meet ``alpha``
     (``provenance["calibrate_met"]`` says whether it got there). ``robust``: the risk rows hold
     in every winter group of the in-sample scenarios; the plan records the cost premium over
-    the plain plan at the same internal alpha.
+    the plain plan at the same internal alpha. ``joint_formulation``: the joint measure's rows
+    (``strengthened`` or ``bigm``, same optimum; formulations/risk.md).
     """
     from wrbus_opt.optimise.winter_cv import (
         SolveSettings,
@@ -91,7 +93,7 @@ def solve_prepared(
         winter_cv_fields,
     )
 
-    spec = RiskSpec(measure, float(alpha), int(k))
+    spec = RiskSpec(measure, float(alpha), int(k), joint_formulation)
     settings = SolveSettings(formulation, site_chargers, profile, robust)
 
     def attempt(internal: RiskSpec, warm: tuple[int, ...] | None) -> tuple[Plan, list, list]:
