@@ -56,7 +56,7 @@ class RiskSpec:
         if self.k < 0:
             raise InputError("--k", None, f"expected an integer k >= 0, got {self.k!r}")
         if self.joint_formulation not in JOINT_FORMULATIONS:
-            raise InputError("joint_formulation", None, f"expected one of {JOINT_FORMULATIONS}, "
+            raise InputError("--joint-formulation", None, f"expected one of {JOINT_FORMULATIONS}, "
                              f"got {self.joint_formulation!r}")  # fmt: skip
 
 
@@ -107,9 +107,10 @@ def add_risk_target(
 
     Notes
     -----
-    Joint: ``y[s]`` binary, ``sum_b f[b,s] - k <= M_s y[s]`` with ``M_s = n_s - k`` where
-    ``n_s`` counts the blocks that can fail in ``s`` (``f`` not the constant 0); scenarios with
-    ``M_s <= 0`` cannot exceed ``k`` and get no ``y``. Tight: ``sum_b f[b,s] <= n_s``.
+    Joint, ``joint`` None (``bigm``): ``y[s]`` binary, ``sum_b f[b,s] - k <= M_s y[s]`` with
+    ``M_s = n_s - k`` where ``n_s`` counts the blocks that can fail in ``s`` (``f`` not the
+    constant 0); scenarios with ``M_s <= 0`` cannot exceed ``k`` and get no ``y``. Valid:
+    ``sum_b f[b,s] <= n_s``. With ``joint``: the strengthened rows (risk.md).
     """
     p = np.asarray(weights, dtype=float)
     n_scen = len(p)
