@@ -243,3 +243,47 @@ def test_kingston_bigm_equals_strengthened(kingston_prep, k: int) -> None:
         assert old.status == new.status == "optimal"
         assert new.mip_gap == pytest.approx(0.0, abs=1e-6)
         assert _close(new.objective_usd_per_day, old.objective_usd_per_day), (k, site)
+
+
+def _networkx_terminal_cliques(menu: Menu) -> dict[int, list[tuple[int, ...]]]:
+    """The previous clique path (explicit interval graph, ``networkx.find_cliques``, option
+    sets, sets inside another dropped): the reference the event sweep must equal."""
+    import networkx as nx
+
+    out: dict[int, list[tuple[int, ...]]] = {}
+    for t in range(len(menu.terminal_ids)):
+        idx = np.nonzero(np.asarray(menu.interval_terminal) == t)[0]
+        if idx.size == 0:
+            continue
+        a, z = np.asarray(menu.interval_start_s)[idx], np.asarray(menu.interval_end_s)[idx]
+        keep = [i for i in range(len(idx)) if z[i] > a[i]]
+        g = nx.Graph()
+        g.add_nodes_from(keep)
+        g.add_edges_from(
+            (i, j) for i in keep for j in keep if i < j and a[i] < z[j] and a[j] < z[i]
+        )
+        opts = {tuple(sorted({int(menu.interval_option[idx[i]]) for i in c}))
+                for c in nx.find_cliques(g)}  # fmt: skip
+        kept: list[tuple[int, ...]] = []
+        for c in sorted(opts, key=len, reverse=True):
+            if not any(set(c) <= set(k) for k in kept):
+                kept.append(c)
+        out[t] = sorted(kept)
+    return out
+
+
+def test_kingston_sited_rows_and_optimum_unchanged(kingston_prep) -> None:
+    from wrbus_opt.optimise.chargers import terminal_cliques
+
+    menu = kingston_prep.menu
+    assert len(menu.interval_option) > 0
+    new = terminal_cliques(menu.interval_option, menu.interval_terminal, menu.interval_start_s,
+                           menu.interval_end_s, len(menu.terminal_ids))  # fmt: skip
+    assert new == _networkx_terminal_cliques(menu)  # the same rows, hence the same optimum
+    # and the sited fleet-mean optimum is the one of the menu with the dominated options
+    # removed (an independent model of the same problem)
+    plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.1), "menu", True)
+    kept = np.nonzero(dominators(menu, site_chargers=True) < 0)[0]
+    pruned = solve_menu(prune_menu(menu, kept), None, RiskSpec("fleet-mean", 0.1), "menu", True)
+    assert plan.status == pruned.status == "optimal"
+    assert _close(pruned.objective_usd_per_day, plan.objective_usd_per_day)
