@@ -280,10 +280,15 @@ def test_kingston_sited_rows_and_optimum_unchanged(kingston_prep) -> None:
     new = terminal_cliques(menu.interval_option, menu.interval_terminal, menu.interval_start_s,
                            menu.interval_end_s, len(menu.terminal_ids))  # fmt: skip
     assert new == _networkx_terminal_cliques(menu)  # the same rows, hence the same optimum
-    # and the sited fleet-mean optimum is the one of the menu with the dominated options
-    # removed (an independent model of the same problem)
-    plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.1), "menu", True)
-    kept = np.nonzero(dominators(menu, site_chargers=True) < 0)[0]
-    pruned = solve_menu(prune_menu(menu, kept), None, RiskSpec("fleet-mean", 0.1), "menu", True)
-    assert plan.status == pruned.status == "optimal"
-    assert _close(pruned.objective_usd_per_day, plan.objective_usd_per_day)
+    # and solve_menu (which removes the dominated options of a sited menu) finds the optimum
+    # of the full model, built and solved directly
+    from wrbus_opt.optimise.menu import ModelOptions, build_model
+    from wrbus_opt.optimise.solve import load_profile, solve_model
+
+    spec = RiskSpec("fleet-mean", 0.1)
+    full = build_model(menu, ModelOptions(spec, site_chargers=True))
+    out = solve_model(full, load_profile("highs"))
+    plan = solve_menu(menu, None, spec, "menu", True)
+    assert out.status == plan.status == "optimal"
+    assert np.sum(dominators(menu, site_chargers=True) >= 0) > 0  # the pruning did act
+    assert _close(plan.objective_usd_per_day, out.objective)

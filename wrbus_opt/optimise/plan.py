@@ -130,8 +130,8 @@ def _solve(
     prof = load_profile(profile)
     opts = ModelOptions(risk=spec, site_chargers=site_chargers, robust=robust)
     model_menu, kept = menu, None
-    if formulation == "menu" and strengthened_joint(opts):
-        dom = dominators(menu, site_chargers)  # risk.md, "Dominated options"
+    if formulation == "menu" and (strengthened_joint(opts) or site_chargers):
+        dom = dominators(menu, site_chargers)  # risk.md, joint step 1; chargers.md
         kept = np.nonzero(dom < 0)[0]
         model_menu = prune_menu(menu, kept)
         if warm_choice is not None:
