@@ -10,6 +10,7 @@ charge caps are linear in ``w``. :func:`build_model` calls :func:`add_block_opti
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pyomo.environ as pyo
@@ -138,13 +139,13 @@ def add_soc_recursion(
     opts_of = {b: [int(o) for o in menu.block_options(b)] for b in range(menu.n_blocks)}
     g_set = set(g_idx)
 
-    def lin(b: int, coef: np.ndarray) -> object:
-        return sum(float(coef[o]) * m.w[b, o] for o in opts_of[b] if coef[o] != 0.0)
+    def lin(b: int, coef: np.ndarray) -> Any:
+        return sum(float(coef[o]) * m.x[b, o] for o in opts_of[b] if coef[o] != 0.0)
 
-    def soc_start(b: int, p: int, s: int) -> object:
+    def soc_start(b: int, p: int, s: int) -> Any:
         return s_max if p == 0 else m.soc[b, p, s]
 
-    def soc_end(b: int, p: int, s: int) -> object:
+    def soc_end(b: int, p: int, s: int) -> Any:
         return soc_start(b, p, s) - lin(b, en.trip_kwh[:, p, s] / cap_kwh)
 
     def recursion(_m: pyo.ConcreteModel, b: int, p: int, s: int) -> object:
@@ -172,14 +173,14 @@ def add_soc_recursion(
 def build_model(menu: Menu, en: OptionEnergies, opts: ModelOptions) -> pyo.ConcreteModel:
     """The extensive MILP (extensive.md)."""
     m = pyo.ConcreteModel(name="wrbus_extensive")
-    add_block_options(m, menu, "w")
+    add_block_options(m, menu, "x")
     bounds = pair_bounds(menu, en)
     fail = add_soc_recursion(m, menu, en, bounds)
     add_risk_target(m, fail, menu.weights, menu.n_blocks, opts.risk, opts.min_risk,
                     risk_groups(menu, opts))
     if opts.site_chargers:
-        add_menu_chargers(m, menu, "w")
-    add_cost(m, np.asarray(menu.cost_usd_per_day, float), "w")
+        add_menu_chargers(m, menu, "x")
+    add_cost(m, np.asarray(menu.cost_usd_per_day, float), "x")
     if opts.min_risk:
         m.cost.deactivate()
         m.min_risk = pyo.Objective(expr=m.risk_level, sense=pyo.minimize)

@@ -346,14 +346,18 @@ def assemble_menu(
     first_trip = np.asarray(tt.block_first_trip)
     n_trips = np.asarray(tt.block_n_trips)
     keys = [layout.policies[p] for p in layout.option_policy]
-    fuel = np.array([float(scores.fuel_l[k][b] @ w) for k, b in zip(keys, ob, strict=True)])
+    if scores.fuel_l is None:
+        raise ValueError("assemble_menu needs the scores' fuel (score with keep_fuel=True)")
+    fuel_l = scores.fuel_l
+    fuel = np.array([float(fuel_l[k][b] @ w) for k, b in zip(keys, ob, strict=True)])
     cost = option_cost_usd_per_day(
         rates, layout.heater, layout.opportunity_charging, layout.buffer, fuel,
         np.asarray(buffer_base_h, float)[ob],
     )  # fmt: skip
     iv = [(o, t, a, z) for o, ivs in enumerate(layout.option_intervals) for (t, a, z) in ivs]
     has_lay_all = np.asarray(tt.lay_after_trip, dtype=bool)
-    if scores.trip_kwh is not None:
+    trip_kept, lay_kept = scores.trip_kwh or {}, scores.lay_kwh or {}
+    if scores.trip_kwh is not None and scores.lay_kwh is not None:
         p_max = int(n_trips.max())
         trip = np.zeros((n, p_max, n_s))
         lay = np.zeros((n, p_max, n_s))
@@ -369,8 +373,8 @@ def assemble_menu(
                                                                   k0 : k0 + nk]  # fmt: skip
         chg[o, :nk][~has_lay] = 0.0
         if p_max:
-            trip[o, :nk] = scores.trip_kwh[keys[o]][k0 : k0 + nk]
-            lay[o, :nk] = scores.lay_kwh[keys[o]][k0 : k0 + nk]
+            trip[o, :nk] = trip_kept[keys[o]][k0 : k0 + nk]
+            lay[o, :nk] = lay_kept[keys[o]][k0 : k0 + nk]
             lay[o, :nk][~has_lay] = 0.0
     menu = Menu(
         block_ids=tuple(str(b) for b in tt.block_ids),

@@ -92,14 +92,14 @@ class Plan:
 def build_formulation(
     menu: Menu, en: extensive.OptionEnergies | None, opts: ModelOptions, formulation: str
 ) -> tuple[pyo.ConcreteModel, str]:
-    """The Pyomo model and the name of its option variable (``x`` menu, ``w`` extensive)."""
+    """The Pyomo model and the name of its option variable (``x`` in both formulations)."""
     if formulation == "menu":
         return menu_mod.build_model(menu, opts), "x"
     if formulation == "extensive":
         if en is None or (en.trip_kwh.shape[1] == 0 and en.n_trips.max(initial=0) > 0):
             raise ValueError("the extensive formulation needs OptionEnergies (score the menu "
                              "with keep_energies=True)")  # fmt: skip
-        return extensive.build_model(menu, en, opts), "w"
+        return extensive.build_model(menu, en, opts), "x"
     raise ValueError(f"formulation must be one of {FORMULATIONS}")
 
 
