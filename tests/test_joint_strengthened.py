@@ -235,7 +235,7 @@ def kingston_prep(tmp_path_factory):
     return prepare(folder, PhysicsModel(), site_chargers=True, keep_energies=False)
 
 
-@pytest.mark.parametrize("k", [0, 1, 2])
+@pytest.mark.parametrize("k", [0, 2])  # k = 1 is covered by the synthetic cases (20 s here)
 def test_kingston_bigm_equals_strengthened(kingston_prep, k: int) -> None:
     menu = kingston_prep.menu
     for site in (False, True):
