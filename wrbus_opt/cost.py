@@ -33,6 +33,9 @@ class CostRates:
         ``c_buf`` per added service hour [USD/h].
     site_usd_per_day, charger_usd_per_day : float
         Dailyised capital of one opened terminal site and one charger [USD/day].
+    demand_usd_per_charger_day : float
+        Demand charge of one sited charger [USD/day]: its peak ``opp_charger_kw`` times
+        ``demand_charge_usd_per_kw_month``, 12 months over ``service_days_per_year``.
     """
 
     heater_usd_per_day: float
@@ -41,6 +44,7 @@ class CostRates:
     buffer_usd_per_hour: float
     site_usd_per_day: float
     charger_usd_per_day: float
+    demand_usd_per_charger_day: float = 0.0
 
 
 def cost_rates(params: Any) -> CostRates:
@@ -60,6 +64,8 @@ def cost_rates(params: Any) -> CostRates:
         charger_usd_per_day=daily_capital_usd(
             params.charger_capital_usd, rate, params.charger_lifetime_years, days
         ),
+        demand_usd_per_charger_day=float(params.demand_charge_usd_per_kw_month)
+        * float(params.opp_charger_kw) * 12.0 / days,
     )
 
 
@@ -124,5 +130,45 @@ def cost_terms_usd_per_day(
 
 
 def siting_cost_usd_per_day(rates: CostRates, n_sites: int, n_chargers: int) -> float:
-    """Dailyised capital of opened terminal sites and their chargers [USD/day] (cost.md)."""
-    return rates.site_usd_per_day * int(n_sites) + rates.charger_usd_per_day * int(n_chargers)
+    """Dailyised capital of opened terminal sites and their chargers plus the chargers' demand
+    charges [USD/day] (cost.md): ``n_sites c_site + n_chargers (c_chg + c_dem)``."""
+    return (rates.site_usd_per_day * int(n_sites)
+            + per_charger_usd_per_day(rates) * int(n_chargers))  # fmt: skip
+
+
+COST_BREAKDOWN_KEYS = ("heaters", "fuel", "opportunity_charging", "buffers", "chargers", "sites",
+                       "demand_charges")  # fmt: skip
+"""Components of ``plan.json`` ``cost_breakdown`` [USD/day]; they sum to the objective."""
+
+
+def cost_breakdown_usd_per_day(
+    rates: CostRates, heater: np.ndarray, opportunity_charging: np.ndarray, fuel_l: np.ndarray,
+    block_cost_usd_per_day: np.ndarray, n_sites: int, n_chargers: int,
+) -> dict[str, float]:  # fmt: skip
+    """A plan's daily cost by component (:data:`COST_BREAKDOWN_KEYS`) from its blocks' levers,
+    expected fuel [L] and ``c_o`` [USD/day] and its sited terminals: heaters, fuel and
+    opportunity charging priced term by term (:func:`cost_terms_usd_per_day`), buffers the
+    rest of ``c_o`` (their base hours are the timetable's), chargers, sites and demand charges
+    from the siting terms of :func:`siting_cost_usd_per_day`."""
+    heaters = float(np.sum(np.asarray(heater, float)) * rates.heater_usd_per_day)
+    fuel = float(rates.fuel_usd_per_l * np.sum(np.asarray(fuel_l, float)))
+    opp = float(np.sum(np.asarray(opportunity_charging, float)) * rates.opp_usd_per_block_day)
+    blocks = float(np.sum(np.asarray(block_cost_usd_per_day, float)))
+    return {
+        "heaters": heaters, "fuel": fuel, "opportunity_charging": opp,
+        "buffers": _clean(blocks - heaters - fuel - opp, blocks),
+        "chargers": rates.charger_usd_per_day * int(n_chargers),
+        "sites": rates.site_usd_per_day * int(n_sites),
+        "demand_charges": rates.demand_usd_per_charger_day * int(n_chargers),
+    }  # fmt: skip
+
+
+def _clean(rest: float, scale: float) -> float:
+    """A remainder of sums as 0 where it is rounding (relative 1e-12) or negative."""
+    return 0.0 if rest <= 1e-12 * max(abs(scale), 1.0) else float(rest)
+
+
+def per_charger_usd_per_day(rates: CostRates) -> float:
+    """What one sited charger costs a day [USD/day]: capital plus demand charge (the MILP's
+    per-charger coefficient)."""
+    return rates.charger_usd_per_day + rates.demand_usd_per_charger_day

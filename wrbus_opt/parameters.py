@@ -166,6 +166,7 @@ class Parameters:
     charger_capital_usd: float
     site_capital_usd: float
     charger_lifetime_years: float
+    demand_charge_usd_per_kw_month: float
     service_days_per_year: float
     # [parameters.scenario]
     forecast_error_sd_c: float

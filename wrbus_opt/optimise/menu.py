@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import pyomo.environ as pyo
 
+from wrbus_opt.cost import CostRates
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.chargers import add_terminal_chargers, terminal_cliques
 from wrbus_opt.optimise.joint import JointBounds, joint_bounds
@@ -70,6 +71,9 @@ class Menu:
         ``(S,)`` int, the winter (group) of each scenario, indexing ``group_labels``.
     group_labels : tuple of str
         Winter labels (``"2018-19"``) of the groups.
+    cost_rates : CostRates or None
+        The unit costs the options were priced with (a plan's ``cost_breakdown``); None for
+        hand-built menus.
     """
 
     block_ids: tuple[str, ...]
@@ -93,6 +97,7 @@ class Menu:
     max_chargers_per_site: int | None = None
     scenario_group: np.ndarray | None = None
     group_labels: tuple[str, ...] = ()
+    cost_rates: CostRates | None = None
 
     def __post_init__(self) -> None:
         n = len(self.option_block)

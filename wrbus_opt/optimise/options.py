@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from wrbus_opt.cost import cost_rates, option_cost_usd_per_day
+from wrbus_opt.cost import cost_rates, option_cost_usd_per_day, per_charger_usd_per_day
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.extensive import OptionEnergies
 from wrbus_opt.optimise.menu import Menu
@@ -394,7 +394,8 @@ def assemble_menu(
         interval_start_s=np.array([v[2] for v in iv], dtype=float),
         interval_end_s=np.array([v[3] for v in iv], dtype=float),
         site_usd_per_day=rates.site_usd_per_day,
-        charger_usd_per_day=rates.charger_usd_per_day,
+        charger_usd_per_day=per_charger_usd_per_day(rates),
+        cost_rates=rates,
         max_chargers_per_site=getattr(params, "max_chargers_per_site", None),
     )
     energies = OptionEnergies(

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pyomo.environ as pyo
 
+from wrbus_opt.cost import cost_breakdown_usd_per_day
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise import extensive
 from wrbus_opt.optimise import menu as menu_mod
@@ -64,6 +65,7 @@ class Plan:
     instance_hash: str | None = None
     scenarios: dict[str, ScenarioRecord | None] = field(default_factory=dict)
     fold_plans: tuple[Plan, ...] = ()
+    cost_breakdown: dict[str, float] | None = None
 
     def with_oos(self, failure: float, ci_high: float, meets: bool) -> Plan:
         return replace(
@@ -217,4 +219,18 @@ def _plan(
         terminals=terminals, choice=None if choice is None else tuple(int(c) for c in choice),
         provenance={"solver_profile": asdict(prof), "n_scenarios": menu.n_scenarios},
         site_chargers=bool(hasattr(m, "chargers")), per_winter_in_sample=per_winter,
+        cost_breakdown=_breakdown(menu, choice, terminals),
+    )  # fmt: skip
+
+
+def _breakdown(menu: Menu, choice: np.ndarray | None, terminals: list[dict[str, Any]]
+               ) -> dict[str, float] | None:  # fmt: skip
+    """``cost_breakdown`` of the chosen options and opened terminals (cost.md)."""
+    if choice is None or menu.cost_rates is None:
+        return None
+    o = np.asarray(choice, dtype=np.int64)
+    return cost_breakdown_usd_per_day(
+        menu.cost_rates, np.asarray(menu.heater)[o], np.asarray(menu.opportunity_charging)[o],
+        np.asarray(menu.fuel_l)[o], np.asarray(menu.cost_usd_per_day)[o], len(terminals),
+        sum(int(t["chargers"]) for t in terminals),
     )  # fmt: skip

@@ -246,7 +246,9 @@ def brute_force(
                                             menu.option_terminals[oi])]  # fmt: skip
             need = max_occupancy(iv, n_t)
             opened = {t for b, oi in enumerate(o) for t in menu.option_terminals[oi]}
-            cost += rates.site_usd_per_day * len(opened) + rates.charger_usd_per_day * need.sum()
+            # capital and demand charge of the chargers (cost.md), priced from the catalogue
+            cost += (rates.site_usd_per_day * len(opened) + (rates.charger_usd_per_day
+                     + rates.demand_usd_per_charger_day) * need.sum())  # fmt: skip
         if risk <= spec.alpha + 1e-9 and cost < best - 1e-9:
             best, best_choice = cost, tuple(int(v) for v in o)
     return BruteResult(float(best), best_choice, float(min_risk))
