@@ -12,7 +12,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wrbus_opt.energy import sciml
+from wrbus_opt.energy import sciml, sciml_fit, sciml_net, sciml_train
 from wrbus_opt.energy.features import DELTA, hourly_features
 from wrbus_opt.errors import InputError
 
@@ -38,14 +38,14 @@ def monotone_ensemble(max_epochs: int = 150, seed: int = 0) -> sciml.SciMLEnsemb
     hour = pd.DatetimeIndex(time_local).hour.to_numpy()
     f = backbone_kwh(temp)
     y = f * (1.15 + 0.03 * np.sin(2 * np.pi * hour / 24))
-    cfg = sciml.SciMLConfig(
+    cfg = sciml_net.SciMLConfig(
         hidden=8, lambda_mono=100.0, max_epochs=max_epochs, patience=max_epochs, n_members=2,
         seed=seed, lr=2e-2,
     )  # fmt: skip
     fs = hourly_features(temp, None, None, time_local, setpoint_c=SETPOINT_C)
     val = np.arange(temp.size) % 5 == 0
     f_pert = backbone_kwh(np.minimum(temp, SETPOINT_C) - cfg.mono_eps_k)
-    return sciml.fit_sciml(fs, f, f_pert, y, ~val, val, cfg)
+    return sciml_fit.fit_sciml(fs, f, f_pert, y, ~val, val, cfg)
 
 
 @pytest.fixture(scope="module")
@@ -76,13 +76,13 @@ def cold_tail_trained() -> sciml.SciMLEnsemble:
     temp = rng.uniform(-2.0, 17.0, time_local.size)
     rh, wind = rng.uniform(40, 100, temp.size), rng.uniform(0, 10, temp.size)
     hour = pd.DatetimeIndex(time_local).hour.to_numpy()
-    cfg = sciml.SciMLConfig(hidden=8, residual_cap=0.75, lambda_mono=100.0, max_epochs=200,
+    cfg = sciml_net.SciMLConfig(hidden=8, residual_cap=0.75, lambda_mono=100.0, max_epochs=200,
                             patience=200, n_members=3, seed=0)  # fmt: skip
     fs = hourly_features(temp, rh, wind, time_local, setpoint_c=SETPOINT_C)
     val = np.arange(temp.size) % 5 == 0
     f_pert = backbone_kwh(np.minimum(temp, SETPOINT_C) - cfg.mono_eps_k)
     y = reference_like_kwh(temp, hour)
-    return sciml.fit_sciml(fs, backbone_kwh(temp), f_pert, y, ~val, val, cfg)
+    return sciml_fit.fit_sciml(fs, backbone_kwh(temp), f_pert, y, ~val, val, cfg)
 
 
 @settings(max_examples=60, deadline=None)
@@ -94,15 +94,15 @@ def cold_tail_trained() -> sciml.SciMLEnsemble:
     monotone=st.booleans(),
 )
 def test_residual_bound_holds_for_arbitrary_weights(seed, cap, weight_scale, n, monotone):
-    cfg = sciml.SciMLConfig(residual_cap=cap, hidden=6, monotone_delta=monotone)
-    net = sciml.new_member(5, cfg, seed, delta_index=0)
+    cfg = sciml_net.SciMLConfig(residual_cap=cap, hidden=6, monotone_delta=monotone)
+    net = sciml_net.new_member(5, cfg, seed, delta_index=0)
     with torch.no_grad():
         for p in net.parameters():
             p.mul_(weight_scale)
     rng = np.random.default_rng(seed)
     z = torch.as_tensor(rng.normal(0, 10, (n, 5)), dtype=torch.float32)
     f = torch.as_tensor(rng.uniform(0, 20, n), dtype=torch.float32)
-    mu, s2, rel = sciml.member_outputs(net, z, f, cfg)
+    mu, s2, rel = sciml_net.member_outputs(net, z, f, cfg)
     tol = 1e-5 * (1.0 + f)
     assert torch.all(torch.abs(mu - f) <= cap * f + tol)
     assert torch.all(mu >= -tol)
@@ -143,8 +143,8 @@ def test_members_are_monotone_in_delta_for_arbitrary_weights(
 ):
     # The guarantee is architectural: h(z) is non-decreasing in z_delta for ANY weights, so
     # mu = f (1 + lambda tanh h) is non-decreasing for any f >= 0 non-decreasing in delta.
-    cfg = sciml.SciMLConfig(residual_cap=0.9, hidden=6, n_layers=n_layers)
-    net = sciml.new_member(5, cfg, seed, delta_index)
+    cfg = sciml_net.SciMLConfig(residual_cap=0.9, hidden=6, n_layers=n_layers)
+    net = sciml_net.new_member(5, cfg, seed, delta_index)
     with torch.no_grad():
         for p in net.parameters():
             p.mul_(weight_scale)
@@ -157,8 +157,8 @@ def test_members_are_monotone_in_delta_for_arbitrary_weights(
     h, _ = net(z)
     h_up, _ = net(z_up)
     assert torch.all(h_up >= h - 1e-5)
-    mu, _, _ = sciml.member_outputs(net, z, f, cfg)
-    mu_up, _, _ = sciml.member_outputs(net, z_up, f_up, cfg)
+    mu, _, _ = sciml_net.member_outputs(net, z, f, cfg)
+    mu_up, _, _ = sciml_net.member_outputs(net, z_up, f_up, cfg)
     assert torch.all(mu_up >= mu - 1e-5 * (1 + f))
 
 
@@ -209,9 +209,9 @@ def test_cold_tail_ensemble_fits_its_training_support(cold_tail_trained):
 
 def test_monotonicity_penalty_matches_hand_value():
     # Net whose residual falls with delta: h = -3 * z_delta, so mu decreases where f is flat.
-    cfg = sciml.SciMLConfig(residual_cap=0.5, hidden=1, n_layers=1, lambda_wd=0.0,
+    cfg = sciml_net.SciMLConfig(residual_cap=0.5, hidden=1, n_layers=1, lambda_wd=0.0,
                             lambda_mono=2.0, mono_eps_k=0.5, monotone_delta=False)  # fmt: skip
-    net = sciml.new_member(1, cfg, 0)
+    net = sciml_net.new_member(1, cfg, 0)
     with torch.no_grad():
         net.trunk[0].weight.fill_(1.0)
         net.trunk[0].bias.fill_(0.0)
@@ -220,9 +220,9 @@ def test_monotonicity_penalty_matches_hand_value():
     z = torch.tensor([[0.0], [0.4]])
     f = torch.tensor([2.0, 2.0])
     y = torch.tensor([2.0, 2.0])
-    data = sciml.TrainingData(z, f, f, y)
+    data = sciml_train.TrainingData(z, f, f, y)
     shift = 0.25
-    loss, nll = sciml.member_loss(net, data, cfg, 0, shift)
+    loss, nll = sciml_train.member_loss(net, data, cfg, 0, shift)
 
     def mu(zv: float) -> float:
         return 2.0 + 0.5 * 2.0 * np.tanh(-3.0 * np.tanh(zv))
@@ -233,8 +233,8 @@ def test_monotonicity_penalty_matches_hand_value():
     assert float((loss - nll).detach()) == pytest.approx(2.0 * penalty, rel=1e-5)
     # the monotone member cannot fall, so its penalty is identically zero and not added
     mono = dataclasses.replace(cfg, monotone_delta=True)
-    net_m = sciml.new_member(1, mono, 0, delta_index=0)
-    loss_m, nll_m = sciml.member_loss(net_m, data, mono, 0, shift)
+    net_m = sciml_net.new_member(1, mono, 0, delta_index=0)
+    loss_m, nll_m = sciml_train.member_loss(net_m, data, mono, 0, shift)
     assert float((loss_m - nll_m).detach()) == 0.0
 
 
@@ -315,5 +315,5 @@ def test_features_reject_nan_and_mismatched_scaling():
 
 def test_config_rejects_bad_values():
     with pytest.raises(InputError, match="residual_cap"):
-        sciml.SciMLConfig(residual_cap=1.5)
-    assert dataclasses.replace(sciml.SciMLConfig(), hidden=4).hidden == 4
+        sciml_net.SciMLConfig(residual_cap=1.5)
+    assert dataclasses.replace(sciml_net.SciMLConfig(), hidden=4).hidden == 4

@@ -22,7 +22,7 @@ import pandas as pd
 import pytest
 import torch
 
-from wrbus_opt.energy import sciml
+from wrbus_opt.energy import sciml, sciml_fit, sciml_net, sciml_train
 from wrbus_opt.energy.features import hourly_features
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.energy.registry import (
@@ -31,7 +31,8 @@ from wrbus_opt.energy.registry import (
     load_reference,
     reference_service_hours,
 )
-from wrbus_opt.energy.validate import ReferenceBackbone, protocol_splits
+from wrbus_opt.energy.validate_checks import protocol_splits
+from wrbus_opt.energy.validate_reference import ReferenceBackbone
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import load_instance
 from wrbus_opt.io import npz_bytes
@@ -41,7 +42,7 @@ SHIPPED = ("durham", "kingston")
 SETPOINT_C = 19.0
 #: Small but the real path: 7 covariates (RH, wind), patience short enough that every member
 #: stops early (asserted), two members.
-SMALL = sciml.SciMLConfig(hidden=8, max_epochs=300, patience=10, n_members=2, seed=5)
+SMALL = sciml_net.SciMLConfig(hidden=8, max_epochs=300, patience=10, n_members=2, seed=5)
 
 
 def small_problem(seed: int = 3) -> tuple:
@@ -60,8 +61,8 @@ def small_problem(seed: int = 3) -> tuple:
     return feats, f, f_pert, y, ~val, val
 
 
-def train_small(config: sciml.SciMLConfig = SMALL) -> sciml.SciMLEnsemble:
-    return sciml.fit_sciml(*small_problem(), config)
+def train_small(config: sciml_net.SciMLConfig = SMALL) -> sciml.SciMLEnsemble:
+    return sciml_fit.fit_sciml(*small_problem(), config)
 
 
 def train_and_save(folder: str) -> None:
@@ -107,7 +108,7 @@ def test_training_restores_torch_state_and_records_environment(tmp_path):
     assert torch.equal(torch.get_rng_state(), rng)  # the global RNG is never drawn from
     record = ens.provenance["training"]
     assert record["seed"] == SMALL.seed and record["torch"] == torch.__version__
-    assert record["threads"] == sciml.TRAIN_THREADS == 1
+    assert record["threads"] == sciml_train.TRAIN_THREADS == 1
     assert record["deterministic_algorithms"] is True
     assert record["member_format"] == "npz" and record["cpu_capability"]
     ens.save(tmp_path / "m")
@@ -119,7 +120,7 @@ def test_training_restores_torch_state_and_records_environment(tmp_path):
 def test_deterministic_torch_restores_state_after_an_error():
     threads = torch.get_num_threads()
     with pytest.raises(RuntimeError, match="inside"):
-        with sciml.deterministic_torch(1):
+        with sciml_train.deterministic_torch(1):
             assert torch.get_num_threads() == 1
             assert torch.are_deterministic_algorithms_enabled()
             raise RuntimeError("inside")
@@ -127,7 +128,7 @@ def test_deterministic_torch_restores_state_after_an_error():
     assert not torch.are_deterministic_algorithms_enabled()
     torch.use_deterministic_algorithms(True, warn_only=True)
     try:
-        with sciml.deterministic_torch(1):
+        with sciml_train.deterministic_torch(1):
             assert not torch.is_deterministic_algorithms_warn_only_enabled()
         assert torch.is_deterministic_algorithms_warn_only_enabled()
     finally:
@@ -218,7 +219,7 @@ def test_shipped_sciml_reproduces_its_recorded_member_fit(shipped):
     temp = ref["outdoor_temp_c"].to_numpy(float)
     y = ref["heating_kwh"].to_numpy(float)
     from wrbus_opt.data.weather import standard_offset
-    from wrbus_opt.energy.validate import weather_for_reference
+    from wrbus_opt.energy.validate_reference import weather_for_reference
 
     offset = standard_offset(shipped.timezone).total_seconds() / 3600.0
     weather = weather_for_reference(shipped.model_weather, ref["time_local_standard"], offset)

@@ -8,8 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wrbus_opt.energy import validate
-from wrbus_opt.energy.sciml import SciMLConfig, load_sciml
+from wrbus_opt.energy import validate, validate_checks, validate_reference
+from wrbus_opt.energy.sciml import load_sciml
+from wrbus_opt.energy.sciml_net import SciMLConfig
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import make_parameters
 
@@ -35,7 +36,7 @@ def synthetic_reference(n_days: int = 30, seed: int = 4) -> pd.DataFrame:
 def test_error_metrics_by_hand():
     y = np.array([1.0, 2.0, 0.05, 4.0])
     pred = np.array([2.0, 2.0, 0.0, 2.0])
-    m = validate.error_metrics(pred, y, mape_floor_kwh=0.1)
+    m = validate_checks.error_metrics(pred, y, mape_floor_kwh=0.1)
     assert m["rmse_kwh"] == pytest.approx(np.sqrt((1 + 0 + 0.0025 + 4) / 4))
     assert m["mae_kwh"] == pytest.approx((1 + 0 + 0.05 + 2) / 4)
     assert m["mape_pct"] == pytest.approx(100 * (1 / 1 + 0 / 2 + 2 / 4) / 3)  # 0.05 below floor
@@ -46,13 +47,13 @@ def test_error_metrics_by_hand():
 def test_bootstrap_replicates_are_paired_and_bounded():
     rng = np.random.default_rng(0)
     sq = np.vstack([rng.uniform(0, 1, 50), np.full(50, 4.0)])
-    boots = validate.bootstrap_rmse(sq, rng, 200)
+    boots = validate_checks.bootstrap_rmse(sq, rng, 200)
     assert boots.shape == (2, 200)
     np.testing.assert_allclose(boots[1], 2.0)  # constant error: every replicate = 2
     assert np.all(boots[0] <= np.sqrt(sq[0].max()) + 1e-12)
     assert np.all(boots[0] >= np.sqrt(sq[0].min()) - 1e-12)
     days = np.repeat(np.arange(10), 5)
-    boots_day = validate.bootstrap_rmse(sq, rng, 200, groups=days)
+    boots_day = validate_checks.bootstrap_rmse(sq, rng, 200, groups=days)
     np.testing.assert_allclose(boots_day[1], 2.0)
     day_rmse = np.sqrt(sq[0].reshape(10, 5).mean(axis=1))
     assert np.all(boots_day[0] <= day_rmse.max() + 1e-12)
@@ -61,12 +62,12 @@ def test_bootstrap_replicates_are_paired_and_bounded():
 def test_protocol_splits_keep_cold_tail_out_of_training():
     t = pd.date_range("2019-01-01", periods=240, freq="h").to_numpy()
     temp = np.linspace(-20, 10, 240)
-    sp = validate.protocol_splits(temp, t)
+    sp = validate_checks.protocol_splits(temp, t)
     assert not (sp.train & sp.cold).any()
     assert np.all(temp[sp.train] >= -2) and np.all(temp[sp.cold] <= -12)
     assert not (sp.fit & sp.val).any() and np.array_equal(sp.fit | sp.val, sp.train)
     val_days = np.unique(t[sp.val].astype("datetime64[D]"))
-    assert np.all(val_days.astype(np.int64) % validate.VAL_EVERY_NTH_DAY == 0)
+    assert np.all(val_days.astype(np.int64) % validate_checks.VAL_EVERY_NTH_DAY == 0)
 
 
 def test_validate_energy_end_to_end_on_synthetic_reference(tmp_path):
@@ -120,8 +121,8 @@ def test_validate_energy_end_to_end_on_synthetic_reference(tmp_path):
         assert stab["mono_violation_frac_1k"] == 0.0
         assert stab["mono_violation_frac_sweep"] == 0.0
     mono = summary["sciml"]["monotonicity"]
-    assert mono["worst_member_drop_kwh"] <= validate.MONO_TOL_KWH
-    assert mono["sweep_min_temp_c"] == validate.MONO_SWEEP_MIN_TEMP_C
+    assert mono["worst_member_drop_kwh"] <= validate_checks.MONO_TOL_KWH
+    assert mono["sweep_min_temp_c"] == validate_checks.MONO_SWEEP_MIN_TEMP_C
     # the cached ensemble reproduces the reported cold-tail predictions
     ens = load_sciml(tmp_path / "sciml_model")
     tc = cold_csv["outdoor_temp_c"].to_numpy()
@@ -138,7 +139,7 @@ def test_monotonicity_check_finds_a_hand_built_fall():
         return np.vstack([d, np.where(t > -30.0, d, 0.5 * d)])
 
     temp = np.array([10.0, -29.5, -35.0, 25.0, -45.0])
-    chk = validate.monotonicity_check(member_mean, temp, min_temp_c=-40.0, step_k=1.0)
+    chk = validate_checks.monotonicity_check(member_mean, temp, min_temp_c=-40.0, step_k=1.0)
     # 1 K colder crosses -30 only from (-30, -29]
     assert chk.falls_1k.tolist() == [False, True, False, False, False]
     # the sweep to -40 crosses -30 from every hour warmer than -30
@@ -146,14 +147,14 @@ def test_monotonicity_check_finds_a_hand_built_fall():
     # drop over the crossing step from t_a in (-30, -29]: (19 - t_a) - 0.5 (20 - t_a)
     # = 9 - 0.5 t_a; largest at t_a = -29.5 (hour -29.5): 23.75
     assert chk.worst_drop_kwh == pytest.approx(23.75)
-    monotone = validate.monotonicity_check(lambda t: (19.0 - t)[None, :], temp)
+    monotone = validate_checks.monotonicity_check(lambda t: (19.0 - t)[None, :], temp)
     assert not monotone.falls_sweep.any() and monotone.worst_drop_kwh == 0.0
 
 
 def test_reference_backbone_and_casadi_fit_integrate(tmp_path):
     ref = synthetic_reference(n_days=20)
     params = make_parameters()
-    bb = validate.ReferenceBackbone(params, service_hours=(5, 24))
+    bb = validate_reference.ReferenceBackbone(params, service_hours=(5, 24))
     stops, occ = bb.schedule(ref["time_local_standard"].to_numpy())
     hour = ref["time_local_standard"].dt.hour.to_numpy()
     assert np.array_equal(occ > 0, hour >= 5) and np.array_equal(stops > 0, hour >= 5)
@@ -161,7 +162,7 @@ def test_reference_backbone_and_casadi_fit_integrate(tmp_path):
     temp = ref["outdoor_temp_c"].to_numpy()
     t = ref["time_local_standard"].to_numpy()
     y = bb(temp, t)
-    fitter = validate.casadi_fitter(bb, temp, t, y)
+    fitter = validate_reference.casadi_fitter(bb, temp, t, y)
     pred, info = fitter(temp >= -2)
     np.testing.assert_allclose(pred, y, atol=1e-3)
     assert info["status"] == "Solve_Succeeded"
@@ -182,8 +183,8 @@ def test_weather_for_reference_averages_hour_ends():
     weather = pd.DataFrame({"time_utc": utc, "rh_pct": [50.0, 60.0, 70.0, 80.0],
                             "wind_ms": [1.0, 3.0, 5.0, 7.0]})  # fmt: skip
     starts = pd.date_range("2019-01-01 00:00", periods=3, freq="h")  # LST = UTC - 5 h
-    out = validate.weather_for_reference(weather, starts, -5.0)
+    out = validate_reference.weather_for_reference(weather, starts, -5.0)
     np.testing.assert_allclose(out["rh_pct"], [55.0, 65.0, 75.0])
     np.testing.assert_allclose(out["wind_ms"], [2.0, 4.0, 6.0])
     with pytest.raises(InputError, match="no RH/wind"):
-        validate.weather_for_reference(weather, starts + pd.Timedelta(hours=10), -5.0)
+        validate_reference.weather_for_reference(weather, starts + pd.Timedelta(hours=10), -5.0)

@@ -180,8 +180,9 @@ def train_sciml(inst: Any, reference_dir: str | Path, out: str | Path,
     from wrbus_opt.data.weather import standard_offset
     from wrbus_opt.energy.energyplus import load_energyplus_reference
     from wrbus_opt.energy.registry import service_hours_of
-    from wrbus_opt.energy.sciml import SciMLConfig
-    from wrbus_opt.energy.validate import JSON_NAME, validate_energy, weather_for_reference
+    from wrbus_opt.energy.sciml_net import SciMLConfig
+    from wrbus_opt.energy.validate import JSON_NAME, validate_energy
+    from wrbus_opt.energy.validate_reference import weather_for_reference
 
     if max_epochs is not None and max_epochs < 1:
         raise InputError("--max-epochs", None, f"expected a positive integer, got {max_epochs}")

@@ -65,7 +65,8 @@ def load_reference(inst: Any, cache: Any = None):
 
 def calibrated_gain(inst: Any, cache: Any = None) -> float:
     """gamma* of eq. ``calibration`` on the reference's training support (T >= -2 degC)."""
-    from wrbus_opt.energy.validate import ReferenceBackbone, protocol_splits
+    from wrbus_opt.energy.validate_checks import protocol_splits
+    from wrbus_opt.energy.validate_reference import ReferenceBackbone
 
     ref = load_reference(inst, cache)
     time_local = ref["time_local_standard"].to_numpy(dtype="datetime64[s]")

@@ -9,8 +9,13 @@ selection. Metrics are reported for all 8,760 hours (``all_year``) and for the c
 seeded paired bootstrap 95 % interval of RMSE (hours resampled i.i.d., as in the paper; a
 day-cluster interval is also in the JSON), and for the Sci-ML ensemble the seed stability of
 its five members, the empirical coverage of its 90 % prediction interval and a label-free
-monotonicity check (:func:`monotonicity_check`: does some member's mean fall when an hour is
-made 1 K colder, or anywhere while it is cooled step by step to -40 degC?).
+monotonicity check (:func:`~wrbus_opt.energy.validate_checks.monotonicity_check`: does some
+member's mean fall when an hour is made 1 K colder, or anywhere while it is cooled step by step
+to -40 degC?).
+
+The protocol's splits, metrics and the monotonicity check are in
+:mod:`wrbus_opt.energy.validate_checks`; the reference backbone, the reference arrays and the
+reference weather in :mod:`wrbus_opt.energy.validate_reference`.
 
 Outputs (written atomically): ``energy_validation.csv``, ``energy_validation.json``,
 ``energy_validation_cold_tail.csv`` (cold-tail predictions) and
@@ -39,14 +44,30 @@ from wrbus_opt.energy.baselines import (
     physics_baselines,
 )
 from wrbus_opt.energy.features import hourly_features
-from wrbus_opt.energy.sciml import SciMLConfig, fit_sciml, select_hyperparameters
+from wrbus_opt.energy.sciml_fit import fit_sciml, select_hyperparameters
+from wrbus_opt.energy.sciml_net import SciMLConfig
+from wrbus_opt.energy.validate_checks import (
+    COLD_TAIL_MAX_TEMP_C,
+    MAPE_FLOOR_KWH,
+    MONO_SWEEP_MIN_TEMP_C,
+    MONO_SWEEP_STEP_K,
+    TRAIN_MIN_TEMP_C,
+    VAL_EVERY_NTH_DAY,
+    bootstrap_rmse,
+    error_metrics,
+    monotonicity_check,
+    perturbed_temp_c,
+    protocol_splits,
+)
+from wrbus_opt.energy.validate_reference import (
+    Backbone,
+    ReferenceBackbone,
+    casadi_fitter,
+    reference_arrays,
+)
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import json_ready, write_with
 
-TRAIN_MIN_TEMP_C = -2.0
-COLD_TAIL_MAX_TEMP_C = -12.0
-MAPE_FLOOR_KWH = 0.1
-VAL_EVERY_NTH_DAY = 5
 N_BOOT = 1000
 MODELS = (
     "physics_uncalibrated",
@@ -73,15 +94,6 @@ DEFAULT_GRID: dict[str, tuple[Any, ...]] = {
     "residual_cap": (0.5, 0.75, 0.9),
     "n_layers": (1, 2),
 }
-#: Monotonicity sweep: every hour is cooled in ``MONO_SWEEP_STEP_K`` steps down to this
-#: temperature (the physically relevant range of the cold tail).
-MONO_SWEEP_MIN_TEMP_C = -40.0
-MONO_SWEEP_STEP_K = 1.0
-#: A member "falls" when its mean drops by more than this (float32 round-off) [kWh].
-MONO_TOL_KWH = 1e-6
-
-#: ``backbone(temp_c (N,), time_local (N,) datetime64) -> f (N,) [kWh]``.
-Backbone = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -109,244 +121,6 @@ def grid_points(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
     """Cartesian product of a grid given as ``{name: values}``."""
     keys = list(grid)
     return [dict(zip(keys, vals, strict=True)) for vals in product(*(grid[k] for k in keys))]
-
-
-@dataclass(frozen=True)
-class ReferenceBackbone:
-    """The lumped backbone ``f_theta`` of the stationary reference cabin
-    (:func:`wrbus_opt.energy.model.physics_cabin_hourly_kwh`), callable as
-    ``backbone(temp_c, time_local) -> kWh``.
-
-    Attributes
-    ----------
-    params : Parameters
-    service_hours : (start, end) or None [h, local]
-        None: every hour in service (the model's defaults: ``params.occupants`` aboard and
-        ``reference_stops_per_hour`` door cycles). Otherwise hours ``start <= hour < end`` are
-        in service and the others are lay-up hours (no occupants, no door cycles), as in the
-        EnergyPlus schedule.
-    """
-
-    params: Any
-    service_hours: tuple[int, int] | None = None
-
-    def schedule(self, time_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Door cycles per hour [1/h] and occupants [-] of each hour."""
-        t = np.asarray(time_local, dtype="datetime64[h]")
-        if self.service_hours is None:
-            on = np.ones(t.shape, bool)
-        else:
-            hour = (t - t.astype("datetime64[D]")).astype(int)
-            on = (hour >= self.service_hours[0]) & (hour < self.service_hours[1])
-        stops = np.where(on, float(self.params.reference_stops_per_hour), 0.0)
-        return stops, np.where(on, float(self.params.occupants), 0.0)
-
-    def __call__(
-        self, temp_c: np.ndarray, time_local: np.ndarray, params: Any = None
-    ) -> np.ndarray:
-        from wrbus_opt.energy.model import physics_cabin_hourly_kwh
-
-        stops, occ = self.schedule(time_local)
-        return physics_cabin_hourly_kwh(
-            temp_c, params or self.params, stops_per_hour=stops, occupants=occ
-        )
-
-
-def casadi_fitter(
-    backbone: ReferenceBackbone, temp_c: np.ndarray, time_local: np.ndarray, y_kwh: np.ndarray
-) -> PhysicsFitter:
-    """``physics_fitted``: CasADi least-squares fit of ``UA`` and base ACH
-    (:func:`wrbus_opt.energy.fit.fit_cabin`) on the training rows, then the backbone with the
-    fitted parameters on every row."""
-    from wrbus_opt.energy.fit import fit_cabin
-
-    def fitter(train_mask: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        stops, occ = backbone.schedule(time_local)
-        m = np.asarray(train_mask, bool)
-        fitted = fit_cabin(temp_c[m], y_kwh[m], backbone.params, stops[m], occ[m])
-        if not fitted.success:
-            raise InputError("physics_fitted", "IPOPT", f"cabin fit failed: {fitted.status}")
-        pred = backbone(temp_c, time_local, fitted.apply(backbone.params))
-        info = {
-            "values": dict(fitted.values),
-            "objective_kwh2": fitted.objective,
-            "status": fitted.status,
-            "iterations": fitted.iterations,
-        }
-        return pred, info
-
-    return fitter
-
-
-def perturbed_temp_c(temp_c: np.ndarray, setpoint_c: float, eps_k: float) -> np.ndarray:
-    """Temperature whose heating degree is ``(T_set - T)_+ + eps``: ``min(T, T_set) - eps``."""
-    return np.minimum(np.asarray(temp_c, float), setpoint_c) - eps_k
-
-
-@dataclass(frozen=True)
-class MonotonicityCheck:
-    """Does some member's mean fall when an hour is made colder?
-
-    Attributes
-    ----------
-    falls_1k : numpy.ndarray
-        (N,) bool: some member's mean at ``T - 1 K`` is below its mean at ``T``.
-    falls_sweep : numpy.ndarray
-        (N,) bool: some member's mean falls between two consecutive temperatures of the
-        sweep ``T, T - step, T - 2 step, ...`` down to ``min_temp_c``.
-    worst_drop_kwh : float [kWh]
-        Largest fall of one member over one step of the sweep (0 if none).
-    min_temp_c, step_k : float [degC], [K]
-        The sweep.
-    """
-
-    falls_1k: np.ndarray
-    falls_sweep: np.ndarray
-    worst_drop_kwh: float
-    min_temp_c: float
-    step_k: float
-
-
-def monotonicity_check(
-    member_mean: Callable[[np.ndarray], np.ndarray],
-    temp_c: np.ndarray,
-    min_temp_c: float = MONO_SWEEP_MIN_TEMP_C,
-    step_k: float = MONO_SWEEP_STEP_K,
-    tol_kwh: float = MONO_TOL_KWH,
-) -> MonotonicityCheck:
-    """Cool every hour step by step and record where a member's mean falls.
-
-    Parameters
-    ----------
-    member_mean : callable
-        ``member_mean(temp_c (N,)) -> (M, N)`` member means [kWh] with every other covariate
-        of the N hours held fixed (the backbone recomputed at the given temperature).
-    temp_c : numpy.ndarray (N,) [degC]
-        The hours' own temperatures.
-    min_temp_c : float [degC]
-        Lower end of the sweep (hours already colder start and stay at their own ``T``).
-    step_k : float [K]
-        Sweep step; the first step is also the 1 K check when ``step_k = 1``.
-    tol_kwh : float [kWh]
-        Falls smaller than this are round-off.
-
-    Notes
-    -----
-    The property checked is the one eq. ``loss`` encodes (a larger heating degree must not
-    reduce heating energy), here off the training inputs: no labels are used.
-    """
-    temp = np.asarray(temp_c, float)
-    if step_k <= 0:
-        raise InputError("monotonicity_check", "step_k", "expected a positive step")
-    prev = np.asarray(member_mean(temp), float)
-    falls_1k = (np.asarray(member_mean(temp - 1.0), float) < prev - tol_kwh).any(axis=0)
-    floor = np.minimum(temp, min_temp_c)
-    falls = np.zeros(temp.shape, bool)
-    worst = 0.0
-    n_steps = int(np.ceil(max(float(temp.max()) - min_temp_c, 0.0) / step_k))
-    for k in range(1, n_steps + 1):
-        cur = np.asarray(member_mean(np.maximum(temp - k * step_k, floor)), float)
-        drop = prev - cur
-        falls |= (drop > tol_kwh).any(axis=0)
-        worst = max(worst, float(drop.max()))
-        prev = cur
-    return MonotonicityCheck(np.asarray(falls_1k), falls, worst, float(min_temp_c), float(step_k))
-
-
-@dataclass(frozen=True)
-class Splits:
-    """Boolean row masks of the protocol."""
-
-    train: np.ndarray  # T >= -2 degC
-    fit: np.ndarray  # train minus the validation days
-    val: np.ndarray  # every VAL_EVERY_NTH_DAY-th calendar day inside train
-    cold: np.ndarray  # T <= -12 degC
-    day: np.ndarray  # calendar day index of each row (for the cluster bootstrap)
-
-
-def protocol_splits(temp_c: np.ndarray, time_local: np.ndarray) -> Splits:
-    """Training support, its day-blocked validation split and the cold tail."""
-    temp = np.asarray(temp_c, float)
-    days = np.asarray(time_local, dtype="datetime64[D]").astype(np.int64)
-    train = temp >= TRAIN_MIN_TEMP_C
-    val = train & (days % VAL_EVERY_NTH_DAY == 0)
-    return Splits(train, train & ~val, val, temp <= COLD_TAIL_MAX_TEMP_C, days)
-
-
-def error_metrics(pred: np.ndarray, y: np.ndarray, mape_floor_kwh: float) -> dict[str, float]:
-    """RMSE, MAE, bias [kWh] and MAPE [%] (over ``y > mape_floor_kwh``) of one prediction."""
-    err = np.asarray(pred, float) - np.asarray(y, float)
-    big = y > mape_floor_kwh
-    mape = float(np.mean(np.abs(err[big]) / y[big]) * 100.0) if big.any() else float("nan")
-    return {
-        "rmse_kwh": float(np.sqrt(np.mean(err**2))),
-        "mae_kwh": float(np.mean(np.abs(err))),
-        "mape_pct": mape,
-        "bias_kwh": float(np.mean(err)),
-        "n": int(err.size),
-        "n_mape": int(big.sum()),
-    }
-
-
-def bootstrap_rmse(
-    sq_err: np.ndarray, rng: np.random.Generator, n_boot: int, groups: np.ndarray | None = None
-) -> np.ndarray:
-    """Bootstrap RMSE replicates of (K, n) squared errors, paired across the K models.
-
-    ``groups`` None: hours resampled i.i.d.; else whole groups (days) resampled.
-
-    Returns
-    -------
-    numpy.ndarray (K, n_boot)
-    """
-    sq = np.atleast_2d(np.asarray(sq_err, float))
-    n = sq.shape[1]
-    if groups is None:
-        idx = rng.integers(0, n, size=(n_boot, n))
-        return np.sqrt(np.stack([row[idx].mean(axis=1) for row in sq]))
-    labels, inv = np.unique(groups, return_inverse=True)
-    d = labels.size
-    sums = np.zeros((sq.shape[0], d))
-    for k in range(sq.shape[0]):
-        sums[k] = np.bincount(inv, weights=sq[k], minlength=d)
-    counts = np.bincount(inv, minlength=d).astype(float)
-    w = rng.multinomial(d, np.full(d, 1.0 / d), size=n_boot).astype(float)
-    return np.sqrt((w @ sums.T).T / (w @ counts))
-
-
-def _column(frame: pd.DataFrame, name: str, source: str) -> np.ndarray:
-    if name not in frame.columns:
-        raise InputError(source, f"column '{name}'", "missing")
-    values = pd.to_numeric(frame[name], errors="coerce").to_numpy(dtype=float)
-    bad = ~np.isfinite(values)
-    if bad.any():
-        raise InputError(
-            source, f"row {int(np.flatnonzero(bad)[0])}, column '{name}'", "not finite"
-        )
-    return values
-
-
-def _reference_arrays(
-    reference: pd.DataFrame, weather: pd.DataFrame | None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    src = "EnergyPlus reference"
-    if "time_local_standard" not in reference.columns:
-        raise InputError(src, "column 'time_local_standard'", "missing")
-    time_local = pd.to_datetime(reference["time_local_standard"]).to_numpy(dtype="datetime64[s]")
-    temp = _column(reference, "outdoor_temp_c", src)
-    y = _column(reference, "heating_kwh", src)
-    if (y < 0).any():
-        raise InputError(src, f"row {int(np.flatnonzero(y < 0)[0])}", "heating_kwh < 0")
-    rh = wind = None
-    if {"rh_pct", "wind_ms"} <= set(reference.columns):
-        rh, wind = _column(reference, "rh_pct", src), _column(reference, "wind_ms", src)
-    elif weather is not None:
-        w = weather.assign(time_local_standard=pd.to_datetime(weather["time_local_standard"]))
-        keys = pd.DataFrame({"time_local_standard": pd.to_datetime(time_local)})
-        merged = keys.merge(w, on="time_local_standard", how="left", validate="one_to_one")
-        rh = _column(merged, "rh_pct", "weather (joined on time_local_standard)")
-        wind = _column(merged, "wind_ms", "weather (joined on time_local_standard)")
-    return time_local, temp, y, rh, wind
 
 
 def _versions() -> dict[str, str]:
@@ -430,7 +204,7 @@ def validate_energy(
     t_all = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    time_local, temp, y, rh, wind = _reference_arrays(reference, weather)
+    time_local, temp, y, rh, wind = reference_arrays(reference, weather)
     setpoint = float(params.cabin_setpoint_c)
     cfg = dataclasses.replace(config or SciMLConfig(), seed=int(seed))
     f_of = backbone or ReferenceBackbone(params, service_hours)
@@ -597,49 +371,3 @@ def validate_energy(
     text = json.dumps(json_ready(summary), indent=2, sort_keys=False)
     json_path = write_with(out / JSON_NAME, lambda p: Path(p).write_text(text, encoding="utf-8"))
     return ValidationResult(table, summary, csv_path, json_path, fig_path, cold_path)
-
-
-def weather_for_reference(
-    weather: pd.DataFrame, time_local_standard: Any, utc_offset_h: float
-) -> pd.DataFrame:
-    """RH and wind of each reference hour from an hourly UTC record.
-
-    Parameters
-    ----------
-    weather : pandas.DataFrame
-        ``time_utc`` (tz-aware UTC), ``rh_pct`` [%], ``wind_ms`` [m/s] (instance weather).
-    time_local_standard : array_like of datetime
-        Hour starts of the reference in local standard time.
-    utc_offset_h : float [h]
-        Offset of local standard time from UTC (-5 for Toronto).
-
-    Returns
-    -------
-    pandas.DataFrame
-        ``time_local_standard``, ``rh_pct``, ``wind_ms``: the mean of the observations at the
-        hour's start and end (EnergyPlus interpolates linearly between the instantaneous EPW
-        values, so this is the hour's mean).
-
-    Raises
-    ------
-    InputError
-        If an hour has no observation at either end (the EPW filled such hours from its
-        template; this record cannot reproduce them).
-    """
-    w = weather.loc[:, ["time_utc", "rh_pct", "wind_ms"]].copy()
-    w["t"] = pd.to_datetime(w["time_utc"], utc=True).dt.tz_localize(None) + pd.Timedelta(
-        hours=utc_offset_h
-    )
-    w = w.drop_duplicates("t").set_index("t")[["rh_pct", "wind_ms"]]
-    start = pd.DatetimeIndex(pd.to_datetime(time_local_standard))
-    a = w.reindex(start).to_numpy(float)
-    b = w.reindex(start + pd.Timedelta(hours=1)).to_numpy(float)
-    both = np.where(np.isfinite(a) & np.isfinite(b), 0.5 * (a + b), np.where(np.isfinite(a), a, b))
-    bad = ~np.isfinite(both).all(axis=1)
-    if bad.any():
-        raise InputError(
-            "weather",
-            f"{int(bad.sum())} reference hours, first {start[int(np.flatnonzero(bad)[0])]}",
-            "no RH/wind observation at the hour's start or end",
-        )
-    return pd.DataFrame({"time_local_standard": start, "rh_pct": both[:, 0], "wind_ms": both[:, 1]})
