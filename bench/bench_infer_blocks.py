@@ -76,7 +76,7 @@ def peak_blocks(blocks: pd.DataFrame) -> int:
 
 def published_violations(tables, feed, rules) -> dict:
     """Consecutive published trips whose connection breaks the rules, by rule."""
-    from wrbus_opt.data.gtfs_blocks import stop_coordinates
+    from wrbus_opt.data.gtfs_block_trips import stop_coordinates
     from wrbus_opt.data.gtfs_infer import connection_slack_s, deadhead_km, trip_ends_from_table
 
     tt = tables.trips.sort_values(["block_id", "trip_seq"]).set_index("trip_id")
@@ -100,7 +100,7 @@ def published_violations(tables, feed, rules) -> dict:
 def measure_feed(name: str, zip_path: Path, networkx: bool) -> dict:
     from wrbus_opt.build import build_instance
     from wrbus_opt.data.gtfs import build_block_tables, read_feed
-    from wrbus_opt.data.gtfs_blocks import stop_coordinates
+    from wrbus_opt.data.gtfs_block_trips import stop_coordinates
     from wrbus_opt.data.gtfs_infer import (
         default_rules,
         feasible_connections,

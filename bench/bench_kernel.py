@@ -32,7 +32,8 @@ from _common import machine, write_results
 from wrbus_opt.energy.legs import Timetable
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.leg_draws import ScenarioDraws
-from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, simulate, simulate_loop
+from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, simulate
+from wrbus_opt.simulate.kernel_reference import simulate_loop
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import make_parameters
-from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, simulate, simulate_loop
+from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, simulate
+from wrbus_opt.simulate.kernel_reference import simulate_loop
 
 TOL = 1e-9
 
@@ -149,14 +150,16 @@ def test_kernel_matches_per_leg_reference(seed):
 
 def test_chunked_deficit_equals_unchunked(monkeypatch):
     import wrbus_opt.simulate.kernel as kernel
+    import wrbus_opt.simulate.kernel_deficit as kernel_deficit
+    import wrbus_opt.simulate.kernel_failures as kernel_failures
 
     rng = np.random.default_rng(9)
     tt, draws = random_case(rng, n_blocks=8, scale=20.0)
     charge = ChargePlan(rng.uniform(0, 40, len(tt.trip_block)))
     full = simulate(tt, draws, charge, PARAMS)
-    monkeypatch.setattr(kernel, "DEFICIT_CHUNK_ELEMENTS", 3)
+    monkeypatch.setattr(kernel_deficit, "DEFICIT_CHUNK_ELEMENTS", 3)
     monkeypatch.setattr(kernel, "CHUNK_BYTES", 8 * 7 * 4)  # a few legs per block chunk
-    monkeypatch.setattr(kernel, "KERNEL_TRIP_BLOCK", 2)  # trip sums widened two trips at a time
+    monkeypatch.setattr(kernel_failures, "KERNEL_TRIP_BLOCK", 2)  # trip sums widened two trips at a time
     small = simulate(tt, draws, charge, PARAMS)
     assert full.failed.any()
     np.testing.assert_allclose(small.deficit_km, full.deficit_km, atol=1e-12)

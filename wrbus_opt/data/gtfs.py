@@ -6,17 +6,15 @@ The work is split by concern:
 - :mod:`wrbus_opt.data.gtfs_integrity` -- orphan rows and dangling references, counted;
 - :mod:`wrbus_opt.data.gtfs_distance` -- stop distances along trips (three methods);
 - :mod:`wrbus_opt.data.terminals` -- group layover stops into terminals;
-- :mod:`wrbus_opt.data.gtfs_blocks` -- build the block tables of one service day.
+- :mod:`wrbus_opt.data.gtfs_blocks` -- build the block tables of one service day;
+- :mod:`wrbus_opt.data.gtfs_block_trips` -- trip rows and trip/block checks of the blocks;
+- :mod:`wrbus_opt.data.gtfs_block_legs` -- revenue legs, layovers and deadheads of the blocks.
 """
 
 from __future__ import annotations
 
-from wrbus_opt.data.gtfs_blocks import (
-    DEADHEAD_DETOUR_FACTOR,
-    DEADHEAD_SPEED_KMH,
-    BlockTables,
-    build_block_tables,
-)
+from wrbus_opt.data.gtfs_block_legs import DEADHEAD_DETOUR_FACTOR, DEADHEAD_SPEED_KMH
+from wrbus_opt.data.gtfs_blocks import BlockTables, build_block_tables
 from wrbus_opt.data.gtfs_distance import (
     METHODS,
     DistanceReport,

@@ -11,7 +11,7 @@ The kernel is pure NumPy on the arrays of a :class:`~wrbus_opt.energy.legs.Timet
 3. deficit kilometres (paper eq. deficit) by trip regime: a trip that ends at or above
    ``s_min`` contributes nothing, a trip that starts below it contributes its whole distance,
    and only the ``(trip, scenario)`` pairs that cross ``s_min`` are expanded to leg level
-   (sparse gather, within-trip float64 cumulative sums); see :func:`_deficit`.
+   (sparse gather, within-trip float64 cumulative sums); see :func:`~wrbus_opt.simulate.kernel_deficit.deficit`.
 
 Exactness of the failure test: no charging happens inside a trip and every leg energy is
 ``>= 0``, so within a trip the SoC is non-increasing and its minimum over the trip's legs is
@@ -21,8 +21,16 @@ energy is ``>= 0``), so testing trip ends only is exactly ``min_i s_i < s_min`` 
 Precision: the leg draws are float32 (memory); trip sums are accumulated in float64 (no
 float32 round-off growth over long trips; no float64 copy of the whole ``(L, S)`` input is
 made); the SoC recursion, the within-trip cumulative sums of the deficit and all outputs are
-float64. Results agree with the per-leg reference :func:`simulate_loop` (failure flags and
+float64. Results agree with the per-leg reference :func:`~wrbus_opt.simulate.kernel_reference.simulate_loop` (failure flags and
 first failing trip/leg exactly, SoC and deficit to ~1e-12) except at exact float ties.
+
+Module layout: this module holds the plan and result types, the chunking and :func:`simulate`
+(the SoC recursion); the trip sums and the compiled failure flags are in
+:mod:`wrbus_opt.simulate.kernel_failures`, the deficit pass in
+:mod:`wrbus_opt.simulate.kernel_deficit` and the per-leg reference in
+:mod:`wrbus_opt.simulate.kernel_reference`. :func:`failures`, :func:`trip_sums`,
+:data:`KERNEL_TRIP_BLOCK`, :data:`EPS_KWH` and :data:`DEFICIT_CHUNK_ELEMENTS` are re-exported
+here (the kernel's public API).
 """
 
 from __future__ import annotations
@@ -31,27 +39,30 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.simulate.kernel_deficit import DEFICIT_CHUNK_ELEMENTS, EPS_KWH, deficit
+from wrbus_opt.simulate.kernel_failures import KERNEL_TRIP_BLOCK, failures, trip_sums
+
+__all__ = [
+    "CHUNK_BYTES",
+    "DEFICIT_CHUNK_ELEMENTS",
+    "EPS_KWH",
+    "KERNEL_TRIP_BLOCK",
+    "ChargePlan",
+    "SimResult",
+    "charge_plan",
+    "contiguous_chunks",
+    "failures",
+    "fuel_by_block",
+    "masked_plan",
+    "simulate",
+    "trip_sums",
+]
+
 
 CHUNK_BYTES = 64 * 2**20
 """Target size of the float64 temporaries of one block chunk (``legs_in_chunk * S * 8``)."""
-
-DEFICIT_CHUNK_ELEMENTS = 1_000_000
-"""Leg-scenario pairs of trips crossing ``s_min`` expanded at once in the deficit pass."""
-
-KERNEL_TRIP_BLOCK = 64
-"""Trips whose float32 legs are widened to float64 together when summing trip energies
-(:func:`trip_sums`) [trips].
-
-A cache/memory bound only: each trip is summed sequentially over its own legs whatever the
-block, so the trip sums, failures, SoC and fuel do not depend on it
-(``tests/test_kernel.py::test_chunked_deficit_equals_unchunked``). Not the trip-level draws'
-stream group (:data:`wrbus_opt.scenarios.trip_draws.TRIP_STREAM_GROUP`)."""
-
-EPS_KWH = 1e-9
-"""epsilon_E of paper eq. deficit [kWh]."""
 
 
 @dataclass(frozen=True)
@@ -310,7 +321,7 @@ def simulate(tt: Any, draws: Any, charge: ChargePlan, params: Any) -> SimResult:
             first_trip[b0:b1] - k0, n_trips[b0:b1], trip_kwh, lay_kwh, chg[k0:k1],
             has_lay[k0:k1], cap, s_max, s_min, {k: v[b0:b1] for k, v in out.items()},
         )  # fmt: skip
-        _deficit(
+        deficit(
             tt, draws.leg_kwh, soc_start, soc_after, k0, cap, s_min, trip_km,
             out["deficit_km"], out["first_fail_trip"], out["first_fail_leg"],
         )  # fmt: skip
@@ -364,218 +375,3 @@ def _soc_recursion(
         last = n_trips[act] == p + 1
         out["soc_end"][act[last]] = soc[act[last]]
     return soc_start, soc_after
-
-
-@njit(cache=True, nogil=True)
-def _failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, cap, s_max, s_min,
-                    out):  # fmt: skip
-    n_s = trip_kwh.shape[1]
-    soc = np.empty(n_s)
-    for v in range(chg.shape[0]):
-        for b in range(first_trip.shape[0]):
-            soc[:] = s_max
-            out[v, b, :] = False
-            for p in range(n_trips[b]):
-                k = first_trip[b] + p
-                lay = has_lay[k]
-                for s in range(n_s):
-                    x = soc[s] - trip_kwh[k, s] / cap
-                    if x < s_min:
-                        out[v, b, s] = True
-                    if lay:
-                        x = x - lay_kwh[k, s] / cap
-                        x = x + chg[v, k] / cap
-                        if x > s_max:
-                            x = s_max
-                    soc[s] = x
-
-
-def failures(
-    tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray, params: Any
-) -> np.ndarray:
-    """The kernel's failure flags from per-trip energies only: ``(V, B, S)`` bool.
-
-    Parameters
-    ----------
-    tt : Timetable
-        ``block_first_trip``, ``block_n_trips``, ``lay_after_trip`` are read.
-    trip_kwh, lay_kwh : numpy.ndarray (K, S) [kWh]
-        Trip energies (sums of their legs) and layover energies.
-    charge_kwh : numpy.ndarray (V, K) [kWh]
-        Charging variants (each a :class:`ChargePlan`'s ``charge_kwh``).
-    params : Parameters
-
-    Notes
-    -----
-    The SoC recursion of :func:`simulate` (paper eqs. soc, fail_prob) with the same float64
-    operations in the same order (``s - E/C``; layover ``min(s_max, s - E_lay/C + E_chg/C)``),
-    compiled and without the SoC, deficit and first-failure outputs: the flags equal
-    ``simulate(...).failed`` bit for bit (``tests/test_kernel.py``).
-    """
-    trip = np.ascontiguousarray(trip_kwh, dtype=np.float64)
-    lay = np.ascontiguousarray(lay_kwh, dtype=np.float64)
-    chg = np.ascontiguousarray(np.atleast_2d(charge_kwh), dtype=np.float64)
-    n_k = len(tt.lay_after_trip)
-    if trip.shape[0] != n_k or lay.shape != trip.shape or chg.shape[1] != n_k:
-        raise InputError("failures", "trip_kwh/lay_kwh/charge_kwh",
-                         f"expected (K, S), (K, S), (V, K) with K = {n_k}")  # fmt: skip
-    out = np.empty((chg.shape[0], len(tt.block_first_trip), trip.shape[1]), dtype=bool)
-    _failure_kernel(
-        np.asarray(tt.block_first_trip, np.int64), np.asarray(tt.block_n_trips, np.int64),
-        trip, lay, chg, np.asarray(tt.lay_after_trip, bool), float(params.battery_usable_kwh),
-        float(params.soc_max), float(params.soc_min), out,
-    )  # fmt: skip
-    return out
-
-
-def trip_sums(
-    leg_kwh: np.ndarray, first_leg: np.ndarray, last_leg: np.ndarray, k0: int, k1: int
-) -> np.ndarray:
-    """Per-trip energy ``(k1 - k0, S)`` float64: sequential float64 sums of the float32 legs.
-
-    Groups of :data:`KERNEL_TRIP_BLOCK` trips are widened to float64 and reduced (cache-resident;
-    the same numbers as ``numpy.add.reduceat(..., dtype=float64)`` on the whole chunk).
-    """
-    out = np.empty((k1 - k0, leg_kwh.shape[1]))
-    for a in range(k0, k1, KERNEL_TRIP_BLOCK):
-        b = min(k1, a + KERNEL_TRIP_BLOCK)
-        l0, l1 = int(first_leg[a]), int(last_leg[b - 1]) + 1
-        wide = leg_kwh[l0:l1].astype(np.float64)
-        out[a - k0 : b - k0] = np.add.reduceat(wide, first_leg[a:b] - l0, axis=0)
-    return out
-
-
-def _deficit(
-    tt: Any,
-    leg_kwh: np.ndarray,
-    soc_start: np.ndarray,
-    soc_after: np.ndarray,
-    k0: int,
-    cap: float,
-    s_min: float,
-    trip_km: np.ndarray,
-    deficit_km: np.ndarray,
-    first_fail_trip: np.ndarray,
-    first_fail_leg: np.ndarray,
-) -> None:
-    """Add eq. deficit (and the first failing leg) for the trips of one block chunk.
-
-    Three exact cases per (trip ``k``, scenario) with start SoC ``s_k`` and end SoC ``e_k``
-    (the SoC is non-increasing inside a trip, so ``s_i`` of every leg lies in ``[e_k, s_k]``):
-
-    - ``e_k >= s_min``: every leg ends at or above ``s_min``, ``E_i <= C (s_i - s_min)``, the
-      fraction is ``<= 0``: no deficit;
-    - ``s_k < s_min``: every leg starts below, ``E_i - C (s_i - s_min) > E_i`` (and ``> 0``
-      for ``E_i = 0``), the fraction clips at 1: the deficit is the trip's distance, and the
-      first leg is the first one ending below ``s_min``;
-    - otherwise the trip crosses ``s_min``: leg level, with the inclusive within-trip sum
-      ``c_i`` (float64, sequential), fraction ``clip((c_i - C (s_k - s_min)) / max(E_i, eps),
-      0, 1)`` -- algebraically the literal ``(E_i - C (s_i - s_min)) / max(E_i, eps)``.
-      Crossing pairs are expanded sparsely, about :data:`DEFICIT_CHUNK_ELEMENTS` legs at once.
-    """
-    kc, n_scen = soc_start.shape
-    first_leg = np.asarray(tt.trip_first_leg, dtype=np.int64)
-    last_leg = np.asarray(tt.trip_last_leg, dtype=np.int64)
-    trip_block = np.asarray(tt.trip_block, dtype=np.int64)[k0 : k0 + kc]
-    start_below = soc_start < s_min
-    if start_below.any():
-        blocks, b_start = np.unique(trip_block, return_index=True)  # trips sorted by block
-        full = np.where(start_below, trip_km[k0 : k0 + kc, None], 0.0)
-        deficit_km[blocks] += np.add.reduceat(full, b_start, axis=0)
-    kk, ss = np.nonzero(~start_below & (soc_after < s_min))
-    cross_leg = np.full((kc, n_scen), -1, dtype=np.int64)
-    if kk.size:
-        dist = np.append(np.asarray(tt.leg_distance_km, dtype=np.float64), 0.0)  # [-1]: pad
-        n_leg = last_leg[kk + k0] - first_leg[kk + k0] + 1
-        order = np.argsort(n_leg, kind="stable")  # similar lengths together, trip-major within
-        kk, ss, n_leg = kk[order], ss[order], n_leg[order]
-        a = 0
-        while a < len(kk):  # chunk [a, z): (z - a) pairs padded to the longest, n_leg[z - 1]
-            width = n_leg[a : a + DEFICIT_CHUNK_ELEMENTS]
-            fits = np.arange(1, len(width) + 1) * width <= DEFICIT_CHUNK_ELEMENTS
-            z = a + max(1, int(np.count_nonzero(fits)))
-            k, s, n = kk[a:z] + k0, ss[a:z], n_leg[a:z]
-            a = z
-            # (position in trip, pair) layout: a position's gather reads neighbouring scenarios
-            # of the same leg row (pairs are in trip-major order), the cumsum runs down axis 0
-            pos = np.arange(int(n.max()))[:, None]
-            valid = pos < n[None, :]
-            legs = first_leg[k][None, :] + np.where(valid, pos, 0)
-            e = leg_kwh[legs, s[None, :]].astype(np.float64)  # exact widening
-            e[~valid] = 0.0
-            c = np.cumsum(e, axis=0)
-            s0 = soc_start[k - k0, s]
-            frac = (c - cap * (s0 - s_min)) / np.maximum(e, EPS_KWH)
-            np.clip(frac, 0.0, 1.0, out=frac)
-            frac *= dist[np.where(valid, legs, -1)]
-            np.add.at(deficit_km, (trip_block[k - k0], s), frac.sum(axis=0))
-            below = valid & (s0 - c / cap < s_min)
-            hit = below.any(axis=0)
-            j = np.argmax(below, axis=0)
-            cross_leg[k[hit] - k0, s[hit]] = legs[j[hit], np.flatnonzero(hit)]
-    # first failing leg of each block-scenario whose first failing trip lies in this chunk
-    bft = np.asarray(tt.block_first_trip, dtype=np.int64)
-    chunk_blocks = np.unique(trip_block)
-    sub = first_fail_trip[chunk_blocks]
-    bb, sc = np.nonzero(sub >= 0)
-    if bb.size:
-        k = bft[chunk_blocks[bb]] + sub[bb, sc] - k0
-        first_fail_leg[chunk_blocks[bb], sc] = np.where(
-            start_below[k, sc], first_leg[k + k0], cross_leg[k, sc]
-        )
-
-
-def simulate_loop(
-    tt: Any,
-    leg_kwh: np.ndarray,
-    lay_kwh: np.ndarray,
-    charge: ChargePlan,
-    params: Any,
-    blocks: range | None = None,
-    scenarios: range | None = None,
-) -> dict[str, np.ndarray]:
-    """Plain per-leg Python reference of :func:`simulate` (slow; for tests and the benchmark).
-
-    Walks every leg of every block for every scenario, applying eqs. soc, fail_prob and
-    deficit literally at leg level (no trip-end shortcut). Returns ``failed``,
-    ``first_fail_trip``, ``first_fail_leg``, ``deficit_km``, ``min_soc``, ``soc_end``
-    ``(len(blocks), len(scenarios))`` arrays.
-    """
-    blocks = range(len(tt.block_ids)) if blocks is None else blocks
-    scenarios = range(leg_kwh.shape[1]) if scenarios is None else scenarios
-    cap = float(params.battery_usable_kwh)
-    s_max, s_min = float(params.soc_max), float(params.soc_min)
-    shape = (len(blocks), len(scenarios))
-    res = {
-        "failed": np.zeros(shape, dtype=bool),
-        "first_fail_trip": np.full(shape, -1, dtype=np.int64),
-        "first_fail_leg": np.full(shape, -1, dtype=np.int64),
-        "deficit_km": np.zeros(shape),
-        "min_soc": np.zeros(shape),
-        "soc_end": np.zeros(shape),
-    }
-    chg = [float(x) for x in charge.charge_kwh]
-    dist = [float(x) for x in tt.leg_distance_km]
-    for bi, b in enumerate(blocks):
-        k_first, n_k = int(tt.block_first_trip[b]), int(tt.block_n_trips[b])
-        for si, s_col in enumerate(scenarios):
-            soc, low, deficit, ff_trip, ff_leg = s_max, s_max, 0.0, -1, -1
-            for p in range(n_k):
-                k = k_first + p
-                for i in range(int(tt.trip_first_leg[k]), int(tt.trip_last_leg[k]) + 1):
-                    e = float(leg_kwh[i, s_col])
-                    frac = (e - cap * (soc - s_min)) / max(e, EPS_KWH)
-                    deficit += dist[i] * min(1.0, max(0.0, frac))
-                    soc -= e / cap
-                    low = min(low, soc)
-                    if soc < s_min and ff_trip < 0:
-                        ff_trip, ff_leg = p, i
-                if tt.lay_after_trip[k]:
-                    soc = min(s_max, soc - float(lay_kwh[k, s_col]) / cap + chg[k] / cap)
-            res["failed"][bi, si] = ff_trip >= 0
-            res["first_fail_trip"][bi, si] = ff_trip
-            res["first_fail_leg"][bi, si] = ff_leg
-            res["deficit_km"][bi, si] = deficit
-            res["min_soc"][bi, si] = low
-            res["soc_end"][bi, si] = soc
-    return res

@@ -1,0 +1,105 @@
+"""Compiled failure flags of the block-feasibility kernel and the per-trip energy sums.
+
+:func:`trip_sums` widens groups of :data:`KERNEL_TRIP_BLOCK` float32 trips to float64 and sums
+each trip's legs (used by :func:`wrbus_opt.simulate.kernel.simulate` and the scoring);
+:func:`failures` is the numba-compiled SoC recursion of
+:func:`~wrbus_opt.simulate.kernel.simulate` (paper eqs. soc, fail_prob) that returns only the
+failure flags, bit for bit equal to ``simulate(...).failed``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from wrbus_opt.errors import InputError
+
+KERNEL_TRIP_BLOCK = 64
+"""Trips whose float32 legs are widened to float64 together when summing trip energies
+(:func:`trip_sums`) [trips].
+
+A cache/memory bound only: each trip is summed sequentially over its own legs whatever the
+block, so the trip sums, failures, SoC and fuel do not depend on it
+(``tests/test_kernel.py::test_chunked_deficit_equals_unchunked``). Not the trip-level draws'
+stream group (:data:`wrbus_opt.scenarios.trip_draws.TRIP_STREAM_GROUP`)."""
+
+
+@njit(cache=True, nogil=True)
+def _failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, cap, s_max, s_min,
+                    out):  # fmt: skip
+    n_s = trip_kwh.shape[1]
+    soc = np.empty(n_s)
+    for v in range(chg.shape[0]):
+        for b in range(first_trip.shape[0]):
+            soc[:] = s_max
+            out[v, b, :] = False
+            for p in range(n_trips[b]):
+                k = first_trip[b] + p
+                lay = has_lay[k]
+                for s in range(n_s):
+                    x = soc[s] - trip_kwh[k, s] / cap
+                    if x < s_min:
+                        out[v, b, s] = True
+                    if lay:
+                        x = x - lay_kwh[k, s] / cap
+                        x = x + chg[v, k] / cap
+                        if x > s_max:
+                            x = s_max
+                    soc[s] = x
+
+
+def failures(
+    tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray, params: Any
+) -> np.ndarray:
+    """The kernel's failure flags from per-trip energies only: ``(V, B, S)`` bool.
+
+    Parameters
+    ----------
+    tt : Timetable
+        ``block_first_trip``, ``block_n_trips``, ``lay_after_trip`` are read.
+    trip_kwh, lay_kwh : numpy.ndarray (K, S) [kWh]
+        Trip energies (sums of their legs) and layover energies.
+    charge_kwh : numpy.ndarray (V, K) [kWh]
+        Charging variants (each a :class:`ChargePlan`'s ``charge_kwh``).
+    params : Parameters
+
+    Notes
+    -----
+    The SoC recursion of :func:`simulate` (paper eqs. soc, fail_prob) with the same float64
+    operations in the same order (``s - E/C``; layover ``min(s_max, s - E_lay/C + E_chg/C)``),
+    compiled and without the SoC, deficit and first-failure outputs: the flags equal
+    ``simulate(...).failed`` bit for bit (``tests/test_kernel.py``).
+    """
+    trip = np.ascontiguousarray(trip_kwh, dtype=np.float64)
+    lay = np.ascontiguousarray(lay_kwh, dtype=np.float64)
+    chg = np.ascontiguousarray(np.atleast_2d(charge_kwh), dtype=np.float64)
+    n_k = len(tt.lay_after_trip)
+    if trip.shape[0] != n_k or lay.shape != trip.shape or chg.shape[1] != n_k:
+        raise InputError("failures", "trip_kwh/lay_kwh/charge_kwh",
+                         f"expected (K, S), (K, S), (V, K) with K = {n_k}")  # fmt: skip
+    out = np.empty((chg.shape[0], len(tt.block_first_trip), trip.shape[1]), dtype=bool)
+    _failure_kernel(
+        np.asarray(tt.block_first_trip, np.int64), np.asarray(tt.block_n_trips, np.int64),
+        trip, lay, chg, np.asarray(tt.lay_after_trip, bool), float(params.battery_usable_kwh),
+        float(params.soc_max), float(params.soc_min), out,
+    )  # fmt: skip
+    return out
+
+
+def trip_sums(
+    leg_kwh: np.ndarray, first_leg: np.ndarray, last_leg: np.ndarray, k0: int, k1: int
+) -> np.ndarray:
+    """Per-trip energy ``(k1 - k0, S)`` float64: sequential float64 sums of the float32 legs.
+
+    Groups of :data:`KERNEL_TRIP_BLOCK` trips are widened to float64 and reduced (cache-resident;
+    the same numbers as ``numpy.add.reduceat(..., dtype=float64)`` on the whole chunk).
+    """
+    out = np.empty((k1 - k0, leg_kwh.shape[1]))
+    for a in range(k0, k1, KERNEL_TRIP_BLOCK):
+        b = min(k1, a + KERNEL_TRIP_BLOCK)
+        l0, l1 = int(first_leg[a]), int(last_leg[b - 1]) + 1
+        wide = leg_kwh[l0:l1].astype(np.float64)
+        out[a - k0 : b - k0] = np.add.reduceat(wide, first_leg[a:b] - l0, axis=0)
+    return out
