@@ -17,13 +17,9 @@ from wrbus_opt.energy.energyplus import (
     energyplus_reference,
     load_energyplus_reference,
 )
+from wrbus_opt.energy.energyplus_cabin import BusCabinSpec, RunPeriod
 from wrbus_opt.energy.energyplus_epw import choose_reference_year, write_epw
-from wrbus_opt.energy.energyplus_idf import (
-    BusCabinSpec,
-    RunPeriod,
-    bus_cabin_idf_text,
-    write_bus_cabin_idf,
-)
+from wrbus_opt.energy.energyplus_idf import bus_cabin_idf_text, write_bus_cabin_idf
 from wrbus_opt.energy.energyplus_run import parse_err, run_energyplus
 from wrbus_opt.errors import InputError
 

@@ -14,12 +14,12 @@ import pandas as pd
 import pytest
 
 from wrbus_opt.cli import main
-from wrbus_opt.energy.energyplus_epw import (
+from wrbus_opt.energy.energyplus_epw import write_epw
+from wrbus_opt.energy.energyplus_epw_format import (
     EPW_FIELDS,
     epw_instants_lst,
     read_epw_template,
     to_local_standard,
-    write_epw,
 )
 from wrbus_opt.energy.ensure import energy_dirs, ensure_reference
 from wrbus_opt.energy.epw_pvlib import EPW_SOURCE_PVLIB, instance_site, write_pvlib_template

@@ -1,12 +1,10 @@
 """The one realisation stream (wrbus_opt.scenarios.spec): every generator and the scoring tasks
 read the forecast offset and ensemble member of a draw from it; the package re-exports the
-public API; no module of the package imports another module's underscore names."""
+public API (no underscore imports across modules: tests/test_module_boundaries.py)."""
 
 from __future__ import annotations
 
-import ast
 from datetime import date
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -94,19 +92,3 @@ def test_package_reexports_the_modules_objects():
         owners = [m for m in (spec, leg_draws, leg_noise, trip_draws) if name in vars(m)]
         assert owners, name
         assert getattr(scenarios, name) is getattr(owners[0], name), name
-
-
-def _underscore_imports(path: Path) -> list[str]:
-    bad = []
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("wrbus_opt"):
-            bad += [f"{path.name}: {node.module}.{a.name}" for a in node.names
-                    if a.name.startswith("_") and a.name != "__future__"]  # fmt: skip
-    return bad
-
-
-def test_no_underscore_imports_in_scenarios_and_scoring():
-    root = Path(scenarios.__file__).parent
-    files = [*root.glob("*.py"), root.parent / "optimise" / "scoring.py"]
-    assert len(files) >= 6
-    assert [b for f in files for b in _underscore_imports(f)] == []

@@ -7,8 +7,10 @@ real EnergyPlus engine, and caches the 8,760 hourly heating records as
 ``heating_hourly.csv.gz`` plus ``energyplus_run.json``.
 :func:`load_energyplus_reference` reads that cache back.
 
-The pieces live in :mod:`~wrbus_opt.energy.energyplus_idf` (model),
-:mod:`~wrbus_opt.energy.energyplus_epw` (weather) and
+The pieces live in :mod:`~wrbus_opt.energy.energyplus_cabin` (cabin data),
+:mod:`~wrbus_opt.energy.energyplus_idf` and :mod:`~wrbus_opt.energy.energyplus_idf_objects`
+(model input), :mod:`~wrbus_opt.energy.energyplus_epw` and
+:mod:`~wrbus_opt.energy.energyplus_epw_format` (weather) and
 :mod:`~wrbus_opt.energy.energyplus_run` (engine and results).
 """
 
@@ -23,21 +25,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wrbus_opt.energy.energyplus_epw import (
-    EpwLocation,
-    EpwReport,
-    choose_reference_year,
-    read_epw_template,
-    write_epw,
-)
-from wrbus_opt.energy.energyplus_idf import (
-    ANNUAL,
-    DEFAULT_BUS_CABIN,
-    BusCabinSpec,
-    RunPeriod,
-    write_bus_cabin_idf,
-    write_text_atomic,
-)
+from wrbus_opt.energy.energyplus_cabin import ANNUAL, DEFAULT_BUS_CABIN, BusCabinSpec, RunPeriod
+from wrbus_opt.energy.energyplus_epw import EpwReport, choose_reference_year, write_epw
+from wrbus_opt.energy.energyplus_epw_format import EpwLocation, read_epw_template
+from wrbus_opt.energy.energyplus_idf import write_bus_cabin_idf
 from wrbus_opt.energy.energyplus_run import (
     HOURLY_COLUMNS,
     EnergyPlusError,
@@ -45,7 +36,7 @@ from wrbus_opt.energy.energyplus_run import (
     run_energyplus,
 )
 from wrbus_opt.errors import InputError
-from wrbus_opt.io import json_default, write_bytes_atomic
+from wrbus_opt.io import json_default, write_bytes_atomic, write_text_atomic
 
 __all__ = [
     "ANNUAL",

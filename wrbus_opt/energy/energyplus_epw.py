@@ -19,130 +19,36 @@ Field provenance (reported in :class:`EpwReport`):
   snow, albedo, data-source flags), plus T/RH/wind in hours the record lacks.
 
 Leap years: the 24 EPW rows of Feb 29 are dropped (8,760 rows always).
+
+The format (fields, LOCATION header, template reader, hour keys) is in
+:mod:`wrbus_opt.energy.energyplus_epw_format`.
 """
 
 from __future__ import annotations
 
 import calendar
 import datetime as dt
-import gzip
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from wrbus_opt.energy.energyplus_epw_format import (
+    EPW_FIELD_INDEX,
+    FIELDS_DERIVED,
+    FIELDS_FROM_RECORD,
+    FIELDS_FROM_TEMPLATE,
+    RECORD_FIELDS,
+    EpwLocation,
+    EpwTemplate,
+    epw_hour_keys,
+    epw_instants_lst,
+    read_epw_template,
+    to_local_standard,
+)
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_text_atomic
-
-EPW_HEADER_KEYS = (
-    "LOCATION",
-    "DESIGN CONDITIONS",
-    "TYPICAL/EXTREME PERIODS",
-    "GROUND TEMPERATURES",
-    "HOLIDAYS/DAYLIGHT SAVINGS",
-    "COMMENTS 1",
-    "COMMENTS 2",
-    "DATA PERIODS",
-)
-EPW_N_FIELDS = 35
-HOURS_PER_YEAR = 8760
-
-#: EPW data-row field names, in file order (EnergyPlus Auxiliary Programs, "EPW format").
-EPW_FIELDS = (
-    "year",
-    "month",
-    "day",
-    "hour",
-    "minute",
-    "data_source_flags",
-    "dry_bulb_temperature",
-    "dew_point_temperature",
-    "relative_humidity",
-    "atmospheric_station_pressure",
-    "extraterrestrial_horizontal_radiation",
-    "extraterrestrial_direct_normal_radiation",
-    "horizontal_infrared_radiation_intensity",
-    "global_horizontal_radiation",
-    "direct_normal_radiation",
-    "diffuse_horizontal_radiation",
-    "global_horizontal_illuminance",
-    "direct_normal_illuminance",
-    "diffuse_horizontal_illuminance",
-    "zenith_luminance",
-    "wind_direction",
-    "wind_speed",
-    "total_sky_cover",
-    "opaque_sky_cover",
-    "visibility",
-    "ceiling_height",
-    "present_weather_observation",
-    "present_weather_codes",
-    "precipitable_water",
-    "aerosol_optical_depth",
-    "snow_depth",
-    "days_since_last_snowfall",
-    "albedo",
-    "liquid_precipitation_depth",
-    "liquid_precipitation_quantity",
-)
-_IDX = {name: i for i, name in enumerate(EPW_FIELDS)}
-
-#: Record column -> EPW field, with the plausible range accepted from the record.
-RECORD_FIELDS = {
-    "temp_c": ("dry_bulb_temperature", -70.0, 70.0),
-    "rh_pct": ("relative_humidity", 0.0, 110.0),
-    "wind_ms": ("wind_speed", 0.0, 40.0),
-}
-FIELDS_FROM_RECORD = tuple(v[0] for v in RECORD_FIELDS.values())
-FIELDS_DERIVED = ("year", "dew_point_temperature", "horizontal_infrared_radiation_intensity")
-FIELDS_KEPT_AS_KEYS = ("month", "day", "hour", "minute")
-FIELDS_FROM_TEMPLATE = tuple(
-    f for f in EPW_FIELDS if f not in FIELDS_FROM_RECORD + FIELDS_DERIVED + FIELDS_KEPT_AS_KEYS
-)
-
-
-@dataclass(frozen=True)
-class EpwLocation:
-    """The EPW LOCATION header.
-
-    Parameters
-    ----------
-    city, state, country, source, wmo : str
-    latitude_deg : float [deg, north positive]
-    longitude_deg : float [deg, east positive]
-    utc_offset_h : float [h]
-        Local standard time minus UTC (-5 for Toronto).
-    elevation_m : float [m]
-    """
-
-    city: str
-    state: str
-    country: str
-    source: str
-    wmo: str
-    latitude_deg: float
-    longitude_deg: float
-    utc_offset_h: float
-    elevation_m: float
-
-    def header_line(self) -> str:
-        """The ``LOCATION,...`` line."""
-        return (
-            f"LOCATION,{self.city},{self.state},{self.country},{self.source},{self.wmo},"
-            f"{self.latitude_deg:g},{self.longitude_deg:g},{self.utc_offset_h:.1f},"
-            f"{self.elevation_m:g}"
-        )
-
-
-@dataclass(frozen=True)
-class EpwTemplate:
-    """A parsed EPW: its 8 header lines and data rows as lists of strings."""
-
-    path: Path
-    header: tuple[str, ...]
-    rows: tuple[tuple[str, ...], ...]
-    location: EpwLocation
 
 
 @dataclass(frozen=True)
@@ -187,78 +93,6 @@ class EpwReport:
             "leap_day_dropped": self.leap_day_dropped,
             "notes": list(self.notes),
         }
-
-
-def read_epw_template(path: Path) -> EpwTemplate:
-    """Read an EPW file: 8 header lines, then data rows of 35 fields.
-
-    Raises
-    ------
-    InputError
-        When a header line is missing or out of order, a row has the wrong
-        number of fields or the LOCATION header cannot be parsed.
-    """
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-        if path.suffix == ".gz":
-            raw = gzip.decompress(raw)
-        lines = raw.decode("latin-1").splitlines()
-    except (OSError, EOFError) as exc:
-        raise InputError(path, None, f"cannot read EPW template ({exc})") from exc
-    if len(lines) < len(EPW_HEADER_KEYS):
-        raise InputError(path, None, "expected 8 EPW header lines")
-    header = tuple(lines[: len(EPW_HEADER_KEYS)])
-    for i, (line, key) in enumerate(zip(header, EPW_HEADER_KEYS, strict=True)):
-        if not line.upper().startswith(key + ","):
-            raise InputError(path, f"line {i + 1}", f"expected an EPW '{key},' header line")
-    rows = []
-    for lineno, line in enumerate(lines[len(EPW_HEADER_KEYS) :], start=len(EPW_HEADER_KEYS) + 1):
-        if not line.strip():
-            continue
-        parts = tuple(line.split(","))
-        if len(parts) < EPW_N_FIELDS:
-            raise InputError(
-                path, f"line {lineno}", f"expected {EPW_N_FIELDS} fields, got {len(parts)}"
-            )
-        rows.append(parts[:EPW_N_FIELDS])
-    return EpwTemplate(path, header, tuple(rows), _parse_location(path, header[0]))
-
-
-def _parse_location(path: Path, line: str) -> EpwLocation:
-    parts = line.split(",")
-    if len(parts) < 10:
-        raise InputError(path, "line 1 (LOCATION)", "expected 10 comma-separated fields")
-    try:
-        lat, lon, tz, elev = (float(p) for p in parts[6:10])
-    except ValueError as exc:
-        raise InputError(
-            path, "line 1 (LOCATION)", f"non-numeric lat/lon/tz/elevation: {exc}"
-        ) from exc
-    if not -12 <= tz <= 14:
-        raise InputError(path, "line 1 (LOCATION)", f"time zone {tz} h outside -12..14")
-    city, state, country, source, wmo = parts[1:6]
-    return EpwLocation(city, state, country, source, wmo, lat, lon, tz, elev)
-
-
-def epw_hour_keys(year: int) -> list[tuple[int, int, int]]:
-    """The 8,760 ``(month, day, hour_ending)`` EPW keys of ``year`` (Feb 29 dropped)."""
-    keys: list[tuple[int, int, int]] = []
-    for month in range(1, 13):
-        n_days = 28 if month == 2 else calendar.monthrange(year, month)[1]
-        for day in range(1, n_days + 1):
-            keys.extend((month, day, hour) for hour in range(1, 25))
-    return keys
-
-
-def epw_instants_lst(year: int) -> pd.DatetimeIndex:
-    """Observation instant (naive local standard time) of each EPW row of ``year``.
-
-    Row ``(month, day, h)`` is the instant ``date + h`` hours.
-    """
-    return pd.DatetimeIndex(
-        [dt.datetime(year, m, d) + dt.timedelta(hours=h) for m, d, h in epw_hour_keys(year)]
-    )
 
 
 def validate_weather(weather: pd.DataFrame, source: str = "weather") -> pd.DataFrame:
@@ -320,11 +154,6 @@ def validate_weather(weather: pd.DataFrame, source: str = "weather") -> pd.DataF
             )
         out[column] = values
     return out.sort_index()
-
-
-def to_local_standard(index_utc: pd.DatetimeIndex, utc_offset_h: float) -> pd.DatetimeIndex:
-    """UTC instants to naive local standard time (fixed offset, no DST)."""
-    return index_utc.tz_convert("UTC").tz_localize(None) + pd.Timedelta(hours=utc_offset_h)
 
 
 def dew_point_c(temp_c: np.ndarray, rh_pct: np.ndarray) -> np.ndarray:
@@ -393,7 +222,7 @@ def build_epw_text(
     filled: dict[str, int] = {}
     values: dict[str, np.ndarray] = {}
     for column, (epw_field, _, _) in RECORD_FIELDS.items():
-        idx = _IDX[epw_field]
+        idx = EPW_FIELD_INDEX[epw_field]
         from_template = np.array([float(r[idx]) for r in rows])
         observed = aligned[column].to_numpy(dtype=float)
         missing = np.isnan(observed)
@@ -401,12 +230,12 @@ def build_epw_text(
         values[epw_field] = np.where(missing, from_template, observed)
     dew = dew_point_c(values["dry_bulb_temperature"], values["relative_humidity"])
     for i, row in enumerate(rows):
-        row[_IDX["year"]] = str(year)
-        row[_IDX["dry_bulb_temperature"]] = f"{values['dry_bulb_temperature'][i]:.1f}"
-        row[_IDX["dew_point_temperature"]] = f"{dew[i]:.1f}"
-        row[_IDX["relative_humidity"]] = f"{values['relative_humidity'][i]:.0f}"
-        row[_IDX["wind_speed"]] = f"{values['wind_speed'][i]:.1f}"
-        row[_IDX["horizontal_infrared_radiation_intensity"]] = "9999"
+        row[EPW_FIELD_INDEX["year"]] = str(year)
+        row[EPW_FIELD_INDEX["dry_bulb_temperature"]] = f"{values['dry_bulb_temperature'][i]:.1f}"
+        row[EPW_FIELD_INDEX["dew_point_temperature"]] = f"{dew[i]:.1f}"
+        row[EPW_FIELD_INDEX["relative_humidity"]] = f"{values['relative_humidity'][i]:.0f}"
+        row[EPW_FIELD_INDEX["wind_speed"]] = f"{values['wind_speed'][i]:.1f}"
+        row[EPW_FIELD_INDEX["horizontal_infrared_radiation_intensity"]] = "9999"
     weekday = calendar.day_name[dt.date(year, 1, 1).weekday()]
     header = list(template.header)
     header[0] = loc.header_line()

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wrbus_opt.energy.energyplus_epw import (
+from wrbus_opt.energy.energyplus_epw_format import (
     EPW_FIELDS,
     EpwLocation,
     epw_hour_keys,
