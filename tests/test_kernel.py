@@ -159,7 +159,7 @@ def test_chunked_deficit_equals_unchunked(monkeypatch):
     full = simulate(tt, draws, charge, PARAMS)
     monkeypatch.setattr(kernel_deficit, "DEFICIT_CHUNK_ELEMENTS", 3)
     monkeypatch.setattr(kernel, "CHUNK_BYTES", 8 * 7 * 4)  # a few legs per block chunk
-    monkeypatch.setattr(kernel_failures, "KERNEL_TRIP_BLOCK", 2)  # trip sums widened 2 trips at once
+    monkeypatch.setattr(kernel_failures, "KERNEL_TRIP_BLOCK", 2)  # sums widened 2 trips at once
     small = simulate(tt, draws, charge, PARAMS)
     assert full.failed.any()
     np.testing.assert_allclose(small.deficit_km, full.deficit_km, atol=1e-12)
