@@ -19,7 +19,7 @@ import pytest
 
 from wrbus_opt import cli
 from wrbus_opt.data.slice import SliceSpec, slice_instance, table_digests
-from wrbus_opt.instance import instance_hash
+from wrbus_opt.instance import instance_hash, load_instance
 from wrbus_opt.simulate.known_optima import COLUMNS, read_known_optima
 
 REPO = Path(__file__).resolve().parents[1]
@@ -207,7 +207,11 @@ def test_slice_reproduces_shipped_tables(folder: Path, tmp_path: Path) -> None:
                      scen["oos_draws_per_day"], scen["n_cold_days"])  # fmt: skip
     out = slice_instance(REPO / "instances" / meta["sliced_from"], spec, tmp_path / folder.name)
     assert table_digests(out) == table_digests(folder)
-    assert (out / "instance.toml").read_text() == (folder / "instance.toml").read_text()
+    # same instance: metadata and every parameter's value (the text also lists catalogue rows
+    # added after the folder was written, at their defaults)
+    new, old = load_instance(out), load_instance(folder)
+    assert new.meta == old.meta
+    assert new.params == old.params
 
 
 def test_slice_unknown_block_is_one_line(tmp_path: Path, capsys) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import platform
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import date
 from importlib.metadata import version
@@ -67,7 +67,7 @@ class Prepared:
     days: tuple[date, ...]
     menu: Menu
     energies: OptionEnergies | None
-    draw_oos: Callable[[np.ndarray, np.ndarray], TripScenarioDraws]
+    draw_oos: PolicyDraws
     """Trip-level out-of-sample draws of a per-block ``(heater, buffer)`` policy on the
     in-sample days: the direct re-simulation that tests and bench check ``oos`` against."""
     seed: int
@@ -146,12 +146,23 @@ def scenario_spec(params: Parameters, days: Sequence[date], draws: int, seed: in
                         leg_noise_scale=params.leg_noise_scale, realised=False)  # fmt: skip
 
 
-def _draw_fn(tt: Any, weather: dict, params: Any, model: Any, spec: Any
-             ) -> Callable[[np.ndarray, np.ndarray], Any]:  # fmt: skip
-    """Trip-level draws of a per-block policy on ``spec`` (the optimiser's scenarios)."""
-    from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
+@dataclass(frozen=True, eq=False)
+class PolicyDraws:
+    """Trip-level draws of a per-block ``(heater, buffer)`` policy on one scenario spec: the
+    optimiser's generator (:func:`~wrbus_opt.scenarios.trip_draws.draw_trip_scenarios`) bound
+    to a timetable, the days' weather, the parameters and the energy model."""
 
-    return lambda h, b: draw_trip_scenarios(tt, weather, params, model, spec, h, b)
+    tt: Timetable
+    weather: dict[date, DayWeather]
+    params: Parameters
+    model: EnergyModel
+    spec: ScenarioSpec
+
+    def __call__(self, heater: np.ndarray, buffer: np.ndarray) -> TripScenarioDraws:
+        from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
+
+        return draw_trip_scenarios(self.tt, self.weather, self.params, self.model, self.spec,
+                                   heater, buffer)  # fmt: skip
 
 
 def _design(inst: Any, days: tuple[date, ...], return_years: float) -> tuple[Any, dict]:
@@ -313,7 +324,7 @@ def prepare(
                                    winter_of, tuple(days))  # fmt: skip
     return Prepared(
         folder=folder, inst=inst, tt=tt, model=model, days=tuple(days),
-        menu=menu, energies=energies, draw_oos=_draw_fn(tt, weather, params, model, spec_oos),
+        menu=menu, energies=energies, draw_oos=PolicyDraws(tt, weather, params, model, spec_oos),
         seed=seed, oos_seed=seed + 1, provenance=prov, oos=oos, spec_in=spec_in,
         spec_oos=spec_oos, weather=weather, folds=folds, winter_of=winter_of,
         scored_days=scored_days, layout=layout, scores=scores,
