@@ -145,15 +145,8 @@ def _source_markdown(meta: Mapping, src: Path) -> str:
         "capacity keeps its real meaning within a group.",
         "- Weather, parameters and the energy-model data (EnergyPlus reference, trained "
         "ensemble, EPW template) are the source instance's, unchanged.",
-        "",
-        "---",
-        "",
-        f"## Attribution of the source instance (`{src.name}/SOURCE.md`)",
-        "",
     ]
-    source = src / "SOURCE.md"
-    text = source.read_text(encoding="utf-8").strip() if source.is_file() else "(none given)"
-    return "\n".join(lines) + text + "\n"
+    return "\n".join(lines) + "\n" + source_attribution(src)
 
 
 def replicate_instance(
@@ -213,3 +206,12 @@ def replicate_instance(
         out, meta, inst.params, tables, rejected, _source_markdown(meta, src),
         extra_files=_extra_files(src, inst.meta),
     )  # fmt: skip
+
+
+def source_attribution(src: Path) -> str:
+    """The tail of a derived instance's SOURCE.md: the source instance's own SOURCE.md under a
+    rule and heading (replicated and sliced instances keep their data's attribution)."""
+    source = src / "SOURCE.md"
+    text = source.read_text(encoding="utf-8").strip() if source.is_file() else "(none given)"
+    return f"\n---\n\n## Attribution of the source instance (`{src.name}/SOURCE.md`)\n{text}\n"
+

@@ -31,6 +31,7 @@ from typing import Any
 import pandas as pd
 
 from wrbus_opt import __version__
+from wrbus_opt.data.replicate import source_attribution
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import (
     HASH_EXCLUDED_DIRS,
@@ -151,15 +152,8 @@ def _source_markdown(meta: Mapping[str, Any], src: Path) -> str:
         "unchanged, the terminals they lay over at, the real weather record "
         f"({meta.get('weather_from', 'start')} .. {meta.get('weather_to', 'end')}, local dates) "
         "and the source's energy-model data (trained Sci-ML ensemble, EnergyPlus reference).",
-        "",
-        "---",
-        "",
-        f"## Attribution of the source instance (`{src.name}/SOURCE.md`)",
-        "",
     ]
-    source = src / "SOURCE.md"
-    text = source.read_text(encoding="utf-8").strip() if source.is_file() else "(none given)"
-    return "\n".join(lines) + text + "\n"
+    return "\n".join(lines) + "\n" + source_attribution(src)
 
 
 def slice_instance(src_dir: str | Path, spec: SliceSpec, out: str | Path,
