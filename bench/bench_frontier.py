@@ -154,6 +154,9 @@ def run(instance: Path, alphas, args, out_dir: Path) -> list[dict]:
             "n_scenarios_oos": int(prep.oos.n_scenarios), "n_options": int(prep.menu.fail.shape[0]),
             "statuses": list(table["status"]),
             "files_written": len(written),
+            # the quantile-padding baseline (baselines.csv), part of the wall time above
+            "quantile_baseline_s": json.loads((out_dir / "frontier.json").read_text())
+            ["provenance"].get("quantile_baseline_seconds"),
             "baseline_is": "same run: frontier minus its OOS scoring + one re-simulation of a plan "
                            "on the whole OOS set per checked plan/fixed policy",
             **common,

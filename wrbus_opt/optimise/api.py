@@ -15,6 +15,7 @@ numbers).
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Sequence
 from datetime import date
 from pathlib import Path
@@ -232,10 +233,12 @@ def frontier_instance(
         from wrbus_opt.optimise.quantile_padding import baselines_table
 
         # sited plans buy chargers the padded plans do not price: no baseline there
+        t0 = time.perf_counter()
         baselines = None if site_chargers else baselines_table(
             prep, RiskSpec(measure, 1.0, kk),
             lambda a: _stochastic_peer(prep, RiskSpec(measure, a, kk), formulation, profile))  # fmt: skip
-        write_frontier(Path(out_dir), table, plans, fixed, prep.provenance, baselines)
+        prov = {**prep.provenance, "quantile_baseline_seconds": time.perf_counter() - t0}
+        write_frontier(Path(out_dir), table, plans, fixed, prov, baselines)
     return table, plans, fixed
 
 
