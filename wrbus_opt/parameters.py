@@ -152,6 +152,7 @@ class Parameters:
     fuel_co2_kg_per_l: float
     # [parameters.charging]
     depot_charger_kw: float
+    depot_window_h: float
     opp_charger_kw: float
     charging_efficiency: float
     min_chargeable_layover_s: float

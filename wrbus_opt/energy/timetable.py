@@ -79,6 +79,16 @@ class Timetable:
         return len(self.trip_block)
 
     @property
+    def block_span_s(self) -> np.ndarray:
+        """``(B,)`` [s] from each block's first departure to its last arrival (pull-out to
+        pull-in, deadheads included)."""
+        first = np.asarray(self.trip_first_leg)[np.asarray(self.block_first_trip)]
+        last = np.asarray(self.trip_last_leg)[np.asarray(self.block_first_trip)
+                                             + np.asarray(self.block_n_trips) - 1]  # fmt: skip
+        dep = np.asarray(self.leg_depart_s, dtype=float)
+        return dep[last] + np.asarray(self.leg_duration_s, dtype=float)[last] - dep[first]
+
+    @property
     def n_legs(self) -> int:
         """``L``."""
         return len(self.leg_block)

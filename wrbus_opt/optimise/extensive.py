@@ -45,6 +45,9 @@ class OptionEnergies:
         under option ``o`` (0 without charging or outside the option's terminal subset).
     battery_kwh, soc_min, soc_max : float
         ``C_bat`` [kWh], ``s_min``, ``s_max`` [1].
+    soc_start : numpy.ndarray or None
+        ``(B,)`` [1] SoC each block leaves the depot at
+        (:func:`~wrbus_opt.simulate.depot.depot_start_soc`); None: ``s_max`` for every block.
     """
 
     n_trips: np.ndarray
@@ -54,6 +57,11 @@ class OptionEnergies:
     battery_kwh: float
     soc_min: float
     soc_max: float
+    soc_start: np.ndarray | None = None
+
+    def start_soc(self, b: int) -> float:
+        """Block ``b``'s SoC at pull-out [1]."""
+        return self.soc_max if self.soc_start is None else float(self.soc_start[b])
 
     def __post_init__(self) -> None:
         if self.trip_kwh.shape != self.lay_kwh.shape or self.trip_kwh.ndim != 3:
@@ -81,7 +89,7 @@ class PairBounds:
 
 
 def pair_bounds(menu: Menu, en: OptionEnergies) -> PairBounds:
-    """``L[b,p,s] = s_max - max_o (sum_{q<=p} E_trip + sum_{q<p} E_lay) / C`` and pair status."""
+    """``L[b,p,s] = s0_b - max_o (sum_{q<=p} E_trip + sum_{q<p} E_lay) / C`` and pair status."""
     n_b, n_s = menu.n_blocks, menu.n_scenarios
     p_max = en.trip_kwh.shape[1]
     low = np.full((n_b, p_max, n_s), np.inf)
@@ -92,7 +100,7 @@ def pair_bounds(menu: Menu, en: OptionEnergies) -> PairBounds:
         n_p = int(en.n_trips[b])
         drain = np.cumsum(en.trip_kwh[opts, :n_p], axis=1)
         drain[:, 1:] += np.cumsum(en.lay_kwh[opts, : n_p - 1], axis=1)
-        low[b, :n_p] = en.soc_max - drain.max(axis=0) / en.battery_kwh
+        low[b, :n_p] = en.start_soc(b) - drain.max(axis=0) / en.battery_kwh
         can_fail = (low[b, :n_p] < en.soc_min).any(axis=0)
         always = fail[opts].all(axis=0)
         status[b] = np.where(always, 1, np.where(can_fail, 2, 0))
@@ -143,7 +151,7 @@ def add_soc_recursion(
         return sum(float(coef[o]) * m.x[b, o] for o in opts_of[b] if coef[o] != 0.0)
 
     def soc_start(b: int, p: int, s: int) -> Any:
-        return s_max if p == 0 else m.soc[b, p, s]
+        return en.start_soc(b) if p == 0 else m.soc[b, p, s]
 
     def soc_end(b: int, p: int, s: int) -> Any:
         return soc_start(b, p, s) - lin(b, en.trip_kwh[:, p, s] / cap_kwh)

@@ -33,6 +33,7 @@ from wrbus_opt.optimise.scoring import (
     score_policies,
     score_trip_draws,
 )
+from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.kernel import charge_plan, masked_plan
 
 EXTENSIVE_MAX_BYTES = 4 << 30
@@ -406,5 +407,6 @@ def assemble_menu(
         battery_kwh=float(params.battery_usable_kwh),
         soc_min=float(params.soc_min),
         soc_max=float(params.soc_max),
+        soc_start=depot_start_soc(tt.block_span_s, params),
     )
     return menu, energies

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.kernel_deficit import DEFICIT_CHUNK_ELEMENTS, EPS_KWH, deficit
 from wrbus_opt.simulate.kernel_failures import KERNEL_TRIP_BLOCK, failures, trip_sums
 
@@ -295,12 +296,13 @@ def simulate(tt: Any, draws: Any, charge: ChargePlan, params: Any) -> SimResult:
     n_scen = draws.leg_kwh.shape[1]
     cap = float(params.battery_usable_kwh)
     s_max, s_min = float(params.soc_max), float(params.soc_min)
+    s0 = depot_start_soc(tt.block_span_s, params)  # (B,): s_max unless the depot window is short
     out = {
         "failed": np.zeros((n_blocks, n_scen), dtype=bool),
         "first_fail_trip": np.full((n_blocks, n_scen), -1, dtype=np.int64),
         "first_fail_leg": np.full((n_blocks, n_scen), -1, dtype=np.int64),
         "deficit_km": np.zeros((n_blocks, n_scen)),
-        "min_soc": np.full((n_blocks, n_scen), s_max),
+        "min_soc": np.repeat(s0[:, None], n_scen, axis=1),
         "soc_end": np.zeros((n_blocks, n_scen)),
         "charged_kwh": np.zeros((n_blocks, n_scen)),
         "energy_kwh": np.zeros((n_blocks, n_scen)),
@@ -319,7 +321,7 @@ def simulate(tt: Any, draws: Any, charge: ChargePlan, params: Any) -> SimResult:
         lay_kwh = np.asarray(draws.lay_kwh[k0:k1], dtype=np.float64)
         soc_start, soc_after = _soc_recursion(
             first_trip[b0:b1] - k0, n_trips[b0:b1], trip_kwh, lay_kwh, chg[k0:k1],
-            has_lay[k0:k1], cap, s_max, s_min, {k: v[b0:b1] for k, v in out.items()},
+            has_lay[k0:k1], cap, s_max, s_min, {k: v[b0:b1] for k, v in out.items()}, s0[b0:b1],
         )  # fmt: skip
         deficit(
             tt, draws.leg_kwh, soc_start, soc_after, k0, cap, s_min, trip_km,
@@ -339,6 +341,7 @@ def _soc_recursion(
     s_max: float,
     s_min: float,
     out: dict[str, np.ndarray],
+    s_start: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Loop over trip position for one block chunk; fill ``out`` views in place.
 
@@ -347,7 +350,7 @@ def _soc_recursion(
     n_scen = trip_kwh.shape[1]
     soc_start = np.empty_like(trip_kwh)
     soc_after = np.empty_like(trip_kwh)
-    soc = np.full((len(first_trip), n_scen), s_max)
+    soc = np.repeat(np.asarray(s_start, dtype=np.float64)[:, None], n_scen, axis=1)
     for p in range(int(n_trips.max())):
         act = np.nonzero(n_trips > p)[0]
         k = first_trip[act] + p

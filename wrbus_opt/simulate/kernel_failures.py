@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.simulate.depot import depot_start_soc
 
 KERNEL_TRIP_BLOCK = 64
 """Trips whose float32 legs are widened to float64 together when summing trip energies
@@ -28,12 +29,12 @@ stream group (:data:`wrbus_opt.scenarios.trip_draws.TRIP_STREAM_GROUP`)."""
 
 @njit(cache=True, nogil=True)
 def _failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, cap, s_max, s_min,
-                    out):  # fmt: skip
+                    s_start, out):  # fmt: skip
     n_s = trip_kwh.shape[1]
     soc = np.empty(n_s)
     for v in range(chg.shape[0]):
         for b in range(first_trip.shape[0]):
-            soc[:] = s_max
+            soc[:] = s_start[b]
             out[v, b, :] = False
             for p in range(n_trips[b]):
                 k = first_trip[b] + p
@@ -58,7 +59,8 @@ def failures(
     Parameters
     ----------
     tt : Timetable
-        ``block_first_trip``, ``block_n_trips``, ``lay_after_trip`` are read.
+        ``block_first_trip``, ``block_n_trips``, ``lay_after_trip`` and ``block_span_s`` (the
+        depot start SoC, :func:`~wrbus_opt.simulate.depot.depot_start_soc`) are read.
     trip_kwh, lay_kwh : numpy.ndarray (K, S) [kWh]
         Trip energies (sums of their legs) and layover energies.
     charge_kwh : numpy.ndarray (V, K) [kWh]
@@ -83,7 +85,8 @@ def failures(
     _failure_kernel(
         np.asarray(tt.block_first_trip, np.int64), np.asarray(tt.block_n_trips, np.int64),
         trip, lay, chg, np.asarray(tt.lay_after_trip, bool), float(params.battery_usable_kwh),
-        float(params.soc_max), float(params.soc_min), out,
+        float(params.soc_max), float(params.soc_min),
+        np.ascontiguousarray(depot_start_soc(tt.block_span_s, params), dtype=np.float64), out,
     )  # fmt: skip
     return out
 

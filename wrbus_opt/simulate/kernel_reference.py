@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.kernel import ChargePlan
 from wrbus_opt.simulate.kernel_deficit import EPS_KWH
 
@@ -44,10 +45,12 @@ def simulate_loop(
     }
     chg = [float(x) for x in charge.charge_kwh]
     dist = [float(x) for x in tt.leg_distance_km]
+    start = depot_start_soc(tt.block_span_s, params)
     for bi, b in enumerate(blocks):
         k_first, n_k = int(tt.block_first_trip[b]), int(tt.block_n_trips[b])
         for si, s_col in enumerate(scenarios):
-            soc, low, deficit, ff_trip, ff_leg = s_max, s_max, 0.0, -1, -1
+            s0 = float(start[b])
+            soc, low, deficit, ff_trip, ff_leg = s0, s0, 0.0, -1, -1
             for p in range(n_k):
                 k = k_first + p
                 for i in range(int(tt.trip_first_leg[k]), int(tt.trip_last_leg[k]) + 1):

@@ -157,6 +157,7 @@ def replicate_view(view: TripTimetable, n_copies: int) -> TripTimetable:
         np.arange(n_copies * n_b), trip_block, trip_block, k, k,
         np.tile(view.block_first_trip, n_copies) + ck, np.tile(view.block_n_trips, n_copies),
         np.tile(view.leg_distance_km, n_copies), np.tile(view.lay_after_trip, n_copies),
+        np.tile(view.block_span_s, n_copies),
     )  # fmt: skip
 
 

@@ -33,6 +33,7 @@ class TripTimetable:
     block_n_trips: np.ndarray
     leg_distance_km: np.ndarray
     lay_after_trip: np.ndarray
+    block_span_s: np.ndarray
 
 
 def trip_timetable(tt: Any) -> TripTimetable:
@@ -47,5 +48,6 @@ def trip_timetable(tt: Any) -> TripTimetable:
         block_first_trip=np.asarray(tt.block_first_trip),
         block_n_trips=np.asarray(tt.block_n_trips), leg_distance_km=km,
         lay_after_trip=np.asarray(tt.lay_after_trip, dtype=bool),
+        block_span_s=np.asarray(tt.block_span_s, dtype=float),
     )  # fmt: skip
 
