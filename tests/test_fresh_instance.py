@@ -172,4 +172,16 @@ def test_fresh_instance_solves_in_one_command(tmp_path, capsys):
     fleet = json.loads((tmp_path / "sim" / "fleet.json").read_text())
     assert fleet["fleet"]["reproduces_plan"] is True
     assert fleet["failure_probability"] == plan["out_of_sample_failure"]
+
+    # the frontier of the fresh instance reuses the cache and agrees with the solve at 0.1
+    code = main([str(a) for a in ["frontier", folder, "--alphas", "0.1,0.3", "--no-winter-cv",
+                                  "--out", tmp_path / "front"]])  # fmt: skip
+    _, err = capsys.readouterr()
+    assert code == 0, err
+    assert not [ln for ln in err.splitlines() if ln.startswith("wrbus:")], err  # no retraining
+    point = json.loads((tmp_path / "front" / "plan_alpha_0.1.json").read_text())
+    assert point["provenance"]["sciml_sha256"] == prov["sciml_sha256"]
+    assert point["objective_usd_per_day"] == pytest.approx(plan["objective_usd_per_day"],
+                                                           rel=1e-6)  # fmt: skip
+    assert (tmp_path / "front" / "baselines.csv").is_file()
     print(f"first solve {first_s:.1f} s, second {second_s:.1f} s")
