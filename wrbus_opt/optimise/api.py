@@ -277,10 +277,8 @@ def _fixed_out_of_sample(prep: Prepared, fixed: pd.DataFrame, spec: RiskSpec) ->
     rows = []
     for _, r in fixed.iterrows():
         choice = fixed_policy_choice(prep.menu, by_name[r["policy"]])
-        if choice is None:  # the policy is not in the menu (no option of some block matches)
-            rows.append({**r.to_dict(), "out_of_sample_failure": float("nan"),
-                         "out_of_sample_ci_high": float("nan")})  # fmt: skip
-            continue
+        if choice is None:  # run_frontier lists only the policies the menu holds
+            raise ValueError(f"fixed policy {r['policy']!r} is not in the menu")
         o = oos_bound(_oos_failed(prep, choice), spec)
         rows.append({**r.to_dict(), "out_of_sample_failure": o.failure,
                      "out_of_sample_ci_high": o.ci_high})  # fmt: skip

@@ -86,19 +86,30 @@ def padded_draws(draws: TripDraws, q: float) -> TripDraws:
 
 def padded_fail(prep: Prepared, quantiles: Sequence[float]) -> dict[float, np.ndarray]:
     """``{q: (N,) bool}``: does each menu option fail on the ``q``-padded energies of its
-    (heater, buffer) policy? One in-sample draw per policy serves every ``q``."""
-    from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
+    (heater, buffer) policy? The day tables are made once, each policy is drawn once for every
+    ``q``, block chunk by block chunk (a trip's quantile is its own row's, and a chunk's draws
+    are the whole timetable's rows: ``trip0``), so memory stays that of one scoring task."""
+    from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
+    from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES, block_chunks
+    from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios, spec_day_tables
 
-    layout, tt, params = prep.layout, prep.tt, prep.inst.params
+    layout, tt, params, spec = prep.layout, prep.tt, prep.inst.params, prep.spec_in
     n_b = len(tt.block_ids)
-    fail: dict[float, dict[tuple[bool, float], np.ndarray]] = {q: {} for q in quantiles}
-    for i, (h, buf) in enumerate(layout.policies):
-        draws = draw_trip_scenarios(tt, prep.weather, params, prep.model, prep.spec_in,
-                                    np.full(n_b, bool(h)), np.full(n_b, float(buf)))  # fmt: skip
-        tds = as_trip_draws(tt, draws)
-        for q in quantiles:
-            f, _ = score_trip_draws(tt, padded_draws(tds, q), layout.charge_kwh[i], params)
-            fail[q][(h, buf)] = f
+    tables = spec_day_tables(spec, prep.weather, params, prep.model)
+    fail = {q: {pol: np.empty((layout.charge_kwh[i].shape[0], n_b, 1), dtype=bool)
+                for i, pol in enumerate(layout.policies)} for q in quantiles}  # fmt: skip
+    for b0, b1 in block_chunks(tt, spec.draws_per_day, SCORING_TASK_BYTES):
+        part = timetable_blocks(tt, b0, b1)
+        k0, k1 = block_trip_range(tt, b0, b1)
+        for i, (h, buf) in enumerate(layout.policies):
+            draws = draw_trip_scenarios(part, prep.weather, params, prep.model, spec,
+                                        np.full(b1 - b0, bool(h)), np.full(b1 - b0, float(buf)),
+                                        tables=tables, trip0=k0)  # fmt: skip
+            tds = as_trip_draws(part, draws)
+            charge = np.atleast_2d(layout.charge_kwh[i])[:, k0:k1]
+            for q in quantiles:
+                f, _ = score_trip_draws(part, padded_draws(tds, q), charge, params)
+                fail[q][(h, buf)][:, b0:b1] = f
     return {q: option_fail(layout, PolicyScores(1, fail[q], {}, None, None))[:, 0]
             for q in quantiles}  # fmt: skip
 
