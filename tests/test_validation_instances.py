@@ -19,6 +19,7 @@ import pytest
 
 from wrbus_opt import cli
 from wrbus_opt.data.slice import SliceSpec, slice_instance, table_digests
+from wrbus_opt.errors import InputError
 from wrbus_opt.instance import instance_hash, load_instance
 from wrbus_opt.simulate.known_optima import COLUMNS, read_known_optima
 
@@ -239,3 +240,19 @@ def test_slice_keeps_blocks_terminals_and_weather_window(tmp_path: Path) -> None
     assert w["time_local"].dt.date.min() == date(2017, 12, 20)
     assert w["time_local"].dt.date.max() == date(2017, 12, 29)
     assert len(w) == 10 * 24
+
+
+def test_slice_of_a_source_without_energy_caches_is_refused(tmp_path: Path) -> None:
+    """A source never solved has no trained ensemble; its slice (a short weather window) could not
+    train one, so the library refuses in one line and writes nothing."""
+    src = REPO / "instances" / "kingston"
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    for p in src.iterdir():
+        if p.is_file():
+            shutil.copy2(p, bare / p.name)
+    spec = SliceSpec(("568442",), date(2017, 12, 20), date(2017, 12, 29))
+    with pytest.raises(InputError) as err:
+        slice_instance(bare, spec, tmp_path / "s")
+    assert "energy_model/sciml" in str(err.value) and "\n" not in str(err.value)
+    assert not (tmp_path / "s").exists()

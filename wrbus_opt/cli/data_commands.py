@@ -50,9 +50,12 @@ def cmd_instance_replicate(args: argparse.Namespace) -> int:
 
 def cmd_instance_slice(args: argparse.Namespace) -> int:
     from wrbus_opt.data.slice import SliceSpec, parse_block_ids, slice_instance
+    from wrbus_opt.energy.ensure import ensure_sciml
+    from wrbus_opt.instance import load_instance
 
     spec = SliceSpec(parse_block_ids(args.blocks), args.weather_from, args.weather_to,
                      args.draws_per_day, args.oos_draws_per_day, args.n_cold_days)  # fmt: skip
+    ensure_sciml(load_instance(args.dir))  # the slice carries the source's trained caches
     print(f"wrote instance slice {slice_instance(args.dir, spec, args.out, args.name)}")
     return 0
 

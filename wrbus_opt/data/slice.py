@@ -137,6 +137,19 @@ def _extra_files(src: Path, meta: Mapping[str, Any], weather: pd.DataFrame) -> d
     return files
 
 
+def check_energy_caches(src: Path) -> None:
+    """Refuse a source without the energy-model caches the slice must carry (its short weather
+    window could not train them): one line naming the missing file and the fix."""
+    for rel in COPIED_FILES:
+        if not (src / rel).exists():
+            raise InputError(
+                src / rel, None,
+                "missing: the slice copies the source's trained Sci-ML ensemble and EnergyPlus "
+                f"reference; make them first (`wrbus solve {src} --alpha 0.1` trains them once, "
+                "or `wrbus instance slice` does when run from the command line)",
+            )  # fmt: skip
+
+
 def needs_template(weather: pd.DataFrame) -> bool:
     """Whether some kept hour lacks RH or wind (then the EPW template fills it)."""
     return bool(weather[["rh_pct", "wind_ms"]].isna().any().any())
@@ -168,6 +181,7 @@ def slice_instance(src_dir: str | Path, spec: SliceSpec, out: str | Path,
         if v is not None and (isinstance(v, bool) or int(v) < 1):
             raise InputError(f"--{key.replace('_', '-')}", None, f"expected an integer >= 1, got {v!r}")
     inst = load_instance(src)
+    check_energy_caches(src)
     tables = slice_tables(inst, spec)
     params = dataclasses.replace(
         inst.params, **{k: int(getattr(spec, k)) for k in SCENARIO_OVERRIDES
