@@ -137,29 +137,32 @@ def siting_cost_usd_per_day(rates: CostRates, n_sites: int, n_chargers: int) -> 
 
 
 COST_BREAKDOWN_KEYS = ("heaters", "fuel", "opportunity_charging", "buffers", "chargers", "sites",
-                       "demand_charges")  # fmt: skip
+                       "demand_charges", "bus_type_capital")  # fmt: skip
 """Components of ``plan.json`` ``cost_breakdown`` [USD/day]; they sum to the objective."""
 
 
 def cost_breakdown_usd_per_day(
     rates: CostRates, heater: np.ndarray, opportunity_charging: np.ndarray, fuel_l: np.ndarray,
     block_cost_usd_per_day: np.ndarray, n_sites: int, n_chargers: int,
+    bus_type_usd_per_day: float = 0.0,
 ) -> dict[str, float]:  # fmt: skip
     """A plan's daily cost by component (:data:`COST_BREAKDOWN_KEYS`) from its blocks' levers,
     expected fuel [L] and ``c_o`` [USD/day] and its sited terminals: heaters, fuel and
     opportunity charging priced term by term (:func:`cost_terms_usd_per_day`), buffers the
-    rest of ``c_o`` (their base hours are the timetable's), chargers, sites and demand charges
-    from the siting terms of :func:`siting_cost_usd_per_day`."""
+    rest of ``c_o`` after the blocks' bus-type premiums ``bus_type_usd_per_day`` (their base
+    hours are the timetable's), chargers, sites and demand charges from the siting terms of
+    :func:`siting_cost_usd_per_day`; ``bus_type_capital`` the premiums (``--bus-types``)."""
     heaters = float(np.sum(np.asarray(heater, float)) * rates.heater_usd_per_day)
     fuel = float(rates.fuel_usd_per_l * np.sum(np.asarray(fuel_l, float)))
     opp = float(np.sum(np.asarray(opportunity_charging, float)) * rates.opp_usd_per_block_day)
     blocks = float(np.sum(np.asarray(block_cost_usd_per_day, float)))
     return {
         "heaters": heaters, "fuel": fuel, "opportunity_charging": opp,
-        "buffers": _clean(blocks - heaters - fuel - opp, blocks),
+        "buffers": _clean(blocks - heaters - fuel - opp - float(bus_type_usd_per_day), blocks),
         "chargers": rates.charger_usd_per_day * int(n_chargers),
         "sites": rates.site_usd_per_day * int(n_sites),
         "demand_charges": rates.demand_usd_per_charger_day * int(n_chargers),
+        "bus_type_capital": float(bus_type_usd_per_day),
     }  # fmt: skip
 
 

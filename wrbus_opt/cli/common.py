@@ -149,6 +149,12 @@ def add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None) 
                         "minimum reaches the N-year return level of the winter minimum (GEV)")  # fmt: skip
     p.add_argument("--robust", choices=("winters",),
                    help="winters: the risk target holds in every observed winter")
+    p.add_argument("--bus-types", nargs="?", const="all", default=None, metavar="IDS",
+                   help="choose each block's bus type (battery pack) from the catalogue "
+                        "(wrbus_opt/bus_types.csv or DIR/bus_types.csv): every type, or a comma "
+                        "list of ids (the reference type is always included)")  # fmt: skip
+    p.add_argument("--one-bus-type", action="store_true",
+                   help="one bus type for the whole fleet (implies --bus-types)")
     p.add_argument("--solver", help=SOLVER_HELP)
     add_model_arg(p)
     p.add_argument("--workers", type=int, help="start a local Dask cluster of N workers")

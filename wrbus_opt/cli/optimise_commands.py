@@ -35,6 +35,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             selection=args.days,
             winter_cv=False if args.no_winter_cv or args.design_return_years else None,
             design_return_years=args.design_return_years,
+            bus_types=args.bus_types, one_bus_type=args.one_bus_type,
         )
         _say_winter_cv(prep)
         k = args.k if args.k is not None else prep.inst.params.joint_k
@@ -71,6 +72,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
         print(f"wrbus: --calibrate could not meet alpha {plan.alpha:g} on the out-of-sample and "
               f"winter checks (internal alpha {plan.provenance['internal_alpha']:.4g})",
               file=sys.stderr)  # fmt: skip
+    from wrbus_opt.optimise.bus_type_menu import bus_type_lines
+
+    for line in bus_type_lines(plan.bus_type_summary, plan.cost_breakdown):
+        print(line)
     print(f"wrote {out}/plan.json and plan.csv" + (" and winter_cv/" if plan.fold_plans else ""))
     return 0
 
@@ -94,6 +99,7 @@ def cmd_frontier(args: argparse.Namespace) -> int:
             map_fn=engine_map_fn(engine), selection=args.days,
             winter_cv=False if args.no_winter_cv or args.design_return_years else None,
             robust=args.robust == "winters", design_return_years=args.design_return_years,
+            bus_types=args.bus_types, one_bus_type=args.one_bus_type,
         )  # fmt: skip
     print(table.to_string(index=False))
     print(fixed.to_string(index=False))

@@ -162,13 +162,16 @@ def solve_instance(
     selection: DaySelection | str | None = None,
     winter_cv: bool | None = None,
     robust: bool = False,
+    bus_types: Any = None,
+    one_bus_type: bool = False,
 ) -> Plan:
     """Prepare ``folder`` and solve it for ``alpha`` (default: the instance's ``alpha``);
     ``winter_cv`` None: the leave-one-winter-out check runs when the record has >= 3 winters
-    with design days."""
+    with design days; ``bus_types``/``one_bus_type``: :func:`prepare`'s."""
     prep = prepare(folder, model, days, site_chargers, buffer_levels,
                    keep_energies=formulation == "extensive", selection=selection,
-                   winter_cv=None if days is None and winter_cv is None else winter_cv)  # fmt: skip
+                   winter_cv=None if days is None and winter_cv is None else winter_cv,
+                   bus_types=bus_types, one_bus_type=one_bus_type)  # fmt: skip
     p = prep.inst.params
     return solve_prepared(
         prep, float(p.alpha if alpha is None else alpha), measure,
@@ -194,6 +197,8 @@ def frontier_instance(
     robust: bool = False,
     design_return_years: float | None = None,
     cache: str | Path | None = None,
+    bus_types: Any = None,
+    one_bus_type: bool = False,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas`` on ``folder``: every point solved (warm-started) and checked out of
     sample (and, with ``winter_cv``, each fold swept the same way and checked on its held-out
@@ -209,7 +214,7 @@ def frontier_instance(
     prep = prepare(folder, model, None, site_chargers, map_fn=map_fn,
                    keep_energies=formulation == "extensive", selection=selection,
                    winter_cv=winter_cv, design_return_years=design_return_years,
-                   cache=cache)  # fmt: skip
+                   cache=cache, bus_types=bus_types, one_bus_type=one_bus_type)  # fmt: skip
     prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)
     table, plans, fixed = run_frontier(
@@ -232,9 +237,9 @@ def frontier_instance(
         from wrbus_opt.optimise.frontier import write_frontier
         from wrbus_opt.optimise.quantile_padding import baselines_table
 
-        # sited plans buy chargers the padded plans do not price: no baseline there
+        # sited plans buy chargers (and typed plans packs) the padded plans do not price
         t0 = time.perf_counter()
-        baselines = None if site_chargers else baselines_table(
+        baselines = None if site_chargers or prep.bus_types is not None else baselines_table(
             prep, RiskSpec(measure, 1.0, kk),
             lambda a: _stochastic_peer(prep, RiskSpec(measure, a, kk), formulation, profile))  # fmt: skip
         prov = {**prep.provenance, "quantile_baseline_seconds": time.perf_counter() - t0}

@@ -20,14 +20,15 @@ import numpy as np
 from wrbus_opt.optimise.menu import Menu
 
 
-def dominators(menu: Menu, site_chargers: bool = False) -> np.ndarray:
+def dominators(menu: Menu, site_chargers: bool = False, by_type: bool = False) -> np.ndarray:
     """``(N,)`` int: for each option the index of a kept option that dominates it, ``-1`` for
     the kept (undominated) options.
 
     Within a block the options are visited by (cost, failure count, charger seconds, index)
     and an option is compared with the kept options visited before it, so every removed
     option names a kept dominator and, of equivalent options (equal cost, failures and
-    occupancy), the first in that order is kept.
+    occupancy), the first in that order is kept. ``by_type`` (``--one-bus-type``): only an
+    option of the same bus type dominates (the fleet's type may rule the other out).
     """
     fail = np.asarray(menu.fail, dtype=bool)
     cost = np.asarray(menu.cost_usd_per_day, dtype=float)
@@ -37,6 +38,7 @@ def dominators(menu: Menu, site_chargers: bool = False) -> np.ndarray:
     if intervals is not None:
         occupied_s = np.array([sum(e - s for _, s, e in iv) for iv in intervals])
     out = np.full(len(blocks), -1, dtype=np.int64)
+    typ = np.asarray(menu.bus_type) if by_type and menu.bus_type is not None else None
     n_fail = fail.sum(axis=1)
     for b in range(menu.n_blocks):
         opts = np.nonzero(blocks == b)[0]
@@ -52,6 +54,8 @@ def dominators(menu: Menu, site_chargers: bool = False) -> np.ndarray:
             i = opts[a]
             for c in kept:
                 j = opts[c]
+                if typ is not None and typ[j] != typ[i]:
+                    continue
                 if cost[j] <= cost[i] and extra[c, a] == 0 and (
                     intervals is None
                     or (set(menu.option_terminals[j]) <= set(menu.option_terminals[i])
@@ -82,6 +86,7 @@ def prune_menu(menu: Menu, keep: np.ndarray) -> Menu:
         fail=np.asarray(menu.fail)[keep],
         fuel_l=np.asarray(menu.fuel_l)[keep],
         cost_usd_per_day=np.asarray(menu.cost_usd_per_day)[keep],
+        bus_type=None if menu.bus_type is None else np.asarray(menu.bus_type)[keep],
         interval_option=new_index[iv_opt[iv_keep]] if len(iv_opt) else iv_opt,
         interval_terminal=np.asarray(menu.interval_terminal)[iv_keep],
         interval_start_s=np.asarray(menu.interval_start_s)[iv_keep],

@@ -74,6 +74,17 @@ class Menu:
     cost_rates : CostRates or None
         The unit costs the options were priced with (a plan's ``cost_breakdown``); None for
         hand-built menus.
+    bus_type : numpy.ndarray or None
+        ``(N,)`` int, the option's bus type (index into ``bus_type_ids``; ``--bus-types``,
+        :mod:`wrbus_opt.optimise.bus_type_menu`); None: every option is the instance's own
+        type.
+    bus_type_ids : tuple of str
+        ``(T,)`` catalogue ids of the types (the first is the reference type).
+    bus_type_usd_per_day : numpy.ndarray or None
+        ``(T,)`` [USD/day] dailyised capital premium of one bus of each type (in ``c_o``).
+    one_bus_type : bool
+        The menu's plans buy one type for the whole fleet (``--one-bus-type``): the model
+        gets :func:`~wrbus_opt.optimise.bus_type_menu.add_one_bus_type`.
     """
 
     block_ids: tuple[str, ...]
@@ -98,6 +109,10 @@ class Menu:
     scenario_group: np.ndarray | None = None
     group_labels: tuple[str, ...] = ()
     cost_rates: CostRates | None = None
+    bus_type: np.ndarray | None = None
+    bus_type_ids: tuple[str, ...] = ()
+    bus_type_usd_per_day: np.ndarray | None = None
+    one_bus_type: bool = False
 
     def __post_init__(self) -> None:
         n = len(self.option_block)
@@ -113,6 +128,8 @@ class Menu:
         counts = np.bincount(np.asarray(self.option_block), minlength=len(self.block_ids))
         if len(counts) != len(self.block_ids) or np.any(counts == 0):
             raise InputError("menu", "option_block", "every block needs at least one option")
+        if self.bus_type is not None and np.shape(self.bus_type) != (n,):
+            raise InputError("menu", "bus_type", f"expected shape ({n},)")
 
     @property
     def n_blocks(self) -> int:
@@ -166,6 +183,9 @@ class ModelOptions:
     site_chargers: bool = False
     min_risk: bool = False
     robust: bool = False
+    one_bus_type: bool = False
+    """One bus type for the whole fleet (:func:`~wrbus_opt.optimise.bus_type_menu.
+    add_one_bus_type`; needs a menu over bus types)."""
 
 
 def add_block_options(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> None:
@@ -242,6 +262,10 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
         )  # fmt: skip
     if opts.site_chargers:
         add_menu_chargers(m, menu, "x")
+    if opts.one_bus_type or menu.one_bus_type:
+        from wrbus_opt.optimise.bus_type_menu import add_one_bus_type
+
+        add_one_bus_type(m, menu, "x")
     add_cost(m, np.asarray(menu.cost_usd_per_day, float), "x")
     if opts.min_risk:
         m.cost.deactivate()

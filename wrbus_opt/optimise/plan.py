@@ -12,9 +12,11 @@ import pandas as pd
 import pyomo.environ as pyo
 
 from wrbus_opt.cost import cost_breakdown_usd_per_day
+from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise import extensive
 from wrbus_opt.optimise import menu as menu_mod
+from wrbus_opt.optimise.bus_type_menu import block_type_summary
 from wrbus_opt.optimise.dominance import dominators, prune_menu
 from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options, strengthened_joint
 from wrbus_opt.optimise.risk import RiskSpec, group_weights, risk_value
@@ -66,6 +68,7 @@ class Plan:
     scenarios: dict[str, ScenarioRecord | None] = field(default_factory=dict)
     fold_plans: tuple[Plan, ...] = ()
     cost_breakdown: dict[str, float] | None = None
+    bus_type_summary: dict[str, Any] | None = None
 
     def with_oos(self, failure: float, ci_high: float, meets: bool) -> Plan:
         return replace(
@@ -98,6 +101,9 @@ def build_formulation(
     if formulation == "menu":
         return menu_mod.build_model(menu, opts), "x"
     if formulation == "extensive":
+        if menu.bus_type is not None:
+            raise InputError("--bus-types", None, "is a lever of the menu formulation only; "
+                             "drop --formulation extensive")  # fmt: skip
         if en is None or (en.trip_kwh.shape[1] == 0 and en.n_trips.max(initial=0) > 0):
             raise ValueError("the extensive formulation needs OptionEnergies (score the menu "
                              "with keep_energies=True)")  # fmt: skip
@@ -133,7 +139,7 @@ def _solve(
     opts = ModelOptions(risk=spec, site_chargers=site_chargers, robust=robust)
     model_menu, kept = menu, None
     if formulation == "menu" and (strengthened_joint(opts) or site_chargers):
-        dom = dominators(menu, site_chargers)  # risk.md, joint step 1; chargers.md
+        dom = dominators(menu, site_chargers, by_type=menu.one_bus_type)  # risk.md; chargers.md
         kept = np.nonzero(dom < 0)[0]
         model_menu = prune_menu(menu, kept)
         if warm_choice is not None:
@@ -207,6 +213,10 @@ def _plan(
                 "fuel_l": float(menu.fuel_l[o]),
                 "cost_usd_per_day": float(menu.cost_usd_per_day[o]),
             })  # fmt: skip
+            if menu.bus_type is not None and menu.bus_type_usd_per_day is not None:
+                t = int(menu.bus_type[o])
+                blocks[-1]["bus_type"] = menu.bus_type_ids[t]
+                blocks[-1]["bus_type_usd_per_day"] = float(menu.bus_type_usd_per_day[t])
         if hasattr(m, "chargers"):
             for t in m.T:
                 n = int(round(pyo.value(m.chargers[t]) or 0))
@@ -220,6 +230,8 @@ def _plan(
         provenance={"solver_profile": asdict(prof), "n_scenarios": menu.n_scenarios},
         site_chargers=bool(hasattr(m, "chargers")), per_winter_in_sample=per_winter,
         cost_breakdown=_breakdown(menu, choice, terminals),
+        bus_type_summary=None if choice is None or menu.bus_type is None
+        else block_type_summary(menu, choice),
     )  # fmt: skip
 
 
@@ -232,5 +244,12 @@ def _breakdown(menu: Menu, choice: np.ndarray | None, terminals: list[dict[str, 
     return cost_breakdown_usd_per_day(
         menu.cost_rates, np.asarray(menu.heater)[o], np.asarray(menu.opportunity_charging)[o],
         np.asarray(menu.fuel_l)[o], np.asarray(menu.cost_usd_per_day)[o], len(terminals),
-        sum(int(t["chargers"]) for t in terminals),
+        sum(int(t["chargers"]) for t in terminals), _bus_type_capital(menu, o),
     )  # fmt: skip
+
+
+def _bus_type_capital(menu: Menu, o: np.ndarray) -> float:
+    """The chosen options' dailyised bus-type premiums [USD/day] (0 without bus types)."""
+    if menu.bus_type is None or menu.bus_type_usd_per_day is None:
+        return 0.0
+    return float(np.sum(np.asarray(menu.bus_type_usd_per_day, float)[np.asarray(menu.bus_type)[o]]))

@@ -41,6 +41,7 @@ if TYPE_CHECKING:
     from wrbus_opt.energy.model import EnergyModel
     from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.instance import Instance
+    from wrbus_opt.optimise.bus_type_menu import TypeScores
     from wrbus_opt.optimise.extensive import OptionEnergies
     from wrbus_opt.optimise.options import MenuLayout
     from wrbus_opt.optimise.scoring import PolicyScores
@@ -86,6 +87,9 @@ class Prepared:
     temp_shift_c: dict[date, float] | None = None
     observed_folds: tuple[WinterFold, ...] = ()
     observed_oos: OosScorer | None = None
+    bus_types: TypeScores | None = None
+    """``--bus-types``: every type's parameters, layout and scores (``menu`` is over types;
+    ``layout``/``scores`` are the reference type's; :mod:`~wrbus_opt.optimise.bus_type_menu`)."""
 
     def scenario_records(self, days: Sequence[date] | None = None,
                          oos_days: Sequence[date] | None = None) -> dict[str, ScenarioRecord | None]:  # fmt: skip
@@ -104,9 +108,22 @@ class Prepared:
         days = tuple(days)
         if days == self.days:
             return self.menu, self.energies
+        if self.bus_types is not None:
+            return self._typed_menu(days), None
         return assemble_days(self.tt, self.inst.params, self.layout, self.scores,
                              self.scored_days, int(self.spec_in.draws_per_day),
                              self.buffer_base_h, self.winter_of, days)  # fmt: skip
+
+
+    def _typed_menu(self, days: tuple[date, ...]) -> Menu:
+        from wrbus_opt.optimise.bus_type_menu import typed_menu
+
+        if self.bus_types is None:
+            raise ValueError("not a preparation over bus types")
+        menu = typed_menu(self.bus_types, lambda p, lay, sc: assemble_days(
+            self.tt, p, lay, sc, self.scored_days, int(self.spec_in.draws_per_day),
+            self.buffer_base_h, self.winter_of, days)[0])[0]  # fmt: skip
+        return dataclasses.replace(menu, one_bus_type=self.menu.one_bus_type)
 
 
 def _day_columns(scored: Sequence[date], days: Sequence[date], draws: int) -> np.ndarray:
@@ -234,6 +251,8 @@ def prepare(
     winter_cv: bool | None = False,
     design_return_years: float | None = None,
     cache: str | Path | None = None,
+    bus_types: Any = None,
+    one_bus_type: bool = False,
 ) -> Prepared:
     """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel.
 
@@ -252,12 +271,17 @@ def prepare(
     ``cache``: where the energy caches are (:func:`~wrbus_opt.energy.ensure.energy_dirs`); a
     model given by name is made there first when missing (:func:`~wrbus_opt.energy.ensure.
     ensure_model`). The provenance records the EPW source and the caches' hashes.
+    ``bus_types`` (True, a comma string or ids; None: off): the menu also chooses each block's
+    bus type from the catalogue (:func:`~wrbus_opt.bus_types.select_bus_types`); ``one_bus_type``:
+    one type for the whole fleet (implies every type when ``bus_types`` is None).
     """
     from wrbus_opt.energy.ensure import energy_provenance, ensure_model
     from wrbus_opt.energy.legs import day_weather
     from wrbus_opt.energy.registry import DEFAULT_MODEL
+    from wrbus_opt.bus_types import select_bus_types
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import instance_hash, load_instance
+    from wrbus_opt.optimise.bus_type_menu import BusTypeOos, score_bus_types, typed_menu
     from wrbus_opt.optimise.options import check_extensive_size, menu_layout, scoring_tasks
     from wrbus_opt.optimise.scoring import score_policies
     from wrbus_opt.simulate.results import buffer_base_hours
@@ -294,11 +318,17 @@ def prepare(
     layout = menu_layout(tt, params, space)
     if keep_energies:
         check_extensive_size(layout, tt, spec_all.n_scenarios)
-    tasks = scoring_tasks(tt, weather, params, model, spec_all, layout, None, keep_energies)
-    scores = score_policies(tasks, map_fn)
+    catalogue = select_bus_types(folder, True if one_bus_type and bus_types is None else bus_types)
+    typed = None
+    if catalogue is not None:  # no per-option energies: the extensive formulation refuses
+        typed = score_bus_types(tt, weather, params, model, spec_all, space, catalogue, map_fn)
+        layout, scores = typed.layouts[0], typed.scores[0]
+    else:
+        tasks = scoring_tasks(tt, weather, params, model, spec_all, layout, None, keep_energies)
+        scores = score_policies(tasks, map_fn)
     oos = OosScorer(layout, tt, weather, params, model,
                     scenario_spec(params, scored_days, oos_draws, seed + 1), map_fn)  # fmt: skip
-    if design is not None:
+    if design is not None and typed is None:
         observed_folds, observed_oos = _observed_check(inst, tt, layout, params, model,
                                                        selection, oos_draws, map_fn)  # fmt: skip
     import pyomo
@@ -320,8 +350,23 @@ def prepare(
         prov["design"] = {**design.to_dict(),
                           "temp_shift_c": {d.isoformat(): v for d, v in shifts.items()}}  # fmt: skip
     base_h = buffer_base_hours(tt)
-    menu, energies = assemble_days(tt, params, layout, scores, scored_days, draws, base_h,
-                                   winter_of, tuple(days))  # fmt: skip
+    if typed is None:
+        menu, energies = assemble_days(tt, params, layout, scores, scored_days, draws, base_h,
+                                       winter_of, tuple(days))  # fmt: skip
+    else:
+        menu, typ, local = typed_menu(typed, lambda p, lay, sc: assemble_days(
+            tt, p, lay, sc, scored_days, draws, base_h, winter_of, tuple(days))[0])  # fmt: skip
+        menu, energies = dataclasses.replace(menu, one_bus_type=bool(one_bus_type)), None
+        oos = BusTypeOos([OosScorer(lay, tt, weather, p, model, oos.spec, map_fn)
+                          for p, lay in zip(typed.params, typed.layouts, strict=True)], typ, local)  # fmt: skip
+        if design is not None:
+            checks = [_observed_check(inst, tt, lay, p, model, selection, oos_draws, map_fn)
+                      for p, lay in zip(typed.params, typed.layouts, strict=True)]  # fmt: skip
+            observed_folds = checks[0][0]
+            observed_oos = BusTypeOos([c[1] for c in checks], typ, local)
+        prov["bus_types"] = [t.to_dict() for t in typed.catalogue.types]
+        prov["bus_types_catalogue"] = typed.catalogue.path
+        prov["one_bus_type"] = bool(one_bus_type)
     return Prepared(
         folder=folder, inst=inst, tt=tt, model=model, days=tuple(days),
         menu=menu, energies=energies, draw_oos=PolicyDraws(tt, weather, params, model, spec_oos),
@@ -329,7 +374,7 @@ def prepare(
         spec_oos=spec_oos, weather=weather, folds=folds, winter_of=winter_of,
         scored_days=scored_days, layout=layout, scores=scores,
         buffer_base_h=base_h, temp_shift_c=shifts, observed_folds=observed_folds,
-        observed_oos=observed_oos,
+        observed_oos=observed_oos, bus_types=typed,
     )  # fmt: skip
 
 

@@ -1,0 +1,240 @@
+"""The menu over bus types (``--bus-types``; formulations/menu.md, "Bus types").
+
+Each catalogue type is a parameter override (:func:`wrbus_opt.bus_types.type_parameters`):
+its options are enumerated and kernel-scored by the existing pipeline under its own
+parameters (:func:`~wrbus_opt.optimise.options.menu_layout`,
+:func:`~wrbus_opt.optimise.options.scoring_tasks`), so the pack's usable energy bounds the SoC
+recursion and its mass enters the traction energy. The combined menu concatenates the types'
+menus (options of a block stay contiguous, ordered by type), adds each type's dailyised
+capital premium to the option cost ``c_o`` and records every option's type (``Menu.bus_type``).
+The one-option-per-block row then chooses a type per block; ``--one-bus-type`` adds
+:func:`add_one_bus_type`.
+
+The weather tables of a day's realisations do not depend on the pack (mass, battery and
+charger power enter after them), so the in-sample scoring computes them once for all types.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from datetime import date
+from typing import Any
+
+import numpy as np
+import pyomo.environ as pyo
+
+from wrbus_opt.bus_types import BusTypeCatalogue, premium_usd_per_day, type_parameters
+from wrbus_opt.optimise.menu import Menu
+
+
+@dataclass(frozen=True, eq=False)
+class TypeScores:
+    """The in-sample scores of every selected bus type.
+
+    Attributes
+    ----------
+    catalogue : BusTypeCatalogue
+        The selected types (index ``t`` of ``Menu.bus_type``).
+    params : tuple of Parameters
+        Per type, :func:`~wrbus_opt.bus_types.type_parameters`.
+    layouts : tuple of MenuLayout
+    scores : tuple of PolicyScores
+    premium_usd_per_day : numpy.ndarray
+        ``(T,)`` [USD/day] dailyised capital premium of one bus of each type.
+    """
+
+    catalogue: BusTypeCatalogue
+    params: tuple[Any, ...]
+    layouts: tuple[Any, ...]
+    scores: tuple[Any, ...]
+    premium_usd_per_day: np.ndarray
+
+    @property
+    def n_types(self) -> int:
+        return len(self.params)
+
+
+def score_bus_types(
+    tt: Any, weather: dict[date, Any], params: Any, model: Any, spec: Any, space: Any,
+    catalogue: BusTypeCatalogue, map_fn: Any = None,
+) -> TypeScores:  # fmt: skip
+    """Enumerate and score every type's options on the scenarios of ``spec`` (failures and
+    fuel; no per-option energies)."""
+    from wrbus_opt.optimise.options import menu_layout, scoring_tasks
+    from wrbus_opt.optimise.scoring import score_policies
+    from wrbus_opt.scenarios.trip_draws import spec_day_tables
+
+    tables = spec_day_tables(spec, weather, params, model)
+    ps, layouts, scores = [], [], []
+    for bt in catalogue.ids:
+        p = type_parameters(params, catalogue, bt)
+        layout = menu_layout(tt, p, space)
+        tasks = scoring_tasks(tt, weather, p, model, spec, layout, None, False, tables=tables)
+        ps.append(p)
+        layouts.append(layout)
+        scores.append(score_policies(tasks, map_fn))
+    prem = np.array([premium_usd_per_day(params, t) for t in catalogue.types])
+    return TypeScores(catalogue, tuple(ps), tuple(layouts), tuple(scores), prem)
+
+
+def combine_menus(menus: Sequence[Menu], premium_usd_per_day: np.ndarray,
+                  type_ids: Sequence[str]) -> tuple[Menu, np.ndarray, np.ndarray]:  # fmt: skip
+    """One menu of the types' menus (same blocks, scenarios and terminals).
+
+    Options are ordered by (block, type, the type's own order); ``c_o`` gains the type's
+    premium. Returns the menu, each option's type ``(N,)`` and its index in its type's menu
+    ``(N,)`` (the same for any days: the order depends on the layouts alone).
+    """
+    base = menus[0]
+    blocks = np.concatenate([np.asarray(m.option_block) for m in menus])
+    typ = np.concatenate([np.full(len(m.option_block), t) for t, m in enumerate(menus)])
+    local = np.concatenate([np.arange(len(m.option_block)) for m in menus])
+    order = np.argsort(blocks, kind="stable")
+    new_index = np.empty(len(order), dtype=np.int64)
+    new_index[order] = np.arange(len(order))
+
+    def cat(name: str) -> np.ndarray:
+        return np.concatenate([np.asarray(getattr(m, name)) for m in menus])[order]
+
+    offsets = np.cumsum([0] + [len(m.option_block) for m in menus])[:-1]
+    iv_opt = np.concatenate([np.asarray(m.interval_option, dtype=np.int64) + off
+                             for m, off in zip(menus, offsets, strict=True)])  # fmt: skip
+    prem = np.asarray(premium_usd_per_day, float)
+    terms = [ts for m in menus for ts in m.option_terminals]
+    menu = dataclasses.replace(
+        base,
+        option_block=blocks[order], opportunity_charging=cat("opportunity_charging"),
+        heater=cat("heater"), buffer=cat("buffer"),
+        option_terminals=tuple(terms[int(o)] for o in order),
+        fail=np.concatenate([np.asarray(m.fail) for m in menus])[order],
+        fuel_l=cat("fuel_l"), cost_usd_per_day=cat("cost_usd_per_day") + prem[typ[order]],
+        interval_option=new_index[iv_opt],
+        interval_terminal=np.concatenate([np.asarray(m.interval_terminal) for m in menus]),
+        interval_start_s=np.concatenate([np.asarray(m.interval_start_s) for m in menus]),
+        interval_end_s=np.concatenate([np.asarray(m.interval_end_s) for m in menus]),
+        bus_type=typ[order], bus_type_ids=tuple(type_ids), bus_type_usd_per_day=prem,
+    )  # fmt: skip
+    return menu, typ[order], local[order]
+
+
+def typed_menu(ts: TypeScores, assemble: Any) -> tuple[Menu, np.ndarray, np.ndarray]:
+    """:func:`combine_menus` of ``assemble(params, layout, scores)`` (a type's menu) per type."""
+    menus = [assemble(p, lay, sc)
+             for p, lay, sc in zip(ts.params, ts.layouts, ts.scores, strict=True)]  # fmt: skip
+    return combine_menus(menus, ts.premium_usd_per_day, ts.catalogue.ids)
+
+
+class BusTypeOos:
+    """Out-of-sample failures of plans over bus types: one
+    :class:`~wrbus_opt.optimise.oos.OosScorer` per type (its own parameters and layout); a
+    plan's block ``b`` of type ``t`` reads row ``b`` of type ``t``'s scorer (blocks are
+    independent, draws use common random numbers)."""
+
+    def __init__(self, scorers: Sequence[Any], option_type: np.ndarray,
+                 option_local: np.ndarray) -> None:  # fmt: skip
+        self.scorers = tuple(scorers)
+        self.option_type = np.asarray(option_type, dtype=np.int64)
+        self.option_local = np.asarray(option_local, dtype=np.int64)
+        n_b = len(self.scorers[0].tt.block_ids)
+        # a stand-in option of every block in each type's menu (its rows are not read)
+        self._filler = [np.searchsorted(s.layout.option_block, np.arange(n_b))
+                        for s in self.scorers]  # fmt: skip
+
+    @property
+    def spec(self) -> Any:
+        return self.scorers[0].spec
+
+    @property
+    def n_scenarios(self) -> int:
+        return self.scorers[0].n_scenarios
+
+    def columns(self, days: Iterable[date] | None) -> np.ndarray:
+        return self.scorers[0].columns(days)
+
+    def ensure(self, policies: Iterable[int] | None = None) -> None:
+        pol = None if policies is None else list(policies)
+        for s in self.scorers:
+            s.ensure(pol)
+
+    def failed(self, choice: Iterable[int], days: Iterable[date] | None = None) -> np.ndarray:
+        """``(B, S)`` failures of the plan choosing option ``choice[b]`` of the combined menu."""
+        o = np.asarray(list(choice), dtype=np.int64)
+        days = None if days is None else tuple(days)
+        types = self.option_type[o]
+        out: np.ndarray | None = None
+        for t in np.unique(types):
+            mine = types == t
+            local = self._filler[t].copy()
+            local[mine] = self.option_local[o[mine]]
+            f = self.scorers[t].failed(local, days)
+            if out is None:
+                out = np.zeros_like(f)
+            out[mine] = f[mine]
+        assert out is not None
+        return out
+
+
+def add_one_bus_type(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> None:
+    """One bus type for the whole fleet (``--one-bus-type``; menu.md eq. one_bus_type):
+    set ``BT``, binaries ``use_type[t]``, rows ``one_bus_type``: ``sum_t use_type[t] = 1``
+    and ``type_option[b, t]``: ``sum_{o in O_b, type(o) = t} x[b,o] <= use_type[t]``."""
+    if menu.bus_type is None:
+        raise ValueError("add_one_bus_type needs a menu over bus types")
+    x = getattr(m, var_name)
+    typ = np.asarray(menu.bus_type, dtype=np.int64)
+    n_t = len(menu.bus_type_ids)
+    m.BT = pyo.RangeSet(0, n_t - 1)
+    m.use_type = pyo.Var(m.BT, domain=pyo.Binary)
+    m.one_bus_type = pyo.Constraint(expr=sum(m.use_type[t] for t in m.BT) == 1)
+    by: dict[tuple[int, int], list[int]] = {}
+    for o, b in enumerate(np.asarray(menu.option_block)):
+        by.setdefault((int(b), int(typ[o])), []).append(o)
+    m.BTO = pyo.Set(dimen=2, initialize=sorted(by), ordered=True)
+    m.type_option = pyo.Constraint(
+        m.BTO, rule=lambda _m, b, t: sum(x[b, o] for o in by[(b, t)]) <= _m.use_type[t])
+
+
+def block_type_summary(menu: Menu, choice: Sequence[int]) -> dict[str, Any]:
+    """What the analyst reads (plan.json ``bus_type_summary``): blocks per chosen type, the
+    plan's daily pack premium [USD/day], the blocks bought with a bigger pack than the
+    reference type, and the blocks that fail in every in-sample scenario under every option
+    of the reference type (too long for its pack whatever the other levers)."""
+    o = np.asarray(choice, dtype=np.int64)
+    typ = np.asarray(menu.bus_type)[o]
+    prem = np.asarray(menu.bus_type_usd_per_day, float)
+    fail = np.asarray(menu.fail, dtype=bool)
+    ob, otyp = np.asarray(menu.option_block), np.asarray(menu.bus_type)
+    never = [menu.block_ids[b] for b in range(menu.n_blocks)
+             if fail[(ob == b) & (otyp == 0)].all()]  # fmt: skip
+    return {
+        "reference_type": menu.bus_type_ids[0],
+        "blocks_per_type": {t: int(np.sum(typ == i)) for i, t in enumerate(menu.bus_type_ids)},
+        "bus_type_capital_usd_per_day": float(prem[typ].sum()),
+        "bigger_pack_blocks": [menu.block_ids[b] for b in range(len(o)) if typ[b] != 0],
+        "blocks_failing_always_on_reference_type": never,
+    }
+
+
+def bus_type_lines(summary: dict[str, Any] | None, breakdown: dict[str, float] | None
+                   ) -> list[str]:  # fmt: skip
+    """The solve's printed lines on bus types: blocks per type, what the plan pays for packs
+    against charging [USD/day], and which blocks need a bigger pack."""
+    if not summary:
+        return []
+    per = ", ".join(f"{t} {n}" for t, n in summary["blocks_per_type"].items())
+    cb = breakdown or {}
+    charging = sum(float(cb.get(k, 0.0)) for k in ("opportunity_charging", "chargers", "sites",
+                                                   "demand_charges"))  # fmt: skip
+    big = summary["bigger_pack_blocks"]
+    never = summary["blocks_failing_always_on_reference_type"]
+    shown = ", ".join(big[:12]) + (f" ... (+{len(big) - 12})" if len(big) > 12 else "")
+    return [
+        f"bus types: {per} blocks",
+        f"bus-type capital {summary['bus_type_capital_usd_per_day']:.2f} USD/day against "
+        f"charging {charging:.2f} USD/day",
+        f"{len(big)} blocks on a bigger pack than {summary['reference_type']}"
+        + (f": {shown}" if big else "")
+        + f"; {len(never)} blocks fail every in-sample scenario on {summary['reference_type']}",
+    ]
