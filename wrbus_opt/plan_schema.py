@@ -122,6 +122,9 @@ class BlockDecision:
         Terminals the block may charge at (empty when it does not charge).
     option : int or None
         Index of the option in the solve's menu (informative only).
+    bus_type : str or None
+        The block's bus type (``--bus-types``; :mod:`wrbus_opt.bus_types`); None (no key):
+        the instance's own type.
     """
 
     block_id: str
@@ -130,6 +133,7 @@ class BlockDecision:
     buffer: float
     terminals: tuple[str, ...]
     option: int | None = None
+    bus_type: str | None = None
 
 
 @dataclass(frozen=True)
@@ -321,10 +325,14 @@ def _block(r: _Reader, entry: Any, j: int) -> BlockDecision:
                      "given to charge at")  # fmt: skip
     if not oc and terms:
         raise r.fail(f"{where}.terminals", "terminals given but opportunity_charging is false")
+    bus_type = entry.get("bus_type")
+    if bus_type is not None and (not isinstance(bus_type, str) or not bus_type):
+        raise r.fail(f"{where}.bus_type", f"expected a bus type id or null, got {bus_type!r}")
     return BlockDecision(
         block_id=str(r.get(entry, "block_id", where)), opportunity_charging=oc,
         heater=r.boolean(entry, "heater", where),
         buffer=float(r.number(entry, "buffer", where, 1.0)), terminals=terms, option=option,
+        bus_type=bus_type,
     )  # fmt: skip
 
 

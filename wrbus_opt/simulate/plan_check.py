@@ -45,6 +45,7 @@ from wrbus_opt.simulate.bounds import (
     fleet_failure_se,
     measure_bound,
 )
+from wrbus_opt.simulate.plan_types import plan_type_groups, refuse_bigger_packs
 from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge, block_plan_of
 
 FRESH_SEED_OFFSET = 1000
@@ -82,6 +83,10 @@ def load_plan_context(folder: str | Path, plan_json: str | Path) -> PlanContext:
     tt = timetable_from_instance(inst)
     h = instance_hash(folder)
     return PlanContext(inst, tt, plan, block_plan_of(plan, tt, h), h)
+
+
+def _block_ids(ctx: PlanContext) -> list[str]:
+    return [str(b) for b in ctx.tt.block_ids]
 
 
 def _scenarios(ctx: PlanContext, flag: str) -> ScenarioRecord:
@@ -187,9 +192,15 @@ def replay_out_of_sample(
     mdl = plan_model(ctx, rec, model, cache)
     spec = rec.to_spec()
     bp = ctx.block_plan
-    charge = block_plan_charge(ctx.tt, ctx.inst.params, bp).charge_kwh
-    failed = plan_failures(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c), ctx.inst.params, mdl, spec,
-                           bp.heater, bp.buffer, charge, map_fn)  # fmt: skip
+    weather = _weather(ctx.inst, rec.days, rec.temp_shift_c)
+    failed: np.ndarray | None = None
+    for params, mine in plan_type_groups(ctx.plan, ctx.inst, _block_ids(ctx)):  # per bus type
+        charge = block_plan_charge(ctx.tt, params, bp).charge_kwh
+        f = plan_failures(ctx.tt, weather, params, mdl, spec, bp.heater, bp.buffer, charge,
+                          map_fn)  # fmt: skip
+        failed = f if failed is None else failed
+        failed[mine] = f[mine]
+    assert failed is not None
     r, verdict = _verdict(ctx, failed)
     _, lo, hi = fleet_failure_ci(failed)
     p = ctx.plan
@@ -222,6 +233,7 @@ def simulate_forecast_error(
     from wrbus_opt.simulate.results import evaluate_plan
 
     ctx = load_plan_context(folder, plan_json)
+    refuse_bigger_packs(ctx.plan, ctx.inst, _block_ids(ctx), "--forecast-error")
     rec = _scenarios(ctx, "--forecast-error")
     mdl = plan_model(ctx, rec, model, cache)
     n_draws = int(rec.draws_per_day if draws is None else draws)
@@ -261,6 +273,7 @@ def simulate_plan_realised(
     from wrbus_opt.simulate.results import evaluate_plan
 
     ctx = load_plan_context(folder, plan_json)
+    refuse_bigger_packs(ctx.plan, ctx.inst, _block_ids(ctx), "simulate --plan (realised)")
     res = evaluate_plan(ctx.tt, _weather(ctx.inst, tuple(spec.days)), ctx.inst.params, model,
                         ctx.block_plan, spec)  # fmt: skip
     return ctx, res
