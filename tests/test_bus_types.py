@@ -333,3 +333,22 @@ def test_bad_bus_type_flags_are_one_line_errors(folder, tmp_path, capsys):
                  "--formulation", "extensive", "--out", str(tmp_path / "b")])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2 and "--bus-types" in err and "extensive" in err
+
+
+def test_one_bus_type_components_are_named_in_formulations(typed):
+    import re
+    from pathlib import Path
+
+    import pyomo.environ as pyo
+
+    from wrbus_opt.optimise.menu import ModelOptions, build_model
+
+    docs = Path(__file__).resolve().parents[1] / "formulations"
+    names = set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)",
+                           "\n".join(p.read_text() for p in docs.glob("*.md"))))  # fmt: skip
+    m = build_model(typed.menu, ModelOptions(RiskSpec("fleet-mean", 0.2, 0), one_bus_type=True))
+    built = {c.local_name for c in m.component_objects(
+        (pyo.Var, pyo.Constraint, pyo.Set, pyo.RangeSet, pyo.Expression, pyo.Objective))}  # fmt: skip
+    built = {n for n in built if not n.endswith("_index")}
+    assert {"BT", "use_type", "one_bus_type", "BTO", "type_option"} <= built
+    assert not sorted(built - names)

@@ -193,27 +193,33 @@ def add_one_bus_type(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> N
         by.setdefault((int(b), int(typ[o])), []).append(o)
     m.BTO = pyo.Set(dimen=2, initialize=sorted(by), ordered=True)
     m.type_option = pyo.Constraint(
-        m.BTO, rule=lambda _m, b, t: sum(x[b, o] for o in by[(b, t)]) <= _m.use_type[t])
+        m.BTO, rule=lambda _m, b, t: sum(x[b, o] for o in by[(b, t)]) <= _m.use_type[t]
+    )
 
 
 def block_type_summary(menu: Menu, choice: Sequence[int]) -> dict[str, Any]:
     """What the analyst reads (plan.json ``bus_type_summary``): blocks per chosen type, the
     plan's daily pack premium [USD/day], the blocks bought with a bigger pack than the
-    reference type, and the blocks that fail in every in-sample scenario under every option
-    of the reference type (too long for its pack whatever the other levers)."""
+    reference type, the blocks that fail in every in-sample scenario under every option of the
+    reference type (too long for its pack whatever the other levers) and those that do under
+    every reference option without charging (too long for the pack alone)."""
     o = np.asarray(choice, dtype=np.int64)
     typ = np.asarray(menu.bus_type)[o]
     prem = np.asarray(menu.bus_type_usd_per_day, float)
     fail = np.asarray(menu.fail, dtype=bool)
     ob, otyp = np.asarray(menu.option_block), np.asarray(menu.bus_type)
+    oc = np.asarray(menu.opportunity_charging, dtype=bool)
     never = [menu.block_ids[b] for b in range(menu.n_blocks)
              if fail[(ob == b) & (otyp == 0)].all()]  # fmt: skip
+    needs_charging = [menu.block_ids[b] for b in range(menu.n_blocks)
+                      if fail[(ob == b) & (otyp == 0) & ~oc].all()]  # fmt: skip
     return {
         "reference_type": menu.bus_type_ids[0],
         "blocks_per_type": {t: int(np.sum(typ == i)) for i, t in enumerate(menu.bus_type_ids)},
         "bus_type_capital_usd_per_day": float(prem[typ].sum()),
         "bigger_pack_blocks": [menu.block_ids[b] for b in range(len(o)) if typ[b] != 0],
         "blocks_failing_always_on_reference_type": never,
+        "blocks_needing_charging_on_reference_type": needs_charging,
     }
 
 
@@ -229,6 +235,7 @@ def bus_type_lines(summary: dict[str, Any] | None, breakdown: dict[str, float] |
                                                    "demand_charges"))  # fmt: skip
     big = summary["bigger_pack_blocks"]
     never = summary["blocks_failing_always_on_reference_type"]
+    charging_only = summary["blocks_needing_charging_on_reference_type"]
     shown = ", ".join(big[:12]) + (f" ... (+{len(big) - 12})" if len(big) > 12 else "")
     return [
         f"bus types: {per} blocks",
@@ -236,5 +243,6 @@ def bus_type_lines(summary: dict[str, Any] | None, breakdown: dict[str, float] |
         f"charging {charging:.2f} USD/day",
         f"{len(big)} blocks on a bigger pack than {summary['reference_type']}"
         + (f": {shown}" if big else "")
-        + f"; {len(never)} blocks fail every in-sample scenario on {summary['reference_type']}",
+        + f"; on {summary['reference_type']} {len(charging_only)} blocks fail every in-sample "
+        f"scenario without charging, {len(never)} whatever the levers",
     ]

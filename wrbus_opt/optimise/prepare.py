@@ -275,10 +275,10 @@ def prepare(
     bus type from the catalogue (:func:`~wrbus_opt.bus_types.select_bus_types`); ``one_bus_type``:
     one type for the whole fleet (implies every type when ``bus_types`` is None).
     """
+    from wrbus_opt.bus_types import select_bus_types
     from wrbus_opt.energy.ensure import energy_provenance, ensure_model
     from wrbus_opt.energy.legs import day_weather
     from wrbus_opt.energy.registry import DEFAULT_MODEL
-    from wrbus_opt.bus_types import select_bus_types
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import instance_hash, load_instance
     from wrbus_opt.optimise.bus_type_menu import BusTypeOos, score_bus_types, typed_menu
