@@ -352,3 +352,24 @@ def test_one_bus_type_components_are_named_in_formulations(typed):
     built = {n for n in built if not n.endswith("_index")}
     assert {"BT", "use_type", "one_bus_type", "BTO", "type_option"} <= built
     assert not sorted(built - names)
+
+
+def test_a_type_may_bring_its_own_cabin_heat_source(tmp_path):
+    """A resistive-heat type (cabin_heater_mode 1) is scored as an instance whose fleet heats
+    resistively (its own weather tables: the COP enters them)."""
+    f = write_tiny_instance(tmp_path / "hp", battery_usable_kwh=26.0, draws_per_day=12,
+                            oos_draws_per_day=120)  # fmt: skip
+    (f / "bus_types.csv").write_text(
+        HEADER.rstrip("\n") + ",cabin_heater_mode\n"
+        "ref,26,13500,0,12,,test,heat pump,\nresistive,26,13500,0,12,,test,resistive,1\n")
+    menu = prepare(f, PhysicsModel(), buffer_levels=LEVELS, bus_types=True).menu
+    other = write_tiny_instance(tmp_path / "res", battery_usable_kwh=26.0, draws_per_day=12,
+                                oos_draws_per_day=120, cabin_heater_mode=1)  # fmt: skip
+    want = prepare(other, PhysicsModel(), buffer_levels=LEVELS).menu
+    typ = np.asarray(menu.bus_type)
+    assert np.array_equal(menu.fail[typ == 1], want.fail)
+    assert menu.fail[typ == 1].sum() > menu.fail[typ == 0].sum()  # resistive heat costs energy
+    bad = tmp_path / "bad.csv"
+    bad.write_text(HEADER.rstrip("\n") + ",cabin_heater_mode\nref,20,13500,0,12,,s,d,7\n")
+    with pytest.raises(InputError, match="row 2, field 'cabin_heater_mode'"):
+        read_bus_types(bad)

@@ -9,7 +9,8 @@ reference type [USD per bus], the premium's life [years], an optional charging p
 
 A type is a :class:`~wrbus_opt.parameters.Parameters` override (:func:`type_parameters`):
 usable energy replaced, vehicle mass shifted by the curb-mass difference from the reference
-row, charger power capped by the type's limit. Every option of a block is scored under its
+row, charger power capped by the type's limit, and optionally its own cabin heat source
+(``cabin_heater_mode``: heat pump, resistive or fuel-fired). Every option of a block is scored under its
 type's parameters by the same kernel, so the pack's mass enters the traction energy.
 """
 
@@ -34,6 +35,8 @@ INSTANCE_FILE = "bus_types.csv"
 
 COLUMNS = ("bus_type", "usable_kwh", "curb_mass_kg", "capital_premium_usd", "lifetime_years",
            "max_charge_kw", "source", "description")  # fmt: skip
+OPTIONAL_COLUMNS = ("cabin_heater_mode",)
+"""Columns a catalogue may add after :data:`COLUMNS` (empty cell: the instance's value)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,9 @@ class BusType:
     max_charge_kw : float or None [kW]
         Charging power the pack accepts (None: no limit below ``opp_charger_kw``).
     source, description : str
+    cabin_heater_mode : int or None
+        The type's cabin heat source (``cabin_heater_mode`` of parameters.csv: 0 heat pump,
+        1 resistive, 2 fuel-fired); None: the instance's.
     """
 
     bus_type: str
@@ -66,6 +72,7 @@ class BusType:
     max_charge_kw: float | None
     source: str
     description: str
+    cabin_heater_mode: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -113,6 +120,17 @@ def _number(path: Path, row: int, field: str, text: str, low: float, high: float
     return v
 
 
+def _heater_mode(path: Path, row: int, text: str) -> int | None:
+    if text == "":
+        return None
+    spec = CATALOGUE["cabin_heater_mode"]
+    if text not in {str(v) for v in range(int(spec.minimum), int(spec.maximum) + 1)}:
+        raise InputError(path, f"row {row}, field 'cabin_heater_mode'", f"expected empty or one "
+                         f"of {int(spec.minimum)}..{int(spec.maximum)} ({spec.description}), "
+                         f"got {text!r}")  # fmt: skip
+    return int(text)
+
+
 def read_bus_types(path: str | Path) -> BusTypeCatalogue:
     """Read and check a ``bus_types.csv`` (one-line :class:`InputError` naming the file, row
     and field of the first problem)."""
@@ -122,16 +140,18 @@ def read_bus_types(path: str | Path) -> BusTypeCatalogue:
             rows = list(csv.reader(fh))
     except OSError as exc:
         raise InputError(path, None, f"cannot read: {exc.strerror}") from None
-    if not rows or tuple(c.strip() for c in rows[0]) != COLUMNS:
-        raise InputError(path, "header", f"expected the columns {','.join(COLUMNS)}")
+    header = tuple(c.strip() for c in rows[0]) if rows else ()
+    if header[: len(COLUMNS)] != COLUMNS or header[len(COLUMNS):] not in ((), OPTIONAL_COLUMNS):
+        raise InputError(path, "header", f"expected the columns {','.join(COLUMNS)} (then "
+                         f"optionally {','.join(OPTIONAL_COLUMNS)})")  # fmt: skip
     kwh, mass = CATALOGUE["battery_usable_kwh"], CATALOGUE["vehicle_mass_kg"]
     out: list[BusType] = []
     for i, r in enumerate(rows[1:], start=2):
         if not any(c.strip() for c in r):
             continue
-        if len(r) != len(COLUMNS):
-            raise InputError(path, f"row {i}", f"expected {len(COLUMNS)} fields, got {len(r)}")
-        f = dict(zip(COLUMNS, (c.strip() for c in r), strict=True))
+        if len(r) != len(header):
+            raise InputError(path, f"row {i}", f"expected {len(header)} fields, got {len(r)}")
+        f = dict(zip(header, (c.strip() for c in r), strict=True))
         name = f["bus_type"]
         if not name or any(ch in name for ch in ", "):
             raise InputError(path, f"row {i}, field 'bus_type'",
@@ -151,6 +171,7 @@ def read_bus_types(path: str | Path) -> BusTypeCatalogue:
             max_charge_kw=None if limit == "" else _number(path, i, "max_charge_kw", limit, 0.0,
                                                             allow_low=False),
             source=f["source"], description=f["description"],
+            cabin_heater_mode=_heater_mode(path, i, f.get("cabin_heater_mode", "")),
         ))  # fmt: skip
         if not f["source"]:
             raise InputError(path, f"row {i}, field 'source'", "cite where the figures come from")
@@ -172,16 +193,19 @@ def load_bus_types(folder: str | Path | None = None) -> BusTypeCatalogue:
 def type_parameters(params: Parameters, catalogue: BusTypeCatalogue, bus_type: str) -> Parameters:
     """The parameters of ``params``'s fleet bought as ``bus_type``: the reference type is
     ``params`` itself; another type replaces ``battery_usable_kwh``, shifts
-    ``vehicle_mass_kg`` by its curb-mass difference from the reference row and caps
-    ``opp_charger_kw`` at its ``max_charge_kw``."""
+    ``vehicle_mass_kg`` by its curb-mass difference from the reference row, caps
+    ``opp_charger_kw`` at its ``max_charge_kw`` and, when given, sets its
+    ``cabin_heater_mode`` (any type, the reference too)."""
     t = catalogue.types[catalogue.ids.index(bus_type)]
-    changes: dict[str, float] = {}
+    changes: dict[str, Any] = {}
     if t.bus_type != catalogue.reference.bus_type:
         changes["battery_usable_kwh"] = t.usable_kwh
         changes["vehicle_mass_kg"] = (float(params.vehicle_mass_kg) + t.curb_mass_kg
                                       - catalogue.reference.curb_mass_kg)  # fmt: skip
     if t.max_charge_kw is not None and t.max_charge_kw < float(params.opp_charger_kw):
         changes["opp_charger_kw"] = t.max_charge_kw
+    if t.cabin_heater_mode is not None and t.cabin_heater_mode != int(params.cabin_heater_mode):
+        changes["cabin_heater_mode"] = t.cabin_heater_mode
     if not changes:
         return params
     mass = CATALOGUE["vehicle_mass_kg"]

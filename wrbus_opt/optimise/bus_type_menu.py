@@ -11,7 +11,8 @@ The one-option-per-block row then chooses a type per block; ``--one-bus-type`` a
 :func:`add_one_bus_type`.
 
 The weather tables of a day's realisations do not depend on the pack (mass, battery and
-charger power enter after them), so the in-sample scoring computes them once for all types.
+charger power enter after them), so the in-sample scoring computes them once per cabin heat
+source (a type may set its own ``cabin_heater_mode``: the COP enters them).
 """
 
 from __future__ import annotations
@@ -66,12 +67,16 @@ def score_bus_types(
     from wrbus_opt.optimise.scoring import score_policies
     from wrbus_opt.scenarios.trip_draws import spec_day_tables
 
-    tables = spec_day_tables(spec, weather, params, model)
+    by_mode: dict[int, Any] = {}  # the tables depend on the cabin heat source, not the pack
     ps, layouts, scores = [], [], []
     for bt in catalogue.ids:
         p = type_parameters(params, catalogue, bt)
+        mode = int(p.cabin_heater_mode)
+        if mode not in by_mode:
+            by_mode[mode] = spec_day_tables(spec, weather, p, model)
         layout = menu_layout(tt, p, space)
-        tasks = scoring_tasks(tt, weather, p, model, spec, layout, None, False, tables=tables)
+        tasks = scoring_tasks(tt, weather, p, model, spec, layout, None, False,
+                              tables=by_mode[mode])  # fmt: skip
         ps.append(p)
         layouts.append(layout)
         scores.append(score_policies(tasks, map_fn))

@@ -15,7 +15,7 @@ import numpy as np
 from wrbus_opt.bus_types import BusTypeCatalogue, load_bus_types, type_parameters
 from wrbus_opt.errors import InputError
 
-CHECKED_FIELDS = ("usable_kwh", "curb_mass_kg", "max_charge_kw")
+CHECKED_FIELDS = ("usable_kwh", "curb_mass_kg", "max_charge_kw", "cabin_heater_mode")
 """Catalogue fields that change a type's simulation: a replay refuses a plan whose recorded
 rows differ from the catalogue's."""
 
