@@ -373,3 +373,21 @@ def test_a_type_may_bring_its_own_cabin_heat_source(tmp_path):
     bad.write_text(HEADER.rstrip("\n") + ",cabin_heater_mode\nref,20,13500,0,12,,s,d,7\n")
     with pytest.raises(InputError, match="row 2, field 'cabin_heater_mode'"):
         read_bus_types(bad)
+
+
+def test_frontier_over_types_is_never_costlier(folder, tmp_path, capsys):
+    def sweep(out, *extra):
+        code = main(["frontier", str(folder), "--alphas", "0.5,0.2,0.0", "--model", "physics",
+                     "--no-winter-cv", "--out", str(out), *extra])  # fmt: skip
+        assert code == 0, capsys.readouterr().err
+        capsys.readouterr()
+        return json.loads((out / "frontier.json").read_text())
+
+    plain, typed = sweep(tmp_path / "plain"), sweep(tmp_path / "typed", "--bus-types")
+    rows_p, rows_t = plain["points"], typed["points"]
+    assert len(rows_p) == 3 and [r["alpha"] for r in rows_p] == [r["alpha"] for r in rows_t]
+    for p, t in zip(rows_p, rows_t, strict=True):
+        assert t["cost_usd_per_day"] <= p["cost_usd_per_day"] + 1e-9
+    plans = sorted((tmp_path / "typed").glob("plan_alpha_*.json"))
+    assert plans and all("bus_type" in b for f in plans
+                         for b in json.loads(f.read_text())["blocks"])  # fmt: skip
