@@ -276,6 +276,7 @@ def test_winter_subsets_keep_the_types(typed):
     menu, energies = typed.menu_for(typed.days[:1])
     assert energies is None and menu.bus_type is not None
     assert np.array_equal(menu.bus_type, typed.menu.bus_type)
+    assert set(typed.menu.options_frame()["bus_type"]) == set(ROWS)
 
 
 # plan file and replay ------------------------------------------------------------------------
@@ -361,7 +362,8 @@ def test_a_type_may_bring_its_own_cabin_heat_source(tmp_path):
                             oos_draws_per_day=120)  # fmt: skip
     (f / "bus_types.csv").write_text(
         HEADER.rstrip("\n") + ",cabin_heater_mode\n"
-        "ref,26,13500,0,12,,test,heat pump,\nresistive,26,13500,0,12,,test,resistive,1\n")
+        "ref,26,13500,0,12,,test,heat pump,\nresistive,26,13500,0,12,,test,resistive,1\n"
+    )
     menu = prepare(f, PhysicsModel(), buffer_levels=LEVELS, bus_types=True).menu
     other = write_tiny_instance(tmp_path / "res", battery_usable_kwh=26.0, draws_per_day=12,
                                 oos_draws_per_day=120, cabin_heater_mode=1)  # fmt: skip

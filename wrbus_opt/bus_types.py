@@ -141,7 +141,7 @@ def read_bus_types(path: str | Path) -> BusTypeCatalogue:
     except OSError as exc:
         raise InputError(path, None, f"cannot read: {exc.strerror}") from None
     header = tuple(c.strip() for c in rows[0]) if rows else ()
-    if header[: len(COLUMNS)] != COLUMNS or header[len(COLUMNS):] not in ((), OPTIONAL_COLUMNS):
+    if header[: len(COLUMNS)] != COLUMNS or header[len(COLUMNS) :] not in ((), OPTIONAL_COLUMNS):
         raise InputError(path, "header", f"expected the columns {','.join(COLUMNS)} (then "
                          f"optionally {','.join(OPTIONAL_COLUMNS)})")  # fmt: skip
     kwh, mass = CATALOGUE["battery_usable_kwh"], CATALOGUE["vehicle_mass_kg"]

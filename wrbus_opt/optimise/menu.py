@@ -145,8 +145,8 @@ class Menu:
 
     def options_frame(self) -> pd.DataFrame:
         """One row per option: block_id, option, opportunity_charging, heater, buffer,
-        terminals, failure_probability, fuel_l, cost_usd_per_day."""
-        return pd.DataFrame(
+        terminals, failure_probability, fuel_l, cost_usd_per_day (and bus_type over types)."""
+        frame = pd.DataFrame(
             {
                 "block_id": [self.block_ids[b] for b in self.option_block],
                 "option": np.arange(len(self.option_block)),
@@ -161,6 +161,9 @@ class Menu:
                 "cost_usd_per_day": np.asarray(self.cost_usd_per_day, float),
             }
         )
+        if self.bus_type is not None:
+            frame["bus_type"] = [self.bus_type_ids[t] for t in np.asarray(self.bus_type)]
+        return frame
 
 
 @dataclass(frozen=True)
