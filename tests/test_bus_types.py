@@ -304,6 +304,8 @@ def test_plan_round_trip_and_replay_honour_types(folder, tmp_path, capsys):
     fleet = json.loads((tmp_path / "r" / "fleet.json").read_text())
     assert fleet["fleet"]["reproduces_plan"] is True
     assert fleet["failure_probability"] == doc["out_of_sample_failure"]
+    replayed = (tmp_path / "r" / "blocks.csv").read_text().splitlines()
+    assert replayed[0].endswith(",bus_type") and len(replayed) == len(doc["blocks"]) + 1
     # the same levers on the reference pack alone fail more: the replay did read the types
     for b in doc["blocks"]:
         b.pop("bus_type")
@@ -313,6 +315,12 @@ def test_plan_round_trip_and_replay_honour_types(folder, tmp_path, capsys):
     capsys.readouterr()
     untyped = json.loads((tmp_path / "u" / "fleet.json").read_text())
     assert untyped["failure_probability"] > fleet["failure_probability"]
+    # the leg-level modes run one parameter set: a plan with other packs is refused
+    for extra in (["--model", "physics"], ["--forecast-error"]):
+        code = main(["simulate", str(inst), "--plan", str(out / "plan.json"), *extra,
+                     "--out", str(tmp_path / "x")])  # fmt: skip
+        err = capsys.readouterr().err
+        assert code == 2 and "--replay-oos" in err and "bus_type" in err
 
 
 def test_old_plans_without_bus_type_still_read(folder, tmp_path, capsys):

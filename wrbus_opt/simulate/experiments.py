@@ -352,9 +352,12 @@ def run_simulate(
     extra: dict[str, Any] = {}
     if plan is not None:
         from wrbus_opt.simulate.plan_check import load_plan_context
+        from wrbus_opt.simulate.plan_types import refuse_bigger_packs
 
         ctx = load_plan_context(folder, plan)
         bp, tt = ctx.block_plan, ctx.tt
+        refuse_bigger_packs(ctx.plan, ctx.inst, [str(b) for b in tt.block_ids],
+                            "simulate --plan (realised plant)")  # fmt: skip
         extra = {"mode": "realised-plant", "plan": str(ctx.plan.path),
                  "instance_hash": ctx.instance_hash}  # fmt: skip
     else:

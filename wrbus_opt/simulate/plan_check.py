@@ -45,7 +45,11 @@ from wrbus_opt.simulate.bounds import (
     fleet_failure_se,
     measure_bound,
 )
-from wrbus_opt.simulate.plan_types import plan_type_groups, refuse_bigger_packs
+from wrbus_opt.simulate.plan_types import (
+    plan_block_types,
+    plan_type_groups,
+    refuse_bigger_packs,
+)
 from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge, block_plan_of
 
 FRESH_SEED_OFFSET = 1000
@@ -143,11 +147,15 @@ def _block_rows(ctx: PlanContext, failed: np.ndarray) -> pd.DataFrame:
     lo, hi = clopper_pearson(k, failed.shape[1])
     terms = [block_terminals_text(tt.terminal_ids[t] for t in ts) if ts else ""
              for ts in (bp.block_terminals or [None] * len(bp.heater))]  # fmt: skip
-    return pd.DataFrame({
+    frame = pd.DataFrame({
         "block_id": np.asarray(tt.block_ids).astype(str), "heater": bp.heater,
         "buffer": bp.buffer, "opportunity_charging": bp.opportunity_charging, "terminals": terms,
         "failure_probability": k / failed.shape[1], "failure_ci_low": lo, "failure_ci_high": hi,
     })  # fmt: skip
+    types = plan_block_types(ctx.plan, _block_ids(ctx))
+    if any(t is not None for t in types):
+        frame["bus_type"] = types
+    return frame
 
 
 def _day_rows(days: tuple[date, ...], draws_per_day: int, failed: np.ndarray) -> pd.DataFrame:
