@@ -315,12 +315,27 @@ def test_plan_round_trip_and_replay_honour_types(folder, tmp_path, capsys):
     capsys.readouterr()
     untyped = json.loads((tmp_path / "u" / "fleet.json").read_text())
     assert untyped["failure_probability"] > fleet["failure_probability"]
-    # the leg-level modes run one parameter set: a plan with other packs is refused
-    for extra in (["--model", "physics"], ["--forecast-error"]):
-        code = main(["simulate", str(inst), "--plan", str(out / "plan.json"), *extra,
-                     "--out", str(tmp_path / "x")])  # fmt: skip
-        err = capsys.readouterr().err
-        assert code == 2 and "--replay-oos" in err and "bus_type" in err
+    # the leg-level modes honour the types too: fewer failures than on the reference pack, the
+    # forecast-error check agrees with the plan, and the premium is priced
+    legs = {}
+    for name, plan in (("typed", out / "plan.json"), ("untyped", tmp_path / "untyped.json")):
+        for mode, extra in (("real", ["--model", "physics"]), ("fe", ["--forecast-error"])):
+            code = main(["simulate", str(inst), "--plan", str(plan), *extra,
+                         "--out", str(tmp_path / name / mode)])  # fmt: skip
+            assert code == 0, capsys.readouterr().err
+            capsys.readouterr()
+            legs[name, mode] = json.loads((tmp_path / name / mode / "fleet.json").read_text())
+    premium = sum(b["bus_type_usd_per_day"]
+                  for b in json.loads((out / "plan.json").read_text())["blocks"])  # fmt: skip
+    assert premium > 0
+    for mode in ("real", "fe"):
+        typed_f, untyped_f = legs["typed", mode]["fleet"], legs["untyped", mode]["fleet"]
+        assert typed_f["failure_probability"] < untyped_f["failure_probability"]
+        assert typed_f["cost_bus_type_usd"] == pytest.approx(premium)
+        want = untyped_f["cost_usd_per_day"] + premium  # the fuel differs a little
+        assert typed_f["cost_usd_per_day"] == pytest.approx(want, rel=0.05)
+        assert "cost_bus_type_usd" not in untyped_f
+    assert legs["typed", "fe"]["fleet"]["agrees_with_plan"] is True
 
 
 def test_old_plans_without_bus_type_still_read(folder, tmp_path, capsys):

@@ -350,20 +350,22 @@ def run_simulate(
     spec = _spec(inst, days, int(p.draws_per_day if draws is None else draws),
                  int(p.seed if seed is None else seed))  # fmt: skip
     extra: dict[str, Any] = {}
+    typed: dict[str, Any] = {}
     if plan is not None:
         from wrbus_opt.simulate.plan_check import load_plan_context
-        from wrbus_opt.simulate.plan_types import refuse_bigger_packs
+        from wrbus_opt.simulate.plan_types import plan_bus_type_usd_per_day, plan_type_groups
 
         ctx = load_plan_context(folder, plan)
         bp, tt = ctx.block_plan, ctx.tt
-        refuse_bigger_packs(ctx.plan, ctx.inst, [str(b) for b in tt.block_ids],
-                            "simulate --plan (realised plant)")  # fmt: skip
+        ids = [str(b) for b in tt.block_ids]  # bus types: each block under its type's parameters
+        typed = {"block_params": plan_type_groups(ctx.plan, ctx.inst, ids),
+                 "bus_type_usd_per_day": plan_bus_type_usd_per_day(ctx.plan, ctx.inst, ids)}  # fmt: skip
         extra = {"mode": "realised-plant", "plan": str(ctx.plan.path),
                  "instance_hash": ctx.instance_hash}  # fmt: skip
     else:
         pol = Policy("cli", float(ffh), float(buffer), bool(opportunity_charging))
         bp = policy_arrays(pol, heater_ranking_demand(tt, weather, p, model))
-    res = evaluate_plan(tt, weather, p, model, bp, spec)
+    res = evaluate_plan(tt, weather, p, model, bp, spec, **typed)
     res = dataclasses.replace(res, fleet={**res.fleet, **extra})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

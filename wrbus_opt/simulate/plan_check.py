@@ -47,8 +47,8 @@ from wrbus_opt.simulate.bounds import (
 )
 from wrbus_opt.simulate.plan_types import (
     plan_block_types,
+    plan_bus_type_usd_per_day,
     plan_type_groups,
-    refuse_bigger_packs,
 )
 from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge, block_plan_of
 
@@ -91,6 +91,14 @@ def load_plan_context(folder: str | Path, plan_json: str | Path) -> PlanContext:
 
 def _block_ids(ctx: PlanContext) -> list[str]:
     return [str(b) for b in ctx.tt.block_ids]
+
+
+def _typed(ctx: PlanContext) -> dict[str, Any]:
+    """``evaluate_plan``'s bus-type arguments: each block under its type's parameters and the
+    plan's pack premiums."""
+    ids = _block_ids(ctx)
+    return {"block_params": plan_type_groups(ctx.plan, ctx.inst, ids),
+            "bus_type_usd_per_day": plan_bus_type_usd_per_day(ctx.plan, ctx.inst, ids)}  # fmt: skip
 
 
 def _scenarios(ctx: PlanContext, flag: str) -> ScenarioRecord:
@@ -241,14 +249,13 @@ def simulate_forecast_error(
     from wrbus_opt.simulate.results import evaluate_plan
 
     ctx = load_plan_context(folder, plan_json)
-    refuse_bigger_packs(ctx.plan, ctx.inst, _block_ids(ctx), "--forecast-error")
     rec = _scenarios(ctx, "--forecast-error")
     mdl = plan_model(ctx, rec, model, cache)
     n_draws = int(rec.draws_per_day if draws is None else draws)
     fresh = int(rec.seed + FRESH_SEED_OFFSET if seed is None else seed)
     spec = dataclasses.replace(rec.to_spec(), draws_per_day=n_draws, seed=fresh, realised=False)
     res = evaluate_plan(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c), ctx.inst.params, mdl,
-                        ctx.block_plan, spec)  # fmt: skip
+                        ctx.block_plan, spec, **_typed(ctx))  # fmt: skip
     failed = res.failed
     if failed is None:
         raise RuntimeError("evaluate_plan returned no per-scenario failures")
@@ -281,7 +288,6 @@ def simulate_plan_realised(
     from wrbus_opt.simulate.results import evaluate_plan
 
     ctx = load_plan_context(folder, plan_json)
-    refuse_bigger_packs(ctx.plan, ctx.inst, _block_ids(ctx), "simulate --plan (realised)")
     res = evaluate_plan(ctx.tt, _weather(ctx.inst, tuple(spec.days)), ctx.inst.params, model,
-                        ctx.block_plan, spec)  # fmt: skip
+                        ctx.block_plan, spec, **_typed(ctx))  # fmt: skip
     return ctx, res

@@ -12,7 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from wrbus_opt.bus_types import BusTypeCatalogue, load_bus_types, type_parameters
+from wrbus_opt.bus_types import (
+    BusTypeCatalogue,
+    load_bus_types,
+    premium_usd_per_day,
+    type_parameters,
+)
 from wrbus_opt.errors import InputError
 
 CHECKED_FIELDS = ("usable_kwh", "curb_mass_kg", "max_charge_kw", "cabin_heater_mode")
@@ -61,10 +66,12 @@ def plan_type_groups(plan: Any, inst: Any, block_ids: list[str]) -> list[tuple[A
             for t in cat.ids if t in keys]  # fmt: skip
 
 
-def refuse_bigger_packs(plan: Any, inst: Any, block_ids: list[str], flag: str) -> None:
-    """Refuse a plan with a block on another type than the instance's own (``flag``'s
-    leg-level simulation runs one parameter set)."""
-    groups = plan_type_groups(plan, inst, block_ids)
-    if len(groups) > 1 or groups[0][0] is not inst.params:
-        raise InputError(plan.path, "blocks[].bus_type", f"{flag} simulates one bus type; this "
-                         "plan buys other packs: use `wrbus simulate --plan ... --replay-oos`")  # fmt: skip
+def plan_bus_type_usd_per_day(plan: Any, inst: Any, block_ids: list[str]) -> float:
+    """The plan's dailyised pack premiums [USD/day]: each block's type's
+    :func:`~wrbus_opt.bus_types.premium_usd_per_day` (0 for a plan without types)."""
+    names = plan_block_types(plan, block_ids)
+    if all(n is None for n in names):
+        return 0.0
+    cat = load_bus_types(getattr(inst, "path", None))
+    by_id = {t.bus_type: t for t in cat.types}
+    return float(sum(premium_usd_per_day(inst.params, by_id[n]) for n in names if n is not None))

@@ -197,30 +197,32 @@ def evaluate_plan(
     model: Any,
     plan: BlockPlan,
     spec: ScenarioSpec,
+    block_params: list[tuple[Any, np.ndarray]] | None = None,
+    bus_type_usd_per_day: float = 0.0,
 ) -> PolicyResult:
     """Draw ``spec``'s scenarios under ``plan``, run the kernel and summarise.
 
     Streamed one day at a time (scenario streams are keyed by ``(seed, day, draw)``, so the
     result equals drawing every day at once), keeping only the ``(B, S)`` kernel outputs: memory
     is that of one day's ``(legs x draws)`` draws, not of the whole scenario set.
+    ``block_params``: ``(parameters, blocks (B,) bool)`` per bus type of the plan
+    (:func:`wrbus_opt.simulate.plan_types.plan_type_groups`): the fleet is run once per group
+    under its parameters and each block's rows are its own group's (blocks are independent;
+    the streams do not depend on the parameters); ``params`` prices the plan, plus
+    ``bus_type_usd_per_day`` (``cost_bus_type_usd``, the plan's pack premiums).
     """
-    charge = block_plan_charge(tt, params, plan)
-    sims, comps, day_idx = [], [], []
-    for i, day in enumerate(spec.days):
-        one = dataclasses.replace(spec, days=(day,))
-        d = draw_scenarios(tt, {day: weather_by_day[day]}, params, model, one, plan.heater,
-                           plan.buffer)  # fmt: skip
-        sims.append(simulate(tt, d, charge, params))
-        comps.append(d.component_kwh)
-        day_idx.append(np.full(spec.draws_per_day, i))
-    sim = SimResult(**{
-        f.name: np.concatenate([getattr(r, f.name) for r in sims], axis=1)
-        for f in dataclasses.fields(SimResult)
-    })  # fmt: skip
-    draws = DrawSummary(
-        component_kwh={c: np.concatenate([x[c] for x in comps], axis=1) for c in comps[0]},
-        day_index=np.concatenate(day_idx),
-    )
+    sim: SimResult | None = None
+    draws: DrawSummary | None = None
+    for p_t, mine in block_params or [(params, None)]:
+        s_t, d_t = _simulate_days(tt, weather_by_day, p_t, model, plan, spec)
+        if sim is None or draws is None:
+            sim, draws = s_t, d_t
+            continue
+        for f in dataclasses.fields(SimResult):
+            getattr(sim, f.name)[mine] = getattr(s_t, f.name)[mine]
+        for c, a in draws.component_kwh.items():
+            a[mine] = d_t.component_kwh[c][mine]
+    assert sim is not None and draws is not None
     blocks = block_frame(tt, plan, draws, sim, params)
     days = day_frame(spec.days, draws, sim, params)
     _, lo, hi = fleet_failure_ci(sim.failed)
@@ -246,7 +248,33 @@ def evaluate_plan(
         "added_hours": added_hours(tt, plan.buffer),
         **daily_cost_usd(tt, plan, fuel_day, params),
     }  # fmt: skip
+    if bus_type_usd_per_day:
+        fleet["cost_bus_type_usd"] = float(bus_type_usd_per_day)
+        fleet["cost_usd_per_day"] += float(bus_type_usd_per_day)
     return PolicyResult(name=plan.name, blocks=blocks, days=days, fleet=fleet, failed=sim.failed)
+
+
+def _simulate_days(tt: Timetable, weather_by_day: dict, params: Any, model: Any,
+                   plan: BlockPlan, spec: ScenarioSpec) -> tuple[SimResult, DrawSummary]:  # fmt: skip
+    """The kernel's outputs and the draws' summary of ``plan`` on ``spec``, day by day."""
+    charge = block_plan_charge(tt, params, plan)
+    sims, comps, day_idx = [], [], []
+    for i, day in enumerate(spec.days):
+        one = dataclasses.replace(spec, days=(day,))
+        d = draw_scenarios(tt, {day: weather_by_day[day]}, params, model, one, plan.heater,
+                           plan.buffer)  # fmt: skip
+        sims.append(simulate(tt, d, charge, params))
+        comps.append(d.component_kwh)
+        day_idx.append(np.full(spec.draws_per_day, i))
+    sim = SimResult(**{
+        f.name: np.concatenate([getattr(r, f.name) for r in sims], axis=1)
+        for f in dataclasses.fields(SimResult)
+    })  # fmt: skip
+    draws = DrawSummary(
+        component_kwh={c: np.concatenate([x[c] for x in comps], axis=1) for c in comps[0]},
+        day_index=np.concatenate(day_idx),
+    )
+    return sim, draws
 
 
 def simulate_policy(
