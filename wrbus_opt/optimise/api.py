@@ -26,6 +26,7 @@ import pandas as pd
 
 from wrbus_opt.data.winters import DaySelection
 from wrbus_opt.optimise.oos import oos_bound
+from wrbus_opt.optimise.persistent import AlphaSweep
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.prepare import Prepared, model_name, prepare
 from wrbus_opt.optimise.risk import RiskSpec
@@ -212,10 +213,12 @@ def frontier_instance(
                    cache=cache)  # fmt: skip
     prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)
+    sweep = AlphaSweep(prep.menu, prep.energies, measure, kk, formulation, site_chargers,
+                       profile, robust)  # fmt: skip
     table, plans, fixed = run_frontier(
         prep.menu, prep.energies, alphas, measure, kk, formulation, site_chargers, profile,
         out_dir=None, progress=progress, robust=robust,
-        oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)),
+        oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)), sweep=sweep,
     )  # fmt: skip
     plans = [_with_provenance(prep, p) for p in plans]
     if robust:
@@ -234,9 +237,12 @@ def frontier_instance(
 
         # sited plans buy chargers the padded plans do not price: no baseline there
         t0 = time.perf_counter()
+        peers = sweep if not robust else AlphaSweep(prep.menu, prep.energies, measure, kk,
+                                                    formulation, False, profile)  # fmt: skip
         baselines = None if site_chargers else baselines_table(
             prep, RiskSpec(measure, 1.0, kk),
-            lambda a: _stochastic_peer(prep, RiskSpec(measure, a, kk), formulation, profile))  # fmt: skip
+            lambda a: _stochastic_peer(prep, RiskSpec(measure, a, kk), formulation, profile,
+                                       peers))  # fmt: skip
         prov = {**prep.provenance, "quantile_baseline_seconds": time.perf_counter() - t0}
         write_frontier(Path(out_dir), table, plans, fixed, prov, baselines)
     return table, plans, fixed
@@ -247,15 +253,21 @@ PEER_SHRINK, PEER_TRIES = 0.8, 12
 until the peer's own out-of-sample risk is no higher (at most this many solves)."""
 
 
-def _stochastic_peer(prep: Prepared, spec: RiskSpec, formulation: str, profile: Any
+def _stochastic_peer(prep: Prepared, spec: RiskSpec, formulation: str, profile: Any,
+                     sweep: AlphaSweep | None = None
                      ) -> tuple[float, float, float, float] | None:  # fmt: skip
     """The cheapest (unsited) plan whose out-of-sample risk is at most ``spec.alpha`` found by
     targeting ``spec.alpha`` and shrinking the target: (alpha used, cost [USD/day],
-    out-of-sample risk, its 95 % bound); None if no such plan is found."""
+    out-of-sample risk, its 95 % bound); None if no such plan is found. ``sweep``: an
+    unsited, non-robust :class:`~wrbus_opt.optimise.persistent.AlphaSweep` of ``prep.menu``
+    with ``spec``'s measure (the frontier's model, re-solved; default fresh solves)."""
     target = spec.alpha
     for _ in range(PEER_TRIES):
         internal = dataclasses.replace(spec, alpha=target)
-        plan = solve_menu(prep.menu, prep.energies, internal, formulation, False, profile)
+        if sweep is not None:
+            plan = sweep.solve(internal.alpha)
+        else:
+            plan = solve_menu(prep.menu, prep.energies, internal, formulation, False, profile)
         if plan.choice is None or plan.objective_usd_per_day is None:
             return None
         plan = oos_check(prep, plan, internal)

@@ -18,7 +18,8 @@ import pandas as pd
 
 from wrbus_opt.io import json_default, write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.optimise.plan import Plan, solve_menu
+from wrbus_opt.optimise.persistent import AlphaSweep
+from wrbus_opt.optimise.plan import Plan
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
 from wrbus_opt.simulate.policies import SEED_POLICIES, Policy
 
@@ -68,21 +69,26 @@ def run_frontier(
     oos: Callable[[Plan], Plan] | None = None,
     progress: bool = False,
     robust: bool = False,
+    sweep: AlphaSweep | None = None,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas``; returns (frontier table, plans, fixed-policy table).
 
     ``oos`` (optional) fills a plan's out-of-sample fields. With ``out_dir``, writes
     ``frontier.csv``, ``fixed_policies.csv``, ``plan_alpha_<a>.json/.csv`` and
-    ``frontier.png``.
+    ``frontier.png``. The solves share one model (``sweep``, default a new
+    :class:`~wrbus_opt.optimise.persistent.AlphaSweep` of these settings: built once, only
+    the risk target's rhs changes between alphas).
     """
     from tqdm import tqdm
 
+    if sweep is None:
+        sweep = AlphaSweep(menu, energies, measure, k, formulation, site_chargers, profile,
+                           robust)  # fmt: skip
     plans: list[Plan] = []
     warm = None
     ordered = sorted(float(v) for v in alphas)
     for a in tqdm(ordered, desc="frontier", unit="alpha", disable=not progress):
-        plan = solve_menu(menu, energies, RiskSpec(measure, a, k), formulation, site_chargers,
-                          profile, warm_choice=warm, robust=robust)  # fmt: skip
+        plan = sweep.solve(a, warm_choice=warm)
         if oos is not None and plan.choice is not None:
             plan = oos(plan)
         if plan.choice is not None:
@@ -142,9 +148,11 @@ def with_winter_cv(
     folds: dict[int, list] = {i: [] for i in order}
     for fold in tqdm(prep.folds, desc="winter check", unit="winter", disable=not progress):
         warm = None
+        sweep = AlphaSweep(*prep.menu_for(fold.train_days), measure, k, formulation,
+                           site_chargers, profile, robust)  # fmt: skip
         for i in order:
             spec = RiskSpec(measure, plans[i].alpha, k)
-            p, c = solve_fold(prep, fold, spec, spec, settings, warm)
+            p, c = solve_fold(prep, fold, spec, spec, settings, warm, sweep)
             warm = p.choice if p.choice is not None else warm
             checks[i].append(c)
             folds[i].append(p)

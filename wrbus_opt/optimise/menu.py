@@ -160,12 +160,18 @@ class ModelOptions:
     robust : bool
         Write the risk rows once per winter group (``menu.scenario_group``; risk.md, "Robust
         over winters").
+    mutable_alpha : bool
+        The rows' ``alpha`` is the mutable Param ``risk_alpha`` (:func:`~wrbus_opt.optimise.
+        risk.risk_rhs`): the same model re-solves at another alpha by changing its value
+        (:mod:`wrbus_opt.optimise.persistent`). Not with the strengthened joint rows, whose
+        quantile bounds depend on alpha.
     """
 
     risk: RiskSpec
     site_chargers: bool = False
     min_risk: bool = False
     robust: bool = False
+    mutable_alpha: bool = False
 
 
 def add_block_options(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> None:
@@ -227,6 +233,8 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
     """The menu MILP (menu.md): options, risk target, chargers (optional), cost."""
     from wrbus_opt.optimise.cost import add_cost
 
+    if opts.mutable_alpha and strengthened_joint(opts) and not opts.min_risk:
+        raise ValueError("the strengthened joint rows depend on alpha: no mutable alpha")
     m = pyo.ConcreteModel(name="wrbus_menu")
     add_block_options(m, menu, "x")
     groups = risk_groups(menu, opts)
@@ -234,11 +242,12 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
         fail = np.asarray(menu.fail, dtype=float)
         prob = fail @ np.asarray(menu.weights, dtype=float)
         add_option_risk_target(m, m.x, menu.option_block, prob, menu.n_blocks, opts.risk,
-                               opts.min_risk, None if groups is None else (fail @ groups.T).T)  # fmt: skip
+                               opts.min_risk, None if groups is None else (fail @ groups.T).T,
+                               opts.mutable_alpha)  # fmt: skip
     else:
         add_risk_target(
             m, failure_expressions(m, menu), menu.weights, menu.n_blocks, opts.risk,
-            opts.min_risk, groups, menu_joint_bounds(menu, opts),
+            opts.min_risk, groups, menu_joint_bounds(menu, opts), opts.mutable_alpha,
         )  # fmt: skip
     if opts.site_chargers:
         add_menu_chargers(m, menu, "x")

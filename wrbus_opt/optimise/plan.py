@@ -18,7 +18,13 @@ from wrbus_opt.optimise import menu as menu_mod
 from wrbus_opt.optimise.dominance import dominators, prune_menu
 from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options, strengthened_joint
 from wrbus_opt.optimise.risk import RiskSpec, group_weights, risk_value
-from wrbus_opt.optimise.solve import Deadline, SolverProfile, load_profile, solve_model
+from wrbus_opt.optimise.solve import (
+    Deadline,
+    SolveOutcome,
+    SolverProfile,
+    load_profile,
+    solve_model,
+)
 from wrbus_opt.plan_schema import (
     ScenarioRecord,
     block_terminals_text,
@@ -124,6 +130,49 @@ def solve_menu(
     return replace(plan, robust="winters") if robust else plan
 
 
+@dataclass(frozen=True, eq=False)
+class ModelMenu:
+    """The menu a model is built on: ``menu`` itself or, when dominance pruning applies
+    (strengthened joint rows, siting), its non-dominated options.
+
+    ``kept`` ``(N',)`` indices into the full menu (None: not pruned); ``dominator`` ``(N,)``
+    the dominating option of each (``-1``: kept; :func:`~wrbus_opt.optimise.dominance.
+    dominators`)."""
+
+    menu: Menu
+    kept: np.ndarray | None
+    dominator: np.ndarray | None
+
+    def model_choice(self, choice: tuple[int, ...] | None) -> tuple[int, ...] | None:
+        """A full-menu choice in the model menu's indices (a pruned option by its dominator)."""
+        if choice is None or self.kept is None or self.dominator is None:
+            return choice
+        dom = self.dominator
+        new_index = np.cumsum(dom < 0) - 1
+        return tuple(int(new_index[o if dom[o] < 0 else dom[o]]) for o in choice)
+
+    def full_choice(self, c: np.ndarray) -> np.ndarray:
+        """A model-menu choice in the full menu's indices."""
+        return c if self.kept is None else self.kept[c]
+
+
+def model_menu_for(menu: Menu, opts: ModelOptions, formulation: str) -> ModelMenu:
+    """The :class:`ModelMenu` of ``opts`` (dominated options removed for the strengthened
+    joint rows and for siting: risk.md, joint step 1; chargers.md)."""
+    if formulation == "menu" and (strengthened_joint(opts) or opts.site_chargers):
+        dom = dominators(menu, opts.site_chargers)
+        kept = np.nonzero(dom < 0)[0]
+        return ModelMenu(prune_menu(menu, kept), kept, dom)
+    return ModelMenu(menu, None, None)
+
+
+def set_warm_start(m: pyo.ConcreteModel, var: str, warm_choice: tuple[int, ...]) -> None:
+    """Option variables at the MIP start ``warm_choice`` (model-menu indices)."""
+    x = getattr(m, var)
+    for b, o in m.BO:
+        x[b, o].set_value(1.0 if warm_choice[b] == o else 0.0)
+
+
 def _solve(
     menu: Menu, en: extensive.OptionEnergies | None, spec: RiskSpec, formulation: str,
     site_chargers: bool, profile: str | Path | SolverProfile | None, deadline: Deadline | None,
@@ -131,32 +180,36 @@ def _solve(
 ) -> Plan:  # fmt: skip
     prof = load_profile(profile)
     opts = ModelOptions(risk=spec, site_chargers=site_chargers, robust=robust)
-    model_menu, kept = menu, None
-    if formulation == "menu" and (strengthened_joint(opts) or site_chargers):
-        dom = dominators(menu, site_chargers)  # risk.md, joint step 1; chargers.md
-        kept = np.nonzero(dom < 0)[0]
-        model_menu = prune_menu(menu, kept)
-        if warm_choice is not None:
-            new_index = np.cumsum(dom < 0) - 1
-            warm_choice = tuple(int(new_index[o if dom[o] < 0 else dom[o]]) for o in warm_choice)
-    m, var = build_formulation(model_menu, en, opts, formulation)
+    mm = model_menu_for(menu, opts, formulation)
+    warm_choice = mm.model_choice(warm_choice)
+    m, var = build_formulation(mm.menu, en, opts, formulation)
     if warm_choice is not None:
-        x = getattr(m, var)
-        for b, o in m.BO:
-            x[b, o].set_value(1.0 if warm_choice[b] == o else 0.0)
+        set_warm_start(m, var, warm_choice)
     out = solve_model(m, prof, deadline, warm_start=warm_choice is not None)
+    return plan_from_outcome(menu, mm, en, opts, formulation, out, m, var, prof, deadline)
+
+
+def plan_from_outcome(
+    menu: Menu, mm: ModelMenu, en: extensive.OptionEnergies | None, opts: ModelOptions,
+    formulation: str, out: SolveOutcome, m: pyo.ConcreteModel, var: str, prof: SolverProfile,
+    deadline: Deadline | None,
+) -> Plan:  # fmt: skip
+    """The :class:`Plan` of one solve of ``m`` (built on ``mm``): its choice read back, or
+    for an infeasible target the min-risk problem solved (a fresh model) for
+    ``min_achievable_risk``."""
+    spec = opts.risk
 
     def chosen(model: pyo.ConcreteModel, v: str) -> np.ndarray:
-        c = chosen_options(model, model_menu, v)
-        return c if kept is None else kept[c]
+        return mm.full_choice(chosen_options(model, mm.menu, v))
 
     min_risk: float | None = None
     if out.status == "infeasible":
-        mr, var_r = build_formulation(model_menu, en, replace(opts, min_risk=True), formulation)
+        mr, var_r = build_formulation(mm.menu, en, replace(opts, min_risk=True,
+                                                           mutable_alpha=False), formulation)  # fmt: skip
         out_r = solve_model(mr, prof, deadline)
         if out_r.has_solution:
             fail_r = _chosen_fail(menu, chosen(mr, var_r))
-            by_group = per_group_risk(menu, fail_r, spec) if robust else {}
+            by_group = per_group_risk(menu, fail_r, spec) if opts.robust else {}
             min_risk = max(by_group.values()) if by_group else float(
                 risk_value(fail_r, menu.weights, spec))  # fmt: skip
         return _plan(menu, spec, formulation, out.status, math.nan, math.nan,

@@ -30,7 +30,7 @@ from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.oos import oos_bound
 from wrbus_opt.optimise.options import option_fail
 from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.scoring import PolicyScores, TripDraws, as_trip_draws, score_trip_draws
+from wrbus_opt.optimise.scoring import PolicyScores, TripDraws, score_trip_draws
 
 if TYPE_CHECKING:
     from wrbus_opt.optimise.prepare import Prepared
@@ -86,32 +86,58 @@ def padded_draws(draws: TripDraws, q: float) -> TripDraws:
 
 def padded_fail(prep: Prepared, quantiles: Sequence[float]) -> dict[float, np.ndarray]:
     """``{q: (N,) bool}``: does each menu option fail on the ``q``-padded energies of its
-    (heater, buffer) policy? The day tables are made once, each policy is drawn once for every
-    ``q``, block chunk by block chunk (a trip's quantile is its own row's, and a chunk's draws
-    are the whole timetable's rows: ``trip0``), so memory stays that of one scoring task."""
+    (heater, buffer) policy?
+
+    The day tables are made once; block chunk by block chunk (a trip's quantile is its own
+    row's, and a chunk's draws are the whole timetable's rows: ``trip0``), every policy is
+    drawn on each day in one :func:`~wrbus_opt.scenarios.trip_draws.day_trip_draws` step --
+    trip moments once per heater choice, layovers per policy, as the scoring tasks draw them
+    -- and all levels ``q`` come from one :func:`numpy.quantile` per array. Chunks are cut so
+    that the chunk's trip and layover energies of every policy on all in-sample scenarios fit
+    one scoring task's budget."""
     from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
     from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES, block_chunks
-    from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios, spec_day_tables
+    from wrbus_opt.scenarios.trip_draws import day_trip_draws, spec_day_tables
 
     layout, tt, params, spec = prep.layout, prep.tt, prep.inst.params, prep.spec_in
-    n_b = len(tt.block_ids)
+    qs = [float(q) for q in quantiles]
+    for q in qs:
+        if not 0.0 < q < 1.0:
+            raise ValueError(f"padding quantile must be in (0, 1), got {q}")
+    n_b, n_p, n_r = len(tt.block_ids), len(layout.policies), spec.draws_per_day
     tables = spec_day_tables(spec, prep.weather, params, prep.model)
     fail = {q: {pol: np.empty((layout.charge_kwh[i].shape[0], n_b, 1), dtype=bool)
-                for i, pol in enumerate(layout.policies)} for q in quantiles}  # fmt: skip
-    for b0, b1 in block_chunks(tt, spec.draws_per_day, SCORING_TASK_BYTES):
+                for i, pol in enumerate(layout.policies)} for q in qs}  # fmt: skip
+    # per (trip, scenario): one trip array per heater choice + one layover array per policy
+    # (float64; a task's budget is 12 of them per trip and draw)
+    per_draw = max(1, (n_p + 2) * spec.n_scenarios // 12)
+    for b0, b1 in block_chunks(tt, per_draw, SCORING_TASK_BYTES):
         part = timetable_blocks(tt, b0, b1)
         k0, k1 = block_trip_range(tt, b0, b1)
+        vecs = [(np.full(b1 - b0, bool(h)), np.full(b1 - b0, float(buf)))
+                for h, buf in layout.policies]  # fmt: skip
+        heaters = sorted({bool(h) for h, _ in layout.policies})
+        trip = {h: np.empty((k1 - k0, spec.n_scenarios)) for h in heaters}  # buffer-free
+        lay = [np.empty((k1 - k0, spec.n_scenarios)) for _ in range(n_p)]
+        for d, day in enumerate(spec.days):
+            cols = slice(d * n_r, (d + 1) * n_r)
+            for i, dd in day_trip_draws(part, prep.weather[day], params, spec, day,
+                                        tables[day], vecs, trip0=k0):  # fmt: skip
+                trip[bool(layout.policies[i][0])][:, cols] = dd.trip_kwh
+                lay[i][:, cols] = dd.lay_kwh
+        trip_q = {h: np.quantile(trip.pop(h), qs, axis=1) for h in heaters}
+        none = np.zeros((b1 - b0, 1))
         for i, (h, buf) in enumerate(layout.policies):
-            draws = draw_trip_scenarios(part, prep.weather, params, prep.model, spec,
-                                        np.full(b1 - b0, bool(h)), np.full(b1 - b0, float(buf)),
-                                        tables=tables, trip0=k0)  # fmt: skip
-            tds = as_trip_draws(part, draws)
+            lay_q = np.quantile(lay[i], qs, axis=1)
+            lay[i] = np.empty((0, 0))  # free the chunk's draws as we go
             charge = np.atleast_2d(layout.charge_kwh[i])[:, k0:k1]
-            for q in quantiles:
-                f, _ = score_trip_draws(part, padded_draws(tds, q), charge, params)
+            for j, q in enumerate(qs):
+                padded = TripDraws(np.ascontiguousarray(trip_q[bool(h)][j][:, None]),
+                                   np.ascontiguousarray(lay_q[j][:, None]), none, none)  # fmt: skip
+                f, _ = score_trip_draws(part, padded, charge, params)
                 fail[q][(h, buf)][:, b0:b1] = f
     return {q: option_fail(layout, PolicyScores(1, fail[q], {}, None, None))[:, 0]
-            for q in quantiles}  # fmt: skip
+            for q in qs}  # fmt: skip
 
 
 def cheapest_feasible(menu: Menu, feasible: np.ndarray) -> tuple[tuple[int, ...], int]:

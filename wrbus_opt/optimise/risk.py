@@ -83,6 +83,7 @@ def add_risk_target(
     min_risk: bool = False,
     groups: np.ndarray | None = None,
     joint: JointBounds | None = None,
+    mutable_alpha: bool = False,
 ) -> None:
     """Risk rows (risk.md): ``risk_fleet_mean``, ``risk_per_block[b]`` or ``joint_excess[s]``
     with ``joint_target``; with ``groups`` (robust over winters) the target rows are written
@@ -115,11 +116,7 @@ def add_risk_target(
     p = np.asarray(weights, dtype=float)
     n_scen = len(p)
     m.risk_zero = pyo.Var(bounds=(0.0, 0.0))
-    if min_risk:
-        m.risk_level = pyo.Var(bounds=(0.0, 1.0))
-        rhs: Any = m.risk_level
-    else:
-        rhs = spec.alpha + RISK_RHS_TOL
+    rhs = risk_rhs(m, spec, min_risk, mutable_alpha)
 
     def f(b: int, s: int) -> Any:
         return fail.get((b, s), 0)
@@ -181,6 +178,21 @@ def _add_group_rows(m: pyo.ConcreteModel, f: Any, groups: np.ndarray, n_blocks: 
             groups[g, s] * _m.y[s] for s in _m.S_joint if groups[g, s] > 0), rhs))  # fmt: skip
 
 
+def risk_rhs(m: pyo.ConcreteModel, spec: RiskSpec, min_risk: bool = False,
+             mutable_alpha: bool = False) -> Any:  # fmt: skip
+    """The right-hand side of the risk target rows: ``alpha + tol``; the variable
+    ``risk_level`` in the min-risk problem; with ``mutable_alpha`` the mutable Param
+    ``risk_alpha`` (value ``alpha + tol``), so that a persistent solver re-solves the same
+    model at another alpha by changing that one value (:mod:`wrbus_opt.optimise.persistent`)."""
+    if min_risk:
+        m.risk_level = pyo.Var(bounds=(0.0, 1.0))
+        return m.risk_level
+    if mutable_alpha:
+        m.risk_alpha = pyo.Param(mutable=True, initialize=spec.alpha + RISK_RHS_TOL)
+        return m.risk_alpha
+    return spec.alpha + RISK_RHS_TOL
+
+
 def group_weights(weights: np.ndarray, group: np.ndarray) -> np.ndarray:
     """``(G, S)`` within-group weights ``p^g_s = p_s 1[group_s = g] / sum_(s in g) p_s``
     (groups ``0 .. G-1``; every group needs a scenario)."""
@@ -205,6 +217,7 @@ def add_option_risk_target(
     spec: RiskSpec,
     min_risk: bool = False,
     group_prob: np.ndarray | None = None,
+    mutable_alpha: bool = False,
 ) -> None:
     """Fleet-mean and per-block rows on the option variables directly (menu formulation).
 
@@ -223,11 +236,7 @@ def add_option_risk_target(
 
     prob = np.asarray(option_prob, dtype=float)
     blocks = np.asarray(option_block, dtype=np.int64)
-    if min_risk:
-        m.risk_level = pyo.Var(bounds=(0.0, 1.0))
-        rhs: Any = m.risk_level
-    else:
-        rhs = spec.alpha + RISK_RHS_TOL
+    rhs = risk_rhs(m, spec, min_risk, mutable_alpha)
     if group_prob is not None:
         _add_option_group_rows(m, x, blocks, np.asarray(group_prob, float), n_blocks, spec, rhs)
         return

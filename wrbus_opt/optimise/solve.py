@@ -152,18 +152,21 @@ def solve_model(
     profile: SolverProfile,
     deadline: Deadline | None = None,
     warm_start: bool = False,
+    solver: Highs | None = None,
 ) -> SolveOutcome:
     """Solve ``m`` with HiGHS; load the incumbent into ``m`` when there is one.
 
     ``warm_start`` passes the variables' current values as a MIP start (ignored by HiGHS if
     infeasible). The time limit is ``min(profile.time_limit_s, deadline.remaining_s())``.
+    ``solver``: a persistent APPSI ``Highs`` that already holds ``m`` (it re-solves after
+    updating what changed; :mod:`wrbus_opt.optimise.persistent`); default a fresh one.
     """
     limit = profile.time_limit_s
     if deadline is not None:
         limit = min(limit, deadline.remaining_s())
     if limit <= 0:
         return SolveOutcome("no_solution", math.nan, math.nan, math.nan, 0.0, "deadline")
-    opt = Highs()
+    opt = Highs() if solver is None else solver
     opt.config.time_limit = float(limit)
     opt.config.mip_gap = float(profile.mip_rel_gap)
     opt.config.load_solution = False

@@ -76,12 +76,18 @@ class SolveSettings:
 
 def solve_fold(
     prep: Any, fold: WinterFold, internal: RiskSpec, spec: RiskSpec, settings: SolveSettings,
-    warm_choice: tuple[int, ...] | None = None,
+    warm_choice: tuple[int, ...] | None = None, sweep: Any = None,
 ) -> tuple[Plan, FoldCheck]:  # fmt: skip
-    """Solve ``fold`` at ``internal`` and check it against ``spec`` on the held-out days."""
-    menu, energies = prep.menu_for(fold.train_days)
-    plan = solve_menu(menu, energies, internal, settings.formulation, settings.site_chargers,
-                      settings.profile, warm_choice=warm_choice, robust=settings.robust)  # fmt: skip
+    """Solve ``fold`` at ``internal`` and check it against ``spec`` on the held-out days.
+    ``sweep``: an :class:`~wrbus_opt.optimise.persistent.AlphaSweep` of the fold's menu and
+    these settings (the fold's model built once for all its alphas; default a fresh solve)."""
+    if sweep is not None:
+        plan = sweep.solve(internal.alpha, warm_choice)
+    else:
+        menu, energies = prep.menu_for(fold.train_days)
+        plan = solve_menu(menu, energies, internal, settings.formulation,
+                          settings.site_chargers, settings.profile, warm_choice=warm_choice,
+                          robust=settings.robust)  # fmt: skip
     plan = dataclasses.replace(plan, alpha=spec.alpha)
     if plan.choice is None:
         check = FoldCheck(fold.winter, fold.test_days, fold.train_days, plan.status, None, None,
