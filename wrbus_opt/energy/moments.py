@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from wrbus_opt.energy.batch import batch_legs
+from wrbus_opt.energy.cabin_states import cabin_states, state_moments, states_pay
 from wrbus_opt.energy.kernels import moments_kernel
 from wrbus_opt.energy.leg_constants import leg_constants
 from wrbus_opt.energy.legs import DayWeather, check_policy, fleet_heaters
@@ -93,14 +94,15 @@ def trip_moments(
     k2, cv2 = float(leg_noise_scale) ** 2, float(traction_cv) ** 2
     ht = {name: np.ascontiguousarray(tabs[name].T) for name in
           ("k", "a", "b", "f", "icop", "g", "sd", "sdf")}  # fmt: skip
-    moments_kernel(
-        ht["k"], ht["a"], ht["b"], ht["f"], ht["icop"], ht["g"], ht["sd"], ht["sdf"],
-        np.asarray(const.hour, np.int64), np.asarray(const.heater, bool), lin,
-        pl["ta"], pl["tb"], pl["alpha"], pl["beta"], pl["vol"], pl["c"], pl["t"], pl["tf"],
-        np.asarray(tt.leg_trip, np.int64), np.asarray(tt.leg_block, np.int64),
-        float(params.ffh_efficiency * params.ffh_thermal_kw), float(params.ffh_parasitic_kw),
-        bool(tables.with_sd), k2, cv2, float(NDTR_SATURATION), mean, var, fuel,
-    )  # fmt: skip
+    cap, par = float(params.ffh_efficiency * params.ffh_thermal_kw), float(params.ffh_parasitic_kw)
+    states = cabin_states(const.hour, pl["vol"], pl["c"], const.heater, lin)
+    if states_pay(states, int(lin.sum()), n_r):  # bit-identical, one cabin_point per state
+        state_moments(ht, states, const.hour, const.heater, pl, tt.leg_trip, tt.leg_block,
+                      cap, par, bool(tables.with_sd), k2, cv2, float(NDTR_SATURATION), mean,
+                      var, fuel)  # fmt: skip
+    else:
+        _leg_moments(ht, const, lin, tt, cap, par, bool(tables.with_sd), k2, cv2, mean, var,
+                     fuel)  # fmt: skip
     nonlin = np.flatnonzero(~lin)
     if nonlin.size:
         be = batch_legs(tt, weather, params, heater, np.ones(n_b), tables.temp_offset_c,
@@ -111,6 +113,20 @@ def trip_moments(
         np.add.at(var, trips, s2.T)
         np.add.at(fuel, np.asarray(tt.leg_block)[nonlin], be.fuel_l.T.astype(float))
     return TripMoments(mean_kwh=mean, var_kwh2=var, fuel_l=fuel)
+
+
+def _leg_moments(ht: dict[str, np.ndarray], const: Any, lin: np.ndarray, tt: Any, cap: float,
+                 par: float, with_sd: bool, k2: float, cv2: float, mean: np.ndarray,
+                 var: np.ndarray, fuel: np.ndarray) -> None:  # fmt: skip
+    """The per-leg compiled loop (:func:`~wrbus_opt.energy.kernels.moments_kernel`)."""
+    pl = const.per_leg
+    moments_kernel(
+        ht["k"], ht["a"], ht["b"], ht["f"], ht["icop"], ht["g"], ht["sd"], ht["sdf"],
+        np.asarray(const.hour, np.int64), np.asarray(const.heater, bool), lin,
+        pl["ta"], pl["tb"], pl["alpha"], pl["beta"], pl["vol"], pl["c"], pl["t"], pl["tf"],
+        np.asarray(tt.leg_trip, np.int64), np.asarray(tt.leg_block, np.int64), cap, par,
+        with_sd, k2, cv2, float(NDTR_SATURATION), mean, var, fuel,
+    )  # fmt: skip
 
 
 def truncation_mass_kwh(mu_kwh: np.ndarray, sd_kwh: np.ndarray) -> np.ndarray:
