@@ -71,3 +71,25 @@ def test_cabin_states_group_exactly_equal_legs():
             for i in used}  # fmt: skip
     assert st.n_states == len(keys) < len(used)
     assert states_pay(st, 4 * st.n_states, 100) and not states_pay(st, 3 * st.n_states, 100)
+
+
+@pytest.mark.parametrize("thermal_kw", [5.0, 12.0, 60.0])
+def test_layover_states_equal_the_layover_kernel_bit_for_bit(thermal_kw, monkeypatch):
+    from wrbus_opt.scenarios import trip_draws
+
+    tt = _minute_timetable()
+    p = make_parameters({"ffh_thermal_kw": thermal_kw})
+    members = np.array([0, 1, 2, -1, 0, 2, 1, 1])
+    tables = make_day_tables(WEATHER, p, ToyEnsemble(), OFFSETS, members)
+    w = np.random.default_rng(2).standard_normal((tt.n_trips, len(OFFSETS)))
+    rng = np.random.default_rng(5)
+    for heater in (np.zeros(tt.n_blocks, bool), np.ones(tt.n_blocks, bool),
+                   rng.random(tt.n_blocks) < 0.5):  # fmt: skip
+        buffer = rng.choice([1.0, 1.1, 1.2], tt.n_blocks)
+        out = {}
+        for name, min_trips in (("states", 0), ("kernel", 10**9)):
+            monkeypatch.setattr(trip_draws, "LAYOVER_STATE_MIN_TRIPS_PER_HOUR", min_trips)
+            out[name] = trip_draws.layover_draws(tt, WEATHER, p, heater, buffer, tables, 1.3, w)
+        assert np.array_equal(out["states"][0], out["kernel"][0])
+        assert np.array_equal(out["states"][1], out["kernel"][1])
+        assert np.any(out["kernel"][0] > 0) and np.any(out["kernel"][1] > 0) == bool(heater.any())

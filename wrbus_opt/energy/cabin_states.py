@@ -160,3 +160,65 @@ def state_moments(ht: dict[str, np.ndarray], states: CabinStates, hour: np.ndarr
         np.asarray(leg_trip, np.int64), np.asarray(leg_block, np.int64), cab, d, sd,
         with_sd, k2, cv2, mean, var, fuel,
     )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def layover_states_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
+    ta_, tb_, tf_, ticop, tg, tsd, tsdf, vol, occ_kw, cap, par, with_sd, sat, e_out, d_out,
+    sd_out,
+):  # fmt: skip
+    """``cabin_point`` of a layover (doors closed: one volume and occupant gain) at every
+    (heater, hour, realisation), the arithmetic of ``layover_kernel``; outputs ``(2, H, R)``."""
+    n_h, n_r = ta_.shape
+    for heat in range(2):
+        for h in range(n_h):
+            for r in range(n_r):
+                qn = ta_[h, r] + tb_[h, r] * vol - occ_kw  # eq. hvac_demand, doors closed
+                if qn < 0.0:
+                    qn = 0.0
+                e, d, s = cabin_point(qn, tf_[h, r], ticop[h, r], tg[h, r], tsd[h, r],
+                                       tsdf[h, r], heat == 1, cap, par, with_sd, sat)  # fmt: skip
+                e_out[heat, h, r] = e
+                d_out[heat, h, r] = d
+                sd_out[heat, h, r] = s
+
+
+@njit(cache=True, nogil=True)
+def layovers_from_states(  # noqa: PLR0913 - flat arrays for the compiled loop
+    hour, heat, lay_h, inv_eff_lhv, aux_kw, trip_block, k, e_s, d_s, sd_s, w, out, fuel,
+):  # fmt: skip
+    """The trip loop of ``layover_kernel`` with the cabin terms read from the state tables."""
+    n_r = w.shape[1]
+    for j in range(hour.shape[0]):
+        hrs = lay_h[j]
+        if hrs == 0.0:  # no layover after this trip (or zero length): nothing is drawn
+            for r in range(n_r):
+                out[j, r] = 0.0
+            continue
+        h = hour[j]
+        b = trip_block[j]
+        is_heat = heat[j]
+        c = 1 if is_heat else 0
+        for r in range(n_r):
+            e = e_s[c, h, r]
+            if is_heat:
+                fuel[b, r] += d_s[c, h, r] * inv_eff_lhv * hrs
+            mu = e * hrs + aux_kw * hrs
+            x = mu + k * (sd_s[c, h, r] * hrs) * w[j, r]
+            out[j, r] = x if x > 0.0 else 0.0
+
+
+def state_layovers(ht: dict[str, np.ndarray], hour: np.ndarray, heat: np.ndarray,
+                   lay_h: np.ndarray, vol: float, occ_kw: float, inv_eff_lhv: float,
+                   aux_kw: float, trip_block: np.ndarray, cap: float, par: float,
+                   with_sd: bool, k: float, sat: float, w: np.ndarray, out: np.ndarray,
+                   fuel: np.ndarray) -> None:  # fmt: skip
+    """What ``layover_kernel`` writes into ``out`` ``(K, R)`` and adds into ``fuel`` ``(B,
+    R)``, bit for bit, with one ``cabin_point`` per (heater, hour, realisation). ``ht``: the
+    ``(H, R)`` tables ``a, b, f, icop, g, sd, sdf``."""
+    n_h, n_r = ht["a"].shape
+    e, d, sd = (np.empty((2, n_h, n_r)) for _ in range(3))
+    layover_states_kernel(ht["a"], ht["b"], ht["f"], ht["icop"], ht["g"], ht["sd"], ht["sdf"],
+                          float(vol), float(occ_kw), cap, par, with_sd, sat, e, d, sd)  # fmt: skip
+    layovers_from_states(hour, heat, lay_h, float(inv_eff_lhv), float(aux_kw), trip_block,
+                         float(k), e, d, sd, w, out, fuel)  # fmt: skip

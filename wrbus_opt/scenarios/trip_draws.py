@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from wrbus_opt.energy.cabin import cabin_volume_m3
+from wrbus_opt.energy.cabin_states import state_layovers
 from wrbus_opt.energy.kernels import layover_kernel
 from wrbus_opt.energy.legs import check_policy, fleet_heaters, hour_index
 from wrbus_opt.energy.moments import TripMoments, trip_moments
@@ -57,6 +58,12 @@ if TYPE_CHECKING:
     from wrbus_opt.energy.model import EnergyModel
     from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.parameters import Parameters
+
+LAYOVER_STATE_MIN_TRIPS_PER_HOUR = 4
+"""A layover's cabin terms depend only on its hour and heater (doors closed): with at least
+this many trips per (heater, hour) table row, :func:`layover_draws` evaluates them once per
+(heater, hour, realisation) (:func:`~wrbus_opt.energy.cabin_states.state_layovers`,
+bit-identical), else per trip [1]."""
 
 TRIP_STREAM_GROUP = 4096
 """Trips per trip-level random stream [trips] (``G`` of formulations/trips.md).
@@ -173,8 +180,7 @@ def layover_draws(
     w = np.ascontiguousarray(w, dtype=np.float64)
     if w.shape != (n_k, n_r):
         raise ValueError(f"w must be (K, R) = {(n_k, n_r)}, got {w.shape}")
-    layover_kernel(
-        ht["a"], ht["b"], ht["f"], ht["icop"], ht["g"], ht["sd"], ht["sdf"],
+    args = (
         np.asarray(hl, np.int64), np.asarray(heater[trip_block], bool),
         np.ascontiguousarray(lay_s / 3600.0),
         float(params.infiltration_base_ach * cabin_volume_m3(params)),
@@ -182,8 +188,15 @@ def layover_draws(
         float(1.0 / (params.ffh_efficiency * params.fuel_lhv_kwh_per_l)),
         float(params.aux_power_kw), trip_block,
         float(params.ffh_efficiency * params.ffh_thermal_kw), float(params.ffh_parasitic_kw),
-        bool(tables.with_sd), float(leg_noise_scale), float(NDTR_SATURATION), w, out, fuel,
+        bool(tables.with_sd), float(leg_noise_scale), float(NDTR_SATURATION),
     )  # fmt: skip
+    hour, heat, lay_h, vol, occ, inv, aux, tb, cap, par, with_sd, k, sat = args
+    if n_k >= LAYOVER_STATE_MIN_TRIPS_PER_HOUR * 2 * ht["a"].shape[0]:  # bit-identical
+        state_layovers(ht, hour, heat, lay_h, vol, occ, inv, aux, tb, cap, par, with_sd, k,
+                       sat, w, out, fuel)  # fmt: skip
+    else:
+        layover_kernel(ht["a"], ht["b"], ht["f"], ht["icop"], ht["g"], ht["sd"], ht["sdf"],
+                       *args, w, out, fuel)  # fmt: skip
     return out, fuel
 
 
