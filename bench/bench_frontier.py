@@ -89,10 +89,11 @@ def main() -> None:
                     help="frontier of INSTANCE replicated to N blocks (seed 7)")
     ap.add_argument("--workers", type=int, default=None, help="LocalCluster of N workers")
     ap.add_argument("--out", default=None, help="results JSON (default bench/results_frontier"
-                    ".json, with --replicate bench/results_frontier_scale.json)")
+                    ".json, with --replicate bench/results_frontier_replicate.json; issue "
+                    "14's 6,600-block figures: bench_frontier_scale.py)")
     args = ap.parse_args()
     alphas = (0.1, 0.0) if args.quick else api.DEFAULT_ALPHAS
-    default_out = "results_frontier_scale.json" if args.replicate else "results_frontier.json"
+    default_out = "results_frontier_replicate.json" if args.replicate else "results_frontier.json"
     out = Path(args.out) if args.out else REPO / "bench" / default_out
     with tempfile.TemporaryDirectory(prefix="wrbus-bench-") as tmp:
         instance = Path(args.instance)
