@@ -113,7 +113,7 @@ def run_frontier(code_root: Path, instance: Path, out: Path) -> dict:
     if res.returncode != 0:
         raise RuntimeError(f"frontier run in {code_root} failed:\n{res.stderr[-3000:]}")
     line = next(x for x in res.stdout.splitlines() if x.startswith("RESULT "))
-    return {**json.loads(line[len("RESULT "):]), **load.summary()}
+    return {**json.loads(line[len("RESULT ") :]), **load.summary()}
 
 
 def export_revision(rev: str, dest: Path) -> Path:

@@ -60,7 +60,9 @@ def persistent_highs() -> Highs:
 
 def rhs_only(measure: str, formulation: str, joint_formulation: str) -> bool:
     """Does alpha enter the model only through the risk rows' rhs?"""
-    return formulation == "menu" and not (measure == "joint" and joint_formulation == "strengthened")
+    return formulation == "menu" and not (
+        measure == "joint" and joint_formulation == "strengthened"
+    )
 
 
 class AlphaSweep:
