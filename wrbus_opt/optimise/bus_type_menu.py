@@ -202,7 +202,7 @@ def add_one_bus_type(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> N
     )
 
 
-def block_type_summary(menu: Menu, choice: Sequence[int]) -> dict[str, Any]:
+def block_type_summary(menu: Menu, choice: Sequence[int] | np.ndarray) -> dict[str, Any]:
     """What the analyst reads (plan.json ``bus_type_summary``): blocks per chosen type, the
     plan's daily pack premium [USD/day], the blocks bought with a bigger pack than the
     reference type, the blocks that fail in every in-sample scenario under every option of the

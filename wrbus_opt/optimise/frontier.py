@@ -148,8 +148,9 @@ def with_winter_cv(
     folds: dict[int, list] = {i: [] for i in order}
     for fold in tqdm(prep.folds, desc="winter check", unit="winter", disable=not progress):
         warm = None
-        sweep = AlphaSweep(*prep.menu_for(fold.train_days), measure, k, formulation,
-                           site_chargers, profile, robust)  # fmt: skip
+        fold_menu, fold_energies = prep.menu_for(fold.train_days)
+        sweep = AlphaSweep(fold_menu, fold_energies, measure, k, formulation, site_chargers,
+                           profile, robust)  # fmt: skip
         for i in order:
             spec = RiskSpec(measure, plans[i].alpha, k)
             p, c = solve_fold(prep, fold, spec, spec, settings, warm, sweep)

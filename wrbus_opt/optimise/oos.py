@@ -26,7 +26,7 @@ import dataclasses
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from datetime import date
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -79,6 +79,23 @@ def plan_policy(menu: Any, choice: tuple[int, ...]) -> tuple[np.ndarray, ...] | 
     oc = np.asarray(menu.opportunity_charging)[o]
     terms = [menu.option_terminals[oi] if oc[b] else None for b, oi in enumerate(o)]
     return np.asarray(menu.heater)[o], np.asarray(menu.buffer, float)[o], oc, terms
+
+
+class PlanScorer(Protocol):
+    """What a solve reads of its out-of-sample scorer: :class:`OosScorer` (one bus type) or
+    :class:`~wrbus_opt.optimise.bus_type_menu.BusTypeOos` (one scorer per type)."""
+
+    @property
+    def spec(self) -> Any: ...
+
+    @property
+    def n_scenarios(self) -> int: ...
+
+    def columns(self, days: Iterable[date] | None) -> np.ndarray: ...
+
+    def ensure(self, policies: Iterable[int] | None = None) -> None: ...
+
+    def failed(self, choice: Iterable[int], days: Iterable[date] | None = None) -> np.ndarray: ...
 
 
 class OosScorer:

@@ -31,7 +31,7 @@ from wrbus_opt.data.winters import (
 )
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.optimise.oos import OosScorer
+from wrbus_opt.optimise.oos import OosScorer, PlanScorer
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.scoring import MapFn
 from wrbus_opt.plan_schema import ScenarioRecord, scenario_record
@@ -74,7 +74,7 @@ class Prepared:
     seed: int
     oos_seed: int
     provenance: dict[str, Any]
-    oos: OosScorer
+    oos: PlanScorer
     spec_in: ScenarioSpec
     spec_oos: ScenarioSpec
     weather: dict[date, DayWeather]
@@ -86,7 +86,7 @@ class Prepared:
     buffer_base_h: np.ndarray
     temp_shift_c: dict[date, float] | None = None
     observed_folds: tuple[WinterFold, ...] = ()
-    observed_oos: OosScorer | None = None
+    observed_oos: PlanScorer | None = None
     bus_types: TypeScores | None = None
     """``--bus-types``: every type's parameters, layout and scores (``menu`` is over types;
     ``layout``/``scores`` are the reference type's; :mod:`~wrbus_opt.optimise.bus_type_menu`)."""
@@ -304,7 +304,7 @@ def prepare(
     weather = {d: day_weather(inst.model_weather, d) for d in scored_days}
     design, shifts = None, None
     observed_folds: tuple[WinterFold, ...] = ()
-    observed_oos = None
+    observed_oos: PlanScorer | None = None
     if design_return_years is not None:
         design, shifts = _design(inst, days, float(design_return_years))
         weather = {d: shifted_weather(w, shifts.get(d, 0.0)) for d, w in weather.items()}
@@ -326,7 +326,7 @@ def prepare(
     else:
         tasks = scoring_tasks(tt, weather, params, model, spec_all, layout, None, keep_energies)
         scores = score_policies(tasks, map_fn)
-    oos = OosScorer(layout, tt, weather, params, model,
+    oos: PlanScorer = OosScorer(layout, tt, weather, params, model,
                     scenario_spec(params, scored_days, oos_draws, seed + 1), map_fn)  # fmt: skip
     if design is not None and typed is None:
         observed_folds, observed_oos = _observed_check(inst, tt, layout, params, model,

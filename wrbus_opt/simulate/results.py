@@ -197,7 +197,7 @@ def evaluate_plan(
     model: Any,
     plan: BlockPlan,
     spec: ScenarioSpec,
-    block_params: list[tuple[Any, np.ndarray]] | None = None,
+    block_params: list[tuple[Any, np.ndarray | None]] | None = None,
     bus_type_usd_per_day: float = 0.0,
 ) -> PolicyResult:
     """Draw ``spec``'s scenarios under ``plan``, run the kernel and summarise.
