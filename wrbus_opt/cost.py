@@ -137,19 +137,21 @@ def siting_cost_usd_per_day(rates: CostRates, n_sites: int, n_chargers: int) -> 
 
 
 COST_BREAKDOWN_KEYS = ("heaters", "fuel", "opportunity_charging", "buffers", "chargers", "sites",
-                       "demand_charges")  # fmt: skip
+                       "demand_charges", "spares")  # fmt: skip
 """Components of ``plan.json`` ``cost_breakdown`` [USD/day]; they sum to the objective."""
 
 
 def cost_breakdown_usd_per_day(
     rates: CostRates, heater: np.ndarray, opportunity_charging: np.ndarray, fuel_l: np.ndarray,
     block_cost_usd_per_day: np.ndarray, n_sites: int, n_chargers: int,
+    spares_usd_per_day: float = 0.0,
 ) -> dict[str, float]:  # fmt: skip
     """A plan's daily cost by component (:data:`COST_BREAKDOWN_KEYS`) from its blocks' levers,
     expected fuel [L] and ``c_o`` [USD/day] and its sited terminals: heaters, fuel and
     opportunity charging priced term by term (:func:`cost_terms_usd_per_day`), buffers the
     rest of ``c_o`` (their base hours are the timetable's), chargers, sites and demand charges
-    from the siting terms of :func:`siting_cost_usd_per_day`."""
+    from the siting terms of :func:`siting_cost_usd_per_day`; ``spares``: the spare buses'
+    daily cost (formulations/spares.md)."""
     heaters = float(np.sum(np.asarray(heater, float)) * rates.heater_usd_per_day)
     fuel = float(rates.fuel_usd_per_l * np.sum(np.asarray(fuel_l, float)))
     opp = float(np.sum(np.asarray(opportunity_charging, float)) * rates.opp_usd_per_block_day)
@@ -160,6 +162,7 @@ def cost_breakdown_usd_per_day(
         "chargers": rates.charger_usd_per_day * int(n_chargers),
         "sites": rates.site_usd_per_day * int(n_sites),
         "demand_charges": rates.demand_usd_per_charger_day * int(n_chargers),
+        "spares": float(spares_usd_per_day),
     }  # fmt: skip
 
 

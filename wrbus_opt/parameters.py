@@ -157,6 +157,7 @@ class Parameters:
     charging_efficiency: float
     min_chargeable_layover_s: float
     charger_connect_s: float
+    spare_swap_s: float
     # [parameters.cost]
     heater_capital_usd: float
     heater_lifetime_years: float
@@ -169,6 +170,10 @@ class Parameters:
     charger_lifetime_years: float
     demand_charge_usd_per_kw_month: float
     service_days_per_year: float
+    spare_bus_capital_usd: float
+    spare_bus_lifetime_years: float
+    spare_driver_hours_per_day: float
+    driver_usd_per_h: float
     # [parameters.scenario]
     forecast_error_sd_c: float
     leg_noise_scale: float

@@ -141,6 +141,27 @@ class SitedTerminal:
 
 
 @dataclass(frozen=True)
+class SpareBuses:
+    """Spare buses stationed at one location (a terminal id)."""
+
+    location: str
+    count: int
+
+
+def _spare_buses(r: _Reader, doc: dict) -> tuple[SpareBuses, ...]:
+    """``spare_buses``: ``[{location, count}]`` (absent in older plans: none)."""
+    raw = doc.get("spare_buses", [])
+    if not isinstance(raw, list):
+        raise r.fail("spare_buses", "expected a list of {location, count}")
+    out = tuple(SpareBuses(r.text(e, "location", f"spare_buses[{j}]"),
+                           r.integer(e, "count", f"spare_buses[{j}]", 1))
+                for j, e in enumerate(raw))  # fmt: skip
+    if len({s.location for s in out}) != len(out):
+        raise r.fail("spare_buses", "a location appears twice")
+    return out
+
+
+@dataclass(frozen=True)
 class PlanRecord:
     """A plan as read from ``plan.json`` (:func:`read_plan`).
 
@@ -160,6 +181,9 @@ class PlanRecord:
     status : str
     out_of_sample_failure, out_of_sample_ci_high : float or None [1]
     meets_target : bool or None
+    spare_buses : tuple of SpareBuses
+        Spare buses per location (formulations/spares.md); empty when the lever is off or
+        the plan predates it (the key is optional).
     """
 
     path: Path
@@ -178,6 +202,7 @@ class PlanRecord:
     out_of_sample_ci_high: float | None
     meets_target: bool | None
     provenance: dict[str, Any] | None = None
+    spare_buses: tuple[SpareBuses, ...] = ()
 
 
 # --- writing --------------------------------------------------------------------------------
@@ -383,6 +408,7 @@ def read_plan(path: str | Path) -> PlanRecord:
         out_of_sample_ci_high=r.number_or_none(doc, "out_of_sample_ci_high", "", 0.0, 1.0),
         meets_target=meets,
         provenance=doc.get("provenance") if isinstance(doc.get("provenance"), dict) else None,
+        spare_buses=_spare_buses(r, doc),
     )  # fmt: skip
 
 

@@ -149,6 +149,12 @@ def add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None) 
                         "minimum reaches the N-year return level of the winter minimum (GEV)")  # fmt: skip
     p.add_argument("--robust", choices=("winters",),
                    help="winters: the risk target holds in every observed winter")
+    p.add_argument("--spare-buses", action="store_true",
+                   help="spare buses stationed at terminals take over failing blocks at a "
+                        "layover (formulations/spares.md)")  # fmt: skip
+    p.add_argument("--spare-locations", type=lambda v: tuple(t for t in v.split(",") if t),
+                   help="with --spare-buses: comma-separated terminal ids where spares may be "
+                        "stationed (default: any layover terminal)")  # fmt: skip
     p.add_argument("--solver", help=SOLVER_HELP)
     add_model_arg(p)
     p.add_argument("--workers", type=int, help="start a local Dask cluster of N workers")

@@ -35,6 +35,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             selection=args.days,
             winter_cv=False if args.no_winter_cv or args.design_return_years else None,
             design_return_years=args.design_return_years,
+            spare_buses=args.spare_buses, spare_locations=args.spare_locations,
         )
         _say_winter_cv(prep)
         k = args.k if args.k is not None else prep.inst.params.joint_k
@@ -94,6 +95,7 @@ def cmd_frontier(args: argparse.Namespace) -> int:
             map_fn=engine_map_fn(engine), selection=args.days,
             winter_cv=False if args.no_winter_cv or args.design_return_years else None,
             robust=args.robust == "winters", design_return_years=args.design_return_years,
+            spare_buses=args.spare_buses, spare_locations=args.spare_locations,
         )  # fmt: skip
     print(table.to_string(index=False))
     print(fixed.to_string(index=False))

@@ -43,7 +43,14 @@ def oos_check(prep: Prepared, plan: Plan, spec: RiskSpec) -> Plan:
     """``plan`` with its out-of-sample failure, one-sided 95 % bound and verdict filled in."""
     if plan.choice is None:
         raise ValueError("a plan without a choice (no feasible solution) has no out-of-sample check")
-    r = oos_bound(_oos_failed(prep, plan.choice), spec)
+    if plan.spare_buses:  # the simulator's dispatch of the plan's spares (spares.md)
+        from wrbus_opt.optimise.spare_prepare import oos_spare_failed
+        from wrbus_opt.optimise.spares import counts_from_records
+
+        counts = counts_from_records(plan.spare_buses, prep.menu.terminal_ids)
+        r = oos_bound(oos_spare_failed(prep, plan.choice, counts), spec)
+    else:
+        r = oos_bound(_oos_failed(prep, plan.choice), spec)
     return plan.with_oos(r.failure, r.ci_high, r.meets_target)
 
 
@@ -96,7 +103,7 @@ def solve_prepared(
 
     def attempt(internal: RiskSpec, warm: tuple[int, ...] | None) -> tuple[Plan, list, list]:
         plan = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
-                          profile, warm_choice=warm, robust=robust)  # fmt: skip
+                          profile, warm_choice=warm, robust=robust, spares=prep.spares)  # fmt: skip
         plan = dataclasses.replace(plan, alpha=spec.alpha)
         if plan.choice is not None:
             plan = oos_check(prep, plan, spec)
@@ -162,13 +169,15 @@ def solve_instance(
     selection: DaySelection | str | None = None,
     winter_cv: bool | None = None,
     robust: bool = False,
+    spare_buses: bool = False,
 ) -> Plan:
     """Prepare ``folder`` and solve it for ``alpha`` (default: the instance's ``alpha``);
     ``winter_cv`` None: the leave-one-winter-out check runs when the record has >= 3 winters
-    with design days."""
+    with design days. ``spare_buses``: the spare-bus lever (formulations/spares.md)."""
     prep = prepare(folder, model, days, site_chargers, buffer_levels,
                    keep_energies=formulation == "extensive", selection=selection,
-                   winter_cv=None if days is None and winter_cv is None else winter_cv)  # fmt: skip
+                   winter_cv=None if days is None and winter_cv is None else winter_cv,
+                   spare_buses=spare_buses)  # fmt: skip
     p = prep.inst.params
     return solve_prepared(
         prep, float(p.alpha if alpha is None else alpha), measure,
@@ -194,6 +203,8 @@ def frontier_instance(
     robust: bool = False,
     design_return_years: float | None = None,
     cache: str | Path | None = None,
+    spare_buses: bool = False,
+    spare_locations: Sequence[str] | None = None,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas`` on ``folder``: every point solved (warm-started) and checked out of
     sample (and, with ``winter_cv``, each fold swept the same way and checked on its held-out
@@ -209,12 +220,13 @@ def frontier_instance(
     prep = prepare(folder, model, None, site_chargers, map_fn=map_fn,
                    keep_energies=formulation == "extensive", selection=selection,
                    winter_cv=winter_cv, design_return_years=design_return_years,
-                   cache=cache)  # fmt: skip
+                   cache=cache, spare_buses=spare_buses,
+                   spare_locations=spare_locations)  # fmt: skip
     prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)
     table, plans, fixed = run_frontier(
         prep.menu, prep.energies, alphas, measure, kk, formulation, site_chargers, profile,
-        out_dir=None, progress=progress, robust=robust,
+        out_dir=None, progress=progress, robust=robust, spares=prep.spares,
         oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)),
     )  # fmt: skip
     plans = [_with_provenance(prep, p) for p in plans]

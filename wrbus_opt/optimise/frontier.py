@@ -68,8 +68,12 @@ def run_frontier(
     oos: Callable[[Plan], Plan] | None = None,
     progress: bool = False,
     robust: bool = False,
+    spares: Any = None,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas``; returns (frontier table, plans, fixed-policy table).
+
+    ``spares``: the spare-bus lever's :class:`~wrbus_opt.optimise.spares.SpareInputs` (None:
+    off).
 
     ``oos`` (optional) fills a plan's out-of-sample fields. With ``out_dir``, writes
     ``frontier.csv``, ``fixed_policies.csv``, ``plan_alpha_<a>.json/.csv`` and
@@ -82,7 +86,7 @@ def run_frontier(
     ordered = sorted(float(v) for v in alphas)
     for a in tqdm(ordered, desc="frontier", unit="alpha", disable=not progress):
         plan = solve_menu(menu, energies, RiskSpec(measure, a, k), formulation, site_chargers,
-                          profile, warm_choice=warm, robust=robust)  # fmt: skip
+                          profile, warm_choice=warm, robust=robust, spares=spares)  # fmt: skip
         if oos is not None and plan.choice is not None:
             plan = oos(plan)
         if plan.choice is not None:

@@ -5,13 +5,14 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 import pyomo.environ as pyo
 
 from wrbus_opt.cost import cost_breakdown_usd_per_day
+from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise import extensive
 from wrbus_opt.optimise import menu as menu_mod
@@ -25,6 +26,9 @@ from wrbus_opt.plan_schema import (
     plan_document,
     plan_json_text,
 )
+
+if TYPE_CHECKING:
+    from wrbus_opt.optimise.spares import SpareInputs
 
 FORMULATIONS = ("menu", "extensive")
 
@@ -66,6 +70,7 @@ class Plan:
     scenarios: dict[str, ScenarioRecord | None] = field(default_factory=dict)
     fold_plans: tuple[Plan, ...] = ()
     cost_breakdown: dict[str, float] | None = None
+    spare_buses: list[dict[str, Any]] = field(default_factory=list)
 
     def with_oos(self, failure: float, ci_high: float, meets: bool) -> Plan:
         return replace(
@@ -80,6 +85,7 @@ class Plan:
         d["blocks"] = [dict(b) for b in self.blocks]
         d["terminals"] = [dict(t) for t in self.terminals]
         d["choice"] = None if self.choice is None else list(self.choice)
+        d["spare_buses"] = [dict(r) for r in self.spare_buses]
         return plan_document(d, self.instance_hash, self.scenarios)
 
     def to_json(self, path: str | Path) -> Path:
@@ -115,10 +121,21 @@ def solve_menu(
     deadline: Deadline | None = None,
     warm_choice: tuple[int, ...] | None = None,
     robust: bool = False,
+    spares: SpareInputs | None = None,
 ) -> Plan:
     """Build, solve and read back one plan. An unmeetable ``alpha`` returns status
     ``infeasible`` with ``min_achievable_risk`` from the min-risk problem (never raises).
-    ``robust``: the risk rows hold in every winter group of the menu (risk.md)."""
+    ``robust``: the risk rows hold in every winter group of the menu (risk.md). ``spares``:
+    the spare-bus lever (spares.md; menu formulation only)."""
+    if spares is not None:
+        if formulation != "menu":
+            raise InputError("--spare-buses", None, "needs the menu formulation (`--formulation "
+                             "menu`, the default)")  # fmt: skip
+        from wrbus_opt.optimise.spare_plan import solve_with_spares
+
+        plan = solve_with_spares(menu, spares, spec, site_chargers, profile, deadline,
+                                 warm_choice, robust)  # fmt: skip
+        return replace(plan, robust="winters") if robust else plan
     plan = _solve(menu, en, spec, formulation, site_chargers, profile, deadline, warm_choice,
                   robust)  # fmt: skip
     return replace(plan, robust="winters") if robust else plan
@@ -221,6 +238,17 @@ def _plan(
         site_chargers=bool(hasattr(m, "chargers")), per_winter_in_sample=per_winter,
         cost_breakdown=_breakdown(menu, choice, terminals),
     )  # fmt: skip
+
+
+def plan_from_model(
+    menu: Menu, spec: RiskSpec, formulation: str, status: str, objective: float, gap: float,
+    seconds: float, choice: np.ndarray | None, min_risk: float | None, m: pyo.ConcreteModel,
+    prof: SolverProfile,
+) -> Plan:  # fmt: skip
+    """The :class:`Plan` of a solved model (blocks, terminals, in-sample risk of the menu's
+    failure rows, cost breakdown); shared by the spare-bus solve (spares.md)."""
+    return _plan(menu, spec, formulation, status, objective, gap, seconds, choice, min_risk, m,
+                 prof)  # fmt: skip
 
 
 def _breakdown(menu: Menu, choice: np.ndarray | None, terminals: list[dict[str, Any]]

@@ -44,6 +44,7 @@ if TYPE_CHECKING:
     from wrbus_opt.optimise.extensive import OptionEnergies
     from wrbus_opt.optimise.options import MenuLayout
     from wrbus_opt.optimise.scoring import PolicyScores
+    from wrbus_opt.optimise.spares import SpareInputs
     from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.trip_draws import TripScenarioDraws
@@ -86,6 +87,8 @@ class Prepared:
     temp_shift_c: dict[date, float] | None = None
     observed_folds: tuple[WinterFold, ...] = ()
     observed_oos: OosScorer | None = None
+    spares: SpareInputs | None = None
+    """The spare-bus lever's rescue candidates on ``menu``'s scenarios (``--spare-buses``)."""
 
     def scenario_records(self, days: Sequence[date] | None = None,
                          oos_days: Sequence[date] | None = None) -> dict[str, ScenarioRecord | None]:  # fmt: skip
@@ -234,6 +237,8 @@ def prepare(
     winter_cv: bool | None = False,
     design_return_years: float | None = None,
     cache: str | Path | None = None,
+    spare_buses: bool = False,
+    spare_locations: Sequence[str] | None = None,
 ) -> Prepared:
     """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel.
 
@@ -252,6 +257,9 @@ def prepare(
     ``cache``: where the energy caches are (:func:`~wrbus_opt.energy.ensure.energy_dirs`); a
     model given by name is made there first when missing (:func:`~wrbus_opt.energy.ensure.
     ensure_model`). The provenance records the EPW source and the caches' hashes.
+    ``spare_buses``: also find every option's rescue candidates on the in-sample scenarios
+    (formulations/spares.md; :func:`~wrbus_opt.optimise.spare_prepare.in_sample_spares`);
+    ``spare_locations``: terminal ids where spares may be stationed (default any).
     """
     from wrbus_opt.energy.ensure import energy_provenance, ensure_model
     from wrbus_opt.energy.legs import day_weather
@@ -320,6 +328,15 @@ def prepare(
         prov["design"] = {**design.to_dict(),
                           "temp_shift_c": {d.isoformat(): v for d, v in shifts.items()}}  # fmt: skip
     base_h = buffer_base_hours(tt)
+    spares = None
+    if spare_locations and not spare_buses:
+        raise InputError("--spare-locations", None, "needs --spare-buses")
+    if spare_buses:
+        from wrbus_opt.optimise.spare_prepare import in_sample_spares
+
+        spares = in_sample_spares(tt, params, layout, tasks, map_fn, folds, design is not None,
+                                  _day_columns(scored_days, days, draws), spare_locations)  # fmt: skip
+        prov["spare_buses"] = True
     menu, energies = assemble_days(tt, params, layout, scores, scored_days, draws, base_h,
                                    winter_of, tuple(days))  # fmt: skip
     return Prepared(
@@ -329,7 +346,7 @@ def prepare(
         spec_oos=spec_oos, weather=weather, folds=folds, winter_of=winter_of,
         scored_days=scored_days, layout=layout, scores=scores,
         buffer_base_h=base_h, temp_shift_c=shifts, observed_folds=observed_folds,
-        observed_oos=observed_oos,
+        observed_oos=observed_oos, spares=spares,
     )  # fmt: skip
 
 

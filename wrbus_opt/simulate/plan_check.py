@@ -163,6 +163,14 @@ def _write(out: Path, blocks: pd.DataFrame, days: pd.DataFrame, fleet: dict[str,
     write_text_atomic(out / "fleet.json", json.dumps(doc, indent=2, default=json_default) + "\n")
 
 
+def plan_spare_counts(ctx: PlanContext) -> dict[int, int]:
+    """``{terminal index: spares}`` of the plan's ``spare_buses`` (unknown terminal: error)."""
+    from wrbus_opt.optimise.spares import counts_from_records
+
+    recs = [{"location": s.location, "count": s.count} for s in ctx.plan.spare_buses]
+    return counts_from_records(recs, [str(t) for t in ctx.tt.terminal_ids], ctx.plan.path)
+
+
 def _plan_fields(ctx: PlanContext) -> dict[str, Any]:
     p = ctx.plan
     return {"plan": str(p.path), "plan_name": p.name, "instance_hash": ctx.instance_hash,
@@ -188,8 +196,14 @@ def replay_out_of_sample(
     spec = rec.to_spec()
     bp = ctx.block_plan
     charge = block_plan_charge(ctx.tt, ctx.inst.params, bp).charge_kwh
-    failed = plan_failures(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c), ctx.inst.params, mdl, spec,
+    weather = _weather(ctx.inst, rec.days, rec.temp_shift_c)
+    failed = plan_failures(ctx.tt, weather, ctx.inst.params, mdl, spec,
                            bp.heater, bp.buffer, charge, map_fn)  # fmt: skip
+    if ctx.plan.spare_buses:  # the plan's spares, dispatched as the out-of-sample check does
+        from wrbus_opt.optimise.spare_prepare import plan_spare_failed
+
+        failed = plan_spare_failed(ctx.tt, weather, ctx.inst.params, mdl, spec, bp.heater,
+                                   bp.buffer, charge, failed, plan_spare_counts(ctx), map_fn)  # fmt: skip
     r, verdict = _verdict(ctx, failed)
     _, lo, hi = fleet_failure_ci(failed)
     p = ctx.plan
