@@ -117,8 +117,8 @@ def add_spare_buses(m: pyo.ConcreteModel, menu: Menu, rescues: RescueTable, usd_
     m.spare_capacity = pyo.Constraint(range(len(cliques)), rule=lambda _m, j: (
         sum(_m.rescue[i] for i in cliques[j][2]) <= _m.spares[cliques[j][0]]))  # fmt: skip
     m.spare_usd_per_day = float(usd_per_day)
-    m.spare_cost_usd_per_day = pyo.Expression(
-        expr=float(usd_per_day) * sum(m.spares[lo] for lo in m.L))
+    total = sum(m.spares[lo] for lo in m.L)
+    m.spare_cost_usd_per_day = pyo.Expression(expr=float(usd_per_day) * total)
 
 
 def rescued_terms(m: pyo.ConcreteModel, menu: Menu, rescues: RescueTable
