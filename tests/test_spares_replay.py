@@ -1,0 +1,82 @@
+"""Spare buses end to end (issue 13): ``wrbus solve --spare-buses`` on the tiny instance with
+cheap spares buys one, ``plan.json`` carries ``spare_buses`` and the ``spares`` cost, and
+``wrbus simulate --replay-oos`` honours them and reproduces the plan's verdict."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from wrbus_opt.cli import main
+from wrbus_opt.cost import COST_BREAKDOWN_KEYS
+from wrbus_opt.errors import InputError
+from wrbus_opt.plan_schema import SpareBuses, read_plan
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory):
+    from tiny_instance import write_tiny_instance
+
+    root = tmp_path_factory.mktemp("spares")
+    folder = write_tiny_instance(root / "tiny", battery_usable_kwh=22.0, draws_per_day=20,
+                                 oos_draws_per_day=200, spare_bus_capital_usd=1000.0,
+                                 spare_driver_hours_per_day=0.0)  # fmt: skip
+    out = {}
+    for name, extra in {"plain": [], "spares": ["--spare-buses"]}.items():
+        assert main(["solve", str(folder), "--model", "physics", "--alpha", "0.05",
+                     "--no-winter-cv", "--out", str(root / name), *extra]) == 0  # fmt: skip
+        out[name] = root / name / "plan.json"
+    return folder, out
+
+
+def replay(folder: Path, plan: Path, out: Path) -> dict:
+    assert main(["simulate", str(folder), "--plan", str(plan), "--replay-oos", "--out",
+                 str(out)]) == 0  # fmt: skip
+    return json.loads((out / "fleet.json").read_text())["fleet"]
+
+
+def test_spares_are_bought_priced_and_lower_the_cost(solved):
+    _, plans = solved
+    plain = json.loads(plans["plain"].read_text())
+    doc = json.loads(plans["spares"].read_text())
+    assert plain["spare_buses"] == [] and plain["cost_breakdown"]["spares"] == 0.0
+    assert doc["spare_buses"] and all(r["count"] >= 1 for r in doc["spare_buses"])
+    assert doc["objective_usd_per_day"] < plain["objective_usd_per_day"]
+    cb = doc["cost_breakdown"]
+    assert tuple(cb) == COST_BREAKDOWN_KEYS and cb["spares"] > 0
+    assert sum(cb.values()) == pytest.approx(doc["objective_usd_per_day"], rel=1e-9)
+
+
+def test_plan_round_trip_reads_spares(solved, tmp_path):
+    _, plans = solved
+    doc = json.loads(plans["spares"].read_text())
+    rec = read_plan(plans["spares"])
+    assert rec.spare_buses == tuple(SpareBuses(r["location"], r["count"])
+                                    for r in doc["spare_buses"])  # fmt: skip
+    old = {k: v for k, v in doc.items() if k != "spare_buses"}  # a plan before the lever
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    assert read_plan(tmp_path / "old.json").spare_buses == ()
+    bad = {**doc, "spare_buses": [{"location": "T1", "count": 0}]}
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    with pytest.raises(InputError, match=r"spare_buses\[0\]"):
+        read_plan(tmp_path / "bad.json")
+
+
+def test_replay_honours_the_spares_and_reproduces_the_plan(solved, tmp_path):
+    folder, plans = solved
+    doc = json.loads(plans["spares"].read_text())
+    fleet = replay(folder, plans["spares"], tmp_path / "r")
+    assert fleet["reproduces_plan"] is True
+    assert fleet["failure_probability"] == doc["out_of_sample_failure"]
+    # the same plan without its spares fails more: the replay is not vacuous
+    bare = {**doc, "spare_buses": []}
+    (tmp_path / "bare.json").write_text(json.dumps(bare))
+    without = replay(folder, tmp_path / "bare.json", tmp_path / "b")
+    assert without["failure_probability"] > fleet["failure_probability"]
+    # a spare at an unknown terminal is refused with the field named
+    wrong = {**doc, "spare_buses": [{"location": "nowhere", "count": 1}]}
+    (tmp_path / "wrong.json").write_text(json.dumps(wrong))
+    assert main(["simulate", str(folder), "--plan", str(tmp_path / "wrong.json"),
+                 "--replay-oos", "--out", str(tmp_path / "w")]) != 0  # fmt: skip
