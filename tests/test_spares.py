@@ -18,7 +18,6 @@ from wrbus_opt.optimise.spares import SpareInputs, build_spares_model, spare_usd
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.simulate.spare_dispatch import RescueTable, dispatch
 
-
 # --- brute force helpers -----------------------------------------------------------------
 
 
@@ -204,3 +203,48 @@ def test_extensive_formulation_refuses_spares():
     menu, table, usd = random_case(0)
     with pytest.raises(InputError, match="--spare-buses"):
         solve_menu(menu, None, RiskSpec(), "extensive", spares=SpareInputs(table, usd))
+
+
+def _doc_names() -> set[str]:
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "formulations"
+    text = "\n".join(p.read_text(encoding="utf-8") for p in root.glob("*.md"))
+    import re
+
+    return set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)", text))
+
+
+@pytest.mark.parametrize("measure,k", [("fleet-mean", 0), ("per-block", 0), ("joint", 0),
+                                       ("joint", 1)])  # fmt: skip
+@pytest.mark.parametrize("site,robust,min_risk", [(False, False, False), (True, False, False),
+                                                  (False, True, False), (False, False, True)])  # fmt: skip
+def test_every_spares_model_component_is_named_in_formulations(measure, k, site, robust,
+                                                               min_risk):  # fmt: skip
+    import dataclasses
+
+    import pyomo.environ as pyo
+
+    from wrbus_opt.optimise.menu import ModelOptions
+    from wrbus_opt.optimise.options import OptionSpace
+    from wrbus_opt.optimise.validation import case_menu
+    from wrbus_opt.optimise.validation import random_case as validation_case
+
+    mn, _ = case_menu(validation_case(5, n_blocks=3, n_trips=3, n_scenarios=8),
+                      OptionSpace(site_chargers=site))  # fmt: skip
+    if robust:
+        mn = dataclasses.replace(mn, scenario_group=np.arange(mn.n_scenarios) % 2,
+                                 group_labels=("w1", "w2"))  # fmt: skip
+    o, s = np.nonzero(mn.fail)
+    n = len(o)
+    assert n > 0
+    table = RescueTable(o, s, np.arange(n) % 2, np.arange(n, dtype=float),
+                        np.arange(n, dtype=float) + 3.0)  # fmt: skip
+    m = build_spares_model(mn, SpareInputs(table, 5.0), ModelOptions(
+        RiskSpec(measure, 0.2, k), site_chargers=site, min_risk=min_risk, robust=robust))  # fmt: skip
+    names = {c.local_name for c in m.component_objects(
+        (pyo.Var, pyo.Constraint, pyo.Objective, pyo.Set, pyo.RangeSet, pyo.Param,
+         pyo.Expression), descend_into=True)}  # fmt: skip
+    names = {nm for nm in names if not nm.endswith("_index")}
+    assert {"spares", "rescue", "rescue_one", "spare_capacity"} <= names
+    assert names - _doc_names() == set()

@@ -80,3 +80,16 @@ def test_replay_honours_the_spares_and_reproduces_the_plan(solved, tmp_path):
     (tmp_path / "wrong.json").write_text(json.dumps(wrong))
     assert main(["simulate", str(folder), "--plan", str(tmp_path / "wrong.json"),
                  "--replay-oos", "--out", str(tmp_path / "w")]) != 0  # fmt: skip
+
+
+@pytest.mark.parametrize("mode", [[], ["--forecast-error", "--draws", "50"]],
+                         ids=["realised", "forecast-error"])  # fmt: skip
+def test_leg_level_modes_dispatch_the_spares(solved, tmp_path, mode):
+    folder, plans = solved
+    doc = json.loads(plans["spares"].read_text())
+    assert main(["simulate", str(folder), "--plan", str(plans["spares"]), "--model", "physics",
+                 "--out", str(tmp_path / "s"), *mode]) == 0  # fmt: skip
+    fleet = json.loads((tmp_path / "s" / "fleet.json").read_text())
+    fleet = fleet.get("fleet", fleet)
+    assert fleet["spare_buses"] == doc["spare_buses"]
+    assert fleet["failure_probability"] < fleet["failure_probability_before_spares"]

@@ -361,7 +361,15 @@ def run_simulate(
         pol = Policy("cli", float(ffh), float(buffer), bool(opportunity_charging))
         bp = policy_arrays(pol, heater_ranking_demand(tt, weather, p, model))
     res = evaluate_plan(tt, weather, p, model, bp, spec)
-    res = dataclasses.replace(res, fleet={**res.fleet, **extra})
+    fleet = res.fleet
+    if plan is not None and ctx.plan.spare_buses and res.failed is not None:  # spares.md
+        from wrbus_opt.simulate.plan_check import plan_spare_counts, spare_records_of
+        from wrbus_opt.simulate.spare_legs import fleet_with_spares, leg_level_spare_failed
+
+        rescued = leg_level_spare_failed(tt, weather, p, model, spec, bp, res.failed,
+                                         plan_spare_counts(ctx))  # fmt: skip
+        fleet = fleet_with_spares(fleet, res.failed, rescued, spare_records_of(ctx))
+    res = dataclasses.replace(res, fleet={**fleet, **extra})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_csv_atomic(res.blocks, out / "blocks.csv")

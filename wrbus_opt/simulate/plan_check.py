@@ -171,6 +171,11 @@ def plan_spare_counts(ctx: PlanContext) -> dict[int, int]:
     return counts_from_records(recs, [str(t) for t in ctx.tt.terminal_ids], ctx.plan.path)
 
 
+def spare_records_of(ctx: PlanContext) -> list[dict[str, Any]]:
+    """The plan's ``spare_buses`` as plan.json records."""
+    return [{"location": s.location, "count": s.count} for s in ctx.plan.spare_buses]
+
+
 def _plan_fields(ctx: PlanContext) -> dict[str, Any]:
     p = ctx.plan
     return {"plan": str(p.path), "plan_name": p.name, "instance_hash": ctx.instance_hash,
@@ -246,8 +251,17 @@ def simulate_forecast_error(
     failed = res.failed
     if failed is None:
         raise RuntimeError("evaluate_plan returned no per-scenario failures")
+    base = res.fleet
+    if ctx.plan.spare_buses:  # the plan's spares dispatched on these draws (spares.md)
+        from wrbus_opt.simulate.spare_legs import fleet_with_spares, leg_level_spare_failed
+
+        weather = _weather(ctx.inst, rec.days, rec.temp_shift_c)
+        rescued = leg_level_spare_failed(ctx.tt, weather, ctx.inst.params, mdl, spec,
+                                         ctx.block_plan, failed, plan_spare_counts(ctx))  # fmt: skip
+        base = fleet_with_spares(base, failed, rescued, spare_records_of(ctx))
+        failed = rescued
     _, verdict = _verdict(ctx, failed)
-    fleet = {**res.fleet, "mode": "forecast-error", **_plan_fields(ctx),
+    fleet = {**base, "mode": "forecast-error", **_plan_fields(ctx),
              "scenarios": dataclasses.replace(rec, draws_per_day=n_draws, seed=fresh,
                                               draws="leg-level").to_dict(), **verdict}  # fmt: skip
     fleet.update(_agreement(ctx.plan, failed))

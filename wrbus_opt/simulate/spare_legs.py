@@ -1,0 +1,57 @@
+"""A plan's spare buses in the leg-level simulator modes (``wrbus simulate --plan`` on the
+realised plant, ``--forecast-error``; formulations/spares.md).
+
+The leg-level draws of the plan's policy and of its spare policy (heater off, the same
+buffers) give the rescue candidates per scenario (trip energies summed as the kernel sums
+them), and :func:`~wrbus_opt.simulate.spare_dispatch.apply_spares` dispatches the plan's
+spares. The fleet's failure fields become those after the rescues; ``blocks.csv`` and
+``days.csv`` stay the kernel's (before rescues), and ``fleet.json`` says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from wrbus_opt.simulate.bounds import fleet_failure, fleet_failure_ci
+from wrbus_opt.simulate.rescue_kernel import RescueRows, concat_rows, rescue_rows
+from wrbus_opt.simulate.spare_dispatch import apply_spares, plan_rescue_table
+
+
+def leg_level_spare_failed(tt: Any, weather_by_day: dict, params: Any, model: Any, spec: Any,
+                           block_plan: Any, failed: np.ndarray, counts: dict[int, int]
+                           ) -> np.ndarray:  # fmt: skip
+    """``failed`` ``(B, S)`` of the leg-level run of ``block_plan`` on ``spec`` after its
+    ``counts`` spares (the draws are redrawn day by day with the same streams)."""
+    from wrbus_opt.optimise.scoring import kernel_trip_kwh
+    from wrbus_opt.scenarios.leg_draws import draw_scenarios
+    from wrbus_opt.simulate.policies import block_plan_charge
+
+    if not counts:
+        return np.asarray(failed, dtype=bool)
+    charge = block_plan_charge(tt, params, block_plan).charge_kwh
+    buffer = np.asarray(block_plan.buffer, dtype=float)
+    off = np.zeros(len(buffer), dtype=bool)
+    parts: list[RescueRows] = []
+    r = int(spec.draws_per_day)
+    for i, day in enumerate(spec.days):
+        one = dataclasses.replace(spec, days=(day,))
+        w = {day: weather_by_day[day]}
+        d = draw_scenarios(tt, w, params, model, one, block_plan.heater, buffer)
+        sp = draw_scenarios(tt, w, params, model, one, off, buffer)
+        rows = rescue_rows(tt, kernel_trip_kwh(tt, d.leg_kwh), d.lay_kwh, charge[None, :],
+                           kernel_trip_kwh(tt, sp.leg_kwh), sp.lay_kwh, buffer, params)  # fmt: skip
+        parts.append(RescueRows(rows.variant, rows.block, rows.scenario + i * r, rows.trip))
+    return apply_spares(failed, plan_rescue_table(tt, concat_rows(parts), buffer), counts)
+
+
+def fleet_with_spares(fleet: dict[str, Any], failed: np.ndarray, rescued: np.ndarray,
+                      records: list[dict[str, Any]]) -> dict[str, Any]:  # fmt: skip
+    """``fleet`` with its failure fields after the rescues (the kernel's kept alongside)."""
+    _, lo, hi = fleet_failure_ci(rescued)
+    return {**fleet, "failure_probability_before_spares": fleet_failure(failed),
+            "failure_probability": fleet_failure(rescued), "failure_ci_low": float(lo),
+            "failure_ci_high": float(hi), "spare_buses": records,
+            "spares_note": "blocks.csv and days.csv are before the spares' rescues"}  # fmt: skip
