@@ -41,9 +41,23 @@ def feasible_sets(rows: list[tuple[int, int, float, float]], counts: dict[int, i
     return out
 
 
+def latest_swaps(table: RescueTable) -> RescueTable:
+    """The model's candidate of each (option, scenario): its latest swap (spares.md)."""
+    best: dict[tuple[int, int], int] = {}
+    for i in range(len(table)):
+        key = (int(table.key[i]), int(table.scenario[i]))
+        j = best.get(key)
+        if j is None or (table.start_s[i], -table.location[i]) > (table.start_s[j],
+                                                                  -table.location[j]):  # fmt: skip
+            best[key] = i
+    return table.take(np.array(sorted(best.values()), dtype=np.int64))
+
+
 def brute_optimum(menu: Menu, table: RescueTable, usd: float, spec: RiskSpec, n_max: int = 2
                   ) -> float:  # fmt: skip
-    """Cheapest (choice, spare counts, per-scenario rescues) meeting ``spec`` (inf: none)."""
+    """Cheapest (choice, spare counts, per-scenario rescues) meeting ``spec`` (inf: none), each
+    failing (option, scenario) rescued at most at its latest swap."""
+    table = latest_swaps(table)
     locs = sorted({int(v) for v in table.location})
     w = np.asarray(menu.weights)
     best = math.inf

@@ -49,7 +49,7 @@ def with_spares(plan: Plan, menu: Menu, spares: SpareInputs, spec: RiskSpec,
         plan, blocks=blocks, in_sample_failure=risk_value(fail, w, spec),
         per_winter_in_sample=per_group_risk(menu, fail, spec) or None,
         spare_buses=spare_records(counts, menu.terminal_ids), cost_breakdown=breakdown,
-        provenance={**plan.provenance, "spare_buses": {
+        provenance={**plan.provenance, "spares": {
             "usd_per_spare_day": spares.usd_per_day, "rescue_candidates": len(spares.rescues),
             "joint_rows": "bigm" if spec.measure == "joint" else None}},
     )  # fmt: skip
@@ -61,12 +61,22 @@ def solve_with_spares(
 ) -> Plan:  # fmt: skip
     """:func:`~wrbus_opt.optimise.plan.solve_menu` with spares (no dominance pruning: an
     option's rescuability is not in its failure row)."""
+    from wrbus_opt.optimise.plan import solve_menu
+
     prof = load_profile(profile)
     opts = ModelOptions(risk=spec, site_chargers=site_chargers, robust=robust)
+    if warm_choice is None:  # the plan without spares is feasible here: start from it
+        plain = solve_menu(menu, None, spec, "menu", site_chargers, prof, deadline,
+                           robust=robust)  # fmt: skip
+        warm_choice = plain.choice
     m = build_spares_model(menu, spares, opts)
     if warm_choice is not None:
         for b, o in m.BO:
             m.x[b, o].set_value(1.0 if warm_choice[b] == o else 0.0)
+        for lo in m.L:
+            m.spares[lo].set_value(0)
+        for i in m.RESCUE:
+            m.rescue[i].set_value(0)
     out = solve_model(m, prof, deadline, warm_start=warm_choice is not None)
     if out.status == "infeasible":
         mr = build_spares_model(menu, spares, dataclasses.replace(opts, min_risk=True))

@@ -64,13 +64,21 @@ class SpareInputs:
     locations: tuple[int, ...] | None = None
 
     def usable(self, menu: Menu) -> RescueTable:
-        """The candidates of failing (option, scenario) pairs at allowed locations."""
+        """The MILP's candidates: of each failing (option, scenario) pair, the one of the
+        latest swap (latest ``start_s``; lowest location on ties) at an allowed location."""
         t = self.rescues
         fail = np.asarray(menu.fail, dtype=bool)
         ok = fail[t.key, t.scenario] if len(t) else np.zeros(0, dtype=bool)
         if self.locations is not None:
             ok &= np.isin(t.location, np.asarray(self.locations, dtype=np.int64))
-        return t.take(np.nonzero(ok)[0])
+        t = t.take(np.nonzero(ok)[0])
+        if not len(t):
+            return t
+        order = np.lexsort((t.location, -t.start_s, t.scenario, t.key))
+        t = t.take(order)
+        first = np.ones(len(t), dtype=bool)
+        first[1:] = (np.diff(t.key) != 0) | (np.diff(t.scenario) != 0)
+        return t.take(np.nonzero(first)[0])
 
     def columns(self, cols: np.ndarray) -> SpareInputs:
         return SpareInputs(self.rescues.columns(cols), self.usd_per_day, self.locations)
@@ -94,10 +102,11 @@ def spare_cliques(t: RescueTable) -> list[tuple[int, int, tuple[int, ...]]]:
 
 
 def add_spare_buses(m: pyo.ConcreteModel, menu: Menu, rescues: RescueTable, usd_per_day: float,
-                    var_name: str = "x") -> None:  # fmt: skip
-    """Set ``L``, ``RESCUE``; variables ``spares[l]`` (integer), ``rescue[i]`` (binary); rows
-    ``rescue_one[o, s]``, ``spare_capacity[j]``; expression ``spare_cost_usd_per_day``
-    (spares.md). ``rescues``: :meth:`SpareInputs.usable` rows."""
+                    var_name: str = "x", binary: bool = True) -> None:  # fmt: skip
+    """Set ``L``, ``RESCUE``; variables ``spares[l]`` (integer), ``rescue[i]`` (binary, or in
+    ``[0, 1]`` when ``binary`` is False: integral at the optimum for the fleet-mean and joint
+    measures, spares.md); rows ``rescue_one[o, s]``, ``spare_capacity[j]``; expression
+    ``spare_cost_usd_per_day`` (spares.md). ``rescues``: :meth:`SpareInputs.usable` rows."""
     x = getattr(m, var_name)
     t = rescues
     cliques = spare_cliques(t)
@@ -107,7 +116,7 @@ def add_spare_buses(m: pyo.ConcreteModel, menu: Menu, rescues: RescueTable, usd_
     m.L = pyo.Set(initialize=sorted(bound))
     m.spares = pyo.Var(m.L, domain=pyo.NonNegativeIntegers, bounds=lambda _m, lo: (0, bound[lo]))
     m.RESCUE = pyo.RangeSet(0, len(t) - 1) if len(t) else pyo.Set(initialize=[])
-    m.rescue = pyo.Var(m.RESCUE, domain=pyo.Binary)
+    m.rescue = pyo.Var(m.RESCUE, domain=pyo.Binary if binary else pyo.UnitInterval)
     pairs: dict[tuple[int, int], list[int]] = {}
     for i in range(len(t)):
         pairs.setdefault((int(t.key[i]), int(t.scenario[i])), []).append(i)
@@ -175,7 +184,8 @@ def build_spares_model(menu: Menu, spares: SpareInputs, opts: ModelOptions) -> p
     rescues = spares.usable(menu)
     m = pyo.ConcreteModel(name="wrbus_menu_spares")
     add_block_options(m, menu, "x")
-    add_spare_buses(m, menu, rescues, spares.usd_per_day, "x")
+    add_spare_buses(m, menu, rescues, spares.usd_per_day, "x",
+                    binary=opts.risk.measure == "per-block")  # fmt: skip
     groups = risk_groups(menu, opts)
     if opts.risk.measure in ("fleet-mean", "per-block") and groups is None:
         add_spare_option_risk(m, menu, rescues, opts)
