@@ -21,6 +21,7 @@ TERM_LABELS = (
     ("opp_usd_per_day", "opportunity-charging access"),
     ("buffer_usd_per_day", "schedule buffers"),
     ("siting_usd_per_day", "charger sites and chargers (capital, annuitised)"),
+    ("spares_usd_per_day", "spare buses (capital annuitised, standby drivers)"),
 )
 """Terms in the order shown, with their labels."""
 
@@ -49,6 +50,7 @@ class CostBreakdown:
     siting_usd_per_day: float
     objective_usd_per_day: float
     priced: bool
+    spares_usd_per_day: float = 0.0
 
     def rows(self) -> list[tuple[str, float | None]]:
         """``(label, USD/day)`` per term, in :data:`TERM_LABELS` order."""
@@ -57,7 +59,7 @@ class CostBreakdown:
     def block_rows(self) -> list[tuple[str, float | None]]:
         """The per-block terms of :meth:`rows` (all but siting)."""
         return [r for (key, _), r in zip(TERM_LABELS, self.rows(), strict=True)
-                if key != "siting_usd_per_day"]  # fmt: skip
+                if key not in ("siting_usd_per_day", "spares_usd_per_day")]  # fmt: skip
 
 
 def cost_breakdown(doc: dict[str, Any], params: Any | None) -> CostBreakdown:
@@ -66,9 +68,11 @@ def cost_breakdown(doc: dict[str, Any], params: Any | None) -> CostBreakdown:
     blocks = doc["blocks"]
     total_blocks = float(sum(float(b["cost_usd_per_day"]) for b in blocks))
     objective = float(doc.get("objective_usd_per_day") or 0.0)
+    spares = float((doc.get("cost_breakdown") or {}).get("spares", 0.0))  # formulations/spares.md
     if params is None:
         return CostBreakdown(None, None, None, None, total_blocks,
-                             max(objective - total_blocks, 0.0), objective, False)  # fmt: skip
+                             max(objective - total_blocks - spares, 0.0), objective, False,
+                             spares)  # fmt: skip
     rates = cost_rates(params)
     heater = sum(rates.heater_usd_per_day for b in blocks if b["heater"])
     fuel = sum(rates.fuel_usd_per_l * float(b["fuel_l"]) for b in blocks)
@@ -77,4 +81,4 @@ def cost_breakdown(doc: dict[str, Any], params: Any | None) -> CostBreakdown:
     siting = siting_cost_usd_per_day(rates, len(terms), sum(int(t["chargers"]) for t in terms))
     buffer = max(total_blocks - heater - fuel - opp, 0.0)
     return CostBreakdown(float(heater), float(fuel), float(opp), float(buffer), total_blocks,
-                         float(siting), objective, True)  # fmt: skip
+                         float(siting), objective, True, spares)  # fmt: skip
