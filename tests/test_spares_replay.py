@@ -93,3 +93,16 @@ def test_leg_level_modes_dispatch_the_spares(solved, tmp_path, mode):
     fleet = fleet.get("fleet", fleet)
     assert fleet["spare_buses"] == doc["spare_buses"]
     assert fleet["failure_probability"] < fleet["failure_probability_before_spares"]
+
+
+def test_report_cost_table_shows_the_spares(solved):
+    from wrbus_opt.instance import load_instance
+    from wrbus_opt.report.costs import cost_breakdown
+
+    folder, plans = solved
+    doc = json.loads(plans["spares"].read_text())
+    for params in (load_instance(folder).params, None):
+        c = cost_breakdown(doc, params)
+        assert c.spares_usd_per_day == doc["cost_breakdown"]["spares"] > 0
+        assert c.blocks_usd_per_day + c.siting_usd_per_day + c.spares_usd_per_day == pytest.approx(
+            doc["objective_usd_per_day"], rel=1e-9)  # fmt: skip
