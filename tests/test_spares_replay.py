@@ -106,3 +106,14 @@ def test_report_cost_table_shows_the_spares(solved):
         assert c.spares_usd_per_day == doc["cost_breakdown"]["spares"] > 0
         assert c.blocks_usd_per_day + c.siting_usd_per_day + c.spares_usd_per_day == pytest.approx(
             doc["objective_usd_per_day"], rel=1e-9)  # fmt: skip
+
+
+def test_spares_refuse_bus_types_and_locations_need_the_flag(solved):
+    from wrbus_opt.optimise.api import prepare
+
+    folder, _ = solved
+    with pytest.raises(InputError, match="--bus-types"):
+        prepare(folder, "physics", winter_cv=False, spare_buses=True, bus_types="all",
+                keep_energies=False)  # fmt: skip
+    with pytest.raises(InputError, match="--spare-buses"):
+        prepare(folder, "physics", winter_cv=False, spare_locations=("T1",), keep_energies=False)
