@@ -35,6 +35,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             selection=args.days,
             winter_cv=False if args.no_winter_cv or args.design_return_years else None,
             design_return_years=args.design_return_years,
+            spare_buses=args.spare_buses, spare_locations=args.spare_locations,
             bus_types=args.bus_types, one_bus_type=args.one_bus_type,
         )
         _say_winter_cv(prep)
@@ -99,6 +100,7 @@ def cmd_frontier(args: argparse.Namespace) -> int:
             map_fn=engine_map_fn(engine), selection=args.days,
             winter_cv=False if args.no_winter_cv or args.design_return_years else None,
             robust=args.robust == "winters", design_return_years=args.design_return_years,
+            spare_buses=args.spare_buses, spare_locations=args.spare_locations,
             bus_types=args.bus_types, one_bus_type=args.one_bus_type,
         )  # fmt: skip
     print(table.to_string(index=False))

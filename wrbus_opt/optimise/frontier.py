@@ -19,7 +19,7 @@ import pandas as pd
 from wrbus_opt.io import json_default, write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.persistent import AlphaSweep
-from wrbus_opt.optimise.plan import Plan
+from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
 from wrbus_opt.simulate.policies import SEED_POLICIES, Policy
 
@@ -70,8 +70,12 @@ def run_frontier(
     progress: bool = False,
     robust: bool = False,
     sweep: AlphaSweep | None = None,
+    spares: Any = None,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas``; returns (frontier table, plans, fixed-policy table).
+
+    ``spares``: the spare-bus lever's :class:`~wrbus_opt.optimise.spares.SpareInputs` (None:
+    off).
 
     ``oos`` (optional) fills a plan's out-of-sample fields. With ``out_dir``, writes
     ``frontier.csv``, ``fixed_policies.csv``, ``plan_alpha_<a>.json/.csv`` and
@@ -88,7 +92,12 @@ def run_frontier(
     warm = None
     ordered = sorted(float(v) for v in alphas)
     for a in tqdm(ordered, desc="frontier", unit="alpha", disable=not progress):
-        plan = sweep.solve(a, warm_choice=warm)
+        if spares is None:
+            plan = sweep.solve(a, warm_choice=warm)
+        else:  # the spare-bus model is rebuilt per alpha (formulations/spares.md)
+            plan = solve_menu(menu, energies, RiskSpec(measure, a, k), formulation,
+                              site_chargers, profile, warm_choice=warm, robust=robust,
+                              spares=spares)  # fmt: skip
         if oos is not None and plan.choice is not None:
             plan = oos(plan)
         if plan.choice is not None:

@@ -45,6 +45,7 @@ if TYPE_CHECKING:
     from wrbus_opt.optimise.extensive import OptionEnergies
     from wrbus_opt.optimise.options import MenuLayout
     from wrbus_opt.optimise.scoring import PolicyScores
+    from wrbus_opt.optimise.spares import SpareInputs
     from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.trip_draws import TripScenarioDraws
@@ -87,6 +88,8 @@ class Prepared:
     temp_shift_c: dict[date, float] | None = None
     observed_folds: tuple[WinterFold, ...] = ()
     observed_oos: PlanScorer | None = None
+    spares: SpareInputs | None = None
+    """The spare-bus lever's rescue candidates on ``menu``'s scenarios (``--spare-buses``)."""
     bus_types: TypeScores | None = None
     """``--bus-types``: every type's parameters, layout and scores (``menu`` is over types;
     ``layout``/``scores`` are the reference type's; :mod:`~wrbus_opt.optimise.bus_type_menu`)."""
@@ -251,6 +254,8 @@ def prepare(
     winter_cv: bool | None = False,
     design_return_years: float | None = None,
     cache: str | Path | None = None,
+    spare_buses: bool = False,
+    spare_locations: Sequence[str] | None = None,
     bus_types: Any = None,
     one_bus_type: bool = False,
 ) -> Prepared:
@@ -271,6 +276,9 @@ def prepare(
     ``cache``: where the energy caches are (:func:`~wrbus_opt.energy.ensure.energy_dirs`); a
     model given by name is made there first when missing (:func:`~wrbus_opt.energy.ensure.
     ensure_model`). The provenance records the EPW source and the caches' hashes.
+    ``spare_buses``: also find every option's rescue candidates on the in-sample scenarios
+    (formulations/spares.md; :func:`~wrbus_opt.optimise.spare_prepare.in_sample_spares`);
+    ``spare_locations``: terminal ids where spares may be stationed (default any).
     ``bus_types`` (True, a comma string or ids; None: off): the menu also chooses each block's
     bus type from the catalogue (:func:`~wrbus_opt.bus_types.select_bus_types`); ``one_bus_type``:
     one type for the whole fleet (implies every type when ``bus_types`` is None).
@@ -319,6 +327,9 @@ def prepare(
     if keep_energies:
         check_extensive_size(layout, tt, spec_all.n_scenarios)
     catalogue = select_bus_types(folder, True if one_bus_type and bus_types is None else bus_types)
+    if spare_buses and catalogue is not None:
+        raise InputError("--spare-buses", None, "is not yet combined with --bus-types / "
+                         "--one-bus-type; drop one of them")  # fmt: skip
     typed = None
     if catalogue is not None:  # no per-option energies: the extensive formulation refuses
         typed = score_bus_types(tt, weather, params, model, spec_all, space, catalogue, map_fn)
@@ -367,6 +378,15 @@ def prepare(
         prov["bus_types"] = [t.to_dict() for t in typed.catalogue.types]
         prov["bus_types_catalogue"] = typed.catalogue.path
         prov["one_bus_type"] = bool(one_bus_type)
+    spares = None
+    if spare_locations and not spare_buses:
+        raise InputError("--spare-locations", None, "needs --spare-buses")
+    if spare_buses:
+        from wrbus_opt.optimise.spare_prepare import in_sample_spares
+
+        spares = in_sample_spares(tt, params, layout, tasks, map_fn, folds, design is not None,
+                                  _day_columns(scored_days, days, draws), spare_locations)  # fmt: skip
+        prov["spare_buses"] = True
     return Prepared(
         folder=folder, inst=inst, tt=tt, model=model, days=tuple(days),
         menu=menu, energies=energies, draw_oos=PolicyDraws(tt, weather, params, model, spec_oos),
@@ -374,7 +394,7 @@ def prepare(
         spec_oos=spec_oos, weather=weather, folds=folds, winter_of=winter_of,
         scored_days=scored_days, layout=layout, scores=scores,
         buffer_base_h=base_h, temp_shift_c=shifts, observed_folds=observed_folds,
-        observed_oos=observed_oos, bus_types=typed,
+        observed_oos=observed_oos, spares=spares, bus_types=typed,
     )  # fmt: skip
 
 
