@@ -117,3 +117,17 @@ def test_spares_refuse_bus_types_and_locations_need_the_flag(solved):
                 keep_energies=False)  # fmt: skip
     with pytest.raises(InputError, match="--spare-buses"):
         prepare(folder, "physics", winter_cv=False, spare_locations=("T1",), keep_energies=False)
+
+
+def test_frontier_with_spares_agrees_with_the_solve(solved, tmp_path):
+    """A spared frontier solves each alpha with the spare lever (no persistent sweep): its point
+    at the solve's alpha is the solve's plan, and it writes no quantile baseline (the padded
+    plans do not price spares)."""
+    folder, out = solved
+    assert main(["frontier", str(folder), "--model", "physics", "--alphas", "0.05,0.5",
+                 "--no-winter-cv", "--spare-buses", "--out", str(tmp_path / "f")]) == 0  # fmt: skip
+    solve = json.loads(out["spares"].read_text())
+    point = json.loads((tmp_path / "f" / "plan_alpha_0.05.json").read_text())
+    assert point["objective_usd_per_day"] == pytest.approx(solve["objective_usd_per_day"])
+    assert point["spare_buses"] == solve["spare_buses"] and point["spare_buses"]
+    assert not (tmp_path / "f" / "baselines.csv").exists()
