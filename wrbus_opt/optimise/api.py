@@ -95,6 +95,7 @@ def solve_prepared(
     settings = SolveSettings(formulation, site_chargers, profile, robust)
 
     def attempt(internal: RiskSpec, warm: tuple[int, ...] | None) -> tuple[Plan, list, list]:
+        prep.oos.prefetch_tables(prep.days)  # made while HiGHS solves (oos.py)
         plan = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
                           profile, warm_choice=warm, robust=robust)  # fmt: skip
         plan = dataclasses.replace(plan, alpha=spec.alpha)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Iterable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import date
 from typing import Any
@@ -113,6 +114,39 @@ class OosScorer:
         self.map_fn, self.task_bytes = map_fn, task_bytes
         self._bits: dict[int, np.ndarray] = {}
         self._tables: dict[date, Any] | None = None
+        self._pending: Future[None] | None = None
+
+    def prefetch_tables(self, days: Iterable[date]) -> None:
+        """Start :meth:`day_tables` of ``days`` in a background thread and return at once.
+
+        The tables depend on the days alone (not on a plan), so a caller computes them while
+        HiGHS, which releases the GIL, solves the plan they will check (the sited Durham
+        solve: ~3 s of the out-of-sample check hidden behind ~12 s of branch and bound on the
+        second core). :meth:`day_tables` waits for the thread (and re-raises its error); the
+        tables are the same either way.
+        """
+        self._wait()
+        todo = self._missing(tuple(days))
+        if not todo:
+            return
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="oos-tables")
+        self._pending = pool.submit(self._compute_tables, todo)
+        pool.shutdown(wait=False)
+
+    def _wait(self) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def _missing(self, days: tuple[date, ...]) -> tuple[date, ...]:
+        return tuple(d for d in days if self._tables is None or d not in self._tables)
+
+    def _compute_tables(self, todo: tuple[date, ...]) -> None:
+        from wrbus_opt.scenarios.trip_draws import spec_day_tables
+
+        sub = dataclasses.replace(self.spec, days=todo)
+        made = spec_day_tables(sub, self.weather_by_day, self.params, self.model)
+        self._tables = {**(self._tables or {}), **made}
 
     @property
     def tables(self) -> dict[date, Any]:
@@ -122,17 +156,13 @@ class OosScorer:
     def day_tables(self, days: Iterable[date]) -> dict[date, Any]:
         """Weather tables of ``days``' fresh realisations (computed once per day, on demand:
         each day's tables depend on that day alone)."""
-        from wrbus_opt.scenarios.trip_draws import spec_day_tables
-
-        if self._tables is None:
-            self._tables = {}
+        self._wait()
         days = tuple(days)
-        todo = tuple(d for d in days if d not in self._tables)
+        todo = self._missing(days)
         if todo:
-            sub = dataclasses.replace(self.spec, days=todo)
-            self._tables.update(spec_day_tables(sub, self.weather_by_day, self.params,
-                                                self.model))  # fmt: skip
-        return {d: self._tables[d] for d in days}
+            self._compute_tables(todo)
+        tables = self._tables or {}
+        return {d: tables[d] for d in days}
 
     def columns(self, days: Iterable[date] | None) -> np.ndarray:
         """Scenario columns of ``days`` (in that order) in the scorer's scenario set."""
