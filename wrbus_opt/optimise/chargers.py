@@ -17,6 +17,22 @@ from collections.abc import Sequence
 import numpy as np
 import pyomo.environ as pyo
 
+SITED_HIGHS_OPTIONS: dict[str, object] = {
+    "mip_heuristic_run_rins": False,
+    "mip_heuristic_run_rens": False,
+}
+"""HiGHS options added to the profile's when the model sites chargers (chargers.md, "Solve
+time"): the RINS and RENS sub-MIP heuristics off. On the sited Durham menu at alpha 0.1 they
+spent ~half of the branch and bound in nested sub-MIPs at every root restart; off, HiGHS CPU
+time fell 12.3 -> 8.4 s (profile seed), 14.6 -> 11.1 and 15.0 -> 12.7 s (seeds 1, 2), 12.3 ->
+9.2 s at alpha 0.05, unchanged at 0.2 (3.2 s). Same proven optimum (the gap is the profile's);
+only the search order changes."""
+
+
+def site_highs_options(m: pyo.ConcreteModel) -> dict[str, object]:
+    """:data:`SITED_HIGHS_OPTIONS` when ``m`` has the siting block (``m.chargers``), else ``{}``."""
+    return dict(SITED_HIGHS_OPTIONS) if hasattr(m, "chargers") else {}
+
 
 def interval_cliques(starts_s: np.ndarray, ends_s: np.ndarray) -> list[tuple[int, ...]]:
     """Maximal cliques of the half-open interval graph, as sorted tuples of interval indices.

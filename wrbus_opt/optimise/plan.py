@@ -15,6 +15,7 @@ from wrbus_opt.cost import cost_breakdown_usd_per_day
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise import extensive
 from wrbus_opt.optimise import menu as menu_mod
+from wrbus_opt.optimise.chargers import site_highs_options
 from wrbus_opt.optimise.dominance import dominators, prune_menu
 from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options, strengthened_joint
 from wrbus_opt.optimise.risk import RiskSpec, group_weights, risk_value
@@ -144,7 +145,8 @@ def _solve(
         x = getattr(m, var)
         for b, o in m.BO:
             x[b, o].set_value(1.0 if warm_choice[b] == o else 0.0)
-    out = solve_model(m, prof, deadline, warm_start=warm_choice is not None)
+    out = solve_model(m, prof, deadline, warm_start=warm_choice is not None,
+                      highs_options=site_highs_options(m))  # fmt: skip
 
     def chosen(model: pyo.ConcreteModel, v: str) -> np.ndarray:
         c = chosen_options(model, model_menu, v)
@@ -153,7 +155,7 @@ def _solve(
     min_risk: float | None = None
     if out.status == "infeasible":
         mr, var_r = build_formulation(model_menu, en, replace(opts, min_risk=True), formulation)
-        out_r = solve_model(mr, prof, deadline)
+        out_r = solve_model(mr, prof, deadline, highs_options=site_highs_options(mr))
         if out_r.has_solution:
             fail_r = _chosen_fail(menu, chosen(mr, var_r))
             by_group = per_group_risk(menu, fail_r, spec) if robust else {}
@@ -217,7 +219,8 @@ def _plan(
         status=status, objective_usd_per_day=objective, mip_gap=gap, solve_seconds=seconds,
         in_sample_failure=in_sample, min_achievable_risk=min_risk, blocks=blocks,
         terminals=terminals, choice=None if choice is None else tuple(int(c) for c in choice),
-        provenance={"solver_profile": asdict(prof), "n_scenarios": menu.n_scenarios},
+        provenance={"solver_profile": asdict(prof), "n_scenarios": menu.n_scenarios,
+                    **({"highs_options": site_highs_options(m)} if hasattr(m, "chargers") else {})},
         site_chargers=bool(hasattr(m, "chargers")), per_winter_in_sample=per_winter,
         cost_breakdown=_breakdown(menu, choice, terminals),
     )  # fmt: skip

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -152,11 +153,14 @@ def solve_model(
     profile: SolverProfile,
     deadline: Deadline | None = None,
     warm_start: bool = False,
+    highs_options: Mapping[str, object] | None = None,
 ) -> SolveOutcome:
     """Solve ``m`` with HiGHS; load the incumbent into ``m`` when there is one.
 
     ``warm_start`` passes the variables' current values as a MIP start (ignored by HiGHS if
     infeasible). The time limit is ``min(profile.time_limit_s, deadline.remaining_s())``.
+    ``highs_options``: raw HiGHS options added to the profile's (e.g.
+    :data:`~wrbus_opt.optimise.chargers.SITED_HIGHS_OPTIONS`).
     """
     limit = profile.time_limit_s
     if deadline is not None:
@@ -172,6 +176,7 @@ def solve_model(
         "threads": int(profile.threads),
         "random_seed": int(profile.random_seed),
         "mip_feasibility_tolerance": 1e-7,
+        **dict(highs_options or {}),
     }
     t0 = time.perf_counter()
     try:
