@@ -15,6 +15,12 @@ old path (the explicit interval graph and ``networkx.find_cliques``, kept here a
 reference) against ``chargers.terminal_cliques`` (event sweep): ``site_cliques_s_durham`` and
 ``site_cliques_s_durham_baseline``; the cliques must be equal.
 
+Sited phases (same run, in process, on the sited Durham menu): wall clock of preparation
+(scoring), dominance, cliques, model build and HiGHS with the sited options
+(``chargers.SITED_HIGHS_OPTIONS``: RINS/RENS off) against HiGHS with the profile alone --
+``site_highs_s_durham`` and ``site_highs_s_durham_baseline``, HiGHS CPU seconds beside them
+(less sensitive to a loaded machine); same proven optimum required.
+
 Writes ``bench/results_hard_risk.json``. Usage:
 ``python bench/bench_hard_risk.py [INSTANCE_DIR] [--out FILE] [--note TEXT]``.
 """
@@ -112,6 +118,45 @@ def cliques_leg(instance: Path) -> dict[str, Any]:
             "n_rows": sum(len(v) for v in new.values()), "n_options": len(menu.option_block)}  # fmt: skip
 
 
+def sited_phases(instance: Path) -> dict[str, Any]:
+    """Phase walls of one sited solve in process; HiGHS with and without the sited options."""
+    import dataclasses as dc
+
+    from wrbus_opt.optimise.chargers import SITED_HIGHS_OPTIONS, terminal_cliques
+    from wrbus_opt.optimise.dominance import dominators, prune_menu
+    from wrbus_opt.optimise.menu import ModelOptions, build_model
+    from wrbus_opt.optimise.prepare import prepare
+    from wrbus_opt.optimise.risk import RiskSpec
+    from wrbus_opt.optimise.solve import load_profile, solve_model
+
+    out: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    menu = prepare(instance, site_chargers=True, keep_energies=False, winter_cv=False).menu
+    out["prepare_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pruned = prune_menu(menu, np.nonzero(dominators(menu, True) < 0)[0])
+    out["dominance_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    terminal_cliques(pruned.interval_option, pruned.interval_terminal, pruned.interval_start_s,
+                     pruned.interval_end_s, len(pruned.terminal_ids))  # fmt: skip
+    out["cliques_s"] = time.perf_counter() - t0
+    opts = ModelOptions(RiskSpec("fleet-mean", float(ALPHA)), site_chargers=True)
+    prof = load_profile("highs")
+    for name, extra in (("highs", SITED_HIGHS_OPTIONS), ("highs_baseline", {})):
+        t0 = time.perf_counter()
+        m = build_model(pruned, opts)
+        out["build_s"] = time.perf_counter() - t0
+        c0 = time.process_time()
+        res = solve_model(m, prof, highs_options=extra)
+        out[f"{name}_cpu_s"] = time.process_time() - c0
+        out[name] = dc.asdict(res)
+    out["n_options"], out["n_options_kept"] = len(menu.option_block), len(pruned.option_block)
+    a, b = out["highs"], out["highs_baseline"]
+    out["same_optimum"] = (a["status"] == b["status"] == "optimal" and abs(
+        a["objective"] - b["objective"]) <= 1e-6 * max(1.0, abs(b["objective"])))  # fmt: skip
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("instance", nargs="?", default=str(REPO / "instances" / "durham"))
@@ -119,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--note", default="", help="free text recorded in every entry (load, ...)")
     args = ap.parse_args(argv)
     instance = Path(args.instance)
+    load_start = os.getloadavg()
     legs: dict[str, dict[str, Any]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, extra in LEGS.items():
@@ -127,6 +173,12 @@ def main(argv: list[str] | None = None) -> int:
                   f"{legs[name]['highs_solve_s']:.1f} s, {legs[name]['status']}, "
                   f"{legs[name]['objective_usd_per_day']:.6f} USD/day", flush=True)  # fmt: skip
     cl = cliques_leg(instance)
+    ph = sited_phases(instance)
+    print(f"sited phases: prepare {ph['prepare_s']:.1f} s, dominance {ph['dominance_s']:.2f} s, "
+          f"cliques {ph['cliques_s']:.2f} s, build {ph['build_s']:.2f} s, HiGHS "
+          f"{ph['highs']['solve_seconds']:.1f} s (cpu {ph['highs_cpu_s']:.1f}) vs profile alone "
+          f"{ph['highs_baseline']['solve_seconds']:.1f} s (cpu {ph['highs_baseline_cpu_s']:.1f}), "
+          f"same optimum={ph['same_optimum']}", flush=True)  # fmt: skip
     print(f"cliques: sweep {cl['new_s']:.2f} s, networkx {cl['old_s']:.2f} s, "
           f"equal={cl['equal']}", flush=True)  # fmt: skip
     fm = legs["fleet_mean"]["wall_s"]
@@ -136,7 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     ) <= 1e-6 * max(1.0, abs(jo["objective_usd_per_day"])))  # fmt: skip
     common = {"machine": machine(), "date": datetime.now(UTC).isoformat(timespec="seconds"),
               "instance": str(instance), "alpha": float(ALPHA), "winter_cv": "off (--no-winter-cv)",
-              "note": args.note}  # fmt: skip
+              "note": args.note, "loadavg_1_5_15_start": load_start,
+              "loadavg_1_5_15_end": os.getloadavg()}  # fmt: skip
     rows = [
         {"name": "fleet_mean_solve_s_durham", "value": fm, "unit": "s", "baseline": None,
          "ratio": None, **common, "leg": legs["fleet_mean"]},
@@ -157,10 +210,18 @@ def main(argv: list[str] | None = None) -> int:
          "cliques_equal": cl["equal"], "n_rows": cl["n_rows"], "n_options": cl["n_options"]},
         {"name": "site_cliques_s_durham_baseline", "value": cl["old_s"], "unit": "s",
          "baseline": None, "ratio": None, **common},
+        {"name": "site_highs_s_durham", "value": ph["highs"]["solve_seconds"], "unit": "s",
+         "baseline": ph["highs_baseline"]["solve_seconds"],
+         "ratio": ph["highs_baseline"]["solve_seconds"] / ph["highs"]["solve_seconds"],
+         **common, "cpu_s": ph["highs_cpu_s"], "baseline_cpu_s": ph["highs_baseline_cpu_s"],
+         "same_optimum": ph["same_optimum"], "phases": ph},
+        {"name": "site_highs_s_durham_baseline", "value": ph["highs_baseline"]["solve_seconds"],
+         "unit": "s", "baseline": None, "ratio": None, **common,
+         "cpu_s": ph["highs_baseline_cpu_s"]},
     ]  # fmt: skip
     write_results(args.out, rows)
     print(f"wrote {args.out}")
-    return 0 if same and cl["equal"] else 1
+    return 0 if same and cl["equal"] and ph["same_optimum"] else 1
 
 
 if __name__ == "__main__":
