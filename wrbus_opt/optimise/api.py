@@ -26,6 +26,7 @@ import pandas as pd
 
 from wrbus_opt.data.winters import DaySelection
 from wrbus_opt.optimise.oos import oos_bound
+from wrbus_opt.optimise.persistent import AlphaSweep
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.prepare import Prepared, model_name, prepare
 from wrbus_opt.optimise.risk import RiskSpec
@@ -163,13 +164,16 @@ def solve_instance(
     selection: DaySelection | str | None = None,
     winter_cv: bool | None = None,
     robust: bool = False,
+    bus_types: Any = None,
+    one_bus_type: bool = False,
 ) -> Plan:
     """Prepare ``folder`` and solve it for ``alpha`` (default: the instance's ``alpha``);
     ``winter_cv`` None: the leave-one-winter-out check runs when the record has >= 3 winters
-    with design days."""
+    with design days; ``bus_types``/``one_bus_type``: :func:`prepare`'s."""
     prep = prepare(folder, model, days, site_chargers, buffer_levels,
                    keep_energies=formulation == "extensive", selection=selection,
-                   winter_cv=None if days is None and winter_cv is None else winter_cv)  # fmt: skip
+                   winter_cv=None if days is None and winter_cv is None else winter_cv,
+                   bus_types=bus_types, one_bus_type=one_bus_type)  # fmt: skip
     p = prep.inst.params
     return solve_prepared(
         prep, float(p.alpha if alpha is None else alpha), measure,
@@ -195,6 +199,8 @@ def frontier_instance(
     robust: bool = False,
     design_return_years: float | None = None,
     cache: str | Path | None = None,
+    bus_types: Any = None,
+    one_bus_type: bool = False,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas`` on ``folder``: every point solved (warm-started) and checked out of
     sample (and, with ``winter_cv``, each fold swept the same way and checked on its held-out
@@ -210,13 +216,15 @@ def frontier_instance(
     prep = prepare(folder, model, None, site_chargers, map_fn=map_fn,
                    keep_energies=formulation == "extensive", selection=selection,
                    winter_cv=winter_cv, design_return_years=design_return_years,
-                   cache=cache)  # fmt: skip
+                   cache=cache, bus_types=bus_types, one_bus_type=one_bus_type)  # fmt: skip
     prep.oos.ensure()
     kk = int(prep.inst.params.joint_k if k is None else k)
+    sweep = AlphaSweep(prep.menu, prep.energies, measure, kk, formulation, site_chargers,
+                       profile, robust)  # fmt: skip
     table, plans, fixed = run_frontier(
         prep.menu, prep.energies, alphas, measure, kk, formulation, site_chargers, profile,
         out_dir=None, progress=progress, robust=robust,
-        oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)),
+        oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)), sweep=sweep,
     )  # fmt: skip
     plans = [_with_provenance(prep, p) for p in plans]
     if robust:
@@ -233,11 +241,14 @@ def frontier_instance(
         from wrbus_opt.optimise.frontier import write_frontier
         from wrbus_opt.optimise.quantile_padding import baselines_table
 
-        # sited plans buy chargers the padded plans do not price: no baseline there
+        # sited plans buy chargers (and typed plans packs) the padded plans do not price
         t0 = time.perf_counter()
-        baselines = None if site_chargers else baselines_table(
+        peers = sweep if not robust else AlphaSweep(prep.menu, prep.energies, measure, kk,
+                                                    formulation, False, profile)  # fmt: skip
+        baselines = None if site_chargers or prep.bus_types is not None else baselines_table(
             prep, RiskSpec(measure, 1.0, kk),
-            lambda a: _stochastic_peer(prep, RiskSpec(measure, a, kk), formulation, profile))  # fmt: skip
+            lambda a: _stochastic_peer(prep, RiskSpec(measure, a, kk), formulation, profile,
+                                       peers))  # fmt: skip
         prov = {**prep.provenance, "quantile_baseline_seconds": time.perf_counter() - t0}
         write_frontier(Path(out_dir), table, plans, fixed, prov, baselines)
     return table, plans, fixed
@@ -248,15 +259,21 @@ PEER_SHRINK, PEER_TRIES = 0.8, 12
 until the peer's own out-of-sample risk is no higher (at most this many solves)."""
 
 
-def _stochastic_peer(prep: Prepared, spec: RiskSpec, formulation: str, profile: Any
+def _stochastic_peer(prep: Prepared, spec: RiskSpec, formulation: str, profile: Any,
+                     sweep: AlphaSweep | None = None
                      ) -> tuple[float, float, float, float] | None:  # fmt: skip
     """The cheapest (unsited) plan whose out-of-sample risk is at most ``spec.alpha`` found by
     targeting ``spec.alpha`` and shrinking the target: (alpha used, cost [USD/day],
-    out-of-sample risk, its 95 % bound); None if no such plan is found."""
+    out-of-sample risk, its 95 % bound); None if no such plan is found. ``sweep``: an
+    unsited, non-robust :class:`~wrbus_opt.optimise.persistent.AlphaSweep` of ``prep.menu``
+    with ``spec``'s measure (the frontier's model, re-solved; default fresh solves)."""
     target = spec.alpha
     for _ in range(PEER_TRIES):
         internal = dataclasses.replace(spec, alpha=target)
-        plan = solve_menu(prep.menu, prep.energies, internal, formulation, False, profile)
+        if sweep is not None:
+            plan = sweep.solve(internal.alpha)
+        else:
+            plan = solve_menu(prep.menu, prep.energies, internal, formulation, False, profile)
         if plan.choice is None or plan.objective_usd_per_day is None:
             return None
         plan = oos_check(prep, plan, internal)

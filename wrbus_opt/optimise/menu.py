@@ -74,6 +74,17 @@ class Menu:
     cost_rates : CostRates or None
         The unit costs the options were priced with (a plan's ``cost_breakdown``); None for
         hand-built menus.
+    bus_type : numpy.ndarray or None
+        ``(N,)`` int, the option's bus type (index into ``bus_type_ids``; ``--bus-types``,
+        :mod:`wrbus_opt.optimise.bus_type_menu`); None: every option is the instance's own
+        type.
+    bus_type_ids : tuple of str
+        ``(T,)`` catalogue ids of the types (the first is the reference type).
+    bus_type_usd_per_day : numpy.ndarray or None
+        ``(T,)`` [USD/day] dailyised capital premium of one bus of each type (in ``c_o``).
+    one_bus_type : bool
+        The menu's plans buy one type for the whole fleet (``--one-bus-type``): the model
+        gets :func:`~wrbus_opt.optimise.bus_type_menu.add_one_bus_type`.
     """
 
     block_ids: tuple[str, ...]
@@ -98,6 +109,10 @@ class Menu:
     scenario_group: np.ndarray | None = None
     group_labels: tuple[str, ...] = ()
     cost_rates: CostRates | None = None
+    bus_type: np.ndarray | None = None
+    bus_type_ids: tuple[str, ...] = ()
+    bus_type_usd_per_day: np.ndarray | None = None
+    one_bus_type: bool = False
 
     def __post_init__(self) -> None:
         n = len(self.option_block)
@@ -113,6 +128,8 @@ class Menu:
         counts = np.bincount(np.asarray(self.option_block), minlength=len(self.block_ids))
         if len(counts) != len(self.block_ids) or np.any(counts == 0):
             raise InputError("menu", "option_block", "every block needs at least one option")
+        if self.bus_type is not None and np.shape(self.bus_type) != (n,):
+            raise InputError("menu", "bus_type", f"expected shape ({n},)")
 
     @property
     def n_blocks(self) -> int:
@@ -128,8 +145,8 @@ class Menu:
 
     def options_frame(self) -> pd.DataFrame:
         """One row per option: block_id, option, opportunity_charging, heater, buffer,
-        terminals, failure_probability, fuel_l, cost_usd_per_day."""
-        return pd.DataFrame(
+        terminals, failure_probability, fuel_l, cost_usd_per_day (and bus_type over types)."""
+        frame = pd.DataFrame(
             {
                 "block_id": [self.block_ids[b] for b in self.option_block],
                 "option": np.arange(len(self.option_block)),
@@ -144,6 +161,9 @@ class Menu:
                 "cost_usd_per_day": np.asarray(self.cost_usd_per_day, float),
             }
         )
+        if self.bus_type is not None:
+            frame["bus_type"] = [self.bus_type_ids[t] for t in np.asarray(self.bus_type)]
+        return frame
 
 
 @dataclass(frozen=True)
@@ -160,12 +180,21 @@ class ModelOptions:
     robust : bool
         Write the risk rows once per winter group (``menu.scenario_group``; risk.md, "Robust
         over winters").
+    mutable_alpha : bool
+        The rows' ``alpha`` is the mutable Param ``risk_alpha`` (:func:`~wrbus_opt.optimise.
+        risk.risk_rhs`): the same model re-solves at another alpha by changing its value
+        (:mod:`wrbus_opt.optimise.persistent`). Not with the strengthened joint rows, whose
+        quantile bounds depend on alpha.
     """
 
     risk: RiskSpec
     site_chargers: bool = False
     min_risk: bool = False
     robust: bool = False
+    one_bus_type: bool = False
+    """One bus type for the whole fleet (:func:`~wrbus_opt.optimise.bus_type_menu.
+    add_one_bus_type`; needs a menu over bus types)."""
+    mutable_alpha: bool = False
 
 
 def add_block_options(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> None:
@@ -227,6 +256,8 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
     """The menu MILP (menu.md): options, risk target, chargers (optional), cost."""
     from wrbus_opt.optimise.cost import add_cost
 
+    if opts.mutable_alpha and strengthened_joint(opts) and not opts.min_risk:
+        raise ValueError("the strengthened joint rows depend on alpha: no mutable alpha")
     m = pyo.ConcreteModel(name="wrbus_menu")
     add_block_options(m, menu, "x")
     groups = risk_groups(menu, opts)
@@ -234,14 +265,19 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
         fail = np.asarray(menu.fail, dtype=float)
         prob = fail @ np.asarray(menu.weights, dtype=float)
         add_option_risk_target(m, m.x, menu.option_block, prob, menu.n_blocks, opts.risk,
-                               opts.min_risk, None if groups is None else (fail @ groups.T).T)  # fmt: skip
+                               opts.min_risk, None if groups is None else (fail @ groups.T).T,
+                               opts.mutable_alpha)  # fmt: skip
     else:
         add_risk_target(
             m, failure_expressions(m, menu), menu.weights, menu.n_blocks, opts.risk,
-            opts.min_risk, groups, menu_joint_bounds(menu, opts),
+            opts.min_risk, groups, menu_joint_bounds(menu, opts), opts.mutable_alpha,
         )  # fmt: skip
     if opts.site_chargers:
         add_menu_chargers(m, menu, "x")
+    if opts.one_bus_type or menu.one_bus_type:
+        from wrbus_opt.optimise.bus_type_menu import add_one_bus_type
+
+        add_one_bus_type(m, menu, "x")
     add_cost(m, np.asarray(menu.cost_usd_per_day, float), "x")
     if opts.min_risk:
         m.cost.deactivate()

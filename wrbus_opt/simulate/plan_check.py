@@ -45,6 +45,11 @@ from wrbus_opt.simulate.bounds import (
     fleet_failure_se,
     measure_bound,
 )
+from wrbus_opt.simulate.plan_types import (
+    plan_block_types,
+    plan_bus_type_usd_per_day,
+    plan_type_groups,
+)
 from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge, block_plan_of
 
 FRESH_SEED_OFFSET = 1000
@@ -82,6 +87,18 @@ def load_plan_context(folder: str | Path, plan_json: str | Path) -> PlanContext:
     tt = timetable_from_instance(inst)
     h = instance_hash(folder)
     return PlanContext(inst, tt, plan, block_plan_of(plan, tt, h), h)
+
+
+def _block_ids(ctx: PlanContext) -> list[str]:
+    return [str(b) for b in ctx.tt.block_ids]
+
+
+def _typed(ctx: PlanContext) -> dict[str, Any]:
+    """``evaluate_plan``'s bus-type arguments: each block under its type's parameters and the
+    plan's pack premiums."""
+    ids = _block_ids(ctx)
+    return {"block_params": plan_type_groups(ctx.plan, ctx.inst, ids),
+            "bus_type_usd_per_day": plan_bus_type_usd_per_day(ctx.plan, ctx.inst, ids)}  # fmt: skip
 
 
 def _scenarios(ctx: PlanContext, flag: str) -> ScenarioRecord:
@@ -138,11 +155,15 @@ def _block_rows(ctx: PlanContext, failed: np.ndarray) -> pd.DataFrame:
     lo, hi = clopper_pearson(k, failed.shape[1])
     terms = [block_terminals_text(tt.terminal_ids[t] for t in ts) if ts else ""
              for ts in (bp.block_terminals or [None] * len(bp.heater))]  # fmt: skip
-    return pd.DataFrame({
+    frame = pd.DataFrame({
         "block_id": np.asarray(tt.block_ids).astype(str), "heater": bp.heater,
         "buffer": bp.buffer, "opportunity_charging": bp.opportunity_charging, "terminals": terms,
         "failure_probability": k / failed.shape[1], "failure_ci_low": lo, "failure_ci_high": hi,
     })  # fmt: skip
+    types = plan_block_types(ctx.plan, _block_ids(ctx))
+    if any(t is not None for t in types):
+        frame["bus_type"] = types
+    return frame
 
 
 def _day_rows(days: tuple[date, ...], draws_per_day: int, failed: np.ndarray) -> pd.DataFrame:
@@ -187,9 +208,15 @@ def replay_out_of_sample(
     mdl = plan_model(ctx, rec, model, cache)
     spec = rec.to_spec()
     bp = ctx.block_plan
-    charge = block_plan_charge(ctx.tt, ctx.inst.params, bp).charge_kwh
-    failed = plan_failures(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c), ctx.inst.params, mdl, spec,
-                           bp.heater, bp.buffer, charge, map_fn)  # fmt: skip
+    weather = _weather(ctx.inst, rec.days, rec.temp_shift_c)
+    failed: np.ndarray | None = None
+    for params, mine in plan_type_groups(ctx.plan, ctx.inst, _block_ids(ctx)):  # per bus type
+        charge = block_plan_charge(ctx.tt, params, bp).charge_kwh
+        f = plan_failures(ctx.tt, weather, params, mdl, spec, bp.heater, bp.buffer, charge,
+                          map_fn)  # fmt: skip
+        failed = f if failed is None else failed
+        failed[mine] = f[mine]
+    assert failed is not None
     r, verdict = _verdict(ctx, failed)
     _, lo, hi = fleet_failure_ci(failed)
     p = ctx.plan
@@ -228,7 +255,7 @@ def simulate_forecast_error(
     fresh = int(rec.seed + FRESH_SEED_OFFSET if seed is None else seed)
     spec = dataclasses.replace(rec.to_spec(), draws_per_day=n_draws, seed=fresh, realised=False)
     res = evaluate_plan(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c), ctx.inst.params, mdl,
-                        ctx.block_plan, spec)  # fmt: skip
+                        ctx.block_plan, spec, **_typed(ctx))  # fmt: skip
     failed = res.failed
     if failed is None:
         raise RuntimeError("evaluate_plan returned no per-scenario failures")
@@ -262,5 +289,5 @@ def simulate_plan_realised(
 
     ctx = load_plan_context(folder, plan_json)
     res = evaluate_plan(ctx.tt, _weather(ctx.inst, tuple(spec.days)), ctx.inst.params, model,
-                        ctx.block_plan, spec)  # fmt: skip
+                        ctx.block_plan, spec, **_typed(ctx))  # fmt: skip
     return ctx, res
