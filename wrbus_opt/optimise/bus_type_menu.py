@@ -163,6 +163,11 @@ class BusTypeOos:
         for s in self.scorers:
             s.ensure(pol)
 
+    def prefetch_tables(self, days: Iterable[date]) -> None:
+        """Every type's :meth:`~wrbus_opt.optimise.oos.OosScorer.prefetch_tables`."""
+        for s in self.scorers:
+            s.prefetch_tables(days)
+
     def failed(self, choice: Iterable[int], days: Iterable[date] | None = None) -> np.ndarray:
         """``(B, S)`` failures of the plan choosing option ``choice[b]`` of the combined menu."""
         o = np.asarray(list(choice), dtype=np.int64)

@@ -27,6 +27,7 @@ from typing import Any
 import pyomo.environ as pyo
 from pyomo.contrib.appsi.solvers import Highs
 
+from wrbus_opt.optimise.chargers import site_highs_options
 from wrbus_opt.optimise.menu import Menu, ModelOptions
 from wrbus_opt.optimise.plan import (
     ModelMenu,
@@ -132,7 +133,7 @@ class AlphaSweep:
         if warm is not None:
             set_warm_start(m, self._var, warm)
         out = solve_model(m, self.profile, deadline, warm_start=warm is not None,
-                          solver=self._opt)  # fmt: skip
+                          solver=self._opt, highs_options=site_highs_options(m))  # fmt: skip
         plan = plan_from_outcome(self.menu, mm, self.energies, opts, self.formulation, out, m,
                                  self._var, self.profile, deadline)  # fmt: skip
         if not self.persistent or out.status == "error":  # start over at the next alpha

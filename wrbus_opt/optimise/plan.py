@@ -17,6 +17,7 @@ from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise import extensive
 from wrbus_opt.optimise import menu as menu_mod
 from wrbus_opt.optimise.bus_type_menu import block_type_summary
+from wrbus_opt.optimise.chargers import site_highs_options
 from wrbus_opt.optimise.dominance import dominators, prune_menu
 from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options, strengthened_joint
 from wrbus_opt.optimise.risk import RiskSpec, group_weights, risk_value
@@ -207,7 +208,8 @@ def _solve(
     m, var = build_formulation(mm.menu, en, opts, formulation)
     if warm_choice is not None:
         set_warm_start(m, var, warm_choice)
-    out = solve_model(m, prof, deadline, warm_start=warm_choice is not None)
+    out = solve_model(m, prof, deadline, warm_start=warm_choice is not None,
+                      highs_options=site_highs_options(m))  # fmt: skip
     return plan_from_outcome(menu, mm, en, opts, formulation, out, m, var, prof, deadline)
 
 
@@ -228,7 +230,7 @@ def plan_from_outcome(
     if out.status == "infeasible":
         mr, var_r = build_formulation(mm.menu, en, replace(opts, min_risk=True,
                                                            mutable_alpha=False), formulation)  # fmt: skip
-        out_r = solve_model(mr, prof, deadline)
+        out_r = solve_model(mr, prof, deadline, highs_options=site_highs_options(mr))
         if out_r.has_solution:
             fail_r = _chosen_fail(menu, chosen(mr, var_r))
             by_group = per_group_risk(menu, fail_r, spec) if opts.robust else {}
@@ -296,7 +298,8 @@ def _plan(
         status=status, objective_usd_per_day=objective, mip_gap=gap, solve_seconds=seconds,
         in_sample_failure=in_sample, min_achievable_risk=min_risk, blocks=blocks,
         terminals=terminals, choice=None if choice is None else tuple(int(c) for c in choice),
-        provenance={"solver_profile": asdict(prof), "n_scenarios": menu.n_scenarios},
+        provenance={"solver_profile": asdict(prof), "n_scenarios": menu.n_scenarios,
+                    **({"highs_options": site_highs_options(m)} if hasattr(m, "chargers") else {})},
         site_chargers=bool(hasattr(m, "chargers")), per_winter_in_sample=per_winter,
         cost_breakdown=_breakdown(menu, choice, terminals),
         bus_type_summary=None if choice is None or menu.bus_type is None

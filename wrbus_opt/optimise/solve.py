@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -153,6 +154,7 @@ def solve_model(
     deadline: Deadline | None = None,
     warm_start: bool = False,
     solver: Highs | None = None,
+    highs_options: Mapping[str, object] | None = None,
 ) -> SolveOutcome:
     """Solve ``m`` with HiGHS; load the incumbent into ``m`` when there is one.
 
@@ -160,6 +162,8 @@ def solve_model(
     infeasible). The time limit is ``min(profile.time_limit_s, deadline.remaining_s())``.
     ``solver``: a persistent APPSI ``Highs`` that already holds ``m`` (it re-solves after
     updating what changed; :mod:`wrbus_opt.optimise.persistent`); default a fresh one.
+    ``highs_options``: raw HiGHS options added to the profile's (e.g.
+    :data:`~wrbus_opt.optimise.chargers.SITED_HIGHS_OPTIONS`).
     """
     limit = profile.time_limit_s
     if deadline is not None:
@@ -175,6 +179,7 @@ def solve_model(
         "threads": int(profile.threads),
         "random_seed": int(profile.random_seed),
         "mip_feasibility_tolerance": 1e-7,
+        **dict(highs_options or {}),
     }
     t0 = time.perf_counter()
     try:
