@@ -125,6 +125,15 @@ def export_revision(rev: str, dest: Path) -> Path:
     return dest
 
 
+def replicate_with(code_root: Path, instance: Path, blocks: int, out: Path) -> Path:
+    """``wrbus instance replicate`` (seed 7) run with the ``wrbus_opt`` of ``code_root``."""
+    env = dict(os.environ, PYTHONPATH=str(code_root))
+    subprocess.run([sys.executable, "-m", "wrbus_opt.cli", "instance", "replicate", str(instance),
+                    "--blocks", str(blocks), "--seed", "7", "--out", str(out)], cwd=code_root,
+                   env=env, check=True, capture_output=True)  # fmt: skip
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("instance", nargs="?", default=str(REPO / "instances" / "durham"))
@@ -144,7 +153,10 @@ def main() -> None:
         base, same = None, None
         if not args.no_baseline:
             code = export_revision(args.baseline_ref, t / "baseline_code")
-            base = run_frontier(code, rep, t / "base")
+            # the baseline writes its own replica (same blocks: the seed fixes the sample), as
+            # its catalogue may lack rows this checkout writes into instance.toml
+            base_rep = replicate_with(code, Path(args.instance), args.blocks, t / "replica_base")
+            base = run_frontier(code, base_rep, t / "base")
             print(f"baseline {args.baseline_ref[:10]}: {base}", flush=True)
             same = {f: (t / "new" / f).read_bytes() == (t / "base" / f).read_bytes()
                     for f in COMPARED}  # fmt: skip
