@@ -69,3 +69,29 @@ def test_plan_json_carries_the_breakdown(tmp_path):
     plan = solve_menu(menu, en, RiskSpec("fleet-mean", 0.1), "menu", site_chargers=True)
     doc = json.loads(plan.to_json(tmp_path / "plan.json").read_text())
     assert set(doc["cost_breakdown"]) == set(COST_BREAKDOWN_KEYS)
+
+
+def test_report_costs_show_the_pack_premium_apart_from_buffers():
+    """The report's cost table prices each block's pack premium (``bus_type_usd_per_day``, part
+    of ``c_o``) as its own row, so buffers are not charged for it and the rows sum to the
+    objective; a plan without the key (before bus types) has no premium."""
+    from wrbus_opt.report.costs import cost_breakdown
+
+    params = make_parameters()
+    rates = cost_rates(params)
+    heater = rates.heater_usd_per_day
+    blocks = [
+        {"heater": True, "opportunity_charging": False, "fuel_l": 2.0,
+         "cost_usd_per_day": heater + 2.0 * rates.fuel_usd_per_l + 30.0,
+         "bus_type_usd_per_day": 30.0},
+        {"heater": False, "opportunity_charging": False, "fuel_l": 0.0,
+         "cost_usd_per_day": 5.0, "bus_type_usd_per_day": 0.0},
+    ]  # fmt: skip
+    objective = sum(b["cost_usd_per_day"] for b in blocks)
+    cb = cost_breakdown({"blocks": blocks, "objective_usd_per_day": objective}, params)
+    assert cb.bus_type_usd_per_day == pytest.approx(30.0)
+    assert cb.buffer_usd_per_day == pytest.approx(5.0)
+    assert sum(v for _, v in cb.rows() if v is not None) == pytest.approx(objective)
+    old = [{k: v for k, v in b.items() if k != "bus_type_usd_per_day"} for b in blocks]
+    cb_old = cost_breakdown({"blocks": old, "objective_usd_per_day": objective}, params)
+    assert cb_old.bus_type_usd_per_day == 0.0 and cb_old.buffer_usd_per_day == pytest.approx(35.0)

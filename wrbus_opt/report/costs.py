@@ -19,6 +19,7 @@ TERM_LABELS = (
     ("heater_usd_per_day", "fuel-fired heaters (capital, annuitised)"),
     ("fuel_usd_per_day", "heater fuel"),
     ("opp_usd_per_day", "opportunity-charging access"),
+    ("bus_type_usd_per_day", "larger battery packs (capital premium, annuitised)"),
     ("buffer_usd_per_day", "schedule buffers"),
     ("siting_usd_per_day", "charger sites and chargers (capital, annuitised)"),
     ("spares_usd_per_day", "spare buses (capital annuitised, standby drivers)"),
@@ -33,6 +34,8 @@ class CostBreakdown:
     Attributes
     ----------
     heater_usd_per_day, fuel_usd_per_day, opp_usd_per_day, buffer_usd_per_day : float or None
+        The terms of ``c_o``; the buffer term is what remains of it after the others and the
+        pack premiums.
     blocks_usd_per_day : float
         Sum of the blocks' ``cost_usd_per_day``.
     siting_usd_per_day : float
@@ -51,6 +54,9 @@ class CostBreakdown:
     objective_usd_per_day: float
     priced: bool
     spares_usd_per_day: float = 0.0
+    bus_type_usd_per_day: float | None = 0.0
+    """The blocks' pack premiums (``bus_type_usd_per_day``, part of ``c_o``; menu.md "Bus
+    types")."""
 
     def rows(self) -> list[tuple[str, float | None]]:
         """``(label, USD/day)`` per term, in :data:`TERM_LABELS` order."""
@@ -69,16 +75,17 @@ def cost_breakdown(doc: dict[str, Any], params: Any | None) -> CostBreakdown:
     total_blocks = float(sum(float(b["cost_usd_per_day"]) for b in blocks))
     objective = float(doc.get("objective_usd_per_day") or 0.0)
     spares = float((doc.get("cost_breakdown") or {}).get("spares", 0.0))  # formulations/spares.md
+    packs = float(sum(float(b.get("bus_type_usd_per_day") or 0.0) for b in blocks))
     if params is None:
         return CostBreakdown(None, None, None, None, total_blocks,
                              max(objective - total_blocks - spares, 0.0), objective, False,
-                             spares)  # fmt: skip
+                             spares, packs)  # fmt: skip
     rates = cost_rates(params)
     heater = sum(rates.heater_usd_per_day for b in blocks if b["heater"])
     fuel = sum(rates.fuel_usd_per_l * float(b["fuel_l"]) for b in blocks)
     opp = sum(rates.opp_usd_per_block_day for b in blocks if b["opportunity_charging"])
     terms = doc.get("terminals") or []
     siting = siting_cost_usd_per_day(rates, len(terms), sum(int(t["chargers"]) for t in terms))
-    buffer = max(total_blocks - heater - fuel - opp, 0.0)
+    buffer = max(total_blocks - heater - fuel - opp - packs, 0.0)
     return CostBreakdown(float(heater), float(fuel), float(opp), float(buffer), total_blocks,
-                         float(siting), objective, True, spares)  # fmt: skip
+                         float(siting), objective, True, spares, packs)  # fmt: skip
