@@ -298,6 +298,12 @@ def test_plan_round_trip_and_replay_honour_types(folder, tmp_path, capsys):
     rec = read_plan(out / "plan.json")
     assert [d.bus_type for d in rec.blocks] == [b["bus_type"] for b in doc["blocks"]]
     assert "bus_type" in (out / "plan.csv").read_text().splitlines()[0]
+    # the analyst's report lists each block's type and the blocks on a bigger pack
+    assert main(["report", str(out)]) == 0
+    html = (out / "report.html").read_text()
+    assert "<th>bus type</th>" in html and "pack premium" in html
+    for b in doc["bus_type_summary"]["bigger_pack_blocks"]:
+        assert b in html.split("Bus types (battery packs):")[1].split("</p>")[0]
     code = main(["simulate", str(inst), "--plan", str(out / "plan.json"), "--replay-oos",
                  "--out", str(tmp_path / "r")])  # fmt: skip
     assert code == 0, capsys.readouterr().err

@@ -106,6 +106,11 @@ def test_report_cost_table_shows_the_spares(solved):
         assert c.spares_usd_per_day == doc["cost_breakdown"]["spares"] > 0
         assert c.blocks_usd_per_day + c.siting_usd_per_day + c.spares_usd_per_day == pytest.approx(
             doc["objective_usd_per_day"], rel=1e-9)  # fmt: skip
+    # the analyst's report says where the spares stand
+    assert main(["report", str(plans["spares"].parent)]) == 0
+    html = (plans["spares"].parent / "report.html").read_text()
+    for r in doc["spare_buses"]:
+        assert f"{r['count']} at {r['location']}" in html.split("Spare buses:")[1].split("</p>")[0]
 
 
 def test_spares_refuse_bus_types_and_locations_need_the_flag(solved):

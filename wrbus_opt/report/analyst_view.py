@@ -172,6 +172,8 @@ def plan_view(plan: PlanResult, facts: InstanceFacts) -> dict[str, Any]:
         "n_failing": sum(float(b["in_sample_failure"]) > 0.0 for b in blocks),
         "costs": cost_breakdown(d, facts.params if facts.ok else None),
         "chargers": chargers_view(d, facts),
+        "bus_types": d.get("bus_type_summary"),  # None: a plan without --bus-types
+        "spare_buses": list(d.get("spare_buses") or []),
     })  # fmt: skip
     return view
 
