@@ -176,22 +176,48 @@ class ScoringPart:
     lay_kwh: tuple[np.ndarray, ...] | None = None
 
 
-def score_task(task: ScoringTask) -> ScoringPart:
-    """Run one :class:`ScoringTask` (pure; importable for remote executors)."""
-    from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
-    from wrbus_opt.scenarios.trip_draws import day_trip_draws, spec_day_tables
+@dataclass(frozen=True, eq=False)
+class TaskBlocks:
+    """What a task's runs read of its block range ``blocks = (b0, b1)``: the sub-timetable
+    ``tt``, its trips ``k0:k1`` of the whole timetable, the day tables, each policy's
+    ``(heater, buffer)`` vectors and each policy's charge plans on those blocks and trips."""
 
-    spec, params = task.spec, task.params
+    tt: Any
+    b0: int
+    b1: int
+    k0: int
+    k1: int
+    tables: dict[date, DayTables]
+    vecs: list[tuple[np.ndarray, np.ndarray]]
+    charges: list[np.ndarray]
+
+
+def task_blocks(task: ScoringTask) -> TaskBlocks:
+    """The :class:`TaskBlocks` of ``task`` (the day tables made when the task carries none)."""
+    from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
+    from wrbus_opt.scenarios.trip_draws import spec_day_tables
+
     n_b_all = len(task.tt.block_ids)
     b0, b1 = task.blocks
     k0, k1 = block_trip_range(task.tt, b0, b1)
     tt = task.tt if (b0, b1) == (0, n_b_all) else timetable_blocks(task.tt, b0, b1)
     tables = task.tables
     if tables is None:
-        tables = spec_day_tables(spec, task.weather_by_day, params, task.model)
+        tables = spec_day_tables(task.spec, task.weather_by_day, task.params, task.model)
     vecs = [(h[b0:b1], b[b0:b1])
             for h, b in (policy_vectors(pol, n_b_all) for pol in task.policies)]  # fmt: skip
     charges = [np.ascontiguousarray(np.atleast_2d(c)[:, k0:k1]) for c in task.charge_kwh]
+    return TaskBlocks(tt, b0, b1, k0, k1, tables, vecs, charges)
+
+
+def score_task(task: ScoringTask) -> ScoringPart:
+    """Run one :class:`ScoringTask` (pure; importable for remote executors)."""
+    from wrbus_opt.scenarios.trip_draws import day_trip_draws
+
+    spec, params = task.spec, task.params
+    tb = task_blocks(task)
+    tt, b0, b1, k0, k1 = tb.tt, tb.b0, tb.b1, tb.k0, tb.k1
+    tables, vecs, charges = tb.tables, tb.vecs, tb.charges
     n_p, n_s, n_r = len(vecs), spec.n_scenarios, spec.draws_per_day
     n_k, n_bc = k1 - k0, b1 - b0
     fail = [np.empty((c.shape[0], n_bc, n_s), dtype=bool) for c in charges]

@@ -180,22 +180,14 @@ class RescuePart:
 def rescue_task(rt: RescueTask) -> RescuePart:
     """Run one :class:`RescueTask` (pure; draws as :func:`~wrbus_opt.optimise.scoring.
     score_task` draws them, plus the heater-off draws of each policy's buffers)."""
-    from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
-    from wrbus_opt.optimise.scoring import policy_vectors
-    from wrbus_opt.scenarios.trip_draws import day_trip_draws, spec_day_tables
+    from wrbus_opt.optimise.scoring import task_blocks
+    from wrbus_opt.scenarios.trip_draws import day_trip_draws
 
     task = rt.task
     spec, params = task.spec, task.params
-    n_b_all = len(task.tt.block_ids)
-    b0, b1 = task.blocks
-    k0, k1 = block_trip_range(task.tt, b0, b1)
-    tt = task.tt if (b0, b1) == (0, n_b_all) else timetable_blocks(task.tt, b0, b1)
-    tables = task.tables
-    if tables is None:
-        tables = spec_day_tables(spec, task.weather_by_day, params, task.model)
-    vecs = [(h[b0:b1], b[b0:b1])
-            for h, b in (policy_vectors(pol, n_b_all) for pol in task.policies)]  # fmt: skip
-    charges = [np.ascontiguousarray(np.atleast_2d(c)[:, k0:k1]) for c in task.charge_kwh]
+    tb = task_blocks(task)
+    tt, b0, k0 = tb.tt, tb.b0, tb.k0
+    tables, vecs, charges = tb.tables, tb.vecs, tb.charges
     spare_index: list[int] = []
     draws = list(vecs)
     for _, buf in vecs:  # the spare's policy: heater off, the same buffers
