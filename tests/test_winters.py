@@ -315,7 +315,7 @@ def test_robust_extensive_model_keeps_its_charge_set():
         opts = ModelOptions(RiskSpec(measure_name, 0.3, 1), robust=True)
         m, _ = build_formulation(menu, en, opts, "extensive")
         assert len(m.charge_cap) > 0, "needs a case with charging"
-        assert m.G.dimen == 3 and m.charge_cap.index_set() is m.G and m.g.index_set() is m.G
+        assert m.G.dimen == 3 and m.charge_cap.index_set() is m.G and m.charged_kwh.index_set() is m.G
         rows = {"fleet-mean": "risk_fleet_mean_group", "per-block": "risk_per_block_group",
                 "joint": "joint_target_group"}[measure_name]  # fmt: skip
         n_rows = 3 * (menu.n_blocks if measure_name == "per-block" else 1)

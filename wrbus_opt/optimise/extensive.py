@@ -143,7 +143,7 @@ def add_soc_recursion(
     m.SOC = pyo.Set(dimen=3, initialize=soc_idx)
     m.soc = pyo.Var(m.SOC, bounds=(None, s_max))
     m.G = pyo.Set(dimen=3, initialize=g_idx)
-    m.g = pyo.Var(m.G, domain=pyo.NonNegativeReals)
+    m.charged_kwh = pyo.Var(m.G, domain=pyo.NonNegativeReals)
     opts_of = {b: [int(o) for o in menu.block_options(b)] for b in range(menu.n_blocks)}
     g_set = set(g_idx)
 
@@ -157,7 +157,7 @@ def add_soc_recursion(
         return soc_start(b, p, s) - lin(b, en.trip_kwh[:, p, s] / cap_kwh)
 
     def recursion(_m: pyo.ConcreteModel, b: int, p: int, s: int) -> object:
-        charge = m.g[b, p - 1, s] / cap_kwh if (b, p - 1, s) in g_set else 0.0
+        charge = m.charged_kwh[b, p - 1, s] / cap_kwh if (b, p - 1, s) in g_set else 0.0
         return (
             m.soc[b, p, s]
             == soc_end(b, p - 1, s) - lin(b, en.lay_kwh[:, p - 1, s] / cap_kwh) + charge
@@ -165,7 +165,7 @@ def add_soc_recursion(
 
     m.soc_recursion = pyo.Constraint(m.SOC, rule=recursion)
     m.charge_cap = pyo.Constraint(
-        m.G, rule=lambda _m, b, p, s: _m.g[b, p, s] <= lin(b, en.charge_kwh[:, p])
+        m.G, rule=lambda _m, b, p, s: _m.charged_kwh[b, p, s] <= lin(b, en.charge_kwh[:, p])
     )
     big_m = {(b, p, s): s_min - float(bounds.soc_low[b, p, s]) for (b, p, s) in fail_rows}
     m.FAIL = pyo.Set(dimen=3, initialize=fail_rows)
