@@ -9,8 +9,8 @@ import pytest
 from wrbus_opt.energy.timetable import timetable_from_instance
 from wrbus_opt.instance import load_instance
 from wrbus_opt.simulate.depot import depot_start_soc
-from wrbus_opt.simulate.kernel_failures import failures
-from wrbus_opt.simulate.rescue_kernel import first_failures, rescue_rows
+from wrbus_opt.simulate.kernel_failures import failures, first_failures
+from wrbus_opt.simulate.rescue_kernel import rescue_rows
 from wrbus_opt.simulate.spare_dispatch import swap_times
 
 

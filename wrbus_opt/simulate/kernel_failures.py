@@ -29,19 +29,27 @@ stream group (:data:`wrbus_opt.scenarios.trip_draws.TRIP_STREAM_GROUP`)."""
 
 @njit(cache=True, nogil=True)
 def _failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, cap, s_max, s_min,
-                    s_start, out):  # fmt: skip
+                    s_start, out, first_out):  # fmt: skip
+    """The SoC recursion: ``out[v, b, s]`` flags a trip ending below ``s_min``; where
+    ``first_out`` has rows (``first_out.shape[0] > 0``), it gets the block-local index of the
+    first such trip (-1: none)."""
     n_s = trip_kwh.shape[1]
     soc = np.empty(n_s)
+    first = first_out.shape[0] > 0
     for v in range(chg.shape[0]):
         for b in range(first_trip.shape[0]):
             soc[:] = s_start[b]
             out[v, b, :] = False
+            if first:
+                first_out[v, b, :] = -1
             for p in range(n_trips[b]):
                 k = first_trip[b] + p
                 lay = has_lay[k]
                 for s in range(n_s):
                     x = soc[s] - trip_kwh[k, s] / cap
                     if x < s_min:
+                        if first and not out[v, b, s]:
+                            first_out[v, b, s] = p
                         out[v, b, s] = True
                     if lay:
                         x = x - lay_kwh[k, s] / cap
@@ -49,6 +57,30 @@ def _failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, cap, s
                         if x > s_max:
                             x = s_max
                     soc[s] = x
+
+
+def _run_kernel(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
+                params: Any, with_first: bool) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Failure flags ``(V, B, S)`` bool and (``with_first``) first failing trips ``(V, B, S)``
+    int64, else an empty array."""
+    trip = np.ascontiguousarray(trip_kwh, dtype=np.float64)
+    lay = np.ascontiguousarray(lay_kwh, dtype=np.float64)
+    chg = np.ascontiguousarray(np.atleast_2d(charge_kwh), dtype=np.float64)
+    n_k = len(tt.lay_after_trip)
+    if trip.shape[0] != n_k or lay.shape != trip.shape or chg.shape[1] != n_k:
+        raise InputError("failures", "trip_kwh/lay_kwh/charge_kwh",
+                         f"expected (K, S), (K, S), (V, K) with K = {n_k}")  # fmt: skip
+    shape = (chg.shape[0], len(tt.block_first_trip), trip.shape[1])
+    out = np.empty(shape, dtype=bool)
+    first = np.empty(shape if with_first else (0, 0, 0), dtype=np.int64)
+    _failure_kernel(
+        np.asarray(tt.block_first_trip, np.int64), np.asarray(tt.block_n_trips, np.int64),
+        trip, lay, chg, np.asarray(tt.lay_after_trip, bool), float(params.battery_usable_kwh),
+        float(params.soc_max), float(params.soc_min),
+        np.ascontiguousarray(depot_start_soc(tt.block_span_s, params), dtype=np.float64), out,
+        first,
+    )  # fmt: skip
+    return out, first
 
 
 def failures(
@@ -71,24 +103,18 @@ def failures(
     -----
     The SoC recursion of :func:`simulate` (paper eqs. soc, fail_prob) with the same float64
     operations in the same order (``s - E/C``; layover ``min(s_max, s - E_lay/C + E_chg/C)``),
-    compiled and without the SoC, deficit and first-failure outputs: the flags equal
-    ``simulate(...).failed`` bit for bit (``tests/test_kernel.py``).
+    compiled and without the SoC and deficit outputs: the flags equal ``simulate(...).failed``
+    bit for bit (``tests/test_kernel.py``).
     """
-    trip = np.ascontiguousarray(trip_kwh, dtype=np.float64)
-    lay = np.ascontiguousarray(lay_kwh, dtype=np.float64)
-    chg = np.ascontiguousarray(np.atleast_2d(charge_kwh), dtype=np.float64)
-    n_k = len(tt.lay_after_trip)
-    if trip.shape[0] != n_k or lay.shape != trip.shape or chg.shape[1] != n_k:
-        raise InputError("failures", "trip_kwh/lay_kwh/charge_kwh",
-                         f"expected (K, S), (K, S), (V, K) with K = {n_k}")  # fmt: skip
-    out = np.empty((chg.shape[0], len(tt.block_first_trip), trip.shape[1]), dtype=bool)
-    _failure_kernel(
-        np.asarray(tt.block_first_trip, np.int64), np.asarray(tt.block_n_trips, np.int64),
-        trip, lay, chg, np.asarray(tt.lay_after_trip, bool), float(params.battery_usable_kwh),
-        float(params.soc_max), float(params.soc_min),
-        np.ascontiguousarray(depot_start_soc(tt.block_span_s, params), dtype=np.float64), out,
-    )  # fmt: skip
-    return out
+    return _run_kernel(tt, trip_kwh, lay_kwh, charge_kwh, params, with_first=False)[0]
+
+
+def first_failures(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
+                   params: Any) -> np.ndarray:  # fmt: skip
+    """``(V, B, S)`` int64 block-local index of each block's first failing trip (-1: none),
+    from the same compiled recursion as :func:`failures`: ``>= 0`` exactly where it flags
+    (the spare buses' swap search, :mod:`~wrbus_opt.simulate.rescue_kernel`)."""
+    return _run_kernel(tt, trip_kwh, lay_kwh, charge_kwh, params, with_first=True)[1]
 
 
 def trip_sums(

@@ -28,49 +28,7 @@ import numpy as np
 from numba import njit
 
 from wrbus_opt.simulate.depot import depot_start_soc
-
-
-@njit(cache=True, nogil=True)
-def _first_failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, cap, s_max,
-                          s_min, s_start, out):  # fmt: skip
-    """The recursion of ``kernel_failures._failure_kernel`` (same float64 operations in the
-    same order), keeping the block-local index of the first trip ending below ``s_min``."""
-    n_s = trip_kwh.shape[1]
-    soc = np.empty(n_s)
-    for v in range(chg.shape[0]):
-        for b in range(first_trip.shape[0]):
-            soc[:] = s_start[b]
-            out[v, b, :] = -1
-            for p in range(n_trips[b]):
-                k = first_trip[b] + p
-                lay = has_lay[k]
-                for s in range(n_s):
-                    x = soc[s] - trip_kwh[k, s] / cap
-                    if x < s_min and out[v, b, s] < 0:
-                        out[v, b, s] = p
-                    if lay:
-                        x = x - lay_kwh[k, s] / cap
-                        x = x + chg[v, k] / cap
-                        if x > s_max:
-                            x = s_max
-                    soc[s] = x
-
-
-def first_failures(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
-                   params: Any) -> np.ndarray:  # fmt: skip
-    """``(V, B, S)`` int64 block-local index of each block's first failing trip (-1: none);
-    ``>= 0`` exactly where :func:`~wrbus_opt.simulate.kernel_failures.failures` flags."""
-    trip = np.ascontiguousarray(trip_kwh, dtype=np.float64)
-    lay = np.ascontiguousarray(lay_kwh, dtype=np.float64)
-    chg = np.ascontiguousarray(np.atleast_2d(charge_kwh), dtype=np.float64)
-    out = np.empty((chg.shape[0], len(tt.block_first_trip), trip.shape[1]), dtype=np.int64)
-    _first_failure_kernel(
-        np.asarray(tt.block_first_trip, np.int64), np.asarray(tt.block_n_trips, np.int64),
-        trip, lay, chg, np.asarray(tt.lay_after_trip, bool), float(params.battery_usable_kwh),
-        float(params.soc_max), float(params.soc_min),
-        np.ascontiguousarray(depot_start_soc(tt.block_span_s, params), dtype=np.float64), out,
-    )  # fmt: skip
-    return out
+from wrbus_opt.simulate.kernel_failures import first_failures
 
 
 @njit(cache=True, nogil=True)
