@@ -41,6 +41,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from _common import machine, write_results
+from _timing import TimedMap
 
 from wrbus_opt.optimise import api
 from wrbus_opt.optimise.oos import oos_bound, plan_policy, simulate_policy
@@ -48,25 +49,6 @@ from wrbus_opt.optimise.risk import RiskSpec
 
 REPO = Path(__file__).resolve().parents[1]
 TARGET_S = 180.0
-
-
-class TimedMap:
-    """``map_fn`` around another one that sums the wall time of its calls by scenario seed."""
-
-    def __init__(self, inner) -> None:
-        self.inner = inner
-        self.seconds: dict[int, float] = {}
-        self.tasks: dict[int, int] = {}
-
-    def __call__(self, fn, tasks):
-        tasks = list(tasks)
-        t0 = time.perf_counter()
-        out = list(self.inner(fn, tasks))
-        if tasks:
-            seed = int(tasks[0].spec.seed)
-            self.seconds[seed] = self.seconds.get(seed, 0.0) + time.perf_counter() - t0
-            self.tasks[seed] = self.tasks.get(seed, 0) + len(tasks)
-        return out
 
 
 def _peak_rss_mb(engine) -> tuple[float, float]:

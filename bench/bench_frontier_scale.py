@@ -46,17 +46,8 @@ from wrbus_opt.engine import make_engine
 from wrbus_opt.optimise import api
 from wrbus_opt.optimise.scoring import engine_map_fn
 
-class TimedMap:
-    def __init__(self, inner):
-        self.inner, self.seconds = inner, {}
-    def __call__(self, fn, tasks):
-        tasks = list(tasks)
-        t0 = time.perf_counter()
-        out = list(self.inner(fn, tasks))
-        if tasks:
-            seed = int(tasks[0].spec.seed)
-            self.seconds[seed] = self.seconds.get(seed, 0.0) + time.perf_counter() - t0
-        return out
+sys.path.insert(0, sys.argv[3])  # this checkout's bench/: the one TimedMap
+from _timing import TimedMap
 
 instance, out = sys.argv[1], Path(sys.argv[2])
 with make_engine() as engine:
@@ -107,7 +98,8 @@ def run_frontier(code_root: Path, instance: Path, out: Path) -> dict:
     """One frontier in a fresh process importing ``wrbus_opt`` from ``code_root``."""
     env = dict(os.environ, PYTHONPATH=str(code_root))
     with LoadSampler() as load:
-        res = subprocess.run([sys.executable, "-c", RUNNER, str(instance), str(out)],
+        here = str(Path(__file__).resolve().parent)
+        res = subprocess.run([sys.executable, "-c", RUNNER, str(instance), str(out), here],
                              cwd=code_root, env=env, capture_output=True, text=True,
                              check=False)  # fmt: skip
     if res.returncode != 0:

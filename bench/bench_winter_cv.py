@@ -51,30 +51,13 @@ from pathlib import Path
 from typing import Any
 
 from _common import machine, write_results
+from _timing import TimedMap
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).with_name("results_winter_cv.json")
 TARGET_S = 60.0
 QUICK_ALPHAS = (0.1, 0.0)
 LEGS = ("no_cv", "winter_cv", "folds")
-
-
-class TimedMap:
-    """The default in-process ``map_fn`` (one thread per CPU), summing its wall time."""
-
-    def __init__(self) -> None:
-        from wrbus_opt.engine import make_engine
-
-        self.inner = make_engine().map
-        self.seconds = 0.0
-        self.calls = 0
-
-    def __call__(self, fn, tasks):
-        t0 = time.perf_counter()
-        out = list(self.inner(fn, list(tasks)))
-        self.seconds += time.perf_counter() - t0
-        self.calls += 1
-        return out
 
 
 def _plan_row(p: Any) -> dict[str, Any]:
@@ -112,7 +95,7 @@ def leg_frontier(instance: Path, alphas: tuple[float, ...], winter_cv: bool) -> 
             }  # fmt: skip
             row["winter_cv_failure_max"] = p.winter_cv_failure_max
         rows.append(row)
-    return {"wall_s": wall, "scoring_s": timed.seconds, "scoring_calls": timed.calls,
+    return {"wall_s": wall, "scoring_s": timed.total_s, "scoring_calls": timed.calls,
             "plans": rows, "statuses": list(table["status"]), "files_written": n_files,
             "fixed_policies": len(fixed)}  # fmt: skip
 
@@ -158,7 +141,7 @@ def leg_folds(instance: Path, alphas: tuple[float, ...]) -> dict[str, Any]:
             "plans": [_plan_row(p) for p in sorted(plans, key=lambda q: q.alpha)],
         }  # fmt: skip
     out["wall_s"] = time.perf_counter() - t0
-    out["scoring_s"] = timed.seconds
+    out["scoring_s"] = timed.total_s
     return out
 
 
