@@ -106,3 +106,18 @@ def test_frontier_writes_baselines_csv(tmp_path, capsys):
     assert (peer["stochastic_out_of_sample_failure"] <= peer["out_of_sample_failure"]).all()
     np.testing.assert_allclose(peer["saving_usd_per_day"],
                                peer["cost_usd_per_day"] - peer["stochastic_cost_usd_per_day"])
+
+
+def test_padded_failures_do_not_depend_on_the_chunk_budget(prepared):
+    """Cutting the blocks into one-block chunks (the smallest budget) flags exactly the options
+    the default budget's single chunk flags: each trip's quantile is its own row's."""
+    from wrbus_opt.optimise.quantile_padding import padded_fail
+    from wrbus_opt.optimise.scoring import block_chunks
+
+    tt = prepared.tt
+    assert len(block_chunks(tt, 1, 1)) == len(tt.block_ids) > 1  # the tiny budget does chunk
+    whole = padded_fail(prepared, QS)
+    tiny = padded_fail(prepared, QS, chunk_bytes=1)
+    for q in QS:
+        assert np.array_equal(whole[q], tiny[q])
+    assert any(whole[q].any() and not whole[q].all() for q in QS)  # not vacuous

@@ -36,6 +36,13 @@ if TYPE_CHECKING:
     from wrbus_opt.optimise.prepare import Prepared
 
 DEFAULT_QUANTILES: tuple[float, ...] = (0.5, 0.75, 0.9, 0.95, 0.99)
+
+PADDING_CHUNK_BYTES = 3 << 27
+"""Memory budget of one block chunk of :func:`padded_fail` [bytes] (384 MiB, half a scoring
+task's): its draws and :func:`numpy.quantile`'s sorted copy live in the main process beside
+the frontier's prepared menu and out-of-sample tables, where the 6,600-block frontier peaks
+(bench_frontier_scale). The padded plans do not depend on it (each trip's quantile is its
+own row's; the draws are keyed by timetable row)."""
 """The padding levels ``q`` swept by ``wrbus frontier`` (ebusopt's range)."""
 
 BASELINE_COLUMNS: tuple[str, ...] = (
@@ -84,7 +91,8 @@ def padded_draws(draws: TripDraws, q: float) -> TripDraws:
                      col(draws.leg_fuel_l, False), col(draws.lay_fuel_l, False))  # fmt: skip
 
 
-def padded_fail(prep: Prepared, quantiles: Sequence[float]) -> dict[float, np.ndarray]:
+def padded_fail(prep: Prepared, quantiles: Sequence[float],
+                chunk_bytes: int = PADDING_CHUNK_BYTES) -> dict[float, np.ndarray]:  # fmt: skip
     """``{q: (N,) bool}``: does each menu option fail on the ``q``-padded energies of its
     (heater, buffer) policy?
 
@@ -94,9 +102,9 @@ def padded_fail(prep: Prepared, quantiles: Sequence[float]) -> dict[float, np.nd
     trip moments once per heater choice, layovers per policy, as the scoring tasks draw them
     -- and all levels ``q`` come from one :func:`numpy.quantile` per array. Chunks are cut so
     that the chunk's trip and layover energies of every policy on all in-sample scenarios fit
-    one scoring task's budget."""
+    ``chunk_bytes`` (:data:`PADDING_CHUNK_BYTES`)."""
     from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
-    from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES, block_chunks
+    from wrbus_opt.optimise.scoring import block_chunks
     from wrbus_opt.scenarios.trip_draws import day_trip_draws, spec_day_tables
 
     layout, tt, params, spec = prep.layout, prep.tt, prep.inst.params, prep.spec_in
@@ -111,7 +119,7 @@ def padded_fail(prep: Prepared, quantiles: Sequence[float]) -> dict[float, np.nd
     # per (trip, scenario): one trip array per heater choice + one layover array per policy
     # (float64; a task's budget is 12 of them per trip and draw)
     per_draw = max(1, (n_p + 2) * spec.n_scenarios // 12)
-    for b0, b1 in block_chunks(tt, per_draw, SCORING_TASK_BYTES):
+    for b0, b1 in block_chunks(tt, per_draw, chunk_bytes):
         part = timetable_blocks(tt, b0, b1)
         k0, k1 = block_trip_range(tt, b0, b1)
         vecs = [(np.full(b1 - b0, bool(h)), np.full(b1 - b0, float(buf)))
