@@ -11,7 +11,9 @@ A type is a :class:`~wrbus_opt.parameters.Parameters` override (:func:`type_para
 usable energy replaced, vehicle mass shifted by the curb-mass difference from the reference
 row, charger power capped by the type's limit, and optionally its own cabin heat source
 (``cabin_heater_mode``: heat pump, resistive or fuel-fired). Every option of a block is scored under its
-type's parameters by the same kernel, so the pack's mass enters the traction energy.
+type's parameters by the same kernel, so the pack's mass enters the traction energy. A type
+fitted with a fuel-fired heater (:func:`fitted_fuel_heater`) pays the heater's capital like the
+per-block heater lever: its options all carry the heater (``heater`` true, ``u_ffh = 1``).
 """
 
 from __future__ import annotations
@@ -214,6 +216,17 @@ def type_parameters(params: Parameters, catalogue: BusTypeCatalogue, bus_type: s
         raise InputError(catalogue.path, f"bus type {bus_type!r}", f"gives a vehicle mass of "
                          f"{m:g} kg, outside [{mass.minimum:g}, {mass.maximum:g}]")  # fmt: skip
     return dataclasses.replace(params, **changes)
+
+
+def fitted_fuel_heater(params: Parameters, t: BusType) -> bool:
+    """True when ``t`` is bought with a fuel-fired heater fitted: its ``cabin_heater_mode`` is
+    fuel-fired (2) and the instance's is not (a fuel-fired instance's fleet has its heaters
+    already, as today). Such a type's options all carry the heater (``u_ffh = 1``) and so pay
+    its dailyised capital ``c_ffh,day`` (formulations/cost.md, "Bus types")."""
+    from wrbus_opt.energy.cabin import HEATER_FUEL_FIRED
+
+    return (t.cabin_heater_mode == HEATER_FUEL_FIRED
+            and int(params.cabin_heater_mode) != HEATER_FUEL_FIRED)  # fmt: skip
 
 
 def premium_usd_per_day(params: Parameters, t: BusType) -> float:

@@ -219,6 +219,7 @@ def frontier_instance(
     winter); the seed's four fixed policies scored on the same out-of-sample draws (every
     option scored once on them up front, then looked up per plan)."""
     from wrbus_opt.optimise.frontier import (
+        frontier_levers,
         frontier_table,
         run_frontier,
         with_observed_winters,
@@ -244,7 +245,7 @@ def frontier_instance(
     if robust:
         plans = [_with_premium(prep, p, RiskSpec(measure, p.alpha, kk), formulation,
                                site_chargers, profile) for p in plans]  # fmt: skip
-        table = frontier_table(plans)
+        table = frontier_table(plans, **frontier_levers(prep.menu, prep.spares))
     if prep.observed_oos is not None:
         table, plans = with_observed_winters(prep, plans, measure, kk)
     elif prep.folds:

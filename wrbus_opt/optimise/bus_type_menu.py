@@ -10,6 +10,12 @@ capital premium to the option cost ``c_o`` and records every option's type (``Me
 The one-option-per-block row then chooses a type per block; ``--one-bus-type`` adds
 :func:`add_one_bus_type`.
 
+A type fitted with a fuel-fired heater (:func:`~wrbus_opt.bus_types.fitted_fuel_heater`)
+enumerates only options with the heater (:func:`type_option_space`): the heater is on the bus
+whatever the plan, so ``c_o`` carries its dailyised capital exactly as the per-block heater
+lever does, and plan.json, ``cost_breakdown`` (``heaters``), the report and the simulator price
+it from the block's ``heater`` flag.
+
 The weather tables of a day's realisations do not depend on the pack (mass, battery and
 charger power enter after them), so the in-sample scoring computes them once per cabin heat
 source (a type may set its own ``cabin_heater_mode``: the COP enters them).
@@ -26,7 +32,13 @@ from typing import Any
 import numpy as np
 import pyomo.environ as pyo
 
-from wrbus_opt.bus_types import BusTypeCatalogue, premium_usd_per_day, type_parameters
+from wrbus_opt.bus_types import (
+    BusType,
+    BusTypeCatalogue,
+    fitted_fuel_heater,
+    premium_usd_per_day,
+    type_parameters,
+)
 from wrbus_opt.optimise.menu import Menu
 
 
@@ -57,6 +69,15 @@ class TypeScores:
         return len(self.params)
 
 
+def type_option_space(space: Any, params: Any, t: BusType) -> Any:
+    """The :class:`~wrbus_opt.optimise.options.OptionSpace` of type ``t``: ``space``, with the
+    heater always chosen when ``t`` is fitted with a fuel-fired heater (menu.md, "Bus
+    types"; ``params``: the instance's)."""
+    if fitted_fuel_heater(params, t):
+        return dataclasses.replace(space, heater_choices=(True,))
+    return space
+
+
 def score_bus_types(
     tt: Any, weather: dict[date, Any], params: Any, model: Any, spec: Any, space: Any,
     catalogue: BusTypeCatalogue, map_fn: Any = None,
@@ -69,12 +90,12 @@ def score_bus_types(
 
     by_mode: dict[int, Any] = {}  # the tables depend on the cabin heat source, not the pack
     ps, layouts, scores = [], [], []
-    for bt in catalogue.ids:
-        p = type_parameters(params, catalogue, bt)
+    for t in catalogue.types:
+        p = type_parameters(params, catalogue, t.bus_type)
         mode = int(p.cabin_heater_mode)
         if mode not in by_mode:
             by_mode[mode] = spec_day_tables(spec, weather, p, model)
-        layout = menu_layout(tt, p, space)
+        layout = menu_layout(tt, p, type_option_space(space, params, t))
         tasks = scoring_tasks(tt, weather, p, model, spec, layout, None, False,
                               tables=by_mode[mode])  # fmt: skip
         ps.append(p)

@@ -30,6 +30,25 @@ FRONTIER_COLUMNS = (
 )  # fmt: skip
 """Columns of ``frontier.csv`` (the ``winter_cv_*`` ones empty without the winter check)."""
 
+BUS_TYPE_CAPITAL_COLUMN = "bus_type_capital_usd_per_day"
+SPARE_COLUMNS = ("spare_buses", "spares_usd_per_day", "spare_locations")
+"""Columns appended after :data:`FRONTIER_COLUMNS` when a lever is on (formulations/plan.md,
+"frontier.csv"): with ``--bus-types``, ``blocks_<type id>`` per selected type (catalogue order)
+then :data:`BUS_TYPE_CAPITAL_COLUMN`; with ``--spare-buses``, :data:`SPARE_COLUMNS`."""
+
+
+def bus_type_columns(type_ids: Sequence[str]) -> tuple[str, ...]:
+    """The bus-type columns of ``frontier.csv``: ``blocks_<id>`` per type, then the premium."""
+    return (*(f"blocks_{t}" for t in type_ids), BUS_TYPE_CAPITAL_COLUMN)
+
+
+def frontier_levers(menu: Menu, spares: Any = None) -> dict[str, Any]:
+    """The :func:`frontier_table` keywords of a menu and its spare-bus inputs (None: off)."""
+    typed = menu.bus_type is not None and menu.bus_type_ids is not None
+    return {"bus_type_ids": tuple(menu.bus_type_ids) if typed else None,
+            "spares": spares is not None}  # fmt: skip
+
+
 def fixed_policy_choice(menu: Menu, policy: Policy) -> tuple[int, ...] | None:
     """Per block, the option matching one of the seed's fixed policies
     (:data:`~wrbus_opt.simulate.policies.SEED_POLICIES`: heaters on all or no blocks; charging
@@ -103,7 +122,7 @@ def run_frontier(
         if plan.choice is not None:
             warm = plan.choice
         plans.append(plan)
-    table = frontier_table(plans)
+    table = frontier_table(plans, **frontier_levers(menu, spares))
     spec = RiskSpec(measure, 1.0, k)
     fixed_rows = []
     for pol in SEED_POLICIES:
@@ -123,12 +142,22 @@ def run_frontier(
     return table, plans, fixed
 
 
-def frontier_table(plans: Sequence[Plan]) -> pd.DataFrame:
-    """One row per plan, :data:`FRONTIER_COLUMNS`."""
+def frontier_table(plans: Sequence[Plan], bus_type_ids: Sequence[str] | None = None,
+                   spares: bool = False) -> pd.DataFrame:  # fmt: skip
+    """One row per plan, :data:`FRONTIER_COLUMNS`; then, with ``bus_type_ids`` (the menu's
+    types), :func:`bus_type_columns` and, with ``spares``, :data:`SPARE_COLUMNS` (empty for a
+    plan without a solution)."""
     rows = []
+    columns = list(FRONTIER_COLUMNS)
+    if bus_type_ids is not None:
+        columns += bus_type_columns(bus_type_ids)
+    if spares:
+        columns += SPARE_COLUMNS
     for p in plans:
         fails = [c["failure"] for c in (p.winter_cv or []) if c["failure"] is not None]
-        rows.append({
+        lever = {**(_bus_type_cells(p, bus_type_ids) if bus_type_ids is not None else {}),
+                 **(_spare_cells(p) if spares else {})}  # fmt: skip
+        rows.append({**lever,
             "alpha": p.alpha, "cost_usd_per_day": p.objective_usd_per_day,
             "in_sample_failure": p.in_sample_failure,
             "out_of_sample_failure": p.out_of_sample_failure,
@@ -138,7 +167,30 @@ def frontier_table(plans: Sequence[Plan]) -> pd.DataFrame:
             "winter_cv_meets_target": p.winter_cv_meets_target,
             "robust_premium_usd_per_day": p.robust_premium_usd_per_day,
         })  # fmt: skip
-    return pd.DataFrame(rows, columns=list(FRONTIER_COLUMNS))
+    return pd.DataFrame(rows, columns=columns)
+
+
+def _bus_type_cells(plan: Plan, type_ids: Sequence[str]) -> dict[str, Any]:
+    """``blocks_<id>`` and the pack premium of a typed plan (None without a solution)."""
+    s = plan.bus_type_summary
+    if plan.choice is None or s is None:
+        return dict.fromkeys(bus_type_columns(type_ids))
+    per = s["blocks_per_type"]
+    return {**{f"blocks_{t}": int(per.get(t, 0)) for t in type_ids},
+            BUS_TYPE_CAPITAL_COLUMN: float(s["bus_type_capital_usd_per_day"])}  # fmt: skip
+
+
+def _spare_cells(plan: Plan) -> dict[str, Any]:
+    """Total spares, their daily cost and ``location=count`` pairs (``;``-separated) of a
+    spared plan (None without a solution)."""
+    if plan.choice is None:
+        return dict.fromkeys(SPARE_COLUMNS)
+    rows = [r for r in plan.spare_buses if int(r["count"]) > 0]
+    return {
+        "spare_buses": sum(int(r["count"]) for r in rows),
+        "spares_usd_per_day": float((plan.cost_breakdown or {}).get("spares", 0.0)),
+        "spare_locations": ";".join(f"{r['location']}={int(r['count'])}" for r in rows),
+    }
 
 
 def with_winter_cv(
@@ -168,7 +220,7 @@ def with_winter_cv(
             folds[i].append(p)
     out = [dataclasses.replace(p, **winter_cv_fields(checks[i]), fold_plans=tuple(folds[i]))
            for i, p in enumerate(plans)]  # fmt: skip
-    return frontier_table(out), out
+    return frontier_table(out, **frontier_levers(prep.menu, prep.spares)), out
 
 
 def with_observed_winters(prep: Any, plans: list[Plan], measure: str, k: int
@@ -181,7 +233,7 @@ def with_observed_winters(prep: Any, plans: list[Plan], measure: str, k: int
         fps, checks = observed_winter_checks(prep, p, RiskSpec(measure, p.alpha, k))
         out.append(dataclasses.replace(p, **winter_cv_fields(checks), fold_plans=tuple(fps))
                    if checks else p)  # fmt: skip
-    return frontier_table(out), out
+    return frontier_table(out, **frontier_levers(prep.menu, prep.spares)), out
 
 
 def write_frontier(

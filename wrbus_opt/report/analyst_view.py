@@ -97,6 +97,21 @@ def instance_view(facts: InstanceFacts, plan: PlanResult) -> dict[str, Any]:
     return view
 
 
+def lever_columns(table: pd.DataFrame) -> list[dict[str, str]]:
+    """The lever columns ``frontier.csv`` has (formulations/plan.md, "frontier.csv"), each with
+    its header and kind (``count``, ``usd`` or ``text``), in the file's order."""
+    fixed = {"bus_type_capital_usd_per_day": ("pack premium [USD/day]", "usd"),
+             "spare_buses": ("spares", "count"), "spares_usd_per_day": ("spares [USD/day]", "usd"),
+             "spare_locations": ("spares at", "text")}  # fmt: skip
+    out = []
+    for c in table.columns:
+        if c.startswith("blocks_"):
+            out.append({"key": c, "header": f"blocks on {c[len('blocks_'):]}", "kind": "count"})
+        elif c in fixed:
+            out.append({"key": c, "header": fixed[c][0], "kind": fixed[c][1]})
+    return out
+
+
 def frontier_view(results: OutResults) -> dict[str, Any] | None:
     """The frontier table, the seed's fixed policies and the figure (frontier OUT only)."""
     if results.frontier is None:
@@ -104,6 +119,7 @@ def frontier_view(results: OutResults) -> dict[str, Any] | None:
     table = results.frontier.sort_values("alpha")
     return {
         "points": records(table),
+        "lever_columns": lever_columns(table),
         "fixed": records(results.fixed_policies),
         "figure": figs.frontier_figure(results.frontier, results.fixed_policies),
     }

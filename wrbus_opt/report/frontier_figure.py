@@ -1,7 +1,8 @@
 """``frontier.png``: the cost-risk frontier and the winter check (reads result tables only).
 
-Left: every plan's out-of-sample failure against its cost (one-sided 95 % bound as error bar),
-the seed's fixed policies and the quantile-padding baseline on the same draws. Right: each
+Left: every plan's out-of-sample failure against its cost (one-sided 95 % bound as error bar,
+with ``--bus-types`` / ``--spare-buses`` the packs and spares it buys beside it), the seed's
+fixed policies and the quantile-padding baseline on the same draws. Right: each
 plan's out-of-sample bound minus its target alpha and, where checked, the held-out winters'
 spread (above 0 = missed).
 """
@@ -21,6 +22,33 @@ import pandas as pd  # noqa: E402
 from wrbus_opt.io import save_figure_atomic  # noqa: E402
 
 
+def lever_labels(table: pd.DataFrame) -> list[str]:
+    """Per row of ``frontier.csv``'s ``table``, what its levers bought (formulations/plan.md,
+    "frontier.csv"): the blocks on each type but the reference (the first ``blocks_``
+    column) with a count, ``440kwh:35 525kwh:13``, and the spares, ``3 spares``; empty
+    without those columns or a plan."""
+    types = [c for c in table.columns if c.startswith("blocks_")]
+    out = []
+    for _, r in table.iterrows():
+        parts = [f"{c[len('blocks_'):]}:{int(r[c])}" for c in types[1:]
+                 if pd.notna(r[c]) and int(r[c]) > 0]  # fmt: skip
+        if "spare_buses" in table.columns and pd.notna(r["spare_buses"]):
+            parts.append(f"{int(r['spare_buses'])} spares")
+        out.append(" ".join(parts))
+    return out
+
+
+def annotate_levers(ax: Any, ok: pd.DataFrame, y: pd.Series) -> None:
+    """Write :func:`lever_labels` beside each plotted plan (bus types, spares), once per
+    distinct point (alphas with the same plan share it)."""
+    seen = set()
+    for label, x, yy in zip(lever_labels(ok), ok["cost_usd_per_day"], y, strict=True):
+        if label and pd.notna(x) and pd.notna(yy) and (label, x, yy) not in seen:
+            seen.add((label, x, yy))
+            ax.annotate(label, (float(x), float(yy)), fontsize=6, color="tab:green",
+                        xytext=(4, -8), textcoords="offset points")  # fmt: skip
+
+
 def frontier_figure(path: Path, table: pd.DataFrame, fixed: pd.DataFrame,
                     baselines: pd.DataFrame | None = None) -> None:  # fmt: skip
     """Write ``path`` (PNG) from ``frontier.csv``'s ``table``, ``fixed_policies.csv``'s ``fixed``
@@ -34,6 +62,7 @@ def frontier_figure(path: Path, table: pd.DataFrame, fixed: pd.DataFrame,
         hi = ok["out_of_sample_ci_high"] - y
         ax.errorbar(ok["cost_usd_per_day"], y, yerr=[np.zeros(len(y)), hi.fillna(0)],
                     fmt="none", ecolor="0.5", capsize=2, label="one-sided 95 % bound")  # fmt: skip
+    annotate_levers(ax, ok, y)
     col = "out_of_sample_failure" if "out_of_sample_failure" in fixed else "in_sample_failure"
     for (_, r), marker in zip(fixed.iterrows(), "sD^v", strict=False):
         ax.plot(r["cost_usd_per_day"], r[col], marker, ms=8, label=f"seed policy: {r['policy']}")

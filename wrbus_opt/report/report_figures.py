@@ -18,6 +18,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from wrbus_opt.report.frontier_figure import annotate_levers  # noqa: E402
+
 PNG_METADATA: dict[str, str | None] = {"Software": None}
 """PNG text chunks: none (matplotlib would write its version)."""
 
@@ -47,6 +49,7 @@ def frontier_figure(frontier: pd.DataFrame, fixed: pd.DataFrame | None) -> str:
     hi = (ok["out_of_sample_ci_high"].astype(float) - oos).fillna(0.0).clip(lower=0.0)
     ax.errorbar(cost, oos, yerr=[[0.0] * len(hi), list(hi)], fmt="none", ecolor="0.5",
                 capsize=2, label="one-sided 95 % bound")  # fmt: skip
+    annotate_levers(ax, ok, oos)
     if "winter_cv_failure_max" in ok and ok["winter_cv_failure_max"].notna().any():
         cv = ok[ok["winter_cv_failure_max"].notna()]
         ax.plot(cv["cost_usd_per_day"], cv["winter_cv_failure_max"].astype(float), "s",

@@ -14,6 +14,7 @@ import numpy as np
 
 from wrbus_opt.bus_types import (
     BusTypeCatalogue,
+    fitted_fuel_heater,
     load_bus_types,
     premium_usd_per_day,
     type_parameters,
@@ -60,6 +61,13 @@ def plan_type_groups(plan: Any, inst: Any, block_ids: list[str]) -> list[tuple[A
             raise InputError(plan.path, f"blocks[{j}].bus_type", f"unknown bus type "
                              f"{d.bus_type!r}; the catalogue {cat.path} has {', '.join(cat.ids)}")  # fmt: skip
     _check_recorded(plan, cat, used)
+    by_id = {t.bus_type: t for t in cat.types}
+    for j, d in enumerate(plan.blocks):
+        t = by_id.get(d.bus_type or cat.reference.bus_type)
+        if t is not None and not d.heater and fitted_fuel_heater(inst.params, t):
+            raise InputError(plan.path, f"blocks[{j}].heater", f"bus type {t.bus_type!r} is "
+                             f"fitted with a fuel-fired heater (cabin_heater_mode 2 in "
+                             f"{cat.path}): expected true, got false")  # fmt: skip
     ref = cat.reference.bus_type
     keys = [ref if n is None else n for n in names]
     return [(type_parameters(inst.params, cat, t), np.array([k == t for k in keys]))
