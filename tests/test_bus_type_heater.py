@@ -92,7 +92,7 @@ def test_option_cost_holds_the_heater_capital_once(typed):
         key[(int(typ[o]), int(menu.option_block[o]), bool(menu.heater[o]),
              float(menu.buffer[o]), menu.option_terminals[o])] = o  # fmt: skip
     checked = 0
-    for (t, b, h, buf, ts), o in key.items():
+    for (t, b, _h, buf, ts), o in key.items():
         if t != 1:
             continue
         with_h, without = key[(0, b, True, buf, ts)], key[(0, b, False, buf, ts)]

@@ -38,7 +38,10 @@ INSTANCE_FILE = "bus_types.csv"
 COLUMNS = ("bus_type", "usable_kwh", "curb_mass_kg", "capital_premium_usd", "lifetime_years",
            "max_charge_kw", "source", "description")  # fmt: skip
 OPTIONAL_COLUMNS = ("cabin_heater_mode",)
-"""Columns a catalogue may add after :data:`COLUMNS` (empty cell: the instance's value)."""
+"""Columns a catalogue may add after :data:`COLUMNS` (empty cell: the instance's value). A
+``cabin_heater_mode`` of 2 on an instance that is not fuel-fired is a heater fitted from the
+factory (:func:`fitted_fuel_heater`): its capital is the instance's ``heater_capital_usd``, priced
+per block like the heater lever, so it is not part of ``capital_premium_usd``."""
 
 
 @dataclass(frozen=True)
