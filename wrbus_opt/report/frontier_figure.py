@@ -41,8 +41,12 @@ def lever_labels(table: pd.DataFrame) -> list[str]:
 def annotate_levers(ax: Any, ok: pd.DataFrame, y: pd.Series) -> None:
     """Write :func:`lever_labels` beside each plotted plan (bus types, spares), once per
     distinct point (alphas with the same plan share it)."""
+    labels = lever_labels(ok)
+    if any(labels):
+        ax.plot([], [], " ", color="tab:green",
+                label="green: blocks per bigger pack (type:count), spares")
     seen = set()
-    for label, x, yy in zip(lever_labels(ok), ok["cost_usd_per_day"], y, strict=True):
+    for label, x, yy in zip(labels, ok["cost_usd_per_day"], y, strict=True):
         if label and pd.notna(x) and pd.notna(yy) and (label, x, yy) not in seen:
             seen.add((label, x, yy))
             ax.annotate(label, (float(x), float(yy)), fontsize=6, color="tab:green",
