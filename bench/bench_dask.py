@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 from _common import machine, write_results
 
+from wrbus_opt.energy.context import EnergyContext
+
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).with_name("results_dask.json")
 
@@ -71,7 +73,7 @@ def build_tasks(folder: Path, n_days: int, n_draws: int) -> tuple[list, Any]:
     days, weather, _ = complete_cold_days(inst, n_days)
     spec = scenario_spec(p, days, n_draws, int(p.seed) + 1)
     layout = menu_layout(tt, p, OptionSpace())
-    return scoring_tasks(tt, weather, p, model, spec, layout), layout
+    return scoring_tasks(EnergyContext(tt, weather, p, model), spec, layout), layout
 
 
 def run_on(engine: Any, tasks: list) -> tuple[Any, float]:

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 from _common import machine, write_results
 
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import Timetable
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.leg_draws import ScenarioDraws
@@ -104,7 +105,9 @@ def real_draws(folder: str, n_s: int) -> tuple[Timetable, object, ScenarioDraws]
     spec = ScenarioSpec(tuple(days), n_s // len(days), 1, p.forecast_error_sd_c,
                         p.leg_noise_scale, True)  # fmt: skip
     n_b = len(tt.block_ids)
-    draws = draw_scenarios(tt, weather, p, PhysicsModel(), spec, np.zeros(n_b, bool), np.ones(n_b))
+    draws = draw_scenarios(
+        EnergyContext(tt, weather, p, PhysicsModel()), spec, np.zeros(n_b, bool), np.ones(n_b)
+    )
     return tt, p, draws
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from _common import machine, write_results
 
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import timetable_from_instance
 from wrbus_opt.energy.registry import load_energy_model
 from wrbus_opt.instance import load_instance
@@ -53,8 +54,13 @@ def main(argv: list[str] | None = None) -> list[dict]:
     spec_b = ScenarioSpec(days[:1], args.baseline_draws, int(p.seed), p.forecast_error_sd_c,
                           p.leg_noise_scale, True)  # fmt: skip
     t0 = time.perf_counter()
-    d = draw_scenarios(tt, {days[0]: weather[days[0]]}, p, model, spec_b, np.zeros(n_b, bool),
-                       np.ones(n_b), batched=False)  # fmt: skip
+    d = draw_scenarios(
+        EnergyContext(tt, {days[0]: weather[days[0]]}, p, model),
+        spec_b,
+        np.zeros(n_b, bool),
+        np.ones(n_b),
+        batched=False,
+    )
     simulate(tt, d, charge_plan(tt, p, np.zeros(n_b, bool), np.ones(n_b)), p)
     per_scenario = (time.perf_counter() - t0) / args.baseline_draws
     n_scen = len(days) * draws

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 from _common import machine, write_results
 
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import timetable_from_instance
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.instance import load_instance
@@ -62,7 +63,7 @@ def _per_draw_seconds(tt, weather, p, model, spec_full, policy, n_sub: int) -> t
     sub = ScenarioSpec(days, n_sub, spec_full.seed, spec_full.forecast_error_sd_c,
                        spec_full.leg_noise_scale, spec_full.realised)  # fmt: skip
     t0 = time.perf_counter()
-    ref = draw_scenarios(tt, weather, p, model, sub, *policy, batched=False)
+    ref = draw_scenarios(EnergyContext(tt, weather, p, model), sub, *policy, batched=False)
     return (time.perf_counter() - t0) / sub.n_scenarios, sub, ref
 
 
@@ -70,7 +71,7 @@ def _agreement(tt, weather, p, model, sub, policy, ref) -> dict:
     """Batched vs per-draw on the subset: leg draws and the kernel's failure flags."""
     from wrbus_opt.simulate.kernel import charge_plan, simulate
 
-    got = draw_scenarios(tt, weather, p, model, sub, *policy, noise=None)
+    got = draw_scenarios(EnergyContext(tt, weather, p, model), sub, *policy, noise=None)
     n_b = len(tt.block_ids)
     charge = charge_plan(tt, p, np.zeros(n_b, bool), policy[1])
     f_got = simulate(tt, got, charge, p).failed
@@ -111,10 +112,10 @@ def main() -> None:
     per_s, sub, ref = _per_draw_seconds(tt, weather, p, model, spec, policy, 10)
     clear_noise_cache()
     t0 = time.perf_counter()
-    draw_scenarios(tt, weather, p, model, spec, *policy, workers=args.workers)
+    draw_scenarios(EnergyContext(tt, weather, p, model), spec, *policy, workers=args.workers)
     first = time.perf_counter() - t0
     t0 = time.perf_counter()
-    draw_scenarios(tt, weather, p, model, spec, *other, workers=args.workers)
+    draw_scenarios(EnergyContext(tt, weather, p, model), spec, *other, workers=args.workers)
     nxt = time.perf_counter() - t0
     clear_noise_cache()
     agree = _agreement(tt, weather, p, model, sub, policy, ref)
@@ -129,7 +130,7 @@ def main() -> None:
     per_s, sub, ref = _per_draw_seconds(tt, weather, p, model, spec, policy, 25)
     clear_noise_cache()
     t0 = time.perf_counter()
-    draw_scenarios(tt, weather, p, model, spec, *policy, workers=args.workers)
+    draw_scenarios(EnergyContext(tt, weather, p, model), spec, *policy, workers=args.workers)
     real = time.perf_counter() - t0
     agree = _agreement(tt, weather, p, model, sub, policy, ref)
     clear_noise_cache()

@@ -31,6 +31,7 @@ import numpy as np
 from _common import machine, write_results
 
 from wrbus_opt.energy.batch import leg_energy_batch
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.moments import truncation_mass_kwh
 from wrbus_opt.energy.registry import load_energy_model
 from wrbus_opt.energy.timetable import timetable_from_instance
@@ -93,14 +94,15 @@ def main(argv: list[str] | None = None) -> int:
     n_b = len(tt.block_ids)
 
     t0 = time.perf_counter()
-    tasks = scoring_tasks(tt, weather, p, model, spec, layout)
+    tasks = scoring_tasks(EnergyContext(tt, weather, p, model), spec, layout)
     trip = reduce_parts([score_task(t) for t in tasks])
     trip_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     leg_fail = {}
     for i, (h, buf) in enumerate(layout.policies):
-        d = draw_scenarios(tt, weather, p, model, spec, np.full(n_b, h), np.full(n_b, buf))
+        d = draw_scenarios(EnergyContext(tt, weather, p, model), spec, np.full(n_b, h),
+                           np.full(n_b, buf))  # fmt: skip
         leg_fail[(h, buf)] = np.stack([simulate(tt, d, ChargePlan(row), p).failed
                                        for row in layout.charge_kwh[i]])  # fmt: skip
         del d

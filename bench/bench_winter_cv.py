@@ -52,6 +52,8 @@ from typing import Any
 
 from _common import machine, write_results
 
+from wrbus_opt.energy.context import EnergyContext
+
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).with_name("results_winter_cv.json")
 TARGET_S = 60.0
@@ -140,9 +142,9 @@ def leg_folds(instance: Path, alphas: tuple[float, ...]) -> dict[str, Any]:
         prep = api.prepare(instance, days=fold.train_days, keep_energies=False, map_fn=timed,
                            winter_cv=False)  # fmt: skip
         weather = {d: day_weather(inst.model_weather, d) for d in fold.test_days}
-        test = OosScorer(prep.layout, prep.tt, weather, params, prep.model,
+        test = OosScorer(prep.layout, EnergyContext(prep.tt, weather, params, prep.model),
                          scenario_spec(params, fold.test_days, int(params.oos_draws_per_day),
-                                   prep.oos_seed), timed)  # fmt: skip
+                                       prep.oos_seed), timed)  # fmt: skip
         test.ensure()
 
         def check(plan, test=test):

@@ -25,6 +25,7 @@ from wrbus_opt.bus_types import (
 )
 from wrbus_opt.cli import main
 from wrbus_opt.cost import COST_BREAKDOWN_KEYS
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import day_weather
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.errors import InputError
@@ -190,7 +191,9 @@ def brute_force(prep, folder, alpha: float, one_type: bool) -> float:
     for t, h, u, oc in itertools.product(cat.ids, (False, True), LEVELS, (False, True)):
         pt = type_parameters(p, cat, t)
         hv, uv, ov = np.full(n_b, h), np.full(n_b, u), np.full(n_b, oc)
-        draws = as_trip_draws(tt, draw_trip_scenarios(tt, weather, pt, prep.model, spec, hv, uv))
+        draws = as_trip_draws(
+            tt, draw_trip_scenarios(EnergyContext(tt, weather, pt, prep.model), spec, hv, uv)
+        )
         res = simulate(trip_timetable(tt), draws, charge_plan(tt, pt, ov, uv, None), pt)
         rows[(t, h, u, oc)] = (res.failed, res.fuel_l.mean(axis=1))
     prem = {t: premium_usd_per_day(p, *ROWS[t][2:4]) for t in cat.ids}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.optimise.oos import oos_bound, plan_policy, simulate_policy
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
@@ -75,7 +76,9 @@ def _direct_failed(prep, choice):
     weather = {d: day_weather(prep.inst.model_weather, d) for d in prep.days}
     spec = ScenarioSpec(prep.days, int(p.oos_draws_per_day), prep.oos_seed,
                         p.forecast_error_sd_c, p.leg_noise_scale, realised=False)  # fmt: skip
-    draws = draw_trip_scenarios(tt, weather, p, prep.model, spec, m.heater[o], m.buffer[o])
+    draws = draw_trip_scenarios(
+        EnergyContext(tt, weather, p, prep.model), spec, m.heater[o], m.buffer[o]
+    )
     oc = m.opportunity_charging[o]
     terms = [m.option_terminals[oi] if oc[b] else None for b, oi in enumerate(o)]
     plan = masked_plan(tt, charge_plan(tt, p, oc, m.buffer[o]), terms)
@@ -108,8 +111,9 @@ def test_oos_scorer_chunks_and_packing_do_not_change_results(tiny_prepared) -> N
 
     prep = tiny_prepared
     s = prep.oos
-    one_day = OosScorer(s.layout, s.tt, s.weather_by_day, s.params, s.model, s.spec,
-                        task_bytes=1)  # fmt: skip
+    one_day = OosScorer(
+        s.layout, EnergyContext(s.tt, s.weather_by_day, s.params, s.model), s.spec, task_bytes=1
+    )
     one_day.ensure()
     choice = [int(prep.menu.block_options(b)[-1]) for b in range(prep.menu.n_blocks)]
     assert np.array_equal(one_day.failed(choice), s.failed(choice))

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import wrbus_opt.scenarios.trip_draws as trip_draws
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.optimise.oos import OosScorer
 
 
@@ -28,8 +29,11 @@ def tiny_prepared(tmp_path_factory):
 
 
 def _fresh(s: OosScorer, weather=None) -> OosScorer:
-    return OosScorer(s.layout, s.tt, s.weather_by_day if weather is None else weather,
-                     s.params, s.model, s.spec)  # fmt: skip
+    return OosScorer(
+        s.layout,
+        EnergyContext(s.tt, s.weather_by_day if weather is None else weather, s.params, s.model),
+        s.spec,
+    )
 
 
 def test_prefetched_tables_are_made_once_off_thread_and_change_nothing(tiny_prepared, monkeypatch):

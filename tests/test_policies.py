@@ -7,6 +7,7 @@ import pytest
 from scipy.stats import binom
 from test_kernel import make_timetable
 
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import daily_capital_usd, make_parameters
 from wrbus_opt.simulate.bounds import clopper_pearson
@@ -144,8 +145,10 @@ def test_evaluate_plan_streams_days_without_changing_results(tmp_path):
         "mixed", np.array([True, False]), np.array([1.0, 1.1]), np.array([False, True])
     )
     spec = ScenarioSpec(days, 7, 11, p.forecast_error_sd_c, p.leg_noise_scale, realised=False)
-    res = evaluate_plan(tt, weather, p, PhysicsModel(), plan, spec)
-    draws = draw_scenarios(tt, weather, p, PhysicsModel(), spec, plan.heater, plan.buffer)
+    res = evaluate_plan(EnergyContext(tt, weather, p, PhysicsModel()), plan, spec)
+    draws = draw_scenarios(
+        EnergyContext(tt, weather, p, PhysicsModel()), spec, plan.heater, plan.buffer
+    )
     sim = simulate(tt, draws, charge_plan(tt, p, plan.opportunity_charging, plan.buffer), p)
     np.testing.assert_allclose(
         res.blocks["failure_probability"].to_numpy(), sim.failed.mean(axis=1), rtol=0, atol=0

@@ -10,6 +10,7 @@ from synthetic import ThreeMembers
 from synthetic import sine_weather as weather
 from test_kernel import make_timetable
 
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import leg_energy
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.errors import InputError
@@ -50,7 +51,7 @@ def test_block_energy_variance_matches_analytic_member_model():
     heater, buffer = np.zeros(n_b, bool), np.ones(n_b)
     w = weather(DAY1)
     r = 3000
-    d = draw_scenarios(tt, {DAY1: w}, PARAMS, model, spec(draws=r), heater, buffer)
+    d = draw_scenarios(EnergyContext(tt, {DAY1: w}, PARAMS, model), spec(draws=r), heater, buffer)
     e_b = block_energy(tt, d)
     # independent calculation: mixture over members of (mean, independent noise variance)
     mu, var, mu_leg = [], [], []
@@ -88,7 +89,9 @@ def test_forecast_offset_variance_matches_gauss_hermite():
     heater, buffer = np.zeros(n_b, bool), np.ones(n_b)
     w = weather(DAY1)
     r, sd_c = 2000, 1.5
-    d = draw_scenarios(tt, {DAY1: w}, PARAMS, model, spec(draws=r, realised=False), heater, buffer)
+    d = draw_scenarios(
+        EnergyContext(tt, {DAY1: w}, PARAMS, model), spec(draws=r, realised=False), heater, buffer
+    )
     assert np.std(d.temp_offset_c) == pytest.approx(sd_c, rel=0.1)
     e_b = block_energy(tt, d)
     x, wt = np.polynomial.hermite_e.hermegauss(24)
@@ -111,8 +114,10 @@ def test_common_random_numbers_across_policies():
     n_b = len(tt.block_ids)
     w = {DAY1: weather(DAY1), DAY2: weather(DAY2, -10.0)}
     sp = spec(days=(DAY1, DAY2), draws=20, realised=False, noise=0.0)
-    off = draw_scenarios(tt, w, PARAMS, model, sp, np.zeros(n_b, bool), np.ones(n_b))
-    on = draw_scenarios(tt, w, PARAMS, model, sp, np.ones(n_b, bool), np.full(n_b, 1.1))
+    off = draw_scenarios(EnergyContext(tt, w, PARAMS, model), sp, np.zeros(n_b, bool), np.ones(n_b))
+    on = draw_scenarios(
+        EnergyContext(tt, w, PARAMS, model), sp, np.ones(n_b, bool), np.full(n_b, 1.1)
+    )
     np.testing.assert_array_equal(off.temp_offset_c, on.temp_offset_c)
     np.testing.assert_array_equal(off.member, on.member)
     assert len(np.unique(off.member)) == 3
@@ -140,10 +145,12 @@ def test_seeding_reproducible_and_subset_consistent():
     n_b = len(tt.block_ids)
     w = {DAY1: weather(DAY1), DAY2: weather(DAY2)}
     args = (np.zeros(n_b, bool), np.ones(n_b))
-    a = draw_scenarios(tt, w, PARAMS, model, spec(days=(DAY1, DAY2), draws=5), *args)
-    b = draw_scenarios(tt, w, PARAMS, model, spec(days=(DAY1, DAY2), draws=5), *args)
-    c = draw_scenarios(tt, w, PARAMS, model, spec(days=(DAY1, DAY2), draws=5, seed=8), *args)
-    sub = draw_scenarios(tt, w, PARAMS, model, spec(days=(DAY2,), draws=5), *args)
+    a = draw_scenarios(EnergyContext(tt, w, PARAMS, model), spec(days=(DAY1, DAY2), draws=5), *args)
+    b = draw_scenarios(EnergyContext(tt, w, PARAMS, model), spec(days=(DAY1, DAY2), draws=5), *args)
+    c = draw_scenarios(
+        EnergyContext(tt, w, PARAMS, model), spec(days=(DAY1, DAY2), draws=5, seed=8), *args
+    )
+    sub = draw_scenarios(EnergyContext(tt, w, PARAMS, model), spec(days=(DAY2,), draws=5), *args)
     np.testing.assert_array_equal(a.leg_kwh, b.leg_kwh)
     np.testing.assert_array_equal(a.lay_kwh, b.lay_kwh)
     assert not np.array_equal(a.leg_kwh, c.leg_kwh)
@@ -160,8 +167,12 @@ def test_spec_and_weather_validation():
     tt = timetable()
     n_b = len(tt.block_ids)
     with pytest.raises(InputError, match="2019-01-22"):
-        draw_scenarios(tt, {DAY1: weather(DAY1)}, PARAMS, PhysicsModel(),
-                       spec(days=(DAY1, DAY2)), np.zeros(n_b, bool), np.ones(n_b))  # fmt: skip
+        draw_scenarios(
+            EnergyContext(tt, {DAY1: weather(DAY1)}, PARAMS, PhysicsModel()),
+            spec(days=(DAY1, DAY2)),
+            np.zeros(n_b, bool),
+            np.ones(n_b),
+        )
 
 
 def _mixed_policy(n_b):
@@ -174,8 +185,10 @@ def test_batched_realised_is_bit_identical_to_per_draw():
     w = {DAY1: weather(DAY1), DAY2: weather(DAY2, -8.0)}
     p = make_parameters({"ffh_thermal_kw": 5.0})  # heater capacity inside the demand range
     sp = spec(days=(DAY1, DAY2), draws=13, realised=True)
-    ref = draw_scenarios(tt, w, p, ThreeMembers(), sp, *_mixed_policy(n_b), batched=False)
-    got = draw_scenarios(tt, w, p, ThreeMembers(), sp, *_mixed_policy(n_b))
+    ref = draw_scenarios(
+        EnergyContext(tt, w, p, ThreeMembers()), sp, *_mixed_policy(n_b), batched=False
+    )
+    got = draw_scenarios(EnergyContext(tt, w, p, ThreeMembers()), sp, *_mixed_policy(n_b))
     for f in ("leg_kwh", "lay_kwh", "leg_fuel_l", "lay_fuel_l", "day_index", "temp_offset_c",
               "member"):  # fmt: skip
         np.testing.assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)
@@ -194,8 +207,8 @@ def test_batched_offsets_equal_per_draw_within_float32(model, monkeypatch):
     w = {DAY1: weather(DAY1), DAY2: weather(DAY2, -8.0)}
     p = make_parameters({"ffh_thermal_kw": 5.0})
     sp = spec(days=(DAY1, DAY2), draws=9, realised=False)
-    ref = draw_scenarios(tt, w, p, model, sp, *_mixed_policy(n_b), batched=False)
-    got = draw_scenarios(tt, w, p, model, sp, *_mixed_policy(n_b))
+    ref = draw_scenarios(EnergyContext(tt, w, p, model), sp, *_mixed_policy(n_b), batched=False)
+    got = draw_scenarios(EnergyContext(tt, w, p, model), sp, *_mixed_policy(n_b))
     np.testing.assert_array_equal(got.temp_offset_c, ref.temp_offset_c)
     np.testing.assert_array_equal(got.member, ref.member)
     assert np.std(got.temp_offset_c) > 0.5  # offsets really vary
@@ -226,12 +239,16 @@ def test_noise_object_reused_and_checked():
         np.testing.assert_array_equal(one.lay_z[s], z.lay_z)
         assert one.offset_z[s] == z.offset_z and one.member_u[s] == z.member_u
     pol = (np.zeros(n_b, bool), np.ones(n_b))
-    a = draw_scenarios(tt, w, PARAMS, ThreeMembers(), sp, *pol, noise=one)
-    b = draw_scenarios(tt, w, PARAMS, ThreeMembers(), sp, *pol)  # generates its own
+    a = draw_scenarios(EnergyContext(tt, w, PARAMS, ThreeMembers()), sp, *pol, noise=one)
+    b = draw_scenarios(EnergyContext(tt, w, PARAMS, ThreeMembers()), sp, *pol)  # generates its own
     np.testing.assert_array_equal(a.leg_kwh, b.leg_kwh)
     with pytest.raises(InputError, match="noise"):
-        draw_scenarios(tt, w, PARAMS, ThreeMembers(), spec(days=(DAY1, DAY2), draws=5), *pol,
-                       noise=one)  # fmt: skip
+        draw_scenarios(
+            EnergyContext(tt, w, PARAMS, ThreeMembers()),
+            spec(days=(DAY1, DAY2), draws=5),
+            *pol,
+            noise=one,
+        )
 
 
 def test_uncached_chunked_generation_equals_reference(monkeypatch):
@@ -245,8 +262,12 @@ def test_uncached_chunked_generation_equals_reference(monkeypatch):
     n_b = len(tt.block_ids)
     w = {DAY1: weather(DAY1)}
     sp = spec(draws=8, realised=True)
-    ref = draw_scenarios(tt, w, PARAMS, ThreeMembers(), sp, *_mixed_policy(n_b), batched=False)
-    got = draw_scenarios(tt, w, PARAMS, ThreeMembers(), sp, *_mixed_policy(n_b), workers=2)
+    ref = draw_scenarios(
+        EnergyContext(tt, w, PARAMS, ThreeMembers()), sp, *_mixed_policy(n_b), batched=False
+    )
+    got = draw_scenarios(
+        EnergyContext(tt, w, PARAMS, ThreeMembers()), sp, *_mixed_policy(n_b), workers=2
+    )
     assert leg_noise._NOISE_CACHE == {}
     np.testing.assert_array_equal(got.leg_kwh, ref.leg_kwh)
     np.testing.assert_array_equal(got.lay_kwh, ref.lay_kwh)

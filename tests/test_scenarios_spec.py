@@ -12,6 +12,7 @@ from synthetic import ThreeMembers, fleet_tables
 from synthetic import sine_weather as weather
 
 import wrbus_opt.scenarios as scenarios
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import timetable_from_tables
 from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
 from wrbus_opt.parameters import make_parameters
@@ -57,10 +58,14 @@ def test_every_consumer_reads_the_same_realisations():
     sp = spec(draws=9)
     model = ThreeMembers()
     n_b = tt.n_blocks
-    legs = draw_scenarios(tt, WEATHER, PARAMS, model, sp, np.zeros(n_b, bool), np.ones(n_b))
+    legs = draw_scenarios(
+        EnergyContext(tt, WEATHER, PARAMS, model), sp, np.zeros(n_b, bool), np.ones(n_b)
+    )
     noise = scenario_noise(sp, len(tt.leg_block), len(tt.trip_block))
     tables = spec_day_tables(sp, WEATHER, PARAMS, model)
-    tasks = scoring_tasks(tt, WEATHER, PARAMS, model, sp, menu_layout(tt, PARAMS, OptionSpace()))
+    tasks = scoring_tasks(
+        EnergyContext(tt, WEATHER, PARAMS, model), sp, menu_layout(tt, PARAMS, OptionSpace())
+    )
     for d, day in enumerate(sp.days):
         real = day_realisations(sp, d, model.n_members)
         cols = slice(d * sp.draws_per_day, (d + 1) * sp.draws_per_day)
@@ -70,8 +75,8 @@ def test_every_consumer_reads_the_same_realisations():
         np.testing.assert_array_equal(tables[day].temp_offset_c, real.temp_offset_c)
         np.testing.assert_array_equal(tables[day].member, real.member)
         for t in (t for t in tasks if t.spec.days == (day,)):
-            np.testing.assert_array_equal(t.tables[day].temp_offset_c, real.temp_offset_c)
-            np.testing.assert_array_equal(t.tables[day].member, real.member)
+            np.testing.assert_array_equal(t.energy.tables[day].temp_offset_c, real.temp_offset_c)
+            np.testing.assert_array_equal(t.energy.tables[day].member, real.member)
     assert set(np.unique(legs.member)) == {0, 1, 2}
 
 

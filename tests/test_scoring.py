@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from tiny_instance import write_tiny_instance
 
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import day_weather
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.energy.timetable import timetable_from_instance
@@ -60,9 +61,10 @@ def _direct(tt, weather, p, model, spec, layout):
     """Per policy: kernel failures (V, B, S) and fuel (B, S) on unchunked trip draws."""
     n_b = len(tt.block_ids)
     ttrip = trip_timetable(tt)
+    ctx = EnergyContext(tt, weather, p, model)
     out = {}
     for i, (h, buf) in enumerate(layout.policies):
-        d = draw_trip_scenarios(tt, weather, p, model, spec, np.full(n_b, h), np.full(n_b, buf))
+        d = draw_trip_scenarios(ctx, spec, np.full(n_b, h), np.full(n_b, buf))
         td = as_trip_draws(tt, d)
         fails = [simulate(ttrip, td, ChargePlan(row), p).failed for row in layout.charge_kwh[i]]
         out[(h, buf)] = (np.stack(fails), d.leg_fuel_l + d.lay_fuel_l, d)
@@ -72,8 +74,9 @@ def _direct(tt, weather, p, model, spec, layout):
 @pytest.mark.parametrize("task_bytes", [1, 1 << 40])  # one block per task / all blocks in one
 def test_chunked_scores_equal_kernel_on_unchunked_draws(setup, task_bytes) -> None:
     tt, weather, p, model, spec = setup
+    ctx = EnergyContext(tt, weather, p, model)
     layout = menu_layout(tt, p, SPACE)
-    tasks = scoring_tasks(tt, weather, p, model, spec, layout, None, True, task_bytes)
+    tasks = scoring_tasks(ctx, spec, layout, None, True, task_bytes)
     n_chunks = len(tt.block_ids) if task_bytes == 1 else 1
     assert len(block_chunks(tt, spec.draws_per_day, task_bytes)) == n_chunks
     assert len(tasks) == len(DAYS) * n_chunks
@@ -91,8 +94,9 @@ def test_chunked_scores_equal_kernel_on_unchunked_draws(setup, task_bytes) -> No
 
 def test_executors_and_pickled_tasks_give_identical_results(setup) -> None:
     tt, weather, p, model, spec = setup
+    ctx = EnergyContext(tt, weather, p, model)
     layout = menu_layout(tt, p, SPACE)
-    tasks = scoring_tasks(tt, weather, p, model, spec, layout, [0, 3], False, 1)
+    tasks = scoring_tasks(ctx, spec, layout, [0, 3], False, 1)
     base = score_policies(tasks)
     with ThreadPoolExecutor(2) as ex:
         threaded = score_policies(tasks, ex.map)
@@ -110,11 +114,11 @@ def test_executors_and_pickled_tasks_give_identical_results(setup) -> None:
 
 def test_streamed_menu_equals_build_menu_on_whole_draws(setup) -> None:
     tt, weather, p, model, spec = setup
+    ctx = EnergyContext(tt, weather, p, model)
     space = dataclasses.replace(SPACE, site_chargers=True)
-    menu, en, layout = build_menu_streamed(tt, weather, p, model, spec, buffer_base_hours(tt),
-                                           space, task_bytes=1)  # fmt: skip
+    menu, en, layout = build_menu_streamed(ctx, spec, buffer_base_hours(tt), space, task_bytes=1)
     old, old_en = build_menu(
-        tt, lambda h, b: draw_trip_scenarios(tt, weather, p, model, spec, h, b), p,
+        tt, lambda h, b: draw_trip_scenarios(ctx, spec, h, b), p,
         buffer_base_hours(tt), space,
     )  # fmt: skip
     for f in ("option_block", "opportunity_charging", "heater", "buffer", "fail", "fuel_l",
@@ -135,20 +139,21 @@ def test_light_tasks_carry_no_shared_data_and_score_the_same(setup) -> None:
     from wrbus_opt.optimise.scoring import _light, _shared_context, score_light_task
 
     tt, weather, p, model, spec = setup
+    ctx = EnergyContext(tt, weather, p, model)
     layout = menu_layout(tt, p, SPACE)
-    tasks = scoring_tasks(tt, weather, p, model, spec, layout, None, False, 1)
-    ctx = _shared_context(tasks)
-    assert ctx is not None and set(ctx.tables) == set(DAYS)
+    tasks = scoring_tasks(ctx, spec, layout, None, False, 1)
+    shared = _shared_context(tasks)
+    assert shared is not None and set(shared.energy.tables) == set(DAYS)
     for t in tasks:
         light = _light(t)
-        assert light.tt is None and light.tables is None and light.charge_kwh == ()
+        assert light.ctx is None and light.charge_kwh == ()
         assert len(pickle.dumps(light)) < 4096  # day, block chunk and policies only
-        a, b = score_task(t), score_light_task(light, ctx)
+        a, b = score_task(t), score_light_task(light, shared)
         for i in range(len(layout.policies)):
             assert np.array_equal(a.fail_bits[i], b.fail_bits[i])
             assert np.array_equal(a.fuel_l[i], b.fuel_l[i])
     # out-of-sample style tasks keep no fuel
-    lean = scoring_tasks(tt, weather, p, model, spec, layout, [0], False, 1 << 40, keep_fuel=False)
+    lean = scoring_tasks(ctx, spec, layout, [0], False, 1 << 40, keep_fuel=False)
     scores = score_policies(lean)
     assert scores.fuel_l is None and scores.fail[layout.policies[0]].shape[1] == len(tt.block_ids)
 
@@ -158,9 +163,9 @@ def test_extensive_energies_too_large_is_a_clear_error(setup, monkeypatch) -> No
     from wrbus_opt.errors import InputError
 
     tt, weather, p, model, spec = setup
+    ctx = EnergyContext(tt, weather, p, model)
     monkeypatch.setattr(options, "EXTENSIVE_MAX_BYTES", 1000)
     with pytest.raises(InputError, match="use `--formulation menu`"):
-        build_menu_streamed(tt, weather, p, model, spec, buffer_base_hours(tt), SPACE)
-    menu, en, _ = build_menu_streamed(tt, weather, p, model, spec, buffer_base_hours(tt), SPACE,
-                                      keep_energies=False)  # fmt: skip
+        build_menu_streamed(ctx, spec, buffer_base_hours(tt), SPACE)
+    menu, en, _ = build_menu_streamed(ctx, spec, buffer_base_hours(tt), SPACE, keep_energies=False)
     assert en.trip_kwh.shape[1] == 0 and menu.fail.shape[1] == spec.n_scenarios

@@ -18,6 +18,7 @@ from contracts import PLAN_JSON_KEYS
 from tiny_instance import write_tiny_instance
 
 from wrbus_opt.cli import main
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import day_weather
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.optimise.api import prepare, solve_prepared
@@ -50,7 +51,7 @@ def brute_force(prep, alpha: float) -> float:
                         p.leg_noise_scale, realised=False)  # fmt: skip
 
     def draw_fn(heater, buffer):  # the optimiser's scenarios: trip-level draws
-        return draw_trip_scenarios(tt, weather, p, prep.model, spec, heater, buffer)
+        return draw_trip_scenarios(EnergyContext(tt, weather, p, prep.model), spec, heater, buffer)
 
     ttrip = trip_timetable(tt)
 

@@ -14,6 +14,7 @@ from synthetic import sine_weather as weather
 
 import wrbus_opt.scenarios.trip_draws as trip_draws
 from wrbus_opt.energy.batch import leg_energy_batch
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import timetable_from_tables
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.energy.moments import trip_moments, truncation_mass_kwh
@@ -57,7 +58,7 @@ def test_realisations_equal_leg_level_offsets_and_members(realised):
     tt = timetable_from_tables(*fleet_tables(2, 2, 2))
     sp = spec(days=(DAY1, DAY2, DAY3), draws=40, realised=realised)
     model = ThreeMembers()
-    d = draw_scenarios(tt, WEATHER, PARAMS, model, sp, *policy(tt.n_blocks))
+    d = draw_scenarios(EnergyContext(tt, WEATHER, PARAMS, model), sp, *policy(tt.n_blocks))
     offs, mems = scenario_realisations(sp, model.n_members)
     np.testing.assert_array_equal(offs, d.temp_offset_c)
     np.testing.assert_array_equal(mems, d.member)
@@ -71,7 +72,7 @@ def test_realisations_equal_leg_level_offsets_and_members(realised):
         np.testing.assert_array_equal(o, d.temp_offset_c[d.day_index == di])
         np.testing.assert_array_equal(m, d.member[d.day_index == di])
     # the trip-level draws carry the same realisations
-    t = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, *policy(tt.n_blocks))
+    t = draw_trip_scenarios(EnergyContext(tt, WEATHER, PARAMS, model), sp, *policy(tt.n_blocks))
     np.testing.assert_array_equal(t.temp_offset_c, d.temp_offset_c)
     np.testing.assert_array_equal(t.member, d.member)
     np.testing.assert_array_equal(t.day_index, d.day_index)
@@ -100,7 +101,9 @@ def test_day_step_shares_trips_by_heater_and_equals_single_policy_draws():
         assert not np.array_equal(by[0].lay_kwh, by[2].lay_kwh)  # buffers lengthen layovers
         cols = slice(d * sp.draws_per_day, (d + 1) * sp.draws_per_day)
         for i, pol in enumerate(pols):
-            ref = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, *pol, tables=tables)
+            ref = draw_trip_scenarios(
+                EnergyContext(tt, WEATHER, PARAMS, model, tables=tables), sp, *pol
+            )
             np.testing.assert_array_equal(by[i].trip_kwh, ref.trip_kwh[:, cols])
             np.testing.assert_array_equal(by[i].lay_kwh, ref.lay_kwh[:, cols])
             np.testing.assert_array_equal(by[i].leg_fuel_l, ref.leg_fuel_l[:, cols])
@@ -127,24 +130,36 @@ def test_block_chunk_equals_rows_of_whole_small_groups(monkeypatch):
     sp = spec(days=(DAY1, DAY2), draws=5)
     model = ThreeMembers()
     heater, buffer = policy(tt.n_blocks)
-    whole = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, heater, buffer)
+    whole = draw_trip_scenarios(EnergyContext(tt, WEATHER, PARAMS, model), sp, heater, buffer)
     tables = spec_day_tables(sp, WEATHER, PARAMS, model)
     for b0, b1 in ((1, 3), (2, 7), (0, 1), (5, 6), (0, 7)):
         k0, k1 = block_trip_range(tt, b0, b1)
         assert k0 % 2 == 1 or k1 % 2 == 1 or (b0, b1) in ((0, 7), (0, 1))  # odd edges
         part_tt = timetable_blocks(tt, b0, b1)
         for tabs in (None, tables):
-            part = draw_trip_scenarios(part_tt, WEATHER, PARAMS, model, sp, heater[b0:b1],
-                                       buffer[b0:b1], tables=tabs, trip0=k0)  # fmt: skip
+            part = draw_trip_scenarios(
+                EnergyContext(part_tt, WEATHER, PARAMS, model, tables=tabs),
+                sp,
+                heater[b0:b1],
+                buffer[b0:b1],
+                trip0=k0,
+            )
             _assert_rows(part, whole, k0, k1, b0, b1)
     # the whole timetable with precomputed tables is the same as without
-    again = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, heater, buffer, tables=tables)
+    again = draw_trip_scenarios(
+        EnergyContext(tt, WEATHER, PARAMS, model, tables=tables), sp, heater, buffer
+    )
     for f in FIELDS:
         np.testing.assert_array_equal(getattr(again, f), getattr(whole, f), err_msg=f)
     # a chunk drawn with the wrong trip0 is not the same (the keying really is by global trip)
     k0, k1 = block_trip_range(tt, 2, 7)
-    wrong = draw_trip_scenarios(timetable_blocks(tt, 2, 7), WEATHER, PARAMS, model, sp,
-                                heater[2:7], buffer[2:7], trip0=0)  # fmt: skip
+    wrong = draw_trip_scenarios(
+        EnergyContext(timetable_blocks(tt, 2, 7), WEATHER, PARAMS, model),
+        sp,
+        heater[2:7],
+        buffer[2:7],
+        trip0=0,
+    )
     assert not np.array_equal(wrong.trip_kwh, whole.trip_kwh[k0:k1])
 
 
@@ -155,12 +170,17 @@ def test_block_chunk_straddling_default_trip_group():
     sp = spec(days=(DAY1, DAY3), draws=3)
     model = PhysicsModel(gain=1.1)
     heater, buffer = policy(tt.n_blocks)
-    whole = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, heater, buffer)
+    whole = draw_trip_scenarios(EnergyContext(tt, WEATHER, PARAMS, model), sp, heater, buffer)
     b0, b1 = b_mid - 1, b_mid + 2
     k0, k1 = block_trip_range(tt, b0, b1)
     assert k0 < g < k1
-    part = draw_trip_scenarios(timetable_blocks(tt, b0, b1), WEATHER, PARAMS, model, sp,
-                               heater[b0:b1], buffer[b0:b1], trip0=k0)  # fmt: skip
+    part = draw_trip_scenarios(
+        EnergyContext(timetable_blocks(tt, b0, b1), WEATHER, PARAMS, model),
+        sp,
+        heater[b0:b1],
+        buffer[b0:b1],
+        trip0=k0,
+    )
     _assert_rows(part, whole, k0, k1, b0, b1)
 
 
@@ -169,11 +189,17 @@ def test_day_and_draw_subsets_equal_columns():
     model = ThreeMembers()
     pol = policy(tt.n_blocks)
     n_k, n_b = tt.n_trips, tt.n_blocks
-    whole = draw_trip_scenarios(tt, WEATHER, PARAMS, model, spec(days=(DAY1, DAY2, DAY3)), *pol)
-    sub = draw_trip_scenarios(tt, WEATHER, PARAMS, model, spec(days=(DAY3, DAY1)), *pol)
+    whole = draw_trip_scenarios(
+        EnergyContext(tt, WEATHER, PARAMS, model), spec(days=(DAY1, DAY2, DAY3)), *pol
+    )
+    sub = draw_trip_scenarios(
+        EnergyContext(tt, WEATHER, PARAMS, model), spec(days=(DAY3, DAY1)), *pol
+    )
     _assert_rows(sub, whole, 0, n_k, 0, n_b, cols=np.r_[12:18, 0:6])
     np.testing.assert_array_equal(sub.day_index, np.repeat([0, 1], 6))
-    fewer = draw_trip_scenarios(tt, WEATHER, PARAMS, model, spec(days=(DAY2,), draws=4), *pol)
+    fewer = draw_trip_scenarios(
+        EnergyContext(tt, WEATHER, PARAMS, model), spec(days=(DAY2,), draws=4), *pol
+    )
     _assert_rows(fewer, whole, 0, n_k, 0, n_b, cols=slice(6, 10))
 
 
@@ -182,9 +208,9 @@ def test_same_seed_same_draws_other_seed_different():
     model = ThreeMembers()
     pol = policy(tt.n_blocks)
     sp = spec(days=(DAY1, DAY2), draws=8)
-    a = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, *pol)
-    b = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, *pol)
-    c = draw_trip_scenarios(tt, WEATHER, PARAMS, model, spec(days=(DAY1, DAY2), draws=8,
+    a = draw_trip_scenarios(EnergyContext(tt, WEATHER, PARAMS, model), sp, *pol)
+    b = draw_trip_scenarios(EnergyContext(tt, WEATHER, PARAMS, model), sp, *pol)
+    c = draw_trip_scenarios(EnergyContext(tt, WEATHER, PARAMS, model), spec(days=(DAY1, DAY2), draws=8,
                                                              seed=8), *pol)  # fmt: skip
     for f in FIELDS:
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
@@ -204,8 +230,8 @@ def test_trip_draws_agree_with_leg_level_trip_sums():
     sp = spec(days=(DAY1, DAY3), draws=r, seed=21)
     model = ThreeMembers()
     heater, buffer = policy(n_b)
-    legs = draw_scenarios(tt, WEATHER, PARAMS, model, sp, heater, buffer)
-    trips = draw_trip_scenarios(tt, WEATHER, PARAMS, model, sp, heater, buffer)
+    legs = draw_scenarios(EnergyContext(tt, WEATHER, PARAMS, model), sp, heater, buffer)
+    trips = draw_trip_scenarios(EnergyContext(tt, WEATHER, PARAMS, model), sp, heater, buffer)
     np.testing.assert_array_equal(trips.temp_offset_c, legs.temp_offset_c)
     np.testing.assert_array_equal(trips.member, legs.member)
     e_leg = np.add.reduceat(legs.leg_kwh, tt.trip_first_leg, axis=0, dtype=np.float64)

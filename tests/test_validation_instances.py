@@ -19,6 +19,7 @@ import pytest
 
 from wrbus_opt import cli
 from wrbus_opt.data.slice import SliceSpec, slice_instance, table_digests
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import instance_hash, load_instance
 from wrbus_opt.simulate.known_optima import COLUMNS, read_known_optima
@@ -113,7 +114,9 @@ def test_optimum_rows_are_single_simulator_runs(derived: Path) -> None:
     for choice, rows in ko.groupby("option_choice"):
         levers = parse_choice(choice)
         h, b, u = (np.array([levers[str(x)][i] for x in tt.block_ids]) for i in range(3))
-        d = draw_trip_scenarios(tt, weather, inst.params, model, spec, h, b.astype(float))
+        d = draw_trip_scenarios(
+            EnergyContext(tt, weather, inst.params, model), spec, h, b.astype(float)
+        )
         plan = BlockPlan("known", h.astype(bool), b.astype(float), u.astype(bool))
         res = simulate(trip_timetable(tt), TripDrawArrays(d.trip_kwh, d.lay_kwh, d.leg_fuel_l,
                                                          d.lay_fuel_l),
@@ -137,14 +140,14 @@ def test_policy_draws_are_the_generators(derived: Path) -> None:
     from wrbus_opt.simulate.oracle import policy_draws
 
     inst, tt, weather, model, spec = in_sample_setup(derived)
-    tables = spec_day_tables(spec, weather, inst.params, model)
+    ctx = EnergyContext(tt, weather, inst.params, model)
+    tabled = ctx.with_tables(spec_day_tables(spec, weather, inst.params, model))
     rng = np.random.default_rng(5)
     for _ in range(2):
         h = rng.random(len(tt.block_ids)) < 0.5
         bvs = [rng.choice([1.0, 1.05, 1.1, 1.2], len(tt.block_ids)) for _ in range(3)]
-        for bv, got in zip(bvs, policy_draws(tt, weather, inst.params, spec, tables, h, bvs),
-                           strict=True):  # fmt: skip
-            ref = draw_trip_scenarios(tt, weather, inst.params, model, spec, h, bv)
+        for bv, got in zip(bvs, policy_draws(tabled, spec, h, bvs), strict=True):
+            ref = draw_trip_scenarios(ctx, spec, h, bv)
             assert np.array_equal(got.leg_kwh, ref.trip_kwh)
             assert np.array_equal(got.lay_kwh, ref.lay_kwh)
             assert np.array_equal(got.leg_fuel_l, ref.leg_fuel_l)

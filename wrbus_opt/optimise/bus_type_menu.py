@@ -21,13 +21,18 @@ import dataclasses
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from datetime import date
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyomo.environ as pyo
 
 from wrbus_opt.bus_types import BusTypeCatalogue, premium_usd_per_day, type_parameters
 from wrbus_opt.optimise.menu import Menu
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.context import EnergyContext
+    from wrbus_opt.optimise.options import OptionSpace
+    from wrbus_opt.scenarios.spec import ScenarioSpec
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,29 +63,28 @@ class TypeScores:
 
 
 def score_bus_types(
-    tt: Any, weather: dict[date, Any], params: Any, model: Any, spec: Any, space: Any,
-    catalogue: BusTypeCatalogue, map_fn: Any = None,
+    ctx: EnergyContext, spec: ScenarioSpec, space: OptionSpace, catalogue: BusTypeCatalogue,
+    map_fn: Any = None,
 ) -> TypeScores:  # fmt: skip
     """Enumerate and score every type's options on the scenarios of ``spec`` (failures and
-    fuel; no per-option energies)."""
+    fuel; no per-option energies); ``ctx.params``: the instance's own (the types override)."""
     from wrbus_opt.optimise.options import menu_layout, scoring_tasks
     from wrbus_opt.optimise.scoring import score_policies
-    from wrbus_opt.scenarios.trip_draws import spec_day_tables
 
     by_mode: dict[int, Any] = {}  # the tables depend on the cabin heat source, not the pack
     ps, layouts, scores = [], [], []
     for bt in catalogue.ids:
-        p = type_parameters(params, catalogue, bt)
+        p = type_parameters(ctx.params, catalogue, bt)
+        typed = ctx.with_params(p)
         mode = int(p.cabin_heater_mode)
         if mode not in by_mode:
-            by_mode[mode] = spec_day_tables(spec, weather, p, model)
-        layout = menu_layout(tt, p, space)
-        tasks = scoring_tasks(tt, weather, p, model, spec, layout, None, False,
-                              tables=by_mode[mode])  # fmt: skip
+            by_mode[mode] = typed.spec_tables(spec)
+        layout = menu_layout(ctx.tt, p, space)
+        tasks = scoring_tasks(typed.with_tables(by_mode[mode]), spec, layout, None, False)
         ps.append(p)
         layouts.append(layout)
         scores.append(score_policies(tasks, map_fn))
-    prem = np.array([premium_usd_per_day(params, t) for t in catalogue.types])
+    prem = np.array([premium_usd_per_day(ctx.params, t) for t in catalogue.types])
     return TypeScores(catalogue, tuple(ps), tuple(layouts), tuple(scores), prem)
 
 

@@ -23,16 +23,26 @@ in-sample menu is scored: :class:`OosScorer` scores every needed option once (st
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import date
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.simulate.bounds import DEFAULT_LEVEL, measure_bound
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.context import EnergyContext
+    from wrbus_opt.energy.legs import DayWeather
+    from wrbus_opt.energy.model import EnergyModel
+    from wrbus_opt.energy.tables import DayTables
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.optimise.options import MenuLayout
+    from wrbus_opt.parameters import Parameters
+    from wrbus_opt.scenarios.spec import ScenarioSpec
 
 
 @dataclass(frozen=True)
@@ -54,7 +64,7 @@ def oos_bound(failed: np.ndarray, spec: RiskSpec, conf: float = DEFAULT_LEVEL) -
 
 
 def simulate_policy(
-    tt: Any, draw_fn: Callable[[np.ndarray, np.ndarray], Any], params: Any,
+    tt: Timetable, draw_fn: Callable[[np.ndarray, np.ndarray], Any], params: Parameters,
     heater: np.ndarray, buffer: np.ndarray, opportunity_charging: np.ndarray,
     block_terminals: list[tuple[int, ...] | None],
 ) -> Any:  # fmt: skip
@@ -108,8 +118,10 @@ class OosScorer:
     ----------
     layout : MenuLayout
         The in-sample menu's layout (same option indices).
-    tt, weather_by_day, params, model
-        As for the in-sample scoring.
+    ctx : EnergyContext
+        As for the in-sample scoring (timetable, weather by day, parameters, energy model);
+        its tables, if any, are ignored: the scorer makes the tables of ``spec``'s fresh
+        realisations itself, day by day (:meth:`day_tables`).
     spec : ScenarioSpec
         The fresh scenarios (seed + 1, ``oos_draws_per_day``).
     map_fn : MapFn or None
@@ -126,14 +138,29 @@ class OosScorer:
     (heater, buffer) policy.
     """
 
-    def __init__(self, layout: Any, tt: Any, weather_by_day: dict[date, Any], params: Any,
-                 model: Any, spec: Any, map_fn: Any = None, task_bytes: int | None = None) -> None:  # fmt: skip
-        self.layout, self.tt, self.weather_by_day = layout, tt, weather_by_day
-        self.params, self.model, self.spec = params, model, spec
+    def __init__(self, layout: MenuLayout, ctx: EnergyContext, spec: ScenarioSpec,
+                 map_fn: Any = None, task_bytes: int | None = None) -> None:  # fmt: skip
+        self.layout, self.ctx, self.spec = layout, ctx.with_tables(None), spec
         self.map_fn, self.task_bytes = map_fn, task_bytes
         self._bits: dict[int, np.ndarray] = {}
-        self._tables: dict[date, Any] | None = None
+        self._tables: dict[date, DayTables] | None = None
         self._pending: Future[None] | None = None
+
+    @property
+    def tt(self) -> Timetable:
+        return self.ctx.tt
+
+    @property
+    def weather_by_day(self) -> Mapping[date, DayWeather]:
+        return self.ctx.weather_by_day
+
+    @property
+    def params(self) -> Parameters:
+        return self.ctx.params
+
+    @property
+    def model(self) -> EnergyModel:
+        return self.ctx.model
 
     def prefetch_tables(self, days: Iterable[date]) -> None:
         """Start :meth:`day_tables` of ``days`` in a background thread and return at once.
@@ -161,18 +188,16 @@ class OosScorer:
         return tuple(d for d in days if self._tables is None or d not in self._tables)
 
     def _compute_tables(self, todo: tuple[date, ...]) -> None:
-        from wrbus_opt.scenarios.trip_draws import spec_day_tables
-
         sub = dataclasses.replace(self.spec, days=todo)
-        made = spec_day_tables(sub, self.weather_by_day, self.params, self.model)
+        made = self.ctx.spec_tables(sub)
         self._tables = {**(self._tables or {}), **made}
 
     @property
-    def tables(self) -> dict[date, Any]:
+    def tables(self) -> dict[date, DayTables]:
         """Weather tables of every day's fresh realisations (computed once per day)."""
         return self.day_tables(self.spec.days)
 
-    def day_tables(self, days: Iterable[date]) -> dict[date, Any]:
+    def day_tables(self, days: Iterable[date]) -> dict[date, DayTables]:
         """Weather tables of ``days``' fresh realisations (computed once per day, on demand:
         each day's tables depend on that day alone)."""
         self._wait()
@@ -213,10 +238,8 @@ class OosScorer:
         todo = sorted({int(p) for p in todo} - set(self._bits))
         if not todo:
             return
-        tasks = scoring_tasks(
-            self.tt, self.weather_by_day, self.params, self.model, self.spec, self.layout,
-            todo, False, self._budget(), self.tables, keep_fuel=False,
-        )  # fmt: skip
+        tasks = scoring_tasks(self.ctx.with_tables(self.tables), self.spec, self.layout, todo,
+                              False, self._budget(), keep_fuel=False)  # fmt: skip
         scores = score_policies(tasks, self.map_fn)
         for p in todo:
             self._bits[p] = np.packbits(scores.fail[self.layout.policies[p]], axis=-1)
@@ -257,15 +280,13 @@ class OosScorer:
         for b, oi in enumerate(o):  # the option's charging on its own block's layovers
             own = trip_block == b
             charge[own] = lay.charge_kwh[lay.option_policy[oi]][lay.option_variant[oi], own]
-        return plan_failures(self.tt, self.weather_by_day, self.params, self.model, spec,
-                             lay.heater[o], lay.buffer[o], charge, self.map_fn,
-                             self._budget(), self.day_tables(days))  # fmt: skip
+        return plan_failures(self.ctx.with_tables(self.day_tables(days)), spec, lay.heater[o],
+                             lay.buffer[o], charge, self.map_fn, self._budget())  # fmt: skip
 
 
 def plan_failures(
-    tt: Any, weather_by_day: dict[date, Any], params: Any, model: Any, spec: Any,
-    heater: np.ndarray, buffer: np.ndarray, charge_kwh: np.ndarray, map_fn: Any = None,
-    task_bytes: int | None = None, tables: dict[date, Any] | None = None,
+    ctx: EnergyContext, spec: ScenarioSpec, heater: np.ndarray, buffer: np.ndarray,
+    charge_kwh: np.ndarray, map_fn: Any = None, task_bytes: int | None = None,
 ) -> np.ndarray:  # fmt: skip
     """``(B, S)`` kernel failures of one per-block plan on ``spec``'s trip-level scenarios.
 
@@ -273,14 +294,14 @@ def plan_failures(
     charger energy per layover ``charge_kwh`` ``(K,)`` [kWh], in streamed
     :class:`~wrbus_opt.optimise.scoring.ScoringTask` s: the same tasks the out-of-sample
     check runs, so ``wrbus simulate --replay-oos`` reproduces a plan's
-    ``out_of_sample_failure`` bit for bit.
+    ``out_of_sample_failure`` bit for bit. ``ctx.tables``: those of ``spec``'s realisations
+    (made here when None).
     """
     from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES, chunk_tasks, score_policies
 
     policy = (tuple(bool(h) for h in heater), tuple(float(u) for u in buffer))
     tasks = chunk_tasks(
-        tt, weather_by_day, params, model, spec, [policy],
-        [np.asarray(charge_kwh, dtype=np.float64)[None, :]], False,
-        SCORING_TASK_BYTES if task_bytes is None else int(task_bytes), tables, keep_fuel=False,
+        ctx, spec, [policy], [np.asarray(charge_kwh, dtype=np.float64)[None, :]], False,
+        SCORING_TASK_BYTES if task_bytes is None else int(task_bytes), keep_fuel=False,
     )  # fmt: skip
     return score_policies(tasks, map_fn).fail[policy][0]

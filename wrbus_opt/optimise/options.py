@@ -14,9 +14,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from datetime import date
 from itertools import combinations
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +27,7 @@ from wrbus_opt.optimise.scoring import (
     SCORING_TASK_BYTES,
     MapFn,
     PolicyScores,
+    ScoringTask,
     as_trip_draws,
     chunk_tasks,
     score_policies,
@@ -35,6 +35,12 @@ from wrbus_opt.optimise.scoring import (
 )
 from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.kernel import charge_plan, masked_plan
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.context import EnergyContext
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.parameters import Parameters
+    from wrbus_opt.scenarios.spec import ScenarioSpec
 
 EXTENSIVE_MAX_BYTES = 4 << 30
 """Largest per-option trip-energy store the extensive formulation may ask for [bytes]."""
@@ -90,7 +96,7 @@ def terminal_subsets(terminals: tuple[int, ...], cap: int) -> list[tuple[int, ..
 
 
 def option_intervals(
-    tt: Any, b: int, buffer: float, charge_kwh: np.ndarray, terminals: tuple[int, ...]
+    tt: Timetable, b: int, buffer: float, charge_kwh: np.ndarray, terminals: tuple[int, ...]
 ) -> list[tuple[int, float, float]]:
     """Charger-occupancy intervals ``(terminal, start_s, end_s)`` of block ``b``'s charging
     layovers under a buffer level (chargers.md).
@@ -153,7 +159,9 @@ class MenuLayout:
         return len(self.option_block)
 
 
-def menu_layout(tt: Any, params: Any, space: OptionSpace = OptionSpace()) -> MenuLayout:
+def menu_layout(
+    tt: Timetable, params: Parameters, space: OptionSpace = OptionSpace()
+) -> MenuLayout:
     """Enumerate every block's options (menu.md, "Options") and their scoring runs."""
     n_b = len(tt.block_ids)
     first_trip = np.asarray(tt.block_first_trip)
@@ -209,7 +217,11 @@ def menu_layout(tt: Any, params: Any, space: OptionSpace = OptionSpace()) -> Men
 
 
 def score_draw_fn(
-    tt: Any, draw_fn: DrawFn, params: Any, layout: MenuLayout, keep_energies: bool = True
+    tt: Timetable,
+    draw_fn: DrawFn,
+    params: Parameters,
+    layout: MenuLayout,
+    keep_energies: bool = True,
 ) -> PolicyScores:
     """Scores from a ``draw_fn`` on fixed scenarios (in process; synthetic cases, tests)."""
     n_b = len(tt.block_ids)
@@ -236,9 +248,9 @@ def option_fail(layout: MenuLayout, scores: PolicyScores) -> np.ndarray:
 
 
 def build_menu(
-    tt: Any,
+    tt: Timetable,
     draw_fn: DrawFn,
-    params: Any,
+    params: Parameters,
     buffer_base_h: np.ndarray,
     space: OptionSpace = OptionSpace(),
     weights: np.ndarray | None = None,
@@ -269,33 +281,26 @@ def build_menu(
 
 
 def scoring_tasks(
-    tt: Any,
-    weather_by_day: dict[date, Any],
-    params: Any,
-    model: Any,
-    spec: Any,
+    ctx: EnergyContext,
+    spec: ScenarioSpec,
     layout: MenuLayout,
     policies: list[int] | None = None,
     keep_energies: bool = False,
     task_bytes: int = SCORING_TASK_BYTES,
-    tables: dict[date, Any] | None = None,
     keep_fuel: bool = True,
-) -> list:
+) -> list[ScoringTask]:
     """:func:`~wrbus_opt.optimise.scoring.chunk_tasks` of the ``policies`` of ``layout``
     (indices into ``layout.policies``; default all) and their charging variants."""
     pol = range(len(layout.policies)) if policies is None else list(policies)
     return chunk_tasks(
-        tt, weather_by_day, params, model, spec, [layout.policies[p] for p in pol],
-        [layout.charge_kwh[p] for p in pol], keep_energies, task_bytes, tables, keep_fuel,
+        ctx, spec, [layout.policies[p] for p in pol], [layout.charge_kwh[p] for p in pol],
+        keep_energies, task_bytes, keep_fuel,
     )  # fmt: skip
 
 
 def build_menu_streamed(
-    tt: Any,
-    weather_by_day: dict[date, Any],
-    params: Any,
-    model: Any,
-    spec: Any,
+    ctx: EnergyContext,
+    spec: ScenarioSpec,
     buffer_base_h: np.ndarray,
     space: OptionSpace = OptionSpace(),
     map_fn: MapFn | None = None,
@@ -308,18 +313,18 @@ def build_menu_streamed(
     ``keep_energies=False`` drops the trip and layover energies (``(options, trips, S)``:
     needed by the extensive formulation only); the energies returned are then empty.
     """
+    tt, params = ctx.tt, ctx.params
     layout = menu_layout(tt, params, space)
     if keep_energies:
         check_extensive_size(layout, tt, spec.n_scenarios)
-    tasks = scoring_tasks(tt, weather_by_day, params, model, spec, layout, None, keep_energies,
-                          task_bytes)  # fmt: skip
+    tasks = scoring_tasks(ctx, spec, layout, None, keep_energies, task_bytes)
     scores = score_policies(tasks, map_fn)
     day_index = np.repeat(np.arange(len(spec.days)), spec.draws_per_day)
     menu, energies = assemble_menu(tt, params, layout, scores, buffer_base_h, None, day_index)
     return menu, energies, layout
 
 
-def check_extensive_size(layout: MenuLayout, tt: Any, n_scenarios: int) -> None:
+def check_extensive_size(layout: MenuLayout, tt: Timetable, n_scenarios: int) -> None:
     """Refuse per-option trip energies above :data:`EXTENSIVE_MAX_BYTES` (one line)."""
     need = 16 * layout.n_options * int(np.max(tt.block_n_trips)) * int(n_scenarios)
     if need > EXTENSIVE_MAX_BYTES:
@@ -336,7 +341,7 @@ def _weights(weights: np.ndarray | None, n_s: int) -> np.ndarray:
 
 
 def assemble_menu(
-    tt: Any, params: Any, layout: MenuLayout, scores: PolicyScores, buffer_base_h: np.ndarray,
+    tt: Timetable, params: Parameters, layout: MenuLayout, scores: PolicyScores, buffer_base_h: np.ndarray,
     weights: np.ndarray | None = None, day_index: np.ndarray | None = None,
 ) -> tuple[Menu, OptionEnergies]:  # fmt: skip
     """The :class:`Menu` and :class:`OptionEnergies` of ``layout`` from its scores."""

@@ -37,6 +37,7 @@ from wrbus_opt.optimise.scoring import MapFn
 from wrbus_opt.plan_schema import ScenarioRecord, scenario_record
 
 if TYPE_CHECKING:
+    from wrbus_opt.energy.context import EnergyContext
     from wrbus_opt.energy.legs import DayWeather
     from wrbus_opt.energy.model import EnergyModel
     from wrbus_opt.energy.timetable import Timetable
@@ -170,19 +171,15 @@ def scenario_spec(params: Parameters, days: Sequence[date], draws: int, seed: in
 class PolicyDraws:
     """Trip-level draws of a per-block ``(heater, buffer)`` policy on one scenario spec: the
     optimiser's generator (:func:`~wrbus_opt.scenarios.trip_draws.draw_trip_scenarios`) bound
-    to a timetable, the days' weather, the parameters and the energy model."""
+    to an energy context (timetable, the days' weather, parameters, energy model)."""
 
-    tt: Timetable
-    weather: dict[date, DayWeather]
-    params: Parameters
-    model: EnergyModel
+    ctx: EnergyContext
     spec: ScenarioSpec
 
     def __call__(self, heater: np.ndarray, buffer: np.ndarray) -> TripScenarioDraws:
         from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 
-        return draw_trip_scenarios(self.tt, self.weather, self.params, self.model, self.spec,
-                                   heater, buffer)  # fmt: skip
+        return draw_trip_scenarios(self.ctx, self.spec, heater, buffer)
 
 
 def _design(inst: Any, days: tuple[date, ...], return_years: float) -> tuple[Any, dict]:
@@ -199,11 +196,14 @@ def _design(inst: Any, days: tuple[date, ...], return_years: float) -> tuple[Any
     return rl, design_shifts(days, {d: float(dm[d]) for d in days}, rl.return_level_c)
 
 
-def _observed_check(inst: Any, tt: Any, layout: Any, params: Any, model: Any, selection: Any,
+def _observed_check(inst: Instance, ctx: EnergyContext, layout: MenuLayout, selection: Any,
                     oos_draws: int, map_fn: Any) -> tuple[tuple[WinterFold, ...], OosScorer]:  # fmt: skip
     """Design plans: each winter's observed days (the selection's, per winter) and a scorer of
-    fresh draws on their observed weather (seed + 1)."""
+    fresh draws on their observed weather (seed + 1); ``ctx``: the timetable, parameters and
+    energy model (its weather, the design days', is not read)."""
     from wrbus_opt.energy.legs import day_weather
+
+    params = ctx.params
 
     s = selection if isinstance(selection, DaySelection) else DaySelection.parse(
         selection or "coldest")  # fmt: skip
@@ -211,7 +211,7 @@ def _observed_check(inst: Any, tt: Any, layout: Any, params: Any, model: Any, se
     folds = winter_folds(wd, s, int(params.n_cold_days))
     days = tuple(d for f in folds for d in f.test_days)
     weather = {d: day_weather(inst.model_weather, d) for d in days}
-    return folds, OosScorer(layout, tt, weather, params, model,
+    return folds, OosScorer(layout, ctx.with_weather(weather),
                             scenario_spec(params, days, oos_draws, int(params.seed) + 1), map_fn)  # fmt: skip
 
 
@@ -284,6 +284,7 @@ def prepare(
     one type for the whole fleet (implies every type when ``bus_types`` is None).
     """
     from wrbus_opt.bus_types import select_bus_types
+    from wrbus_opt.energy.context import EnergyContext
     from wrbus_opt.energy.ensure import energy_provenance, ensure_model
     from wrbus_opt.energy.legs import day_weather
     from wrbus_opt.energy.registry import DEFAULT_MODEL
@@ -320,6 +321,7 @@ def prepare(
     oos_draws = int(params.oos_draws_per_day if oos_draws_per_day is None else oos_draws_per_day)
     seed = int(params.seed)
     tt = timetable_from_instance(inst)
+    ctx = EnergyContext(tt, weather, params, model)
     spec_all = scenario_spec(params, scored_days, draws, seed)
     spec_in, spec_oos = scenario_spec(params, days, draws, seed), scenario_spec(params, days, oos_draws, seed + 1)
     space = OptionSpace(buffer_levels=buffer_levels, site_chargers=site_chargers)
@@ -332,16 +334,16 @@ def prepare(
                          "--one-bus-type; drop one of them")  # fmt: skip
     typed = None
     if catalogue is not None:  # no per-option energies: the extensive formulation refuses
-        typed = score_bus_types(tt, weather, params, model, spec_all, space, catalogue, map_fn)
+        typed = score_bus_types(ctx, spec_all, space, catalogue, map_fn)
         layout, scores = typed.layouts[0], typed.scores[0]
     else:
-        tasks = scoring_tasks(tt, weather, params, model, spec_all, layout, None, keep_energies)
+        tasks = scoring_tasks(ctx, spec_all, layout, None, keep_energies)
         scores = score_policies(tasks, map_fn)
-    oos: PlanScorer = OosScorer(layout, tt, weather, params, model,
-                    scenario_spec(params, scored_days, oos_draws, seed + 1), map_fn)  # fmt: skip
+    oos: PlanScorer = OosScorer(layout, ctx, scenario_spec(params, scored_days, oos_draws,
+                                                           seed + 1), map_fn)  # fmt: skip
     if design is not None and typed is None:
-        observed_folds, observed_oos = _observed_check(inst, tt, layout, params, model,
-                                                       selection, oos_draws, map_fn)  # fmt: skip
+        observed_folds, observed_oos = _observed_check(inst, ctx, layout, selection, oos_draws,
+                                                       map_fn)  # fmt: skip
     import pyomo
 
     prov = {
@@ -368,10 +370,10 @@ def prepare(
         menu, typ, local = typed_menu(typed, lambda p, lay, sc: assemble_days(
             tt, p, lay, sc, scored_days, draws, base_h, winter_of, tuple(days))[0])  # fmt: skip
         menu, energies = dataclasses.replace(menu, one_bus_type=bool(one_bus_type)), None
-        oos = BusTypeOos([OosScorer(lay, tt, weather, p, model, oos.spec, map_fn)
+        oos = BusTypeOos([OosScorer(lay, ctx.with_params(p), oos.spec, map_fn)
                           for p, lay in zip(typed.params, typed.layouts, strict=True)], typ, local)  # fmt: skip
         if design is not None:
-            checks = [_observed_check(inst, tt, lay, p, model, selection, oos_draws, map_fn)
+            checks = [_observed_check(inst, ctx.with_params(p), lay, selection, oos_draws, map_fn)
                       for p, lay in zip(typed.params, typed.layouts, strict=True)]  # fmt: skip
             observed_folds = checks[0][0]
             observed_oos = BusTypeOos([c[1] for c in checks], typ, local)
@@ -389,7 +391,7 @@ def prepare(
         prov["spare_buses"] = True
     return Prepared(
         folder=folder, inst=inst, tt=tt, model=model, days=tuple(days),
-        menu=menu, energies=energies, draw_oos=PolicyDraws(tt, weather, params, model, spec_oos),
+        menu=menu, energies=energies, draw_oos=PolicyDraws(ctx, spec_oos),
         seed=seed, oos_seed=seed + 1, provenance=prov, oos=oos, spec_in=spec_in,
         spec_oos=spec_oos, weather=weather, folds=folds, winter_of=winter_of,
         scored_days=scored_days, layout=layout, scores=scores,

@@ -21,7 +21,7 @@ legs x scenarios exists anywhere.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from datetime import date
 from typing import TYPE_CHECKING, Any
@@ -31,8 +31,11 @@ import numpy as np
 from wrbus_opt.simulate.kernel import contiguous_chunks, failures, fuel_by_block
 
 if TYPE_CHECKING:
+    from wrbus_opt.energy.context import EnergyContext
     from wrbus_opt.energy.legs import DayWeather
     from wrbus_opt.energy.tables import DayTables
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec
 
 MapFn = Callable[[Callable[[Any], Any], Iterable[Any]], Iterable[Any]]
@@ -61,7 +64,7 @@ class TripDraws:
     lay_fuel_l: np.ndarray
 
 
-def kernel_trip_kwh(tt: Any, leg_kwh: np.ndarray) -> np.ndarray:
+def kernel_trip_kwh(tt: Timetable, leg_kwh: np.ndarray) -> np.ndarray:
     """``(K, S)`` float64 trip energies of leg-level draws exactly as the kernel sums them."""
     from wrbus_opt.simulate.kernel import trip_sums
 
@@ -69,7 +72,7 @@ def kernel_trip_kwh(tt: Any, leg_kwh: np.ndarray) -> np.ndarray:
     return trip_sums(leg_kwh, first, last, 0, len(first))
 
 
-def as_trip_draws(tt: Any, draws: Any) -> TripDraws:
+def as_trip_draws(tt: Timetable, draws: Any) -> TripDraws:
     """:class:`TripDraws` of trip-level draws (``trip_kwh``) or of leg-level ones
     (``leg_kwh`` ``(L, S)``, summed as the kernel sums them)."""
     trip = getattr(draws, "trip_kwh", None)
@@ -80,7 +83,7 @@ def as_trip_draws(tt: Any, draws: Any) -> TripDraws:
 
 
 def score_trip_draws(
-    tt: Any, draws: TripDraws, charge_kwh: np.ndarray, params: Any
+    tt: Timetable, draws: TripDraws, charge_kwh: np.ndarray, params: Parameters
 ) -> tuple[np.ndarray, np.ndarray]:
     """Kernel failure flags ``(V, B, S)`` bool under each charging variant (rows of
     ``charge_kwh``, ``(V, K)``; :func:`~wrbus_opt.simulate.kernel.failures`, the flags of
@@ -103,13 +106,11 @@ class ScoringTask:
 
     Attributes
     ----------
-    tt : Timetable
-        The whole timetable (the task slices its blocks).
-    weather_by_day : dict of date to DayWeather
-        At least the task's day.
-    params : Parameters
-    model : EnergyModel
-        Only used when ``tables`` is None.
+    ctx : EnergyContext or None
+        The whole timetable (the task slices its blocks), the weather of at least the task's
+        day, the parameters, the energy model (only used when the context has no tables) and
+        the day tables of the task's realisations (made here when None). None only in a light
+        task (:func:`engine_map_fn`), whose worker puts the shared context back.
     spec : ScenarioSpec
         The task's day (a one-day restriction of the full spec: same seed, draws and noise).
     column0 : int
@@ -127,22 +128,23 @@ class ScoringTask:
     keep_fuel : bool
         Return per-block fuel (the in-sample menu's fuel cost; the out-of-sample check needs
         failures only: ``(B, S)`` float64 per policy is 1.7 GB at 6,600 blocks x 4,000).
-    tables : dict of date to DayTables or None
-        Precomputed weather tables of the day's realisations (computed here if None).
     """
 
-    tt: Any
-    weather_by_day: dict[date, DayWeather]
-    params: Any
-    model: Any
+    ctx: EnergyContext | None
     spec: ScenarioSpec
     column0: int
     blocks: tuple[int, int]
     policies: tuple[tuple[Any, Any], ...]
     charge_kwh: tuple[np.ndarray, ...]
     keep_energies: bool = False
-    tables: dict[date, DayTables] | None = None
     keep_fuel: bool = True
+
+    @property
+    def energy(self) -> EnergyContext:
+        """The task's context (an error on a light task without it)."""
+        if self.ctx is None:
+            raise ValueError("a light scoring task has no context (see score_light_task)")
+        return self.ctx
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,14 +182,16 @@ class ScoringPart:
 class TaskBlocks:
     """What a task's runs read of its block range ``blocks = (b0, b1)``: the sub-timetable
     ``tt``, its trips ``k0:k1`` of the whole timetable, the day tables, each policy's
-    ``(heater, buffer)`` vectors and each policy's charge plans on those blocks and trips."""
+    ``(heater, buffer)`` vectors and each policy's charge plans on those blocks and trips
+    (``ctx``: the task's context, whole timetable)."""
 
-    tt: Any
+    ctx: EnergyContext
+    tt: Timetable
     b0: int
     b1: int
     k0: int
     k1: int
-    tables: dict[date, DayTables]
+    tables: Mapping[date, DayTables]
     vecs: list[tuple[np.ndarray, np.ndarray]]
     charges: list[np.ndarray]
 
@@ -195,27 +199,25 @@ class TaskBlocks:
 def task_blocks(task: ScoringTask) -> TaskBlocks:
     """The :class:`TaskBlocks` of ``task`` (the day tables made when the task carries none)."""
     from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
-    from wrbus_opt.scenarios.trip_draws import spec_day_tables
 
-    n_b_all = len(task.tt.block_ids)
+    ctx = task.energy
+    n_b_all = len(ctx.tt.block_ids)
     b0, b1 = task.blocks
-    k0, k1 = block_trip_range(task.tt, b0, b1)
-    tt = task.tt if (b0, b1) == (0, n_b_all) else timetable_blocks(task.tt, b0, b1)
-    tables = task.tables
-    if tables is None:
-        tables = spec_day_tables(task.spec, task.weather_by_day, task.params, task.model)
+    k0, k1 = block_trip_range(ctx.tt, b0, b1)
+    tt = ctx.tt if (b0, b1) == (0, n_b_all) else timetable_blocks(ctx.tt, b0, b1)
+    tables = ctx.spec_tables(task.spec)
     vecs = [(h[b0:b1], b[b0:b1])
             for h, b in (policy_vectors(pol, n_b_all) for pol in task.policies)]  # fmt: skip
     charges = [np.ascontiguousarray(np.atleast_2d(c)[:, k0:k1]) for c in task.charge_kwh]
-    return TaskBlocks(tt, b0, b1, k0, k1, tables, vecs, charges)
+    return TaskBlocks(ctx, tt, b0, b1, k0, k1, tables, vecs, charges)
 
 
 def score_task(task: ScoringTask) -> ScoringPart:
     """Run one :class:`ScoringTask` (pure; importable for remote executors)."""
     from wrbus_opt.scenarios.trip_draws import day_trip_draws
 
-    spec, params = task.spec, task.params
     tb = task_blocks(task)
+    spec, params, weather = task.spec, tb.ctx.params, tb.ctx.weather_by_day
     tt, b0, b1, k0, k1 = tb.tt, tb.b0, tb.b1, tb.k0, tb.k1
     tables, vecs, charges = tb.tables, tb.vecs, tb.charges
     n_p, n_s, n_r = len(vecs), spec.n_scenarios, spec.draws_per_day
@@ -227,8 +229,8 @@ def score_task(task: ScoringTask) -> ScoringPart:
     lays = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else []
     for d, day in enumerate(spec.days):
         cols = slice(d * n_r, (d + 1) * n_r)
-        for i, dd in day_trip_draws(tt, task.weather_by_day[day], params, spec, day,
-                                    tables[day], vecs, trip0=k0):  # fmt: skip
+        for i, dd in day_trip_draws(tt, weather[day], params, spec, day, tables[day], vecs,
+                                    trip0=k0):  # fmt: skip
             f, fu = score_trip_draws(tt, TripDraws(dd.trip_kwh, dd.lay_kwh, dd.leg_fuel_l,
                                                    dd.lay_fuel_l), charges[i], params)  # fmt: skip
             fail[i][:, :, cols] = f
@@ -244,7 +246,7 @@ def score_task(task: ScoringTask) -> ScoringPart:
     )  # fmt: skip
 
 
-def block_chunks(tt: Any, draws_per_day: int, task_bytes: int) -> list[tuple[int, int]]:
+def block_chunks(tt: Timetable, draws_per_day: int, task_bytes: int) -> list[tuple[int, int]]:
     """Contiguous block ranges whose trips x draws fit ``task_bytes`` (at least one block).
 
     Depends only on the timetable, the draws per day and the budget (not on the workers).
@@ -254,39 +256,32 @@ def block_chunks(tt: Any, draws_per_day: int, task_bytes: int) -> list[tuple[int
 
 
 def chunk_tasks(
-    tt: Any,
-    weather_by_day: dict[date, DayWeather],
-    params: Any,
-    model: Any,
+    ctx: EnergyContext,
     spec: ScenarioSpec,
     policies: Sequence[tuple[Any, Any]],
     charge_kwh: Sequence[np.ndarray],
     keep_energies: bool = False,
     task_bytes: int = SCORING_TASK_BYTES,
-    tables: dict[date, DayTables] | None = None,
     keep_fuel: bool = True,
 ) -> list[ScoringTask]:
     """:class:`ScoringTask` s of explicit policies (see :attr:`ScoringTask.policies`) and their
     ``(V, K)`` charging variants: one per (day, block chunk of :func:`block_chunks`).
 
-    ``tables``: the spec's :func:`~wrbus_opt.scenarios.trip_draws.spec_day_tables` (computed here
-    once, in the caller's process, and shared by the tasks of each day).
+    The day tables of ``spec``'s realisations are ``ctx.tables`` or, when the context has
+    none, made here once (in the caller's process) and shared by the tasks of each day.
     """
-    from wrbus_opt.scenarios.trip_draws import spec_day_tables
-
-    if tables is None:
-        tables = spec_day_tables(spec, weather_by_day, params, model)
-    chunks = block_chunks(tt, spec.draws_per_day, task_bytes)
+    ctx = ctx.with_tables(ctx.spec_tables(spec))
+    chunks = block_chunks(ctx.tt, spec.draws_per_day, task_bytes)
     charges = tuple(np.atleast_2d(np.asarray(c, dtype=np.float64)) for c in charge_kwh)
     tasks = []
     for d, day in enumerate(spec.days):
         one_day = dataclasses.replace(spec, days=(day,))
+        day_ctx = ctx.for_days((day,))
         for blocks in chunks:
             tasks.append(ScoringTask(
-                tt=tt, weather_by_day={day: weather_by_day[day]}, params=params, model=model,
-                spec=one_day, column0=d * spec.draws_per_day, blocks=blocks,
+                ctx=day_ctx, spec=one_day, column0=d * spec.draws_per_day, blocks=blocks,
                 policies=tuple(policies), charge_kwh=charges, keep_energies=keep_energies,
-                tables={day: tables[day]}, keep_fuel=keep_fuel,
+                keep_fuel=keep_fuel,
             ))  # fmt: skip
     return tasks
 
@@ -389,39 +384,34 @@ def score_policies(tasks: Sequence[ScoringTask], map_fn: MapFn | None = None) ->
 
 @dataclass(frozen=True, eq=False)
 class ScoringContext:
-    """The read-only inputs every :class:`ScoringTask` of one call shares (uploaded once)."""
+    """The read-only inputs every :class:`ScoringTask` of one call shares (uploaded once):
+    the energy context of all the tasks' days (with their tables) and the charging variants."""
 
-    tt: Any
-    weather_by_day: dict[date, DayWeather]
-    params: Any
-    model: Any
-    tables: dict[date, DayTables]
+    energy: EnergyContext
     charge_kwh: tuple[np.ndarray, ...]
 
 
 def _light(task: ScoringTask) -> ScoringTask:
     """``task`` without its shared inputs (what travels per task to a worker: its day, block
     chunk, policies and flags)."""
-    return replace(task, tt=None, weather_by_day={}, params=None, model=None, tables=None,
-                   charge_kwh=())  # fmt: skip
+    return replace(task, ctx=None, charge_kwh=())
 
 
 def score_light_task(task: ScoringTask, ctx: ScoringContext) -> ScoringPart:
     """:func:`score_task` of a light task with the shared context put back (worker side)."""
-    days = task.spec.days
-    return score_task(replace(
-        task, tt=ctx.tt, weather_by_day={d: ctx.weather_by_day[d] for d in days},
-        params=ctx.params, model=ctx.model, tables={d: ctx.tables[d] for d in days},
-        charge_kwh=ctx.charge_kwh,
-    ))  # fmt: skip
+    return score_task(replace(task, ctx=ctx.energy.for_days(task.spec.days),
+                              charge_kwh=ctx.charge_kwh))  # fmt: skip
 
 
 def _shared_context(tasks: list[ScoringTask]) -> ScoringContext | None:
     """The context of ``tasks`` when they share it (same objects), else None."""
-    first = tasks[0]
+    first = tasks[0].ctx
+    if first is None:
+        return None
     same = all(
-        t.tt is first.tt and t.params is first.params and t.model is first.model
-        and t.charge_kwh is first.charge_kwh and t.tables is not None
+        t.ctx is not None and t.ctx.tt is first.tt and t.ctx.params is first.params
+        and t.ctx.model is first.model and t.charge_kwh is tasks[0].charge_kwh
+        and t.ctx.tables is not None
         for t in tasks
     )  # fmt: skip
     if not same:
@@ -429,10 +419,10 @@ def _shared_context(tasks: list[ScoringTask]) -> ScoringContext | None:
     weather: dict[date, DayWeather] = {}
     tables: dict[date, DayTables] = {}
     for t in tasks:
-        weather.update(t.weather_by_day)
-        tables.update(t.tables or {})
-    return ScoringContext(first.tt, weather, first.params, first.model, tables,
-                          first.charge_kwh)  # fmt: skip
+        weather.update(t.energy.weather_by_day)
+        tables.update(t.energy.tables or {})
+    energy = replace(first, weather_by_day=weather, tables=tables)
+    return ScoringContext(energy, tasks[0].charge_kwh)
 
 
 def engine_map_fn(engine: Any) -> MapFn:

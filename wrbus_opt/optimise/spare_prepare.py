@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from datetime import date
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,9 @@ from wrbus_opt.simulate.spare_dispatch import (
     option_rescue_table,
     plan_rescue_table,
 )
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.context import EnergyContext
 
 
 def in_sample_spares(tt: Any, params: Any, layout: Any, tasks: Sequence[Any], map_fn: Any,
@@ -66,30 +69,26 @@ def plan_charge_kwh(tt: Any, layout: Any, choice: np.ndarray) -> np.ndarray:
     return charge
 
 
-def plan_rescues(tt: Any, weather_by_day: dict[date, Any], params: Any, model: Any, spec: Any,
-                 heater: np.ndarray, buffer: np.ndarray, charge_kwh: np.ndarray,
-                 map_fn: Any = None, tables: dict[date, Any] | None = None) -> RescueTable:  # fmt: skip
+def plan_rescues(ctx: EnergyContext, spec: Any, heater: np.ndarray, buffer: np.ndarray,
+                 charge_kwh: np.ndarray, map_fn: Any = None) -> RescueTable:  # fmt: skip
     """Block-keyed rescue candidates of one per-block plan on ``spec``'s trip-level scenarios
     (the tasks of :func:`~wrbus_opt.optimise.oos.plan_failures`)."""
     from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES, chunk_tasks
 
     policy = (tuple(bool(h) for h in heater), tuple(float(u) for u in buffer))
-    tasks = chunk_tasks(tt, weather_by_day, params, model, spec, [policy],
-                        [np.asarray(charge_kwh, dtype=np.float64)[None, :]], False,
-                        SCORING_TASK_BYTES, tables, keep_fuel=False)  # fmt: skip
+    tasks = chunk_tasks(ctx, spec, [policy], [np.asarray(charge_kwh, dtype=np.float64)[None, :]],
+                        False, SCORING_TASK_BYTES, keep_fuel=False)  # fmt: skip
     rows = run_rescue_tasks(tasks, map_fn)[policy]
-    return plan_rescue_table(tt, rows, np.asarray(buffer, dtype=float))
+    return plan_rescue_table(ctx.tt, rows, np.asarray(buffer, dtype=float))
 
 
-def plan_spare_failed(tt: Any, weather_by_day: dict[date, Any], params: Any, model: Any,
-                      spec: Any, heater: np.ndarray, buffer: np.ndarray, charge_kwh: np.ndarray,
-                      failed: np.ndarray, counts: dict[int, int], map_fn: Any = None,
-                      tables: dict[date, Any] | None = None) -> np.ndarray:  # fmt: skip
+def plan_spare_failed(ctx: EnergyContext, spec: Any, heater: np.ndarray, buffer: np.ndarray,
+                      charge_kwh: np.ndarray, failed: np.ndarray, counts: dict[int, int],
+                      map_fn: Any = None) -> np.ndarray:  # fmt: skip
     """``failed`` ``(B, S)`` of a plan on ``spec`` after dispatching its ``counts`` spares."""
     if not counts:
         return np.asarray(failed, dtype=bool)
-    table = plan_rescues(tt, weather_by_day, params, model, spec, heater, buffer, charge_kwh,
-                         map_fn, tables)  # fmt: skip
+    table = plan_rescues(ctx, spec, heater, buffer, charge_kwh, map_fn)
     return apply_spares(failed, table, counts)
 
 
@@ -107,6 +106,6 @@ def oos_spare_failed(prep: Any, choice: Sequence[int], counts: dict[int, int],
     oos = prep.oos
     spec = dataclasses.replace(oos.spec, days=days)
     lay = oos.layout
-    return plan_spare_failed(oos.tt, oos.weather_by_day, oos.params, oos.model, spec,
-                             lay.heater[o], lay.buffer[o], plan_charge_kwh(oos.tt, lay, o),
-                             failed, counts, oos.map_fn, oos.day_tables(days))  # fmt: skip
+    return plan_spare_failed(oos.ctx.with_tables(oos.day_tables(days)), spec, lay.heater[o],
+                             lay.buffer[o], plan_charge_kwh(oos.tt, lay, o), failed, counts,
+                             oos.map_fn)  # fmt: skip

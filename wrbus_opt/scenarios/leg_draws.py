@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from wrbus_opt.energy.affine import AffineLegEnergy, leg_energy_affine
-from wrbus_opt.energy.legs import DayWeather, LegEnergy, leg_energy
+from wrbus_opt.energy.legs import LegEnergy, leg_energy
 from wrbus_opt.errors import InputError
 from wrbus_opt.scenarios.leg_noise import (
     ScenarioNoise,
@@ -62,9 +62,8 @@ from wrbus_opt.scenarios.leg_noise import (
 from wrbus_opt.scenarios.spec import ScenarioSpec, realisations, traction_cv
 
 if TYPE_CHECKING:
-    from wrbus_opt.energy.model import EnergyModel
+    from wrbus_opt.energy.context import EnergyContext
     from wrbus_opt.energy.timetable import Timetable
-    from wrbus_opt.parameters import Parameters
 
 COMPONENTS = ("traction", "regen", "aux", "cabin", "layover")
 """Energy components reported per block (means at the scenario's offset and member)."""
@@ -115,10 +114,7 @@ def _by_block(values: np.ndarray, index: np.ndarray, n_blocks: int) -> np.ndarra
 
 
 def draw_scenarios(
-    tt: Timetable,
-    weather_by_day: dict[date, DayWeather],
-    params: Parameters,
-    model: EnergyModel,
+    ctx: EnergyContext,
     spec: ScenarioSpec,
     heater: np.ndarray,
     buffer: np.ndarray,
@@ -130,11 +126,9 @@ def draw_scenarios(
 
     Parameters
     ----------
-    tt : Timetable
-    weather_by_day : dict of date to DayWeather
-        Must hold every day of ``spec.days``.
-    params : Parameters
-    model : EnergyModel
+    ctx : EnergyContext
+        Timetable, parameters, energy model and the weather of every day of ``spec.days``
+        (its tables are not read: the leg-level paths make their own).
     spec : ScenarioSpec
     heater : numpy.ndarray (B,) bool
     buffer : numpy.ndarray (B,) float >= 1
@@ -167,16 +161,15 @@ def draw_scenarios(
     layover draws are bit-identical, per-block leg fuel and components are float32 values
     summed in float64 (relative differences ~1e-7).
     """
-    missing = [d for d in spec.days if d not in weather_by_day]
+    missing = [d for d in spec.days if d not in ctx.weather_by_day]
     if missing:
         raise InputError("weather", f"day {missing[0].isoformat()}", "no weather for this day")
     if not batched:
-        return _draw_per_draw(tt, weather_by_day, params, model, spec, heater, buffer)
-    n_legs, n_trips = len(tt.leg_block), len(tt.trip_block)
+        return _draw_per_draw(ctx, spec, heater, buffer)
+    n_legs, n_trips = len(ctx.tt.leg_block), len(ctx.tt.trip_block)
     noise = spec_noise(spec, n_legs, n_trips, noise, workers)
     with _single_threaded_blas():  # tiny matrix products in threads: no BLAS thread pools
-        return _draw_batched(tt, weather_by_day, params, model, spec, heater, buffer, noise,
-                             workers)  # fmt: skip
+        return _draw_batched(ctx, spec, heater, buffer, noise, workers)
 
 
 def _single_threaded_blas() -> AbstractContextManager[object]:
@@ -224,16 +217,14 @@ TILE_LEGS = 2048
 
 
 def _draw_batched(
-    tt: Timetable,
-    weather_by_day: dict[date, DayWeather],
-    params: Parameters,
-    model: EnergyModel,
+    ctx: EnergyContext,
     spec: ScenarioSpec,
     heater: np.ndarray,
     buffer: np.ndarray,
     noise: ScenarioNoise | None,
     workers: int | None,
 ) -> ScenarioDraws:
+    tt, weather_by_day, params, model = ctx.tt, ctx.weather_by_day, ctx.params, ctx.model
     cv = traction_cv(params)
     k = float(spec.leg_noise_scale)
     n_legs, n_trips, n_blocks = len(tt.leg_block), len(tt.trip_block), len(tt.block_ids)
@@ -391,15 +382,10 @@ def _realised_chunk(
 
 
 def _draw_per_draw(
-    tt: Timetable,
-    weather_by_day: dict[date, DayWeather],
-    params: Parameters,
-    model: EnergyModel,
-    spec: ScenarioSpec,
-    heater: np.ndarray,
-    buffer: np.ndarray,
+    ctx: EnergyContext, spec: ScenarioSpec, heater: np.ndarray, buffer: np.ndarray
 ) -> ScenarioDraws:
     """Reference path: one :func:`leg_energy` per scenario (cached per member if realised)."""
+    tt, weather_by_day, params, model = ctx.tt, ctx.weather_by_day, ctx.params, ctx.model
     cv = traction_cv(params)
     n_legs, n_trips, n_blocks = len(tt.leg_block), len(tt.trip_block), len(tt.block_ids)
     n_members = int(model.n_members)

@@ -32,7 +32,7 @@ Random numbers (common random numbers, any subset reproducible):
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import date
 from typing import TYPE_CHECKING
@@ -54,6 +54,7 @@ from wrbus_opt.scenarios.spec import (
 )
 
 if TYPE_CHECKING:
+    from wrbus_opt.energy.context import EnergyContext
     from wrbus_opt.energy.legs import DayWeather
     from wrbus_opt.energy.model import EnergyModel
     from wrbus_opt.energy.timetable import Timetable
@@ -78,7 +79,7 @@ blocks are chunked (``tests/test_trip_draws.py``)."""
 
 def spec_day_tables(
     spec: ScenarioSpec,
-    weather_by_day: dict[date, DayWeather],
+    weather_by_day: Mapping[date, DayWeather],
     params: Parameters,
     model: EnergyModel,
 ) -> dict[date, DayTables]:
@@ -270,26 +271,22 @@ def day_trip_draws(
 
 
 def draw_trip_scenarios(
-    tt: Timetable,
-    weather_by_day: dict[date, DayWeather],
-    params: Parameters,
-    model: EnergyModel,
+    ctx: EnergyContext,
     spec: ScenarioSpec,
     heater: np.ndarray,
     buffer: np.ndarray,
-    tables: dict[date, DayTables] | None = None,
     trip0: int = 0,
 ) -> TripScenarioDraws:
     """Trip and layover draws of one per-block policy on every scenario of ``spec``.
 
-    The reference generator: :func:`day_trip_draws` on each day. ``tables``: precomputed
-    :func:`spec_day_tables` (default: computed here). ``trip0``: global index of ``tt``'s first
-    trip when ``tt`` is a block chunk of a larger timetable
+    The reference generator: :func:`day_trip_draws` on each day. ``ctx.tables``: precomputed
+    :func:`spec_day_tables` (None: computed here). ``trip0``: global index of ``ctx.tt``'s
+    first trip when it is a block chunk of a larger timetable
     (:func:`~wrbus_opt.energy.timetable.timetable_blocks`), so its random numbers are that
     timetable's.
     """
-    if tables is None:
-        tables = spec_day_tables(spec, weather_by_day, params, model)
+    tt, weather_by_day, params = ctx.tt, ctx.weather_by_day, ctx.params
+    tables = ctx.spec_tables(spec)
     n_k, n_b, n_r = len(tt.trip_block), len(tt.block_ids), spec.draws_per_day
     n_s = spec.n_scenarios
     out = {"trip": np.empty((n_k, n_s)), "lay": np.empty((n_k, n_s)),

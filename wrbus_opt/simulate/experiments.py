@@ -36,6 +36,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from wrbus_opt.data.coldwaves import coldest_cold_wave_days, daily_minima, detect_cold_waves
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import DayWeather, day_weather, timetable_from_instance
 from wrbus_opt.energy.model import PhysicsModel
 from wrbus_opt.errors import InputError
@@ -155,12 +156,13 @@ def run_benchmark(
     n_days = int(p.n_cold_days if n_days is None else n_days)
     tt = timetable_from_instance(inst)
     days, weather, dm = complete_cold_days(inst, n_days)
-    demand = heater_ranking_demand(tt, weather, p, model)
+    energy = EnergyContext(tt, weather, p, model)
+    demand = heater_ranking_demand(energy)
     spec = _spec(inst, days, draws, seed)
     bar = tqdm(total=len(SEED_POLICIES) + 8 + 1, file=sys.stderr, desc="benchmark")
     rows, results = [], {}
     for pol in SEED_POLICIES:
-        res = evaluate_plan(tt, weather, p, model, policy_arrays(pol, demand), spec)
+        res = evaluate_plan(energy, policy_arrays(pol, demand), spec)
         rows.append(_policy_row(pol, res))
         results[pol.name] = res
         bar.update()
@@ -171,8 +173,7 @@ def run_benchmark(
     abl_rows = []
     for ffh, buf, oc in itertools.product((0.0, 1.0), (1.0, 1.1), (False, True)):
         pol = Policy(f"ffh={ffh:g} buffer={buf:g} oc={oc}", ffh, buf, oc)
-        res = evaluate_plan(tt, {coldest: weather[coldest]}, p, model,
-                            policy_arrays(pol, demand), abl_spec)  # fmt: skip
+        res = evaluate_plan(energy.for_days((coldest,)), policy_arrays(pol, demand), abl_spec)
         f = res.fleet
         abl_rows.append({
             "day": coldest.isoformat(), "daily_min_c": float(dm[coldest]),
@@ -190,7 +191,8 @@ def run_benchmark(
     env_rows = []
     for ffh in (0.0, 1.0):
         pol = Policy("heater" if ffh else "no heater", ffh, 1.0, False)
-        res = evaluate_plan(tt, env_weather, p, model, policy_arrays(pol, demand), env_spec)
+        res = evaluate_plan(energy.with_weather(env_weather), policy_arrays(pol, demand),
+                            env_spec)  # fmt: skip
         for _, r in res.days.iterrows():
             env_rows.append({
                 "day": r["day"].isoformat(), "daily_min_c": float(dm[r["day"]]),
@@ -362,17 +364,17 @@ def run_simulate(
                  "bus_type_usd_per_day": plan_bus_type_usd_per_day(ctx.plan, ctx.inst, ids)}  # fmt: skip
         extra = {"mode": "realised-plant", "plan": str(ctx.plan.path),
                  "instance_hash": ctx.instance_hash}  # fmt: skip
-    else:
+    energy = EnergyContext(tt, weather, p, model)
+    if plan is None:
         pol = Policy("cli", float(ffh), float(buffer), bool(opportunity_charging))
-        bp = policy_arrays(pol, heater_ranking_demand(tt, weather, p, model))
-    res = evaluate_plan(tt, weather, p, model, bp, spec, **typed)
+        bp = policy_arrays(pol, heater_ranking_demand(energy))
+    res = evaluate_plan(energy, bp, spec, **typed)
     fleet = res.fleet
     if plan is not None and ctx.plan.spare_buses and res.failed is not None:  # spares.md
         from wrbus_opt.simulate.plan_check import plan_spare_counts, spare_records_of
         from wrbus_opt.simulate.spare_legs import fleet_with_spares, leg_level_spare_failed
 
-        rescued = leg_level_spare_failed(tt, weather, p, model, spec, bp, res.failed,
-                                         plan_spare_counts(ctx))  # fmt: skip
+        rescued = leg_level_spare_failed(energy, spec, bp, res.failed, plan_spare_counts(ctx))
         fleet = fleet_with_spares(fleet, res.failed, rescued, spare_records_of(ctx))
     res = dataclasses.replace(res, fleet={**fleet, **extra})
     out = Path(out)

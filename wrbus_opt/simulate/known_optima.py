@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.simulate.oracle import DEFAULT_GRID, BruteTable, LeverGrid, brute_force_levers
 
 CSV_NAME = "known_optima.csv"
@@ -84,7 +85,7 @@ def run_oracle(folder: str | Path, model: str | None = None,
         raise InputError(folder, "blocks", f"{len(tt.block_ids)} blocks give {n} lever "
                          f"combinations; the oracle enumerates at most {MAX_COMBINATIONS} "
                          "(slice 3-4 blocks)")  # fmt: skip
-    table = brute_force_levers(tt, weather, inst.params, energy, spec, grid)
+    table = brute_force_levers(EnergyContext(tt, weather, inst.params, energy), spec, grid)
     prov = {
         "instance": str(folder), "instance_hash": instance_hash(folder),
         "energy_model": str(getattr(energy, "name", model or DEFAULT_MODEL)),

@@ -22,8 +22,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from datetime import date
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,6 +30,10 @@ from wrbus_opt.simulate.kernel import simulate
 from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge
 from wrbus_opt.simulate.results import daily_cost_usd
 from wrbus_opt.simulate.trip_view import TripTimetable, trip_timetable
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.context import EnergyContext
+    from wrbus_opt.scenarios.spec import ScenarioSpec
 
 RISK_TOL = 1e-9
 """A combination meets ``alpha`` when its measure is ``<= alpha + RISK_TOL`` [1] (the MILP's
@@ -121,15 +124,18 @@ class BruteTable:
         )
 
 
-def policy_draws(tt: Any, weather_by_day: dict[date, Any], params: Any, spec: Any,
-                 tables: dict[date, Any], heater: np.ndarray,
+def policy_draws(ctx: EnergyContext, spec: ScenarioSpec, heater: np.ndarray,
                  buffers: list[np.ndarray]) -> list[TripDrawArrays]:  # fmt: skip
     """The in-sample draws of the mixed policies ``(heater, buffers[i])``: the generator's own
     per-day step (:func:`~wrbus_opt.scenarios.trip_draws.day_trip_draws`, the one step of
     ``draw_trip_scenarios`` and of the optimiser's scoring) on every day, the trip energies
     computed once for the shared heater vector; ``tests/test_validation_instances.py`` checks
-    the equality with ``draw_trip_scenarios`` of each policy alone, bit for bit."""
+    the equality with ``draw_trip_scenarios`` of each policy alone, bit for bit.
+    ``ctx.tables``: those of ``spec``'s realisations (made here when None)."""
     from wrbus_opt.scenarios.trip_draws import day_trip_draws
+
+    tt, weather_by_day, params = ctx.tt, ctx.weather_by_day, ctx.params
+    tables = ctx.spec_tables(spec)
 
     n_k, n_b, n_r, n_s = len(tt.trip_block), len(tt.block_ids), spec.draws_per_day, spec.n_scenarios
     trip, leg_fuel = np.empty((n_k, n_s)), np.empty((n_b, n_s))
@@ -161,9 +167,9 @@ def replicate_view(view: TripTimetable, n_copies: int) -> TripTimetable:
     )  # fmt: skip
 
 
-def brute_force_levers(tt: Any, weather_by_day: dict[date, Any], params: Any, model: Any,
-                       spec: Any, grid: LeverGrid = DEFAULT_GRID) -> BruteTable:  # fmt: skip
-    """Score and price every combination of ``grid``'s levers over the blocks of ``tt``.
+def brute_force_levers(ctx: EnergyContext, spec: ScenarioSpec,
+                       grid: LeverGrid = DEFAULT_GRID) -> BruteTable:  # fmt: skip
+    """Score and price every combination of ``grid``'s levers over the blocks of ``ctx.tt``.
 
     Per heater vector, the draws of every buffer vector (:func:`policy_draws`) are laid
     side by side with every charging vector as copies of the fleet (:func:`replicate_view`), so
@@ -171,12 +177,12 @@ def brute_force_levers(tt: Any, weather_by_day: dict[date, Any], params: Any, mo
     independent fleets; each copy is exactly the kernel run of that combination alone (blocks
     never interact in the SoC recursion).
     """
-    from wrbus_opt.scenarios.trip_draws import spec_day_tables
     from wrbus_opt.simulate.kernel import ChargePlan
 
+    tt, params = ctx.tt, ctx.params
     n_b = len(tt.block_ids)
     view = trip_timetable(tt)
-    tables = spec_day_tables(spec, weather_by_day, params, model)
+    ctx = ctx.with_tables(ctx.spec_tables(spec))
     heaters, buffers, ocs, fails, costs = [], [], [], [], []
     oc_vectors = [np.array(oc, dtype=bool)
                   for oc in itertools.product(grid.charging_choices, repeat=n_b)]  # fmt: skip
@@ -184,7 +190,7 @@ def brute_force_levers(tt: Any, weather_by_day: dict[date, Any], params: Any, mo
         hv = np.array(h, dtype=bool)
         plans, trip, lay, fuel = [], [], [], []
         bvs = [np.array(b, dtype=float) for b in itertools.product(grid.buffer_levels, repeat=n_b)]
-        for bv, d in zip(bvs, policy_draws(tt, weather_by_day, params, spec, tables, hv, bvs),
+        for bv, d in zip(bvs, policy_draws(ctx, spec, hv, bvs),
                          strict=True):  # fmt: skip
             for oc in oc_vectors:
                 plans.append(BlockPlan("brute", hv, bv, oc))

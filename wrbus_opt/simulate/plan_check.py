@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 from scipy.stats import norm
 
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import json_default, write_csv_atomic, write_text_atomic
 from wrbus_opt.plan_schema import (
@@ -221,12 +222,12 @@ def replay_out_of_sample(
     mdl = plan_model(ctx, rec, model, cache)
     spec = rec.to_spec()
     bp = ctx.block_plan
-    weather = _weather(ctx.inst, rec.days, rec.temp_shift_c)
+    energy = EnergyContext(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c),
+                           ctx.inst.params, mdl)  # fmt: skip
     failed: np.ndarray | None = None
     for params, mine in plan_type_groups(ctx.plan, ctx.inst, _block_ids(ctx)):  # per bus type
         charge = block_plan_charge(ctx.tt, params, bp).charge_kwh
-        f = plan_failures(ctx.tt, weather, params, mdl, spec, bp.heater, bp.buffer, charge,
-                          map_fn)  # fmt: skip
+        f = plan_failures(energy.with_params(params), spec, bp.heater, bp.buffer, charge, map_fn)
         failed = f if failed is None else failed
         failed[mine] = f[mine]
     assert failed is not None
@@ -234,8 +235,8 @@ def replay_out_of_sample(
         from wrbus_opt.optimise.spare_prepare import plan_spare_failed
 
         charge = block_plan_charge(ctx.tt, ctx.inst.params, bp).charge_kwh
-        failed = plan_spare_failed(ctx.tt, weather, ctx.inst.params, mdl, spec, bp.heater,
-                                   bp.buffer, charge, failed, plan_spare_counts(ctx), map_fn)  # fmt: skip
+        failed = plan_spare_failed(energy, spec, bp.heater, bp.buffer, charge, failed,
+                                   plan_spare_counts(ctx), map_fn)  # fmt: skip
     r, verdict = _verdict(ctx, failed)
     _, lo, hi = fleet_failure_ci(failed)
     p = ctx.plan
@@ -273,8 +274,9 @@ def simulate_forecast_error(
     n_draws = int(rec.draws_per_day if draws is None else draws)
     fresh = int(rec.seed + FRESH_SEED_OFFSET if seed is None else seed)
     spec = dataclasses.replace(rec.to_spec(), draws_per_day=n_draws, seed=fresh, realised=False)
-    res = evaluate_plan(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c), ctx.inst.params, mdl,
-                        ctx.block_plan, spec, **_typed(ctx))  # fmt: skip
+    energy = EnergyContext(ctx.tt, _weather(ctx.inst, rec.days, rec.temp_shift_c),
+                           ctx.inst.params, mdl)  # fmt: skip
+    res = evaluate_plan(energy, ctx.block_plan, spec, **_typed(ctx))
     failed = res.failed
     if failed is None:
         raise RuntimeError("evaluate_plan returned no per-scenario failures")
@@ -282,9 +284,8 @@ def simulate_forecast_error(
     if ctx.plan.spare_buses:  # the plan's spares dispatched on these draws (spares.md)
         from wrbus_opt.simulate.spare_legs import fleet_with_spares, leg_level_spare_failed
 
-        weather = _weather(ctx.inst, rec.days, rec.temp_shift_c)
-        rescued = leg_level_spare_failed(ctx.tt, weather, ctx.inst.params, mdl, spec,
-                                         ctx.block_plan, failed, plan_spare_counts(ctx))  # fmt: skip
+        rescued = leg_level_spare_failed(energy, spec, ctx.block_plan, failed,
+                                         plan_spare_counts(ctx))  # fmt: skip
         base = fleet_with_spares(base, failed, rescued, spare_records_of(ctx))
         failed = rescued
     _, verdict = _verdict(ctx, failed)
@@ -316,6 +317,6 @@ def simulate_plan_realised(
     from wrbus_opt.simulate.results import evaluate_plan
 
     ctx = load_plan_context(folder, plan_json)
-    res = evaluate_plan(ctx.tt, _weather(ctx.inst, tuple(spec.days)), ctx.inst.params, model,
-                        ctx.block_plan, spec, **_typed(ctx))  # fmt: skip
+    energy = EnergyContext(ctx.tt, _weather(ctx.inst, tuple(spec.days)), ctx.inst.params, model)
+    res = evaluate_plan(energy, ctx.block_plan, spec, **_typed(ctx))
     return ctx, res

@@ -20,18 +20,22 @@ import dataclasses
 import json
 from dataclasses import dataclass, field
 from datetime import date
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
 from wrbus_opt.cost import cost_rates, cost_terms_usd_per_day, siting_cost_usd_per_day
+from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.legs import Timetable, day_weather, leg_energy, timetable_from_instance
 from wrbus_opt.scenarios.leg_draws import COMPONENTS, ScenarioDraws, draw_scenarios
 from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.simulate.bounds import clopper_pearson, fleet_failure, fleet_failure_ci
 from wrbus_opt.simulate.kernel import SimResult, simulate
 from wrbus_opt.simulate.policies import BlockPlan, Policy, block_plan_charge, policy_arrays
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 
 def buffer_base_hours(tt: Timetable) -> np.ndarray:
@@ -70,11 +74,10 @@ def daily_cost_usd(tt: Timetable, plan: BlockPlan, fuel_l_per_day: float, params
     return terms
 
 
-def heater_ranking_demand(
-    tt: Timetable, weather_by_day: dict, params: Any, model: Any
-) -> np.ndarray:
-    """No-heater mean block energy over the days [kWh] (ensemble mean, no offset), used to
-    place heaters on the highest-demand blocks."""
+def heater_ranking_demand(ctx: EnergyContext) -> np.ndarray:
+    """No-heater mean block energy over the days of ``ctx`` [kWh] (ensemble mean, no offset),
+    used to place heaters on the highest-demand blocks."""
+    tt, weather_by_day, params, model = ctx.tt, ctx.weather_by_day, ctx.params, ctx.model
     n_b = len(tt.block_ids)
     total = np.zeros(n_b)
     for w in weather_by_day.values():
@@ -191,13 +194,10 @@ class DrawSummary:
 
 
 def evaluate_plan(
-    tt: Timetable,
-    weather_by_day: dict,
-    params: Any,
-    model: Any,
+    ctx: EnergyContext,
     plan: BlockPlan,
     spec: ScenarioSpec,
-    block_params: list[tuple[Any, np.ndarray | None]] | None = None,
+    block_params: list[tuple[Parameters, np.ndarray | None]] | None = None,
     bus_type_usd_per_day: float = 0.0,
 ) -> PolicyResult:
     """Draw ``spec``'s scenarios under ``plan``, run the kernel and summarise.
@@ -208,13 +208,14 @@ def evaluate_plan(
     ``block_params``: ``(parameters, blocks (B,) bool)`` per bus type of the plan
     (:func:`wrbus_opt.simulate.plan_types.plan_type_groups`): the fleet is run once per group
     under its parameters and each block's rows are its own group's (blocks are independent;
-    the streams do not depend on the parameters); ``params`` prices the plan, plus
+    the streams do not depend on the parameters); ``ctx.params`` prices the plan, plus
     ``bus_type_usd_per_day`` (``cost_bus_type_usd``, the plan's pack premiums).
     """
+    tt, params = ctx.tt, ctx.params
     sim: SimResult | None = None
     draws: DrawSummary | None = None
     for p_t, mine in block_params or [(params, None)]:
-        s_t, d_t = _simulate_days(tt, weather_by_day, p_t, model, plan, spec)
+        s_t, d_t = _simulate_days(ctx.with_params(p_t), plan, spec)
         if sim is None or draws is None:
             sim, draws = s_t, d_t
             continue
@@ -254,15 +255,15 @@ def evaluate_plan(
     return PolicyResult(name=plan.name, blocks=blocks, days=days, fleet=fleet, failed=sim.failed)
 
 
-def _simulate_days(tt: Timetable, weather_by_day: dict, params: Any, model: Any,
-                   plan: BlockPlan, spec: ScenarioSpec) -> tuple[SimResult, DrawSummary]:  # fmt: skip
+def _simulate_days(ctx: EnergyContext, plan: BlockPlan, spec: ScenarioSpec
+                   ) -> tuple[SimResult, DrawSummary]:  # fmt: skip
     """The kernel's outputs and the draws' summary of ``plan`` on ``spec``, day by day."""
+    tt, params = ctx.tt, ctx.params
     charge = block_plan_charge(tt, params, plan)
     sims, comps, day_idx = [], [], []
     for i, day in enumerate(spec.days):
         one = dataclasses.replace(spec, days=(day,))
-        d = draw_scenarios(tt, {day: weather_by_day[day]}, params, model, one, plan.heater,
-                           plan.buffer)  # fmt: skip
+        d = draw_scenarios(ctx.for_days((day,)), one, plan.heater, plan.buffer)
         sims.append(simulate(tt, d, charge, params))
         comps.append(d.component_kwh)
         day_idx.append(np.full(spec.draws_per_day, i))
@@ -299,8 +300,9 @@ def simulate_policy(
     spec = ScenarioSpec(
         tuple(days), int(draws), int(seed), p.forecast_error_sd_c, p.leg_noise_scale, realised
     )
+    ctx = EnergyContext(tt, weather_by_day, p, model)
     if isinstance(policy, Policy):
-        plan = policy_arrays(policy, heater_ranking_demand(tt, weather_by_day, p, model))
+        plan = policy_arrays(policy, heater_ranking_demand(ctx))
     else:
         plan = policy
-    return evaluate_plan(tt, weather_by_day, p, model, plan, spec)
+    return evaluate_plan(ctx, plan, spec)

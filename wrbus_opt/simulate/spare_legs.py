@@ -11,7 +11,7 @@ spares. The fleet's failure fields become those after the rescues; ``blocks.csv`
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,10 +19,14 @@ from wrbus_opt.simulate.bounds import fleet_failure, fleet_failure_ci
 from wrbus_opt.simulate.rescue_kernel import RescueRows, concat_rows, rescue_rows
 from wrbus_opt.simulate.spare_dispatch import apply_spares, plan_rescue_table
 
+if TYPE_CHECKING:
+    from wrbus_opt.energy.context import EnergyContext
+    from wrbus_opt.scenarios.spec import ScenarioSpec
+    from wrbus_opt.simulate.policies import BlockPlan
 
-def leg_level_spare_failed(tt: Any, weather_by_day: dict, params: Any, model: Any, spec: Any,
-                           block_plan: Any, failed: np.ndarray, counts: dict[int, int]
-                           ) -> np.ndarray:  # fmt: skip
+
+def leg_level_spare_failed(ctx: EnergyContext, spec: ScenarioSpec, block_plan: BlockPlan,
+                           failed: np.ndarray, counts: dict[int, int]) -> np.ndarray:  # fmt: skip
     """``failed`` ``(B, S)`` of the leg-level run of ``block_plan`` on ``spec`` after its
     ``counts`` spares (the draws are redrawn day by day with the same streams)."""
     from wrbus_opt.optimise.scoring import kernel_trip_kwh
@@ -31,6 +35,7 @@ def leg_level_spare_failed(tt: Any, weather_by_day: dict, params: Any, model: An
 
     if not counts:
         return np.asarray(failed, dtype=bool)
+    tt, params = ctx.tt, ctx.params
     charge = block_plan_charge(tt, params, block_plan).charge_kwh
     buffer = np.asarray(block_plan.buffer, dtype=float)
     off = np.zeros(len(buffer), dtype=bool)
@@ -38,9 +43,9 @@ def leg_level_spare_failed(tt: Any, weather_by_day: dict, params: Any, model: An
     r = int(spec.draws_per_day)
     for i, day in enumerate(spec.days):
         one = dataclasses.replace(spec, days=(day,))
-        w = {day: weather_by_day[day]}
-        d = draw_scenarios(tt, w, params, model, one, block_plan.heater, buffer)
-        sp = draw_scenarios(tt, w, params, model, one, off, buffer)
+        w = ctx.for_days((day,))
+        d = draw_scenarios(w, one, block_plan.heater, buffer)
+        sp = draw_scenarios(w, one, off, buffer)
         rows = rescue_rows(tt, kernel_trip_kwh(tt, d.leg_kwh), d.lay_kwh, charge[None, :],
                            kernel_trip_kwh(tt, sp.leg_kwh), sp.lay_kwh, buffer, params)  # fmt: skip
         parts.append(RescueRows(rows.variant, rows.block, rows.scenario + i * r, rows.trip))
