@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         t0 = time.perf_counter()
         tasks, layout = build_tasks(folder, args.days, args.draws)
         setup_s = time.perf_counter() - t0
-        tt = tasks[0].tt
+        tt = tasks[0].energy.tt
         print(f"workload: {len(tt.block_ids)} blocks, {len(tt.leg_block)} legs, "
               f"{args.days} days x {args.draws} draws, {len(layout.policies)} policies, "
               f"{len(tasks)} tasks, set up in {setup_s:.1f} s", flush=True)  # fmt: skip

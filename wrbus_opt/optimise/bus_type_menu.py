@@ -190,13 +190,13 @@ class BusTypeOos:
         return out
 
 
-def add_one_bus_type(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> None:
+def add_one_bus_type(m: pyo.ConcreteModel, menu: Menu) -> None:
     """One bus type for the whole fleet (``--one-bus-type``; menu.md eq. one_bus_type):
     set ``BT``, binaries ``use_type[t]``, rows ``one_bus_type``: ``sum_t use_type[t] = 1``
     and ``type_option[b, t]``: ``sum_{o in O_b, type(o) = t} x[b,o] <= use_type[t]``."""
     if menu.bus_type is None:
         raise ValueError("add_one_bus_type needs a menu over bus types")
-    x = getattr(m, var_name)
+    x = m.x
     typ = np.asarray(menu.bus_type, dtype=np.int64)
     n_t = len(menu.bus_type_ids)
     m.BT = pyo.RangeSet(0, n_t - 1)

@@ -118,7 +118,6 @@ def add_terminal_chargers(
     max_chargers: np.ndarray,
     site_usd_per_day: float,
     charger_usd_per_day: float,
-    var_name: str = "x",
 ) -> None:
     """Sets ``T``; variables ``open[t]`` (binary), ``chargers[t]`` (integer); rows
     ``charger_site[t]``, ``option_site[b,o,t]``, ``charger_clique[t,c]`` (chargers.md).
@@ -132,7 +131,7 @@ def add_terminal_chargers(
     max_chargers : numpy.ndarray
         ``(T,)`` int upper bound ``N_t`` on chargers at ``t``.
     """
-    x = getattr(m, var_name)
+    x = m.x  # the option choice (menu.add_block_options)
     used = sorted({t for ts in option_terminals for t in ts})
     m.T = pyo.Set(initialize=used)
     m.site_usd_per_day = float(site_usd_per_day)

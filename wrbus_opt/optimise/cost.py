@@ -11,13 +11,13 @@ import numpy as np
 import pyomo.environ as pyo
 
 
-def add_cost(m: pyo.ConcreteModel, option_cost: np.ndarray, var_name: str = "x") -> None:
+def add_cost(m: pyo.ConcreteModel, option_cost: np.ndarray) -> None:
     """Objective ``cost``: sum of option costs plus site and charger capital (cost.md).
 
-    Reads ``m.<var_name>[b, o]`` and, when :func:`add_terminal_chargers` ran, ``m.open`` and
+    Reads ``m.x[b, o]`` (:func:`~wrbus_opt.optimise.menu.add_block_options`) and, when :func:`add_terminal_chargers` ran, ``m.open`` and
     ``m.chargers`` with the rates stored on ``m.site_usd_per_day``/``m.charger_usd_per_day``.
     """
-    x = getattr(m, var_name)
+    x = m.x
     expr = sum(float(option_cost[o]) * x[b, o] for (b, o) in m.BO)
     if hasattr(m, "chargers"):
         expr += sum(m.site_usd_per_day * m.open[t] for t in m.T)

@@ -181,14 +181,14 @@ def add_soc_recursion(
 def build_model(menu: Menu, en: OptionEnergies, opts: ModelOptions) -> pyo.ConcreteModel:
     """The extensive MILP (extensive.md)."""
     m = pyo.ConcreteModel(name="wrbus_extensive")
-    add_block_options(m, menu, "x")
+    add_block_options(m, menu)
     bounds = pair_bounds(menu, en)
     fail = add_soc_recursion(m, menu, en, bounds)
     add_risk_target(m, fail, menu.weights, menu.n_blocks, opts.risk, opts.min_risk,
                     risk_groups(menu, opts))
     if opts.site_chargers:
-        add_menu_chargers(m, menu, "x")
-    add_cost(m, np.asarray(menu.cost_usd_per_day, float), "x")
+        add_menu_chargers(m, menu)
+    add_cost(m, np.asarray(menu.cost_usd_per_day, float))
     if opts.min_risk:
         m.cost.deactivate()
         m.min_risk = pyo.Objective(expr=m.risk_level, sense=pyo.minimize)

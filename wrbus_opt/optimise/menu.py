@@ -66,7 +66,9 @@ class Menu:
     site_usd_per_day, charger_usd_per_day : float
         Dailyised capital of a site and of a charger [USD/day].
     max_chargers_per_site : int or None
-        Optional cap on chargers per terminal (None: the largest clique's block count).
+        Optional cap on chargers per terminal (None: the largest clique's block count). Not a
+        row of the parameter catalogue (``wrbus_opt/parameters.csv``): a menu built from an
+        instance has None; a caller may set it (``dataclasses.replace``).
     scenario_group : numpy.ndarray or None
         ``(S,)`` int, the winter (group) of each scenario, indexing ``group_labels``.
     group_labels : tuple of str
@@ -197,15 +199,15 @@ class ModelOptions:
     mutable_alpha: bool = False
 
 
-def add_block_options(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> None:
-    """Sets ``B``, ``BO``; variables ``<var_name>[b,o]`` binary; rows ``one_option[b]``
-    (menu.md eq. one_option: exactly one option per block)."""
+def add_block_options(m: pyo.ConcreteModel, menu: Menu) -> None:
+    """Sets ``B``, ``BO``; variables ``x[b,o]`` binary (the first-stage choice of every
+    formulation); rows ``one_option[b]`` (menu.md eq. one_option: exactly one option per
+    block)."""
     m.B = pyo.RangeSet(0, menu.n_blocks - 1)
     m.BO = pyo.Set(
         dimen=2, initialize=[(int(b), o) for o, b in enumerate(menu.option_block)], ordered=True
     )
-    x = pyo.Var(m.BO, domain=pyo.Binary)
-    setattr(m, var_name, x)
+    m.x = x = pyo.Var(m.BO, domain=pyo.Binary)
     by_block = {b: [int(o) for o in menu.block_options(b)] for b in range(menu.n_blocks)}
     m.one_option = pyo.Constraint(m.B, rule=lambda _m, b: sum(x[b, o] for o in by_block[b]) == 1)
 
@@ -240,7 +242,7 @@ def charger_bounds(menu: Menu, cliques: dict[int, list[tuple[int, ...]]]) -> np.
     return out
 
 
-def add_menu_chargers(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> None:
+def add_menu_chargers(m: pyo.ConcreteModel, menu: Menu) -> None:
     """The siting block of chargers.md on the menu's options and occupancy intervals."""
     cliques = terminal_cliques(
         menu.interval_option, menu.interval_terminal, menu.interval_start_s,
@@ -248,7 +250,7 @@ def add_menu_chargers(m: pyo.ConcreteModel, menu: Menu, var_name: str = "x") -> 
     )  # fmt: skip
     add_terminal_chargers(
         m, menu.option_block, menu.option_terminals, cliques, charger_bounds(menu, cliques),
-        menu.site_usd_per_day, menu.charger_usd_per_day, var_name,
+        menu.site_usd_per_day, menu.charger_usd_per_day,
     )  # fmt: skip
 
 
@@ -259,7 +261,7 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
     if opts.mutable_alpha and strengthened_joint(opts) and not opts.min_risk:
         raise ValueError("the strengthened joint rows depend on alpha: no mutable alpha")
     m = pyo.ConcreteModel(name="wrbus_menu")
-    add_block_options(m, menu, "x")
+    add_block_options(m, menu)
     groups = risk_groups(menu, opts)
     if opts.risk.measure in ("fleet-mean", "per-block"):  # linear in x: one term per option
         fail = np.asarray(menu.fail, dtype=float)
@@ -273,12 +275,12 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
             opts.min_risk, groups, menu_joint_bounds(menu, opts), opts.mutable_alpha,
         )  # fmt: skip
     if opts.site_chargers:
-        add_menu_chargers(m, menu, "x")
+        add_menu_chargers(m, menu)
     if opts.one_bus_type or menu.one_bus_type:
         from wrbus_opt.optimise.bus_type_menu import add_one_bus_type
 
-        add_one_bus_type(m, menu, "x")
-    add_cost(m, np.asarray(menu.cost_usd_per_day, float), "x")
+        add_one_bus_type(m, menu)
+    add_cost(m, np.asarray(menu.cost_usd_per_day, float))
     if opts.min_risk:
         m.cost.deactivate()
         m.min_risk = pyo.Objective(expr=m.risk_level, sense=pyo.minimize)

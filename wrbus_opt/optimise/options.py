@@ -402,7 +402,6 @@ def assemble_menu(
         site_usd_per_day=rates.site_usd_per_day,
         charger_usd_per_day=per_charger_usd_per_day(rates),
         cost_rates=rates,
-        max_chargers_per_site=getattr(params, "max_chargers_per_site", None),
     )
     energies = OptionEnergies(
         n_trips=np.asarray(tt.block_n_trips, dtype=np.int64),

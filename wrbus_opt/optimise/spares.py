@@ -183,7 +183,7 @@ def build_spares_model(menu: Menu, spares: SpareInputs, opts: ModelOptions) -> p
 
     rescues = spares.usable(menu)
     m = pyo.ConcreteModel(name="wrbus_menu_spares")
-    add_block_options(m, menu, "x")
+    add_block_options(m, menu)
     add_spare_buses(m, menu, rescues, spares.usd_per_day, "x",
                     binary=opts.risk.measure == "per-block")  # fmt: skip
     groups = risk_groups(menu, opts)
@@ -193,8 +193,8 @@ def build_spares_model(menu: Menu, spares: SpareInputs, opts: ModelOptions) -> p
         add_risk_target(m, spare_failure_expressions(m, menu, rescues), menu.weights,
                         menu.n_blocks, opts.risk, opts.min_risk, groups, None)  # fmt: skip
     if opts.site_chargers:
-        add_menu_chargers(m, menu, "x")
-    add_cost(m, np.asarray(menu.cost_usd_per_day, float), "x")
+        add_menu_chargers(m, menu)
+    add_cost(m, np.asarray(menu.cost_usd_per_day, float))
     m.cost_usd_per_day.set_value(m.cost_usd_per_day.expr + m.spare_cost_usd_per_day)
     if opts.min_risk:
         m.cost.deactivate()
