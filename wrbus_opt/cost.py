@@ -10,11 +10,14 @@ or a plan's blocks). :func:`option_cost_usd_per_day` (the MILP's ``c_o``) and th
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from wrbus_opt.parameters import daily_capital_usd
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 
 @dataclass(frozen=True)
@@ -47,7 +50,7 @@ class CostRates:
     demand_usd_per_charger_day: float = 0.0
 
 
-def cost_rates(params: Any) -> CostRates:
+def cost_rates(params: Parameters) -> CostRates:
     """Dailyise the catalogue's capital costs with :func:`daily_capital_usd`."""
     days = float(params.service_days_per_year)
     rate = float(params.discount_rate)

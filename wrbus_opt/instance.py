@@ -33,12 +33,15 @@ import tomllib
 from collections.abc import Mapping
 from datetime import date
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import parameters_from_toml, parameters_to_toml
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 TABLE_COLUMNS: dict[str, tuple[str, ...]] = {
     "blocks": ("block_id", "n_trips", "n_legs", "distance_km", "start_s", "end_s", "service_hours"),
@@ -96,7 +99,7 @@ class Instance:
     name: str
     service_date: date
     timezone: str
-    params: Any
+    params: Parameters
     blocks: pd.DataFrame
     trips: pd.DataFrame
     legs: pd.DataFrame
@@ -229,7 +232,7 @@ def load_instance(folder: str | Path) -> Instance:
     )
 
 
-def _apply_calibration(path: Path, params: Any, meta: Mapping[str, Any]) -> tuple[Any, dict]:
+def _apply_calibration(path: Path, params: Parameters, meta: Mapping[str, Any]) -> tuple[Any, dict]:
     """``params`` with ``calibration.toml``'s parameters over them; its ``[calibration]`` table
     as ``meta["calibration"]``."""
     from wrbus_opt.parameters import replace_parameters
@@ -254,7 +257,7 @@ def _toml_value(value: Any) -> str:
     return '"' + str(value).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def render_instance_toml(meta: Mapping[str, Any], params: Any) -> str:
+def render_instance_toml(meta: Mapping[str, Any], params: Parameters) -> str:
     """TOML text of ``[instance]`` and the grouped ``[parameters.*]`` tables, with units."""
     from wrbus_opt.parameters import CATALOGUE
 
@@ -278,7 +281,7 @@ def render_instance_toml(meta: Mapping[str, Any], params: Any) -> str:
 def write_instance(
     folder: str | Path,
     meta: Mapping[str, Any],
-    params: Any,
+    params: Parameters,
     tables: Mapping[str, pd.DataFrame],
     rejected: pd.DataFrame,
     source_md: str,

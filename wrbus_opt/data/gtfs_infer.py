@@ -20,7 +20,7 @@ set of vertex-disjoint paths covering every trip (a path cover of the connection
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import networkx as nx
 import numpy as np
@@ -30,6 +30,9 @@ from scipy.sparse.csgraph import min_weight_full_bipartite_matching
 
 from wrbus_opt.data.gtfs_distance import haversine_km
 from wrbus_opt.data.terminals import DEFAULT_TERMINAL_RADIUS_M, group_terminal_stops
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 #: Prefix of inferred block ids (``inferred-0001``, numbered by first departure).
 BLOCK_PREFIX = "inferred-"
@@ -65,7 +68,7 @@ class BlockingRules:
     deadhead_detour_factor: float
 
     @classmethod
-    def from_parameters(cls, params: Any) -> BlockingRules:
+    def from_parameters(cls, params: Parameters) -> BlockingRules:
         """The rules of a catalogue :data:`~wrbus_opt.parameters.Parameters`."""
         return cls(
             min_layover_s=float(params.inferred_min_layover_s),

@@ -12,7 +12,7 @@ forecast offsets (``wrbus_opt.scenarios``, ``realised=False``: ``wrbus simulate 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +22,9 @@ from wrbus_opt.energy.legs import DayWeather, check_policy, fleet_heaters
 from wrbus_opt.energy.model import EnergyModel
 from wrbus_opt.energy.tables import NDTR_SATURATION, check_realisations, day_tables
 from wrbus_opt.energy.timetable import Timetable
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 #: Column order of the per-hour tables of :class:`AffineLegEnergy`.
 AFFINE_TABLES = ("one", "k", "ga", "gb", "g", "icop", "fa", "fb", "f", "sa", "sb", "sdf")
@@ -121,7 +124,7 @@ class AffineLegEnergy:
 def leg_energy_affine(
     tt: Timetable,
     weather: DayWeather,
-    params: Any,
+    params: Parameters,
     model: EnergyModel,
     heater: np.ndarray,
     buffer: np.ndarray,

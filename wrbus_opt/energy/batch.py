@@ -11,7 +11,7 @@ reference within float32 rounding (tests/test_legs.py, tests/test_energy_referen
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.special import ndtr
@@ -22,6 +22,9 @@ from wrbus_opt.energy.model import EnergyModel
 from wrbus_opt.energy.tables import NDTR_SATURATION, check_realisations, day_tables
 from wrbus_opt.energy.timetable import Timetable
 from wrbus_opt.energy.traction import traction_energy
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 #: Target number of (draw, leg) elements per cache-resident chunk of the batched path.
 BATCH_CHUNK_ELEMENTS = 65_536
@@ -63,7 +66,7 @@ class LegEnergyBatch:
 def leg_energy_batch(
     tt: Timetable,
     weather: DayWeather,
-    params: Any,
+    params: Parameters,
     model: EnergyModel,
     heater: np.ndarray,
     buffer: np.ndarray,
@@ -117,7 +120,7 @@ def leg_energy_batch(
 def batch_legs(
     tt: Timetable,
     weather: DayWeather,
-    params: Any,
+    params: Parameters,
     heater: np.ndarray,
     buffer: np.ndarray,
     offs: np.ndarray,

@@ -13,21 +13,24 @@ whenever there is a heating demand, which is every hour of a cold wave.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wrbus_opt.energy.traction import air_density_kg_m3
 
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
-def cabin_volume_m3(params: Any) -> float:
+
+def cabin_volume_m3(params: Parameters) -> float:
     """Cabin air volume ``length x width x height`` [m3]."""
     return params.cabin_length_m * params.cabin_width_m * params.cabin_height_m
 
 
 def infiltration_kg_s(
     temp_c: np.ndarray | float,
-    params: Any,
+    params: Parameters,
     stops_per_hour: np.ndarray | float,
     base_ach: np.ndarray | float | None = None,
 ) -> np.ndarray:
@@ -120,7 +123,7 @@ def cabin_heat_demand_kw(
 
 def cabin_demand_kw(
     temp_c: np.ndarray | float,
-    params: Any,
+    params: Parameters,
     stops_per_hour: np.ndarray | float,
     occupants: np.ndarray | float,
 ) -> np.ndarray:
@@ -175,7 +178,7 @@ HEATER_MODES: dict[str, int] = {
 }  # fmt: skip
 
 
-def cop_from_params(temp_c: np.ndarray | float, params: Any) -> np.ndarray:
+def cop_from_params(temp_c: np.ndarray | float, params: Parameters) -> np.ndarray:
     """:func:`cop` with the catalogue's ``cop_ref``, ``cop_ref_temp_c``, ``cop_slope_per_k``,
     ``cop_min``; 1 everywhere when ``cabin_heater_mode`` is :data:`HEATER_RESISTIVE`."""
     if int(params.cabin_heater_mode) == HEATER_RESISTIVE:
@@ -211,7 +214,7 @@ def cabin_power(
     q_dem_kw: np.ndarray | float,
     temp_c: np.ndarray | float,
     heater_on: np.ndarray | bool,
-    params: Any,
+    params: Parameters,
 ) -> CabinPower:
     """Split a thermal demand into heat pump, fuel-fired heater and parasitic load
     (paper eq. ``hvac_energy``, modulating heater).
@@ -253,7 +256,7 @@ def cabin_electric_kw(
     q_dem_kw: np.ndarray | float,
     temp_c: np.ndarray | float,
     heater_on: np.ndarray | bool,
-    params: Any,
+    params: Parameters,
 ) -> np.ndarray:
     """Electric cabin-heating power [kW]: ``cabin_power(...).electric_kw``."""
     return cabin_power(q_dem_kw, temp_c, heater_on, params).electric_kw

@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import date
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -28,6 +28,9 @@ from wrbus_opt.energy.calibrate_rows import CALIBRATED, RowParts
 from wrbus_opt.energy.fit import IPOPT_OPTIONS
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import CATALOGUE
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 #: A date counts as cold when its rows' mean ambient is below this [degC] (the heat pump's
 #: reference temperature in the catalogue: below it the COP falls and heating dominates).
@@ -51,7 +54,7 @@ class Identification:
     reasons: Mapping[str, str]
 
 
-def identifiable(parts: RowParts, days: np.ndarray, params: Any) -> Identification:
+def identifiable(parts: RowParts, days: np.ndarray, params: Parameters) -> Identification:
     """Decide which parameters the fit rows identify.
 
     ``cabin_heat_scale``: only with >= :data:`MIN_COLD_DATES` fit dates whose mean ambient is
@@ -207,13 +210,13 @@ def bands_table(temp_c: np.ndarray, km: np.ndarray, observed: np.ndarray | None,
     return out
 
 
-def current_values(params: Any) -> dict[str, float]:
+def current_values(params: Parameters) -> dict[str, float]:
     """The instance's current values of :data:`CALIBRATED`."""
     return {p: float(getattr(params, p)) for p in CALIBRATED}
 
 
 def calibrate_telemetry(
-    parts: RowParts, y_kwh: np.ndarray, days: np.ndarray, params: Any,
+    parts: RowParts, y_kwh: np.ndarray, days: np.ndarray, params: Parameters,
     holdout_share: float, seed: int, n_bootstrap: int,
 ) -> dict[str, Any]:  # fmt: skip
     """Fit, bootstrap and held-out report of telemetry rows (see the module docstring).
@@ -304,7 +307,7 @@ def calibrate_telemetry(
 
 
 def calibrate_fleet_figure(
-    parts: RowParts, params: Any, kwh_per_km: float, includes_non_operating: bool
+    parts: RowParts, params: Parameters, kwh_per_km: float, includes_non_operating: bool
 ) -> dict[str, Any]:
     """Scale the level to one annual fleet figure (one row per day of the period in ``parts``).
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from datetime import date
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +34,10 @@ from wrbus_opt.energy.legs import (
     day_weather,
 )
 from wrbus_opt.errors import InputError
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.model import EnergyModel
+    from wrbus_opt.parameters import Parameters
 
 #: Parameters the calibration fits, in this order (catalogue names).
 CALIBRATED = ("traction_scale", "aux_power_kw", "cabin_heat_scale")
@@ -125,7 +129,12 @@ def _mean_temps(st: _Static, weather: DayWeather) -> tuple[np.ndarray, float]:
 
 
 def _day_parts(
-    tt: Timetable, st: _Static, weather: DayWeather, params0: Any, model: Any, offs: np.ndarray
+    tt: Timetable,
+    st: _Static,
+    weather: DayWeather,
+    params0: Parameters,
+    model: EnergyModel,
+    offs: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """Per (offset, block) parts ``(R, B)`` [kWh] of one day."""
     n_b = tt.n_blocks
@@ -147,7 +156,7 @@ def _day_parts(
 
 
 def row_parts(
-    inst: Any, tt: Timetable, model: Any, days: np.ndarray, block_id: np.ndarray,
+    inst: Any, tt: Timetable, model: EnergyModel, days: np.ndarray, block_id: np.ndarray,
     km: np.ndarray, ambient_c: np.ndarray,
 ) -> RowParts:  # fmt: skip
     """:class:`RowParts` of rows (date, block or ``""`` for fleet level, km, ambient or NaN).

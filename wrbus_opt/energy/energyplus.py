@@ -20,7 +20,7 @@ import dataclasses
 import gzip
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -37,6 +37,9 @@ from wrbus_opt.energy.energyplus_run import (
 )
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import json_default, write_bytes_atomic, write_text_atomic
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 __all__ = [
     "ANNUAL",
@@ -62,7 +65,9 @@ RUN_SUBDIR = "energyplus_out"
 HOURS_PER_YEAR = 8760
 
 
-def bus_cabin_spec_from_params(params: Any, base: BusCabinSpec = DEFAULT_BUS_CABIN) -> BusCabinSpec:
+def bus_cabin_spec_from_params(
+    params: Parameters, base: BusCabinSpec = DEFAULT_BUS_CABIN
+) -> BusCabinSpec:
     """The EnergyPlus cabin described by the same catalogue inputs as the lumped backbone.
 
     Geometry (``cabin_length_m`` ...), occupants and their sensible gain, the heating setpoint

@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -28,6 +28,9 @@ from wrbus_opt.energy.cabin import cabin_demand_kw, cabin_heat_balance_kw, cabin
 from wrbus_opt.energy.traction import air_density_kg_m3
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import CATALOGUE, replace_parameters
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 #: Smoothing width of the positive part [kW]; far below any demand worth fitting.
 SMOOTH_EPS_KW = 1e-3
@@ -67,7 +70,7 @@ class FittedCabin:
     iterations: int
     success: bool
 
-    def apply(self, params: Any) -> Any:
+    def apply(self, params: Parameters) -> Any:
         """``params`` with the fitted values substituted (validated)."""
         return replace_parameters(params, **dict(self.values))
 
@@ -116,7 +119,7 @@ def _solve(
 def fit_cabin(
     temp_c: np.ndarray,
     y_kwh: np.ndarray,
-    params: Any,
+    params: Parameters,
     stops_per_hour: np.ndarray | float | None = None,
     occupants: np.ndarray | float | None = None,
     fit_occupant_gain: bool = False,
@@ -181,7 +184,9 @@ def fit_cabin(
     return _solve(x, objective, np.clip(x0, lbx, ubx), lbx, ubx, names)
 
 
-def fit_cop(temp_c: np.ndarray, q_kwh: np.ndarray, e_kwh: np.ndarray, params: Any) -> FittedCabin:
+def fit_cop(
+    temp_c: np.ndarray, q_kwh: np.ndarray, e_kwh: np.ndarray, params: Parameters
+) -> FittedCabin:
     """Fit ``COP_ref``, ``kappa`` and ``COP_min`` to an electric heat-pump reference.
 
     Parameters
@@ -238,7 +243,7 @@ class FittedPhysicsModel:
     name : str
     """
 
-    params: Any
+    params: Parameters
     fitted: FittedCabin
     stops_per_hour: float | None = None
     occupants: float | None = None

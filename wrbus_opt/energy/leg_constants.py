@@ -11,7 +11,7 @@ heater; float64, computed as in :func:`~wrbus_opt.energy.legs.leg_energy`. The b
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,6 +19,9 @@ from wrbus_opt.energy.cabin import cabin_volume_m3
 from wrbus_opt.energy.legs import DayWeather, hour_index, leg_profile
 from wrbus_opt.energy.timetable import Timetable
 from wrbus_opt.energy.traction import GRAVITY_M_S2, J_PER_KWH, SpeedProfile
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,7 +49,7 @@ class DragLinearTraction:
 
 
 def drag_linear_traction(
-    profile: SpeedProfile, params: Any, k_max_kg_m: float
+    profile: SpeedProfile, params: Parameters, k_max_kg_m: float
 ) -> DragLinearTraction:
     """Coefficients of :class:`DragLinearTraction` for drag constants up to ``k_max_kg_m``.
 
@@ -119,7 +122,7 @@ class LegConstants:
 
 
 def leg_constants(
-    tt: Timetable, weather: DayWeather, params: Any, heater: np.ndarray, k_max: float
+    tt: Timetable, weather: DayWeather, params: Parameters, heater: np.ndarray, k_max: float
 ) -> LegConstants:
     """:class:`LegConstants` of ``tt``'s legs for drag constants up to ``k_max`` [kg/m]."""
     h = hour_index(tt.leg_depart_s, weather, "leg")

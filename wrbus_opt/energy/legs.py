@@ -32,7 +32,7 @@ from __future__ import annotations
 import weakref
 from dataclasses import dataclass
 from datetime import date, datetime
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -43,6 +43,9 @@ from wrbus_opt.energy.model import EnergyModel
 from wrbus_opt.energy.timetable import Timetable, timetable_from_instance, timetable_from_tables
 from wrbus_opt.energy.traction import SpeedProfile, profile_from_params, traction_energy
 from wrbus_opt.errors import InputError
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 __all__ = [
     "DayWeather",
@@ -237,7 +240,7 @@ def cabin_energy(
     sd_factor: np.ndarray,
     heater_on: np.ndarray,
     hours: np.ndarray,
-    params: Any,
+    params: Parameters,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Electric energy, its sd (delta method) and fuel of cabin heating over ``hours``.
 
@@ -261,7 +264,7 @@ _PROFILES: weakref.WeakKeyDictionary[Timetable, tuple[tuple, SpeedProfile]] = (
 )
 
 
-def leg_profile(tt: Timetable, params: Any) -> SpeedProfile:
+def leg_profile(tt: Timetable, params: Parameters) -> SpeedProfile:
     """Speed profiles of ``tt``'s legs, cached per timetable and profile parameters."""
     key = tuple(
         getattr(params, n)
@@ -275,7 +278,7 @@ def leg_profile(tt: Timetable, params: Any) -> SpeedProfile:
     return profile
 
 
-def fleet_heaters(heater: np.ndarray, params: Any) -> np.ndarray:
+def fleet_heaters(heater: np.ndarray, params: Parameters) -> np.ndarray:
     """Heater deployed per block: the policy's, or every block when the catalogue's
     ``cabin_heater_mode`` is :data:`~wrbus_opt.energy.cabin.HEATER_FUEL_FIRED` (the fleet heats
     with fuel-fired heaters already)."""
@@ -320,7 +323,7 @@ def hour_index(t_s: np.ndarray, weather: DayWeather, what: str) -> np.ndarray:
 def leg_energy(
     tt: Timetable,
     weather: DayWeather,
-    params: Any,
+    params: Parameters,
     model: EnergyModel,
     heater: np.ndarray,
     buffer: np.ndarray,
@@ -409,7 +412,7 @@ def leg_energy(
 def layover_energy(
     tt: Timetable,
     weather: DayWeather,
-    params: Any,
+    params: Parameters,
     heater: np.ndarray,
     buffer: np.ndarray,
     temp_c: np.ndarray,

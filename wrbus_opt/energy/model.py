@@ -9,12 +9,15 @@ factor. Traction is never learned.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from wrbus_opt.energy.cabin import cabin_demand_kw
 from wrbus_opt.errors import InputError
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 
 @runtime_checkable
@@ -93,7 +96,7 @@ class PhysicsModel:
 
 def physics_cabin_hourly_kwh(
     temp_c: np.ndarray,
-    params: Any,
+    params: Parameters,
     stops_per_hour: np.ndarray | float | None = None,
     occupants: np.ndarray | float | None = None,
 ) -> np.ndarray:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,6 +30,10 @@ from wrbus_opt.energy.kernels import moments_kernel
 from wrbus_opt.energy.leg_constants import leg_constants
 from wrbus_opt.energy.legs import DayWeather, check_policy, fleet_heaters
 from wrbus_opt.energy.tables import NDTR_SATURATION, DayTables, check_tables
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.parameters import Parameters
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,9 +56,9 @@ class TripMoments:
 
 
 def trip_moments(
-    tt: Any,
+    tt: Timetable,
     weather: DayWeather,
-    params: Any,
+    params: Parameters,
     heater: np.ndarray,
     tables: DayTables,
     leg_noise_scale: float,
@@ -115,7 +119,7 @@ def trip_moments(
     return TripMoments(mean_kwh=mean, var_kwh2=var, fuel_l=fuel)
 
 
-def _leg_moments(ht: dict[str, np.ndarray], const: Any, lin: np.ndarray, tt: Any, cap: float,
+def _leg_moments(ht: dict[str, np.ndarray], const: Any, lin: np.ndarray, tt: Timetable, cap: float,
                  par: float, with_sd: bool, k2: float, cv2: float, mean: np.ndarray,
                  var: np.ndarray, fuel: np.ndarray) -> None:  # fmt: skip
     """The per-leg compiled loop (:func:`~wrbus_opt.energy.kernels.moments_kernel`)."""

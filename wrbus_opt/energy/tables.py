@@ -12,13 +12,16 @@ reference's (:func:`~wrbus_opt.energy.legs.leg_energy`), hour by hour.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wrbus_opt.energy.legs import DayWeather, member_factor
 from wrbus_opt.energy.model import EnergyModel
 from wrbus_opt.errors import InputError
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 #: |z| beyond which the heater's smoothed slope ``Phi(z)`` is taken as exactly 0 or 1
 #: (``Phi(-10) < 1e-23``: far below float32 resolution of any leg energy).
@@ -50,7 +53,11 @@ def _batch_factors(
 
 
 def day_tables(
-    weather: DayWeather, params: Any, model: EnergyModel, offs: np.ndarray, members: np.ndarray
+    weather: DayWeather,
+    params: Parameters,
+    model: EnergyModel,
+    offs: np.ndarray,
+    members: np.ndarray,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], bool]:
     """Per (realisation, hour) float64 tables ``(R, H)`` of the batched paths.
 
@@ -134,7 +141,11 @@ def check_tables(tables: DayTables, weather: DayWeather, what: str) -> None:
 
 
 def make_day_tables(
-    weather: DayWeather, params: Any, model: Any, temp_offset_c: np.ndarray, member: np.ndarray
+    weather: DayWeather,
+    params: Parameters,
+    model: EnergyModel,
+    temp_offset_c: np.ndarray,
+    member: np.ndarray,
 ) -> DayTables:
     """:class:`DayTables` of the realisations ``(temp_offset_c[r], member[r])``."""
     offs, members = check_realisations(temp_offset_c, member)

@@ -12,9 +12,12 @@ The derivation is in ``formulations/energy.md``, section "Speed profile".
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 #: Standard gravity [m/s2].
 GRAVITY_M_S2 = 9.80665
@@ -276,7 +279,7 @@ class TractionEnergy:
 
 
 def profile_from_params(
-    distance_km: np.ndarray, run_time_s: np.ndarray, params: Any
+    distance_km: np.ndarray, run_time_s: np.ndarray, params: Parameters
 ) -> SpeedProfile:
     """:func:`speed_profile` with the catalogue's accelerations, cap and fallback speed."""
     return speed_profile(
@@ -293,7 +296,7 @@ def traction_energy(
     distance_km: np.ndarray,
     run_time_s: np.ndarray,
     temp_c: np.ndarray | float,
-    params: Any,
+    params: Parameters,
     profile: SpeedProfile | None = None,
 ) -> TractionEnergy:
     """Traction and regenerative energy of each leg (paper eqs. ``force``, ``traction``).

@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import product
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -67,6 +67,9 @@ from wrbus_opt.energy.validate_reference import (
 )
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import json_ready, write_with
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 N_BOOT = 1000
 MODELS = (
@@ -147,7 +150,7 @@ def _finite_or_none(x: Any) -> Any:
 
 def validate_energy(
     reference: pd.DataFrame,
-    params: Any,
+    params: Parameters,
     out: Path,
     seed: int = 20260101,
     *,

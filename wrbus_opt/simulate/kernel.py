@@ -36,7 +36,7 @@ here (the kernel's public API).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,6 +44,9 @@ from wrbus_opt.errors import InputError
 from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.kernel_deficit import DEFICIT_CHUNK_ELEMENTS, EPS_KWH, deficit
 from wrbus_opt.simulate.kernel_failures import KERNEL_TRIP_BLOCK, failures, trip_sums
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 __all__ = [
     "CHUNK_BYTES",
@@ -123,7 +126,7 @@ class SimResult:
 
 def charge_plan(
     tt: Any,
-    params: Any,
+    params: Parameters,
     opportunity_charging: np.ndarray,
     buffer: np.ndarray,
     terminal_open: np.ndarray | None = None,
@@ -262,7 +265,7 @@ def fuel_by_block(draws: Any, n_blocks: int, n_scen: int) -> np.ndarray:
     return fuel
 
 
-def simulate(tt: Any, draws: Any, charge: ChargePlan, params: Any) -> SimResult:
+def simulate(tt: Any, draws: Any, charge: ChargePlan, params: Parameters) -> SimResult:
     """Run the SoC recursion of every block under every scenario.
 
     Parameters

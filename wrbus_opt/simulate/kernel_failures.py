@@ -9,13 +9,16 @@ failure flags, bit for bit equal to ``simulate(...).failed``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.simulate.depot import depot_start_soc
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 KERNEL_TRIP_BLOCK = 64
 """Trips whose float32 legs are widened to float64 together when summing trip energies
@@ -52,7 +55,7 @@ def _failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, cap, s
 
 
 def failures(
-    tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray, params: Any
+    tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray, params: Parameters
 ) -> np.ndarray:
     """The kernel's failure flags from per-trip energies only: ``(V, B, S)`` bool.
 

@@ -5,7 +5,7 @@ at leg level, for tests and the kernel benchmark (``bench/bench_kernel.py``).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -13,13 +13,16 @@ from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.kernel import ChargePlan
 from wrbus_opt.simulate.kernel_deficit import EPS_KWH
 
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
+
 
 def simulate_loop(
     tt: Any,
     leg_kwh: np.ndarray,
     lay_kwh: np.ndarray,
     charge: ChargePlan,
-    params: Any,
+    params: Parameters,
     blocks: range | None = None,
     scenarios: range | None = None,
 ) -> dict[str, np.ndarray]:

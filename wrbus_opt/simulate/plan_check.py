@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 from datetime import date
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -53,6 +53,9 @@ from wrbus_opt.simulate.plan_types import (
 )
 from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge, block_plan_of
 
+if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
+
 FRESH_SEED_OFFSET = 1000
 """``--forecast-error`` default seed: the plan's out-of-sample seed plus this offset (fresh
 streams, reproducible)."""
@@ -72,7 +75,7 @@ class PlanContext:
     """
 
     inst: Any
-    tt: Any
+    tt: Timetable
     plan: PlanRecord
     block_plan: BlockPlan
     instance_hash: str

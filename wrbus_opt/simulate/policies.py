@@ -13,13 +13,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.plan_schema import PlanRecord, check_plan_instance
 from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, masked_plan
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 
 @dataclass(frozen=True)
@@ -173,7 +176,7 @@ def block_plan_of(plan: PlanRecord, tt: Any, instance_hash: str) -> BlockPlan:
                      terminal_chargers=chargers)  # fmt: skip
 
 
-def block_plan_charge(tt: Any, params: Any, plan: BlockPlan) -> ChargePlan:
+def block_plan_charge(tt: Any, params: Parameters, plan: BlockPlan) -> ChargePlan:
     """The kernel's charger energy per layover under ``plan``: eq. soc's charging of every
     eligible layover of a charging block, at open terminals, restricted to the block's own
     terminal subset when the plan names one (:func:`~wrbus_opt.simulate.kernel.masked_plan`)."""

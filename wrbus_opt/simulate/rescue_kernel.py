@@ -22,12 +22,15 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit
 
 from wrbus_opt.simulate.depot import depot_start_soc
+
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
 
 @njit(cache=True, nogil=True)
@@ -57,7 +60,7 @@ def _first_failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, 
 
 
 def first_failures(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
-                   params: Any) -> np.ndarray:  # fmt: skip
+                   params: Parameters) -> np.ndarray:  # fmt: skip
     """``(V, B, S)`` int64 block-local index of each block's first failing trip (-1: none);
     ``>= 0`` exactly where :func:`~wrbus_opt.simulate.kernel_failures.failures` flags."""
     trip = np.ascontiguousarray(trip_kwh, dtype=np.float64)
@@ -138,7 +141,7 @@ class RescueRows:
 
 def rescue_rows(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
                 spare_trip_kwh: np.ndarray, spare_lay_kwh: np.ndarray, buffer: np.ndarray,
-                params: Any) -> RescueRows:  # fmt: skip
+                params: Parameters) -> RescueRows:  # fmt: skip
     """:class:`RescueRows` (indices local to ``tt``) of one policy's draws ``trip_kwh``,
     ``lay_kwh`` ``(K, S)`` under charging variants ``charge_kwh`` ``(V, K)``, with the spare's
     draws ``spare_*`` (heater off, same ``buffer`` ``(B,)``)."""

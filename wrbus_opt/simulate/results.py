@@ -35,6 +35,7 @@ from wrbus_opt.simulate.kernel import SimResult, simulate
 from wrbus_opt.simulate.policies import BlockPlan, Policy, block_plan_charge, policy_arrays
 
 if TYPE_CHECKING:
+    from wrbus_opt.energy.model import EnergyModel
     from wrbus_opt.parameters import Parameters
 
 
@@ -55,7 +56,9 @@ def added_hours(tt: Timetable, buffer: np.ndarray) -> float:
     return float(np.sum((np.asarray(buffer, dtype=float) - 1.0) * buffer_base_hours(tt)))
 
 
-def daily_cost_usd(tt: Timetable, plan: BlockPlan, fuel_l_per_day: float, params: Any) -> dict:
+def daily_cost_usd(
+    tt: Timetable, plan: BlockPlan, fuel_l_per_day: float, params: Parameters
+) -> dict:
     """Paper eq. cost of a per-block plan, split by term [USD/day]: the sums over blocks of
     :func:`wrbus_opt.cost.cost_terms_usd_per_day` (the optimiser's ``c_o``, term by term),
     with the fleet's fuel, plus ``cost_siting_usd`` (site and charger capital) when the plan
@@ -124,7 +127,11 @@ class PolicyResult:
 
 
 def block_frame(
-    tt: Timetable, plan: BlockPlan, draws: ScenarioDraws | DrawSummary, sim: SimResult, params: Any
+    tt: Timetable,
+    plan: BlockPlan,
+    draws: ScenarioDraws | DrawSummary,
+    sim: SimResult,
+    params: Parameters,
 ) -> pd.DataFrame:
     """Per-block summary over all scenarios.
 
@@ -166,7 +173,7 @@ def block_frame(
 
 
 def day_frame(
-    days: tuple[date, ...], draws: ScenarioDraws | DrawSummary, sim: SimResult, params: Any
+    days: tuple[date, ...], draws: ScenarioDraws | DrawSummary, sim: SimResult, params: Parameters
 ) -> pd.DataFrame:
     """Per-day fleet rows (means over the day's draws; deficit and fuel summed over blocks)."""
     rows = []
@@ -284,7 +291,7 @@ def simulate_policy(
     days: list[date] | tuple[date, ...],
     draws: int,
     seed: int,
-    model: Any,
+    model: EnergyModel,
     realised: bool = True,
     tt: Timetable | None = None,
 ) -> PolicyResult:

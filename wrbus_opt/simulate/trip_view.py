@@ -10,9 +10,12 @@ oracle alike.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
 
 
 @dataclass(frozen=True)
@@ -36,7 +39,7 @@ class TripTimetable:
     block_span_s: np.ndarray
 
 
-def trip_timetable(tt: Any) -> TripTimetable:
+def trip_timetable(tt: Timetable) -> TripTimetable:
     """:class:`TripTimetable` of ``tt`` (trip distances summed over legs)."""
     n_k = len(tt.trip_block)
     trips = np.arange(n_k, dtype=np.int64)
