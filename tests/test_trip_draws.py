@@ -94,7 +94,7 @@ def test_day_step_shares_trips_by_heater_and_equals_single_policy_draws():
             (h_mixed.copy(), np.ones(n_b)), (np.ones(n_b, bool), np.ones(n_b))]  # fmt: skip
     tables = spec_day_tables(sp, WEATHER, PARAMS, model)
     for d, day in enumerate(sp.days):
-        got = list(day_trip_draws(tt, WEATHER[day], PARAMS, sp, day, tables[day], pols))
+        got = list(day_trip_draws(EnergyContext(tt, WEATHER, PARAMS, model, tables), sp, day, pols))
         assert [i for i, _ in got] == [0, 2, 1, 3]  # grouped by heater, first appearance
         by = dict(got)
         assert by[0].trip_kwh is by[2].trip_kwh and by[1].trip_kwh is by[3].trip_kwh

@@ -69,6 +69,12 @@ class EnergyContext:
         depend on the weather, are dropped)."""
         return dataclasses.replace(self, weather_by_day=weather_by_day, tables=None)
 
+    def with_timetable(self, tt: Timetable) -> EnergyContext:
+        """The same inputs on ``tt``, e.g. a block chunk of the timetable
+        (:func:`~wrbus_opt.energy.timetable.timetable_blocks`); the tables, per (realisation,
+        hour), do not depend on the timetable and are kept."""
+        return dataclasses.replace(self, tt=tt)
+
     def with_tables(self, tables: Mapping[date, DayTables] | None) -> EnergyContext:
         """The same inputs with precomputed day ``tables`` of a spec's realisations."""
         return dataclasses.replace(self, tables=tables)

@@ -95,6 +95,14 @@ class Prepared:
     """``--bus-types``: every type's parameters, layout and scores (``menu`` is over types;
     ``layout``/``scores`` are the reference type's; :mod:`~wrbus_opt.optimise.bus_type_menu`)."""
 
+    @property
+    def energy(self) -> EnergyContext:
+        """The in-sample energy context: timetable, the scored days' weather, the instance's
+        parameters and the energy model (no tables)."""
+        from wrbus_opt.energy.context import EnergyContext
+
+        return EnergyContext(self.tt, self.weather, self.inst.params, self.model)
+
     def scenario_records(self, days: Sequence[date] | None = None,
                          oos_days: Sequence[date] | None = None) -> dict[str, ScenarioRecord | None]:  # fmt: skip
         """The plan file's ``scenarios``: the in-sample and out-of-sample specs (of ``days``

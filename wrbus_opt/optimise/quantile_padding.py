@@ -97,7 +97,7 @@ def padded_fail(prep: Prepared, quantiles: Sequence[float]) -> dict[float, np.nd
     one scoring task's budget."""
     from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
     from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES, block_chunks
-    from wrbus_opt.scenarios.trip_draws import day_trip_draws, spec_day_tables
+    from wrbus_opt.scenarios.trip_draws import day_trip_draws
 
     layout, tt, params, spec = prep.layout, prep.tt, prep.inst.params, prep.spec_in
     qs = [float(q) for q in quantiles]
@@ -105,7 +105,8 @@ def padded_fail(prep: Prepared, quantiles: Sequence[float]) -> dict[float, np.nd
         if not 0.0 < q < 1.0:
             raise ValueError(f"padding quantile must be in (0, 1), got {q}")
     n_b, n_p, n_r = len(tt.block_ids), len(layout.policies), spec.draws_per_day
-    tables = spec_day_tables(spec, prep.weather, params, prep.model)
+    ctx = prep.energy
+    ctx = ctx.with_tables(ctx.spec_tables(spec))
     fail = {q: {pol: np.empty((layout.charge_kwh[i].shape[0], n_b, 1), dtype=bool)
                 for i, pol in enumerate(layout.policies)} for q in qs}  # fmt: skip
     # per (trip, scenario): one trip array per heater choice + one layover array per policy
@@ -121,8 +122,7 @@ def padded_fail(prep: Prepared, quantiles: Sequence[float]) -> dict[float, np.nd
         lay = [np.empty((k1 - k0, spec.n_scenarios)) for _ in range(n_p)]
         for d, day in enumerate(spec.days):
             cols = slice(d * n_r, (d + 1) * n_r)
-            for i, dd in day_trip_draws(part, prep.weather[day], params, spec, day,
-                                        tables[day], vecs, trip0=k0):  # fmt: skip
+            for i, dd in day_trip_draws(ctx.with_timetable(part), spec, day, vecs, trip0=k0):
                 trip[bool(layout.policies[i][0])][:, cols] = dd.trip_kwh
                 lay[i][:, cols] = dd.lay_kwh
         trip_q = {h: np.quantile(trip.pop(h), qs, axis=1) for h in heaters}

@@ -180,20 +180,28 @@ class ScoringPart:
 
 @dataclass(frozen=True, eq=False)
 class TaskBlocks:
-    """What a task's runs read of its block range ``blocks = (b0, b1)``: the sub-timetable
-    ``tt``, its trips ``k0:k1`` of the whole timetable, the day tables, each policy's
-    ``(heater, buffer)`` vectors and each policy's charge plans on those blocks and trips
-    (``ctx``: the task's context, whole timetable)."""
+    """What a task's runs read of its block range ``blocks = (b0, b1)``: the chunk's context
+    ``ctx`` (its ``tt`` the sub-timetable, its ``tables`` the day tables), its trips ``k0:k1``
+    of the whole timetable, each policy's ``(heater, buffer)`` vectors and each policy's
+    charge plans on those blocks and trips."""
 
     ctx: EnergyContext
-    tt: Timetable
     b0: int
     b1: int
     k0: int
     k1: int
-    tables: Mapping[date, DayTables]
     vecs: list[tuple[np.ndarray, np.ndarray]]
     charges: list[np.ndarray]
+
+    @property
+    def tt(self) -> Timetable:
+        """The sub-timetable of blocks ``b0 .. b1 - 1``."""
+        return self.ctx.tt
+
+    @property
+    def tables(self) -> Mapping[date, DayTables]:
+        """The day tables of the task's realisations."""
+        return self.ctx.tables or {}
 
 
 def task_blocks(task: ScoringTask) -> TaskBlocks:
@@ -209,7 +217,7 @@ def task_blocks(task: ScoringTask) -> TaskBlocks:
     vecs = [(h[b0:b1], b[b0:b1])
             for h, b in (policy_vectors(pol, n_b_all) for pol in task.policies)]  # fmt: skip
     charges = [np.ascontiguousarray(np.atleast_2d(c)[:, k0:k1]) for c in task.charge_kwh]
-    return TaskBlocks(ctx, tt, b0, b1, k0, k1, tables, vecs, charges)
+    return TaskBlocks(ctx.with_timetable(tt).with_tables(tables), b0, b1, k0, k1, vecs, charges)
 
 
 def score_task(task: ScoringTask) -> ScoringPart:
@@ -217,9 +225,9 @@ def score_task(task: ScoringTask) -> ScoringPart:
     from wrbus_opt.scenarios.trip_draws import day_trip_draws
 
     tb = task_blocks(task)
-    spec, params, weather = task.spec, tb.ctx.params, tb.ctx.weather_by_day
+    spec, params = task.spec, tb.ctx.params
     tt, b0, b1, k0, k1 = tb.tt, tb.b0, tb.b1, tb.k0, tb.k1
-    tables, vecs, charges = tb.tables, tb.vecs, tb.charges
+    vecs, charges = tb.vecs, tb.charges
     n_p, n_s, n_r = len(vecs), spec.n_scenarios, spec.draws_per_day
     n_k, n_bc = k1 - k0, b1 - b0
     fail = [np.empty((c.shape[0], n_bc, n_s), dtype=bool) for c in charges]
@@ -229,8 +237,7 @@ def score_task(task: ScoringTask) -> ScoringPart:
     lays = [np.empty((n_k, n_s)) for _ in range(n_p)] if keep else []
     for d, day in enumerate(spec.days):
         cols = slice(d * n_r, (d + 1) * n_r)
-        for i, dd in day_trip_draws(tt, weather[day], params, spec, day, tables[day], vecs,
-                                    trip0=k0):  # fmt: skip
+        for i, dd in day_trip_draws(tb.ctx, spec, day, vecs, trip0=k0):
             f, fu = score_trip_draws(tt, TripDraws(dd.trip_kwh, dd.lay_kwh, dd.leg_fuel_l,
                                                    dd.lay_fuel_l), charges[i], params)  # fmt: skip
             fail[i][:, :, cols] = f

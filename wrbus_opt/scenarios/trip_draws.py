@@ -220,12 +220,9 @@ class TripDayDraws:
 
 
 def day_trip_draws(
-    tt: Timetable,
-    weather: DayWeather,
-    params: Parameters,
+    ctx: EnergyContext,
     spec: ScenarioSpec,
     day: date,
-    tables: DayTables,
     policies: Sequence[tuple[np.ndarray, np.ndarray]],
     trip0: int = 0,
 ) -> Iterator[tuple[int, TripDayDraws]]:
@@ -233,16 +230,14 @@ def day_trip_draws(
 
     Parameters
     ----------
-    tt : Timetable
-        The whole timetable or a block chunk whose first trip is global trip ``trip0``.
-    weather : DayWeather
-        The day's weather.
-    params : Parameters
+    ctx : EnergyContext
+        ``ctx.tt``: the whole timetable or a block chunk whose first trip is global trip
+        ``trip0`` (:meth:`~wrbus_opt.energy.context.EnergyContext.with_timetable`); the day's
+        weather and its tables (``ctx.tables[day]``, of the day's realisations:
+        :func:`spec_day_tables`; required); the parameters.
     spec : ScenarioSpec
         Seed, draws per day and ``leg_noise_scale``.
     day : datetime.date
-    tables : DayTables
-        Of the day's realisations (:func:`spec_day_tables`).
     policies : sequence of (heater (B,) bool, buffer (B,) float)
     trip0 : int
         Global index of ``tt``'s first trip (its random numbers are the whole timetable's).
@@ -254,6 +249,10 @@ def day_trip_draws(
         trip energies (which do not depend on the buffer) are computed once per heater vector
         and the layovers per policy; one policy's layover arrays are alive at a time.
     """
+    if ctx.tables is None:
+        raise ValueError("day_trip_draws reads the context's day tables (with_tables)")
+    tt, weather, params = ctx.tt, ctx.weather_by_day[day], ctx.params
+    tables = ctx.tables[day]
     n_r = spec.draws_per_day
     k, cv = float(spec.leg_noise_scale), traction_cv(params)
     z, wz = trip_normals(spec.seed, day, range(n_r), trip0, len(tt.trip_block))
@@ -285,8 +284,9 @@ def draw_trip_scenarios(
     (:func:`~wrbus_opt.energy.timetable.timetable_blocks`), so its random numbers are that
     timetable's.
     """
-    tt, weather_by_day, params = ctx.tt, ctx.weather_by_day, ctx.params
     tables = ctx.spec_tables(spec)
+    ctx = ctx.with_tables(tables)
+    tt = ctx.tt
     n_k, n_b, n_r = len(tt.trip_block), len(tt.block_ids), spec.draws_per_day
     n_s = spec.n_scenarios
     out = {"trip": np.empty((n_k, n_s)), "lay": np.empty((n_k, n_s)),
@@ -296,8 +296,7 @@ def draw_trip_scenarios(
     for d, day in enumerate(spec.days):
         cols = slice(d * n_r, (d + 1) * n_r)
         tab = tables[day]
-        for _, dd in day_trip_draws(tt, weather_by_day[day], params, spec, day, tab, [policy],
-                                    trip0):  # fmt: skip
+        for _, dd in day_trip_draws(ctx, spec, day, [policy], trip0):
             out["trip"][:, cols], out["leg_fuel"][:, cols] = dd.trip_kwh, dd.leg_fuel_l
             out["lay"][:, cols], out["lay_fuel"][:, cols] = dd.lay_kwh, dd.lay_fuel_l
         offs[cols], mems[cols] = tab.temp_offset_c, tab.member

@@ -134,8 +134,8 @@ def policy_draws(ctx: EnergyContext, spec: ScenarioSpec, heater: np.ndarray,
     ``ctx.tables``: those of ``spec``'s realisations (made here when None)."""
     from wrbus_opt.scenarios.trip_draws import day_trip_draws
 
-    tt, weather_by_day, params = ctx.tt, ctx.weather_by_day, ctx.params
-    tables = ctx.spec_tables(spec)
+    ctx = ctx.with_tables(ctx.spec_tables(spec))
+    tt = ctx.tt
 
     n_k, n_b, n_r, n_s = len(tt.trip_block), len(tt.block_ids), spec.draws_per_day, spec.n_scenarios
     trip, leg_fuel = np.empty((n_k, n_s)), np.empty((n_b, n_s))
@@ -144,8 +144,7 @@ def policy_draws(ctx: EnergyContext, spec: ScenarioSpec, heater: np.ndarray,
     policies = [(heater, bv) for bv in buffers]
     for d, day in enumerate(spec.days):
         cols = slice(d * n_r, (d + 1) * n_r)
-        for i, dd in day_trip_draws(tt, weather_by_day[day], params, spec, day, tables[day],
-                                    policies):  # fmt: skip
+        for i, dd in day_trip_draws(ctx, spec, day, policies):
             trip[:, cols], leg_fuel[:, cols] = dd.trip_kwh, dd.leg_fuel_l
             lay[i][:, cols], lay_fuel[i][:, cols] = dd.lay_kwh, dd.lay_fuel_l
     return [TripDrawArrays(trip, lay[i], leg_fuel, lay_fuel[i]) for i in range(len(buffers))]

@@ -190,7 +190,7 @@ def rescue_task(rt: RescueTask) -> RescuePart:
     tb = task_blocks(task)
     spec, params = task.spec, tb.ctx.params
     tt, b0, k0 = tb.tt, tb.b0, tb.k0
-    tables, vecs, charges = tb.tables, tb.vecs, tb.charges
+    vecs, charges = tb.vecs, tb.charges
     spare_index: list[int] = []
     draws = list(vecs)
     for _, buf in vecs:  # the spare's policy: heater off, the same buffers
@@ -205,7 +205,7 @@ def rescue_task(rt: RescueTask) -> RescuePart:
     parts: list[list[RescueRows]] = [[] for _ in vecs]
     for d, day in enumerate(spec.days):
         got = {i: (dd.trip_kwh, dd.lay_kwh) for i, dd in day_trip_draws(
-            tt, tb.ctx.weather_by_day[day], params, spec, day, tables[day], draws, trip0=k0)}  # fmt: skip
+            tb.ctx, spec, day, draws, trip0=k0)}  # fmt: skip
         for i in range(len(vecs)):
             sp = got[spare_index[i]]
             r = rescue_rows(tt, got[i][0], got[i][1], charges[i], sp[0], sp[1], vecs[i][1], params)
