@@ -46,7 +46,9 @@ from wrbus_opt.simulate.kernel_deficit import DEFICIT_CHUNK_ELEMENTS, EPS_KWH, d
 from wrbus_opt.simulate.kernel_failures import KERNEL_TRIP_BLOCK, failures, trip_sums
 
 if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.parameters import Parameters
+    from wrbus_opt.simulate.trip_view import TripTimetable
 
 __all__ = [
     "CHUNK_BYTES",
@@ -125,7 +127,7 @@ class SimResult:
 
 
 def charge_plan(
-    tt: Any,
+    tt: Timetable,
     params: Parameters,
     opportunity_charging: np.ndarray,
     buffer: np.ndarray,
@@ -188,7 +190,7 @@ def charge_plan(
 
 
 def masked_plan(
-    tt: Any, plan: ChargePlan, block_terminals: list[tuple[int, ...] | None]
+    tt: Timetable, plan: ChargePlan, block_terminals: list[tuple[int, ...] | None]
 ) -> ChargePlan:
     """The kernel's plan with each block's layovers outside its terminal subset zeroed
     (``None``: the block does not charge)."""
@@ -217,7 +219,9 @@ def contiguous_chunks(sizes: np.ndarray, per_chunk: int) -> list[tuple[int, int]
     return chunks
 
 
-def _block_chunks(tt: Any, n_scen: int, chunk_bytes: int) -> list[tuple[int, int]]:
+def _block_chunks(
+    tt: Timetable | TripTimetable, n_scen: int, chunk_bytes: int
+) -> list[tuple[int, int]]:
     """Contiguous block ranges whose legs x scenarios float64 stay below ``chunk_bytes``."""
     n_blocks = len(tt.block_ids)
     first_trip = np.asarray(tt.block_first_trip)
@@ -232,7 +236,7 @@ def _block_chunks(tt: Any, n_scen: int, chunk_bytes: int) -> list[tuple[int, int
     return contiguous_chunks(legs_per_block, max(1, chunk_bytes // (8 * max(n_scen, 1))))
 
 
-def _check_inputs(tt: Any, draws: Any, charge: ChargePlan) -> None:
+def _check_inputs(tt: Timetable | TripTimetable, draws: Any, charge: ChargePlan) -> None:
     n_legs, n_trips = len(tt.leg_block), len(tt.trip_block)
     leg_kwh, lay_kwh = draws.leg_kwh, draws.lay_kwh
     if leg_kwh.ndim != 2 or leg_kwh.shape[0] != n_legs:
@@ -265,7 +269,9 @@ def fuel_by_block(draws: Any, n_blocks: int, n_scen: int) -> np.ndarray:
     return fuel
 
 
-def simulate(tt: Any, draws: Any, charge: ChargePlan, params: Parameters) -> SimResult:
+def simulate(
+    tt: Timetable | TripTimetable, draws: Any, charge: ChargePlan, params: Parameters
+) -> SimResult:
     """Run the SoC recursion of every block under every scenario.
 
     Parameters

@@ -6,9 +6,13 @@ expanded to leg level (:func:`deficit`). Called by :func:`wrbus_opt.simulate.ker
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.simulate.trip_view import TripTimetable
 
 DEFICIT_CHUNK_ELEMENTS = 1_000_000
 """Leg-scenario pairs of trips crossing ``s_min`` expanded at once in the deficit pass."""
@@ -19,7 +23,7 @@ EPS_KWH = 1e-9
 
 
 def deficit(
-    tt: Any,
+    tt: Timetable | TripTimetable,
     leg_kwh: np.ndarray,
     soc_start: np.ndarray,
     soc_after: np.ndarray,

@@ -9,7 +9,7 @@ failure flags, bit for bit equal to ``simulate(...).failed``.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -18,7 +18,9 @@ from wrbus_opt.errors import InputError
 from wrbus_opt.simulate.depot import depot_start_soc
 
 if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.parameters import Parameters
+    from wrbus_opt.simulate.trip_view import TripTimetable
 
 KERNEL_TRIP_BLOCK = 64
 """Trips whose float32 legs are widened to float64 together when summing trip energies
@@ -55,7 +57,11 @@ def _failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, cap, s
 
 
 def failures(
-    tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray, params: Parameters
+    tt: Timetable | TripTimetable,
+    trip_kwh: np.ndarray,
+    lay_kwh: np.ndarray,
+    charge_kwh: np.ndarray,
+    params: Parameters,
 ) -> np.ndarray:
     """The kernel's failure flags from per-trip energies only: ``(V, B, S)`` bool.
 

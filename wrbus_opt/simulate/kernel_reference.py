@@ -5,7 +5,7 @@ at leg level, for tests and the kernel benchmark (``bench/bench_kernel.py``).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,11 +14,13 @@ from wrbus_opt.simulate.kernel import ChargePlan
 from wrbus_opt.simulate.kernel_deficit import EPS_KWH
 
 if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.parameters import Parameters
+    from wrbus_opt.simulate.trip_view import TripTimetable
 
 
 def simulate_loop(
-    tt: Any,
+    tt: Timetable | TripTimetable,
     leg_kwh: np.ndarray,
     lay_kwh: np.ndarray,
     charge: ChargePlan,

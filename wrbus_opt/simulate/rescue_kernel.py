@@ -30,7 +30,9 @@ from numba import njit
 from wrbus_opt.simulate.depot import depot_start_soc
 
 if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.parameters import Parameters
+    from wrbus_opt.simulate.trip_view import TripTimetable
 
 
 @njit(cache=True, nogil=True)
@@ -59,8 +61,8 @@ def _first_failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, 
                     soc[s] = x
 
 
-def first_failures(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
-                   params: Parameters) -> np.ndarray:  # fmt: skip
+def first_failures(tt: Timetable | TripTimetable, trip_kwh: np.ndarray, lay_kwh: np.ndarray,
+                   charge_kwh: np.ndarray, params: Parameters) -> np.ndarray:  # fmt: skip
     """``(V, B, S)`` int64 block-local index of each block's first failing trip (-1: none);
     ``>= 0`` exactly where :func:`~wrbus_opt.simulate.kernel_failures.failures` flags."""
     trip = np.ascontiguousarray(trip_kwh, dtype=np.float64)
@@ -139,7 +141,7 @@ class RescueRows:
         return len(self.block)
 
 
-def rescue_rows(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
+def rescue_rows(tt: Timetable, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
                 spare_trip_kwh: np.ndarray, spare_lay_kwh: np.ndarray, buffer: np.ndarray,
                 params: Parameters) -> RescueRows:  # fmt: skip
     """:class:`RescueRows` (indices local to ``tt``) of one policy's draws ``trip_kwh``,
