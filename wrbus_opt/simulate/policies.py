@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from wrbus_opt.plan_schema import PlanRecord, check_plan_instance
 from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, masked_plan
 
 if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.parameters import Parameters
 
 
@@ -137,7 +138,7 @@ def policy_arrays(policy: Policy, block_demand_kwh: np.ndarray) -> BlockPlan:
     )
 
 
-def block_plan_of(plan: PlanRecord, tt: Any, instance_hash: str) -> BlockPlan:
+def block_plan_of(plan: PlanRecord, tt: Timetable, instance_hash: str) -> BlockPlan:
     """The per-block arrays of a ``plan.json`` record (:func:`wrbus_opt.plan_schema.read_plan`),
     indexed by the timetable's blocks and terminals.
 
@@ -176,7 +177,7 @@ def block_plan_of(plan: PlanRecord, tt: Any, instance_hash: str) -> BlockPlan:
                      terminal_chargers=chargers)  # fmt: skip
 
 
-def block_plan_charge(tt: Any, params: Parameters, plan: BlockPlan) -> ChargePlan:
+def block_plan_charge(tt: Timetable, params: Parameters, plan: BlockPlan) -> ChargePlan:
     """The kernel's charger energy per layover under ``plan``: eq. soc's charging of every
     eligible layover of a charging block, at open terminals, restricted to the block's own
     terminal subset when the plan names one (:func:`~wrbus_opt.simulate.kernel.masked_plan`)."""
