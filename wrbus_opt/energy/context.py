@@ -37,10 +37,11 @@ class EnergyContext:
     Attributes
     ----------
     tt : Timetable
-        The blocks, trips, legs and layovers (times [s], distances [m]).
+        The blocks, trips, legs and layovers (times [s], distances [km]); the whole
+        timetable or a block chunk of it (:meth:`with_timetable`).
     weather_by_day : mapping of date to DayWeather
-        Hourly weather of each service day (temperature [degC], RH [%], wind [m/s], ...); at
-        least the days of the scenario specs the context is used with.
+        Hourly weather of each service day (temperature [degC], relative humidity [%], wind
+        [m/s]); at least the days of the scenario specs the context is used with.
     params : Parameters
         The parameter catalogue (``wrbus_opt/parameters.csv``), possibly a bus type's
         override (:meth:`with_params`).
