@@ -9,13 +9,18 @@ failure flags, bit for bit equal to ``simulate(...).failed``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.simulate.depot import depot_start_soc
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.parameters import Parameters
+    from wrbus_opt.simulate.trip_view import TripTimetable
 
 KERNEL_TRIP_BLOCK = 64
 """Trips whose float32 legs are widened to float64 together when summing trip energies
@@ -59,8 +64,8 @@ def _failure_kernel(first_trip, n_trips, trip_kwh, lay_kwh, chg, has_lay, cap, s
                     soc[s] = x
 
 
-def _run_kernel(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
-                params: Any, with_first: bool) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def _run_kernel(tt: Timetable | TripTimetable, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
+                params: Parameters, with_first: bool) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Failure flags ``(V, B, S)`` bool and (``with_first``) first failing trips ``(V, B, S)``
     int64, else an empty array."""
     trip = np.ascontiguousarray(trip_kwh, dtype=np.float64)
@@ -84,7 +89,11 @@ def _run_kernel(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: 
 
 
 def failures(
-    tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray, params: Any
+    tt: Timetable | TripTimetable,
+    trip_kwh: np.ndarray,
+    lay_kwh: np.ndarray,
+    charge_kwh: np.ndarray,
+    params: Parameters,
 ) -> np.ndarray:
     """The kernel's failure flags from per-trip energies only: ``(V, B, S)`` bool.
 
@@ -109,8 +118,8 @@ def failures(
     return _run_kernel(tt, trip_kwh, lay_kwh, charge_kwh, params, with_first=False)[0]
 
 
-def first_failures(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
-                   params: Any) -> np.ndarray:  # fmt: skip
+def first_failures(tt: Timetable | TripTimetable, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
+                   params: Parameters) -> np.ndarray:  # fmt: skip
     """``(V, B, S)`` int64 block-local index of each block's first failing trip (-1: none),
     from the same compiled recursion as :func:`failures`: ``>= 0`` exactly where it flags
     (the spare buses' swap search, :mod:`~wrbus_opt.simulate.rescue_kernel`)."""

@@ -22,13 +22,17 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit
 
 from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.kernel_failures import first_failures
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.parameters import Parameters
 
 
 @njit(cache=True, nogil=True)
@@ -94,9 +98,9 @@ class RescueRows:
         return len(self.block)
 
 
-def rescue_rows(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
+def rescue_rows(tt: Timetable, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
                 spare_trip_kwh: np.ndarray, spare_lay_kwh: np.ndarray, buffer: np.ndarray,
-                params: Any) -> RescueRows:  # fmt: skip
+                params: Parameters) -> RescueRows:  # fmt: skip
     """:class:`RescueRows` (indices local to ``tt``) of one policy's draws ``trip_kwh``,
     ``lay_kwh`` ``(K, S)`` under charging variants ``charge_kwh`` ``(V, K)``, with the spare's
     draws ``spare_*`` (heater off, same ``buffer`` ``(B,)``)."""
@@ -142,10 +146,10 @@ def rescue_task(rt: RescueTask) -> RescuePart:
     from wrbus_opt.scenarios.trip_draws import day_trip_draws
 
     task = rt.task
-    spec, params = task.spec, task.params
     tb = task_blocks(task)
+    spec, params = task.spec, tb.ctx.params
     tt, b0, k0 = tb.tt, tb.b0, tb.k0
-    tables, vecs, charges = tb.tables, tb.vecs, tb.charges
+    vecs, charges = tb.vecs, tb.charges
     spare_index: list[int] = []
     draws = list(vecs)
     for _, buf in vecs:  # the spare's policy: heater off, the same buffers
@@ -160,7 +164,7 @@ def rescue_task(rt: RescueTask) -> RescuePart:
     parts: list[list[RescueRows]] = [[] for _ in vecs]
     for d, day in enumerate(spec.days):
         got = {i: (dd.trip_kwh, dd.lay_kwh) for i, dd in day_trip_draws(
-            tt, task.weather_by_day[day], params, spec, day, tables[day], draws, trip0=k0)}  # fmt: skip
+            tb.ctx, spec, day, draws, trip0=k0)}  # fmt: skip
         for i in range(len(vecs)):
             sp = got[spare_index[i]]
             r = rescue_rows(tt, got[i][0], got[i][1], charges[i], sp[0], sp[1], vecs[i][1], params)
