@@ -112,3 +112,28 @@ def test_every_module_is_at_most_500_lines():
 def test_split_modules_stay_under_450_lines(module):
     """The modules split by issue 15 (each was 540-776 lines) keep their ~450-line target."""
     assert len((PACKAGE.parent / module).read_text(encoding="utf-8").splitlines()) <= 450
+
+
+def matplotlib_imports(source: str, label: str) -> list[str]:
+    """``label`` once per import of matplotlib (any submodule) in ``source``."""
+    bad = []
+    for node in ast.walk(ast.parse(source)):
+        names = [node.module or ""] if isinstance(node, ast.ImportFrom) else (
+            [a.name for a in node.names] if isinstance(node, ast.Import) else [])  # fmt: skip
+        bad += [f"{label}: {n}" for n in names if n.split(".")[0] == "matplotlib"]
+    return bad
+
+
+def test_checker_flags_matplotlib_imports():
+    src = "import numpy\nimport matplotlib.pyplot as plt\nfrom matplotlib import colors\n"
+    assert matplotlib_imports(src, "m") == ["m: matplotlib.pyplot", "m: matplotlib"]
+
+
+def test_report_owns_every_figure():
+    """Only ``wrbus_opt/report/`` draws (imports matplotlib); others call its functions."""
+    bad = []
+    for path in modules(PACKAGE):
+        rel = path.relative_to(PACKAGE)
+        if rel.parts[0] != "report":
+            bad += matplotlib_imports(path.read_text(encoding="utf-8"), str(rel))
+    assert not bad, bad

@@ -25,7 +25,7 @@ from wrbus_opt.energy.calibrate import calibrate_fleet_figure, calibrate_telemet
 from wrbus_opt.energy.calibrate_rows import complete_days, row_parts
 from wrbus_opt.energy.telemetry import read_telemetry
 from wrbus_opt.errors import InputError
-from wrbus_opt.io import save_figure_atomic, write_text_atomic
+from wrbus_opt.io import write_text_atomic
 
 CALIBRATION_JSON = "calibration.json"
 CALIBRATION_PNG = "calibration.png"
@@ -140,6 +140,8 @@ def run_calibration(req: CalibrateRequest) -> dict[str, Any]:
     out = Path(req.out)
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / CALIBRATION_JSON, json.dumps(doc, indent=2) + "\n")
+    from wrbus_opt.report.energy_figures import calibration_figure
+
     calibration_figure(doc, out / CALIBRATION_PNG)
     if req.install:
         doc["installed"] = str(install_calibration(req.folder, doc))
@@ -178,36 +180,3 @@ def install_calibration(folder: Path, doc: dict[str, Any]) -> Path:
     target = Path(folder) / CALIBRATION_FILE
     write_text_atomic(target, "\n".join(lines) + "\n")
     return target
-
-
-def calibration_figure(doc: dict[str, Any], path: Path) -> Path:
-    """Bar chart of kWh/km by temperature band: observed, model before and after."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    bands = doc["bands"]
-    x = np.arange(len(bands))
-    fig, ax = plt.subplots(figsize=(7, 4))
-    series = [("kwh_per_km_observed", "observed", "k"),
-              ("kwh_per_km_model_before", "model before", "tab:gray"),
-              ("kwh_per_km_model_after", "model after", "tab:blue")]  # fmt: skip
-    width = 0.27
-    for i, (key, label, color) in enumerate(series):
-        vals = [b[key] if b[key] is not None else np.nan for b in bands]
-        if key == "kwh_per_km_observed" and doc["mode"] == "fleet_figure":
-            continue
-        ax.bar(x + (i - 1) * width, vals, width, label=label, color=color)
-    if doc["mode"] == "fleet_figure":
-        ax.axhline(doc["kwh_per_km_observed"], color="k", ls="--",
-                   label=f"fleet figure {doc['kwh_per_km_observed']:g} (period mean)")  # fmt: skip
-    ax.set_xticks(x, [f"{b['band_c']} degC\n(n={b['n_rows']})" for b in bands])
-    ax.set_ylabel("kWh/km")
-    ax.set_title(f"Calibration ({doc['mode']}, {doc['evaluated_on']})", fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    try:
-        return save_figure_atomic(fig, path, dpi=120)
-    finally:
-        plt.close(fig)

@@ -7,6 +7,7 @@ touches a model.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -77,3 +78,32 @@ def plot_cold_tail_validation(cold: pd.DataFrame, table: pd.DataFrame, path: Pat
     finally:
         plt.close(fig)
     return path
+
+
+def calibration_figure(doc: dict[str, Any], path: Path) -> Path:
+    """Bar chart of kWh/km by temperature band: observed, model before and after
+    (``wrbus energy calibrate``'s ``calibration.png``; ``doc``: its calibration.json)."""
+    bands = doc["bands"]
+    x = np.arange(len(bands))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    series = [("kwh_per_km_observed", "observed", "k"),
+              ("kwh_per_km_model_before", "model before", "tab:gray"),
+              ("kwh_per_km_model_after", "model after", "tab:blue")]  # fmt: skip
+    width = 0.27
+    for i, (key, label, color) in enumerate(series):
+        vals = [b[key] if b[key] is not None else np.nan for b in bands]
+        if key == "kwh_per_km_observed" and doc["mode"] == "fleet_figure":
+            continue
+        ax.bar(x + (i - 1) * width, vals, width, label=label, color=color)
+    if doc["mode"] == "fleet_figure":
+        ax.axhline(doc["kwh_per_km_observed"], color="k", ls="--",
+                   label=f"fleet figure {doc['kwh_per_km_observed']:g} (period mean)")  # fmt: skip
+    ax.set_xticks(x, [f"{b['band_c']} degC\n(n={b['n_rows']})" for b in bands])
+    ax.set_ylabel("kWh/km")
+    ax.set_title(f"Calibration ({doc['mode']}, {doc['evaluated_on']})", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    try:
+        return save_figure_atomic(fig, path, dpi=120)
+    finally:
+        plt.close(fig)
