@@ -4,7 +4,7 @@ Synthetic menus of growing size (:func:`wrbus_opt.optimise.validation.random_cas
 :func:`~wrbus_opt.optimise.validation.case_menu`: blocks x scenarios grow, 4 buffer levels x
 heater on/off x opportunity charging on/off per block). For each size:
 
-- ``build_s``: :func:`wrbus_opt.optimise.menu.build_model` (joint risk measure, the largest
+- ``build_s``: :func:`wrbus_opt.optimise.model.menu_model.build_model` (joint risk measure, the largest
   model: one row per scenario);
 - ``handoff_s``: Pyomo's APPSI HiGHS interface loading the model into HiGHS
   (``Highs().set_instance``), without solving;
@@ -46,7 +46,8 @@ def _nonzeros(m) -> int:
 def measure_size(n_blocks: int, n_scenarios: int, seed: int = 0) -> dict:
     from pyomo.contrib.appsi.solvers import Highs
 
-    from wrbus_opt.optimise.menu import ModelOptions, build_model
+    from wrbus_opt.optimise.menu import ModelOptions
+    from wrbus_opt.optimise.model.menu_model import build_model
     from wrbus_opt.optimise.options import OptionSpace
     from wrbus_opt.optimise.risk import RiskSpec
     from wrbus_opt.optimise.solve import SolverProfile, solve_model

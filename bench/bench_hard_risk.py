@@ -103,7 +103,7 @@ def networkx_terminal_cliques(menu: Any) -> dict[int, list[tuple[int, ...]]]:
 
 
 def cliques_leg(instance: Path) -> dict[str, Any]:
-    from wrbus_opt.optimise.chargers import terminal_cliques
+    from wrbus_opt.optimise.model.chargers import terminal_cliques
     from wrbus_opt.optimise.prepare import prepare
 
     menu = prepare(instance, site_chargers=True, keep_energies=False, winter_cv=False).menu
@@ -122,9 +122,10 @@ def sited_phases(instance: Path) -> dict[str, Any]:
     """Phase walls of one sited solve in process; HiGHS with and without the sited options."""
     import dataclasses as dc
 
-    from wrbus_opt.optimise.chargers import SITED_HIGHS_OPTIONS, terminal_cliques
     from wrbus_opt.optimise.dominance import dominators, prune_menu
-    from wrbus_opt.optimise.menu import ModelOptions, build_model
+    from wrbus_opt.optimise.menu import ModelOptions
+    from wrbus_opt.optimise.model.chargers import SITED_HIGHS_OPTIONS, terminal_cliques
+    from wrbus_opt.optimise.model.menu_model import build_model
     from wrbus_opt.optimise.prepare import prepare
     from wrbus_opt.optimise.risk import RiskSpec
     from wrbus_opt.optimise.solve import load_profile, solve_model

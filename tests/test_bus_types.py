@@ -374,7 +374,8 @@ def test_one_bus_type_components_are_named_in_formulations(typed):
 
     import pyomo.environ as pyo
 
-    from wrbus_opt.optimise.menu import ModelOptions, build_model
+    from wrbus_opt.optimise.menu import ModelOptions
+    from wrbus_opt.optimise.model.menu_model import build_model
 
     docs = Path(__file__).resolve().parents[1] / "formulations"
     names = set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wrbus_opt.optimise.extensive import pair_bounds
+from wrbus_opt.optimise.model.extensive import pair_bounds
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.risk import RiskSpec

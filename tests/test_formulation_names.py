@@ -14,7 +14,8 @@ import numpy as np
 import pyomo.environ as pyo
 import pytest
 
-from wrbus_opt.optimise import extensive, menu
+from wrbus_opt.optimise.model import extensive
+from wrbus_opt.optimise.model import menu_model as menu
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.optimise.validation import case_menu, random_case

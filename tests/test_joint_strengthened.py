@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from wrbus_opt.optimise.dominance import dominators, prune_menu
-from wrbus_opt.optimise.joint import joint_bounds
 from wrbus_opt.optimise.menu import Menu
+from wrbus_opt.optimise.model.joint import joint_bounds
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
@@ -273,7 +273,7 @@ def _networkx_terminal_cliques(menu: Menu) -> dict[int, list[tuple[int, ...]]]:
 
 
 def test_kingston_sited_rows_and_optimum_unchanged(kingston_prep) -> None:
-    from wrbus_opt.optimise.chargers import terminal_cliques
+    from wrbus_opt.optimise.model.chargers import terminal_cliques
 
     menu = kingston_prep.menu
     assert len(menu.interval_option) > 0
@@ -282,7 +282,8 @@ def test_kingston_sited_rows_and_optimum_unchanged(kingston_prep) -> None:
     assert new == _networkx_terminal_cliques(menu)  # the same rows, hence the same optimum
     # and solve_menu (which removes the dominated options of a sited menu) finds the optimum
     # of the full model, built and solved directly
-    from wrbus_opt.optimise.menu import ModelOptions, build_model
+    from wrbus_opt.optimise.menu import ModelOptions
+    from wrbus_opt.optimise.model.menu_model import build_model
     from wrbus_opt.optimise.solve import load_profile, solve_model
 
     spec = RiskSpec("fleet-mean", 0.1)

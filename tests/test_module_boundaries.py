@@ -137,3 +137,31 @@ def test_report_owns_every_figure():
         if rel.parts[0] != "report":
             bad += matplotlib_imports(path.read_text(encoding="utf-8"), str(rel))
     assert not bad, bad
+
+
+COMPONENTS = {"Var", "Constraint", "Objective", "Expression", "Param", "Set", "RangeSet"}
+
+
+def component_calls(source: str, label: str) -> list[str]:
+    """``label: pyo.<Component>`` for every Pyomo component constructed in ``source``."""
+    return [f"{label}: pyo.{n.func.attr}" for n in ast.walk(ast.parse(source))
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)
+            and n.func.attr in COMPONENTS and isinstance(n.func.value, ast.Name)
+            and n.func.value.id == "pyo"]  # fmt: skip
+
+
+def test_checker_flags_component_calls():
+    src = "import pyomo.environ as pyo\nm.x = pyo.Var(m.B)\ny = pyo.value(m.x)\n"
+    assert component_calls(src, "m") == ["m: pyo.Var"]
+
+
+def test_formulation_blocks_live_in_optimise_model():
+    """Every Pyomo component is added by a block of ``wrbus_opt/optimise/model/`` (the
+    formulations/*.md names); solving, plans and data modules build none."""
+    bad = []
+    for path in modules(PACKAGE):
+        rel = path.relative_to(PACKAGE)
+        if rel.parts[:2] != ("optimise", "model"):
+            bad += component_calls(path.read_text(encoding="utf-8"), str(rel))
+    assert not bad, bad
+    assert component_calls((PACKAGE / "optimise/model/menu_model.py").read_text(), "m")

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from wrbus_opt.optimise.frontier import run_frontier
-from wrbus_opt.optimise.menu import Menu, ModelOptions, build_model
+from wrbus_opt.optimise.menu import Menu, ModelOptions
+from wrbus_opt.optimise.model.menu_model import build_model
 from wrbus_opt.optimise.persistent import AlphaSweep
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.risk import RISK_RHS_TOL, RiskSpec, risk_value

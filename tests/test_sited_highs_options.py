@@ -9,8 +9,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from wrbus_opt.optimise.chargers import SITED_HIGHS_OPTIONS, site_highs_options
-from wrbus_opt.optimise.menu import ModelOptions, build_model
+from wrbus_opt.optimise.menu import ModelOptions
+from wrbus_opt.optimise.model.chargers import SITED_HIGHS_OPTIONS, site_highs_options
+from wrbus_opt.optimise.model.menu_model import build_model
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.risk import RiskSpec

@@ -188,7 +188,8 @@ def test_second_solver_scip_agrees_with_highs(case_name: str, form: str, site: b
     menu's own fail rows."""
     from pyomo.contrib.solver.common.results import TerminationCondition as TC
 
-    from wrbus_opt.optimise.menu import ModelOptions, chosen_options
+    from wrbus_opt.optimise.menu import ModelOptions
+    from wrbus_opt.optimise.model.menu_model import chosen_options
     from wrbus_opt.optimise.plan import build_formulation
     from wrbus_opt.optimise.risk import risk_value
     from wrbus_opt.optimise.solve import load_profile, solve_model

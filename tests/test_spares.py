@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from wrbus_opt.optimise.menu import Menu
+from wrbus_opt.optimise.model.spares import SpareInputs, build_spares_model, spare_usd_per_day
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
-from wrbus_opt.optimise.spares import SpareInputs, build_spares_model, spare_usd_per_day
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.simulate.spare_dispatch import RescueTable, dispatch
 

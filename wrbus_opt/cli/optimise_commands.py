@@ -140,7 +140,7 @@ def register_optimise(sub: argparse._SubParsersAction) -> None:
     so.add_argument("--alpha", type=probability, required=True, help="risk target in [0, 1]")
     so.add_argument("--calibrate", action="store_true", help="tighten until out-of-sample meets")
     add_solve_args(so)
-    from wrbus_opt.optimise.joint import JOINT_FORMULATIONS
+    from wrbus_opt.optimise.model.joint import JOINT_FORMULATIONS
 
     so.add_argument("--joint-formulation", choices=JOINT_FORMULATIONS, default="strengthened",
                     help="--risk joint rows: strengthened (default) or bigm (the aggregated "

@@ -45,8 +45,8 @@ def oos_check(prep: Prepared, plan: Plan, spec: RiskSpec) -> Plan:
     if plan.choice is None:
         raise ValueError("a plan without a choice (no feasible solution) has no out-of-sample check")
     if plan.spare_buses:  # the simulator's dispatch of the plan's spares (spares.md)
+        from wrbus_opt.optimise.model.spares import counts_from_records
         from wrbus_opt.optimise.spare_prepare import oos_spare_failed
-        from wrbus_opt.optimise.spares import counts_from_records
 
         counts = counts_from_records(plan.spare_buses, prep.menu.terminal_ids)
         r = oos_bound(oos_spare_failed(prep, plan.choice, counts), spec)

@@ -93,7 +93,7 @@ def run_frontier(
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas``; returns (frontier table, plans, fixed-policy table).
 
-    ``spares``: the spare-bus lever's :class:`~wrbus_opt.optimise.spares.SpareInputs` (None:
+    ``spares``: the spare-bus lever's :class:`~wrbus_opt.optimise.model.spares.SpareInputs` (None:
     off).
 
     ``oos`` (optional) fills a plan's out-of-sample fields. With ``out_dir``, writes

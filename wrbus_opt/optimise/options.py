@@ -21,8 +21,8 @@ import numpy as np
 
 from wrbus_opt.cost import cost_rates, option_cost_usd_per_day, per_charger_usd_per_day
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.extensive import OptionEnergies
 from wrbus_opt.optimise.menu import Menu
+from wrbus_opt.optimise.model.extensive import OptionEnergies
 from wrbus_opt.optimise.scoring import (
     SCORING_TASK_BYTES,
     MapFn,

@@ -4,7 +4,7 @@ A frontier (and the quantile baseline's search for a stochastic peer) solves the
 many alphas. Only the right-hand side of the risk target rows depends on alpha (fleet-mean,
 per-block, robust over winters, siting, joint with big-M rows: formulations/risk.md), so
 :class:`AlphaSweep` builds the model once with that rhs as the mutable Param ``risk_alpha``
-(:func:`~wrbus_opt.optimise.risk.risk_rhs`) and hands it to one persistent APPSI HiGHS; each
+(:func:`~wrbus_opt.optimise.model.risk_rows.risk_rhs`) and hands it to one persistent APPSI HiGHS; each
 further alpha sets the Param and re-solves: APPSI changes the bounds of the rows that read it
 (``changeRowBounds``) and nothing else is rebuilt or re-sent. The solver profile, the time
 limit (and a caller's :class:`~wrbus_opt.optimise.solve.Deadline`) and the MIP start apply to
@@ -27,8 +27,8 @@ from typing import Any
 import pyomo.environ as pyo
 from pyomo.contrib.appsi.solvers import Highs
 
-from wrbus_opt.optimise.chargers import site_highs_options
 from wrbus_opt.optimise.menu import Menu, ModelOptions
+from wrbus_opt.optimise.model.chargers import site_highs_options
 from wrbus_opt.optimise.plan import (
     ModelMenu,
     Plan,

@@ -14,12 +14,13 @@ import pyomo.environ as pyo
 from wrbus_opt.cost import cost_breakdown_usd_per_day
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
-from wrbus_opt.optimise import extensive
-from wrbus_opt.optimise import menu as menu_mod
 from wrbus_opt.optimise.bus_type_menu import block_type_summary
-from wrbus_opt.optimise.chargers import site_highs_options
 from wrbus_opt.optimise.dominance import dominators, prune_menu
-from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options, strengthened_joint
+from wrbus_opt.optimise.menu import Menu, ModelOptions
+from wrbus_opt.optimise.model import extensive
+from wrbus_opt.optimise.model import menu_model as menu_mod
+from wrbus_opt.optimise.model.chargers import site_highs_options
+from wrbus_opt.optimise.model.menu_model import chosen_options, strengthened_joint
 from wrbus_opt.optimise.risk import RiskSpec, group_weights, risk_value
 from wrbus_opt.optimise.solve import (
     Deadline,
@@ -36,7 +37,7 @@ from wrbus_opt.plan_schema import (
 )
 
 if TYPE_CHECKING:
-    from wrbus_opt.optimise.spares import SpareInputs
+    from wrbus_opt.optimise.model.spares import SpareInputs
 
 FORMULATIONS = ("menu", "extensive")
 

@@ -43,10 +43,10 @@ if TYPE_CHECKING:
     from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.instance import Instance
     from wrbus_opt.optimise.bus_type_menu import TypeScores
-    from wrbus_opt.optimise.extensive import OptionEnergies
+    from wrbus_opt.optimise.model.extensive import OptionEnergies
+    from wrbus_opt.optimise.model.spares import SpareInputs
     from wrbus_opt.optimise.options import MenuLayout
     from wrbus_opt.optimise.scoring import PolicyScores
-    from wrbus_opt.optimise.spares import SpareInputs
     from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.trip_draws import TripScenarioDraws

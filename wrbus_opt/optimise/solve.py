@@ -163,7 +163,7 @@ def solve_model(
     ``solver``: a persistent APPSI ``Highs`` that already holds ``m`` (it re-solves after
     updating what changed; :mod:`wrbus_opt.optimise.persistent`); default a fresh one.
     ``highs_options``: raw HiGHS options added to the profile's (e.g.
-    :data:`~wrbus_opt.optimise.chargers.SITED_HIGHS_OPTIONS`).
+    :data:`~wrbus_opt.optimise.model.chargers.SITED_HIGHS_OPTIONS`).
     """
     limit = profile.time_limit_s
     if deadline is not None:

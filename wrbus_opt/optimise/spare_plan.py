@@ -13,16 +13,17 @@ from typing import Any
 
 import numpy as np
 
-from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options
-from wrbus_opt.optimise.plan import Plan, per_group_risk, plan_from_model
-from wrbus_opt.optimise.risk import RiskSpec, risk_value
-from wrbus_opt.optimise.solve import load_profile, solve_model
-from wrbus_opt.optimise.spares import (
+from wrbus_opt.optimise.menu import Menu, ModelOptions
+from wrbus_opt.optimise.model.menu_model import chosen_options
+from wrbus_opt.optimise.model.spares import (
     SpareInputs,
     build_spares_model,
     spare_counts,
     spare_records,
 )
+from wrbus_opt.optimise.plan import Plan, per_group_risk, plan_from_model
+from wrbus_opt.optimise.risk import RiskSpec, risk_value
+from wrbus_opt.optimise.solve import load_profile, solve_model
 from wrbus_opt.simulate.spare_dispatch import apply_spares, chosen_rescues
 
 

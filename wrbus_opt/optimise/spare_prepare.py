@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.spares import SpareInputs, spare_usd_per_day
+from wrbus_opt.optimise.model.spares import SpareInputs, spare_usd_per_day
 from wrbus_opt.simulate.rescue_kernel import run_rescue_tasks
 from wrbus_opt.simulate.spare_dispatch import (
     RescueTable,

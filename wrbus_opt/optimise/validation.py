@@ -24,8 +24,8 @@ import pandas as pd
 from wrbus_opt.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.energy.timetable import Timetable
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.extensive import OptionEnergies
 from wrbus_opt.optimise.menu import Menu
+from wrbus_opt.optimise.model.extensive import OptionEnergies
 from wrbus_opt.optimise.options import (
     OptionSpace,
     build_menu,

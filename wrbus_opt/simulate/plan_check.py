@@ -190,7 +190,7 @@ def _write(out: Path, blocks: pd.DataFrame, days: pd.DataFrame, fleet: dict[str,
 
 def plan_spare_counts(ctx: PlanContext) -> dict[int, int]:
     """``{terminal index: spares}`` of the plan's ``spare_buses`` (unknown terminal: error)."""
-    from wrbus_opt.optimise.spares import counts_from_records
+    from wrbus_opt.optimise.model.spares import counts_from_records
 
     recs = [{"location": s.location, "count": s.count} for s in ctx.plan.spare_buses]
     return counts_from_records(recs, [str(t) for t in ctx.tt.terminal_ids], ctx.plan.path)

@@ -155,7 +155,7 @@ def _exact(t: RescueTable, counts: Mapping[int, int]) -> np.ndarray:
     """Max-count assignment by a MILP (blocks with several candidate locations)."""
     from scipy.optimize import Bounds, LinearConstraint, milp
 
-    from wrbus_opt.optimise.chargers import interval_cliques
+    from wrbus_opt.optimise.model.chargers import interval_cliques
 
     n = len(t)
     rows, rhs = [], []

@@ -22,16 +22,16 @@ import numpy as np
 import pyomo.environ as pyo
 
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.chargers import interval_cliques
-from wrbus_opt.optimise.menu import (
-    Menu,
-    ModelOptions,
+from wrbus_opt.optimise.menu import Menu, ModelOptions
+from wrbus_opt.optimise.model.chargers import interval_cliques
+from wrbus_opt.optimise.model.menu_model import (
     add_block_options,
     add_menu_chargers,
     failure_expressions,
     risk_groups,
 )
-from wrbus_opt.optimise.risk import RISK_RHS_TOL, add_risk_target
+from wrbus_opt.optimise.model.risk_rows import add_risk_target
+from wrbus_opt.optimise.risk import RISK_RHS_TOL
 from wrbus_opt.parameters import daily_capital_usd
 from wrbus_opt.simulate.spare_dispatch import RescueTable
 
@@ -179,7 +179,7 @@ def build_spares_model(menu: Menu, spares: SpareInputs, opts: ModelOptions) -> p
     """The menu MILP (menu.md) with the spare-bus block (spares.md). The joint measure uses
     the big-M rows (the strengthened rows' dominance and quantile bounds assume failure rows
     that rescues would change)."""
-    from wrbus_opt.optimise.cost import add_cost
+    from wrbus_opt.optimise.model.cost import add_cost
 
     rescues = spares.usable(menu)
     m = pyo.ConcreteModel(name="wrbus_menu_spares")

@@ -3,8 +3,8 @@ algebraically with charging as continuous recourse (formulations/extensive.md).
 
 The first stage is the same one-hot option choice as the menu (``w[b,o]``); energies and
 charge caps are linear in ``w``. :func:`build_model` calls :func:`add_block_options`,
-:func:`add_soc_recursion`, :func:`~wrbus_opt.optimise.risk.add_risk_target`, the siting block
-(optional) and :func:`~wrbus_opt.optimise.cost.add_cost`.
+:func:`add_soc_recursion`, :func:`~wrbus_opt.optimise.model.risk_rows.add_risk_target`, the siting block
+(optional) and :func:`~wrbus_opt.optimise.model.cost.add_cost`.
 """
 
 from __future__ import annotations
@@ -16,15 +16,10 @@ import numpy as np
 import pyomo.environ as pyo
 
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.cost import add_cost
-from wrbus_opt.optimise.menu import (
-    Menu,
-    ModelOptions,
-    add_block_options,
-    add_menu_chargers,
-    risk_groups,
-)
-from wrbus_opt.optimise.risk import add_risk_target
+from wrbus_opt.optimise.menu import Menu, ModelOptions
+from wrbus_opt.optimise.model.cost import add_cost
+from wrbus_opt.optimise.model.menu_model import add_block_options, add_menu_chargers, risk_groups
+from wrbus_opt.optimise.model.risk_rows import add_risk_target
 
 
 @dataclass(frozen=True)

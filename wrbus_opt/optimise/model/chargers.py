@@ -131,7 +131,7 @@ def add_terminal_chargers(
     max_chargers : numpy.ndarray
         ``(T,)`` int upper bound ``N_t`` on chargers at ``t``.
     """
-    x = m.x  # the option choice (menu.add_block_options)
+    x = m.x  # the option choice (menu_model.add_block_options)
     used = sorted({t for ts in option_terminals for t in ts})
     m.T = pyo.Set(initialize=used)
     m.site_usd_per_day = float(site_usd_per_day)

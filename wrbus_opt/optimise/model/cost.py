@@ -14,7 +14,7 @@ import pyomo.environ as pyo
 def add_cost(m: pyo.ConcreteModel, option_cost: np.ndarray) -> None:
     """Objective ``cost``: sum of option costs plus site and charger capital (cost.md).
 
-    Reads ``m.x[b, o]`` (:func:`~wrbus_opt.optimise.menu.add_block_options`) and, when :func:`add_terminal_chargers` ran, ``m.open`` and
+    Reads ``m.x[b, o]`` (:func:`~wrbus_opt.optimise.model.menu_model.add_block_options`) and, when :func:`add_terminal_chargers` ran, ``m.open`` and
     ``m.chargers`` with the rates stored on ``m.site_usd_per_day``/``m.charger_usd_per_day``.
     """
     x = m.x
