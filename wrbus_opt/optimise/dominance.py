@@ -14,13 +14,15 @@ not raise the cost, so removing ``i`` leaves the optimum unchanged.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
 from wrbus_opt.optimise.menu import Menu
 
 
-def dominators(menu: Menu, site_chargers: bool = False, by_type: bool = False) -> np.ndarray:
+def dominators(menu: Menu, site_chargers: bool = False, by_type: bool = False,
+               also: Callable[[int, int], bool] | None = None) -> np.ndarray:  # fmt: skip
     """``(N,)`` int: for each option the index of a kept option that dominates it, ``-1`` for
     the kept (undominated) options.
 
@@ -29,6 +31,8 @@ def dominators(menu: Menu, site_chargers: bool = False, by_type: bool = False) -
     option names a kept dominator and, of equivalent options (equal cost, failures and
     occupancy), the first in that order is kept. ``by_type`` (``--one-bus-type``): only an
     option of the same bus type dominates (the fleet's type may rule the other out).
+    ``also(j, i)``: a further condition for ``j`` to dominate ``i`` (the spare lever's rescue
+    cover, :func:`~wrbus_opt.optimise.spare_dominance.spare_dominators`).
     """
     fail = np.asarray(menu.fail, dtype=bool)
     cost = np.asarray(menu.cost_usd_per_day, dtype=float)
@@ -60,7 +64,7 @@ def dominators(menu: Menu, site_chargers: bool = False, by_type: bool = False) -
                     intervals is None
                     or (set(menu.option_terminals[j]) <= set(menu.option_terminals[i])
                         and _holds_less(intervals[j], intervals[i]))
-                ):  # fmt: skip
+                ) and (also is None or also(int(j), int(i))):  # fmt: skip
                     out[i] = j
                     break
             else:

@@ -17,13 +17,15 @@ from wrbus_opt.optimise.menu import Menu, ModelOptions, chosen_options
 from wrbus_opt.optimise.plan import Plan, per_group_risk, plan_from_model
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
 from wrbus_opt.optimise.solve import load_profile, solve_model
+from wrbus_opt.optimise.spare_bound import free_rescue_menu, lower_bound_usd, max_spares
+from wrbus_opt.optimise.spare_dominance import prune_spares
 from wrbus_opt.optimise.spares import (
     SpareInputs,
     build_spares_model,
     spare_counts,
     spare_records,
 )
-from wrbus_opt.simulate.spare_dispatch import apply_spares, chosen_rescues
+from wrbus_opt.simulate.spare_dispatch import RescueTable, apply_spares, chosen_rescues
 
 
 def rescued_failed(menu: Menu, spares: SpareInputs, choice: np.ndarray,
@@ -35,9 +37,9 @@ def rescued_failed(menu: Menu, spares: SpareInputs, choice: np.ndarray,
 
 
 def with_spares(plan: Plan, menu: Menu, spares: SpareInputs, spec: RiskSpec,
-                counts: dict[int, int]) -> Plan:  # fmt: skip
+                counts: dict[int, int], info: dict[str, Any] | None = None) -> Plan:  # fmt: skip
     """``plan`` with ``spare_buses``, its ``spares`` cost and the in-sample failures of the
-    dispatched spares."""
+    dispatched spares; ``info``: the solve's sizes and bounds for the provenance."""
     if plan.choice is None:
         return plan
     fail = rescued_failed(menu, spares, np.asarray(plan.choice), counts)
@@ -51,39 +53,71 @@ def with_spares(plan: Plan, menu: Menu, spares: SpareInputs, spec: RiskSpec,
         spare_buses=spare_records(counts, menu.terminal_ids), cost_breakdown=breakdown,
         provenance={**plan.provenance, "spares": {
             "usd_per_spare_day": spares.usd_per_day, "rescue_candidates": len(spares.rescues),
-            "joint_rows": "bigm" if spec.measure == "joint" else None}},
+            "joint_rows": "bigm" if spec.measure == "joint" else None, **(info or {})}},
     )  # fmt: skip
+
+
+def spare_count_bound(menu: Menu, usable: RescueTable, spares: SpareInputs, spec: RiskSpec,
+                      plain: Plan, site_chargers: bool, prof: Any, deadline: Any, robust: bool
+                      ) -> tuple[int | None, dict[str, Any]]:  # fmt: skip
+    """``N_max`` of :mod:`~wrbus_opt.optimise.spare_bound` from the plan without spares
+    (``C_up``) and the free-rescue relaxation (``LB_free``); None when either has no
+    solution."""
+    from wrbus_opt.optimise.plan import solve_menu
+
+    if plain.choice is None or not len(usable):
+        return None, {}
+    free = solve_menu(free_rescue_menu(menu, usable), None, spec, "menu", site_chargers, prof,
+                      deadline, robust=robust)  # fmt: skip
+    if free.choice is None:
+        return None, {}
+    lb = lower_bound_usd(free.objective_usd_per_day, free.mip_gap)
+    n_max = max_spares(plain.objective_usd_per_day, lb, spares.usd_per_day)
+    return n_max, {"max_spares": n_max, "free_rescue_bound_usd_per_day": lb,
+                   "no_spare_usd_per_day": plain.objective_usd_per_day}  # fmt: skip
 
 
 def solve_with_spares(
     menu: Menu, spares: SpareInputs, spec: RiskSpec, site_chargers: bool, profile: Any,
     deadline: Any, warm_choice: tuple[int, ...] | None, robust: bool,
 ) -> Plan:  # fmt: skip
-    """:func:`~wrbus_opt.optimise.plan.solve_menu` with spares (no dominance pruning: an
-    option's rescuability is not in its failure row)."""
+    """:func:`~wrbus_opt.optimise.plan.solve_menu` with spares: the plan without spares
+    first (the MIP start and ``C_up``), the spare-count bound ``N_max`` (0: that plan is
+    optimal), then the spare model on the options left by spare-aware dominance
+    (:mod:`~wrbus_opt.optimise.spare_dominance`), with row ``spare_total``."""
     from wrbus_opt.optimise.plan import solve_menu
 
     prof = load_profile(profile)
     opts = ModelOptions(risk=spec, site_chargers=site_chargers, robust=robust)
-    if warm_choice is None:  # the plan without spares is feasible here: start from it
-        plain = solve_menu(menu, None, spec, "menu", site_chargers, prof, deadline,
-                           robust=robust)  # fmt: skip
-        warm_choice = plain.choice
-    m = build_spares_model(menu, spares, opts)
-    if warm_choice is not None:
+    plain = solve_menu(menu, None, spec, "menu", site_chargers, prof, deadline, robust=robust)
+    start = plain.choice if plain.choice is not None else warm_choice
+    usable = spares.usable(menu)
+    n_max, info = spare_count_bound(menu, usable, spares, spec, plain, site_chargers, prof,
+                                    deadline, robust)  # fmt: skip
+    if n_max == 0 or not len(usable):  # no spare can pay: the plan without spares is optimal
+        return with_spares(plain, menu, spares, spec, {}, {**info, "rescue_columns": 0})
+    pruned = prune_spares(menu, usable, site_chargers, by_type=menu.one_bus_type)
+    m = build_spares_model(pruned.menu, spares, opts, pruned.rescues, n_max)
+    info = {**info, "options": len(menu.option_block), "options_kept": len(pruned.kept),
+            "rescue_columns_usable": len(usable), "rescue_columns": len(pruned.rescues),
+            "spare_capacity_rows": len(m.spare_capacity)}  # fmt: skip
+    wc = pruned.model_choice(start)
+    if wc is not None:
         for b, o in m.BO:
-            m.x[b, o].set_value(1.0 if warm_choice[b] == o else 0.0)
+            m.x[b, o].set_value(1.0 if wc[b] == o else 0.0)
         for lo in m.L:
             m.spares[lo].set_value(0)
         for i in m.RESCUE:
             m.rescue[i].set_value(0)
-    out = solve_model(m, prof, deadline, warm_start=warm_choice is not None)
+    out = solve_model(m, prof, deadline, warm_start=wc is not None)
     if out.status == "infeasible":
-        mr = build_spares_model(menu, spares, dataclasses.replace(opts, min_risk=True))
+        mr = build_spares_model(pruned.menu, spares, dataclasses.replace(opts, min_risk=True),
+                                pruned.rescues)  # fmt: skip
         out_r = solve_model(mr, prof, deadline)
         min_risk = None
         if out_r.has_solution:
-            fail = rescued_failed(menu, spares, chosen_options(mr, menu, "x"), spare_counts(mr))
+            fail = rescued_failed(menu, spares, pruned.full_choice(chosen_options(
+                mr, pruned.menu, "x")), spare_counts(mr))  # fmt: skip
             by_group = per_group_risk(menu, fail, spec) if robust else {}
             min_risk = max(by_group.values()) if by_group else float(
                 risk_value(fail, menu.weights, spec))  # fmt: skip
@@ -92,7 +126,8 @@ def solve_with_spares(
     if not out.has_solution:
         return plan_from_model(menu, spec, "menu", out.status, math.nan, math.nan,
                                out.solve_seconds, None, None, m, prof)  # fmt: skip
-    choice = chosen_options(m, menu, "x")
+    choice = pruned.full_choice(chosen_options(m, pruned.menu, "x"))
     plan = plan_from_model(menu, spec, "menu", out.status, out.objective, out.mip_gap,
                            out.solve_seconds, choice, None, m, prof)  # fmt: skip
-    return with_spares(plan, menu, spares, spec, spare_counts(m))
+    return with_spares(plan, menu, spares, spec, spare_counts(m),
+                       {**info, "bound_usd_per_day": out.bound})  # fmt: skip

@@ -102,17 +102,22 @@ def spare_cliques(t: RescueTable) -> list[tuple[int, int, tuple[int, ...]]]:
 
 
 def add_spare_buses(m: pyo.ConcreteModel, menu: Menu, rescues: RescueTable, usd_per_day: float,
-                    var_name: str = "x", binary: bool = True) -> None:  # fmt: skip
+                    var_name: str = "x", binary: bool = True,
+                    max_total: int | None = None) -> None:  # fmt: skip
     """Set ``L``, ``RESCUE``; variables ``spares[l]`` (integer), ``rescue[i]`` (binary, or in
     ``[0, 1]`` when ``binary`` is False: integral at the optimum for the fleet-mean and joint
-    measures, spares.md); rows ``rescue_one[o, s]``, ``spare_capacity[j]``; expression
-    ``spare_cost_usd_per_day`` (spares.md). ``rescues``: :meth:`SpareInputs.usable` rows."""
+    measures, spares.md); rows ``rescue_one[o, s]``, ``spare_capacity[j]`` and, with
+    ``max_total`` (``N_max``, :mod:`~wrbus_opt.optimise.spare_bound`), ``spare_total``;
+    expression ``spare_cost_usd_per_day`` (spares.md). ``rescues``: :meth:`SpareInputs.usable`
+    rows."""
     x = getattr(m, var_name)
     t = rescues
     cliques = spare_cliques(t)
     bound = {int(loc): 0 for loc in np.unique(t.location)}
     for loc, _, rows in cliques:  # never more spares than rescues at once
         bound[loc] = max(bound[loc], len({int(t.key[i]) for i in rows}))
+    if max_total is not None:
+        bound = {lo: min(n, int(max_total)) for lo, n in bound.items()}
     m.L = pyo.Set(initialize=sorted(bound))
     m.spares = pyo.Var(m.L, domain=pyo.NonNegativeIntegers, bounds=lambda _m, lo: (0, bound[lo]))
     m.RESCUE = pyo.RangeSet(0, len(t) - 1) if len(t) else pyo.Set(initialize=[])
@@ -127,6 +132,8 @@ def add_spare_buses(m: pyo.ConcreteModel, menu: Menu, rescues: RescueTable, usd_
         sum(_m.rescue[i] for i in cliques[j][2]) <= _m.spares[cliques[j][0]]))  # fmt: skip
     m.spare_usd_per_day = float(usd_per_day)
     total = sum(m.spares[lo] for lo in m.L)
+    if max_total is not None and len(m.L):
+        m.spare_total = pyo.Constraint(expr=total <= int(max_total))
     m.spare_cost_usd_per_day = pyo.Expression(expr=float(usd_per_day) * total)
 
 
@@ -175,17 +182,21 @@ def add_spare_option_risk(m: pyo.ConcreteModel, menu: Menu, rescues: RescueTable
         m.risk_per_block = pyo.Constraint(range(n_b), rule=lambda _m, b: by_block[b] <= rhs)
 
 
-def build_spares_model(menu: Menu, spares: SpareInputs, opts: ModelOptions) -> pyo.ConcreteModel:
+def build_spares_model(menu: Menu, spares: SpareInputs, opts: ModelOptions,
+                       rescues: RescueTable | None = None,
+                       max_total: int | None = None) -> pyo.ConcreteModel:  # fmt: skip
     """The menu MILP (menu.md) with the spare-bus block (spares.md). The joint measure uses
     the big-M rows (the strengthened rows' dominance and quantile bounds assume failure rows
-    that rescues would change)."""
+    that rescues would change). ``rescues``: the model's candidates (default
+    ``spares.usable(menu)``; the pruned ones of :mod:`~wrbus_opt.optimise.spare_dominance`);
+    ``max_total``: the spare-count bound ``N_max`` (row ``spare_total``)."""
     from wrbus_opt.optimise.cost import add_cost
 
-    rescues = spares.usable(menu)
+    rescues = spares.usable(menu) if rescues is None else rescues
     m = pyo.ConcreteModel(name="wrbus_menu_spares")
     add_block_options(m, menu, "x")
     add_spare_buses(m, menu, rescues, spares.usd_per_day, "x",
-                    binary=opts.risk.measure == "per-block")  # fmt: skip
+                    binary=opts.risk.measure == "per-block", max_total=max_total)  # fmt: skip
     groups = risk_groups(menu, opts)
     if opts.risk.measure in ("fleet-mean", "per-block") and groups is None:
         add_spare_option_risk(m, menu, rescues, opts)
