@@ -262,3 +262,137 @@ def test_every_spares_model_component_is_named_in_formulations(measure, k, site,
     names = {nm for nm in names if not nm.endswith("_index")}
     assert {"spares", "rescue", "rescue_one", "spare_capacity"} <= names
     assert names - _doc_names() == set()
+
+
+# --- spare-aware dominance and the spare-count bound (spare_dominance.py, spare_bound.py) ----
+
+
+def dominated_case(seed: int, n_blocks: int = 2, n_s: int = 3, n_loc: int = 2):
+    """:func:`random_case` with a third option per block that costs more than option 0,
+    fails wherever option 0 does (and maybe more) and whose candidates are option 0's with
+    the busy intervals widened: often (not always: the latest swap may move) dominated."""
+    rng = np.random.default_rng(1000 + seed)
+    menu, table, usd = random_case(seed, n_blocks, 2, n_s, n_loc)
+    fail0 = np.asarray(menu.fail, bool)
+    cost0 = np.asarray(menu.cost_usd_per_day, float)
+    fail, cost, ob, rows = [], [], [], []
+    for b in range(n_blocks):
+        for j in range(2):
+            fail.append(fail0[2 * b + j])
+            cost.append(cost0[2 * b + j])
+            ob.append(b)
+        fail.append(fail0[2 * b] | (rng.random(n_s) < 0.3))
+        cost.append(cost0[2 * b] + float(rng.integers(0, 3)))
+        ob.append(b)
+    new = {o: 3 * (o // 2) + o % 2 for o in range(2 * n_blocks)}
+    for i in range(len(table)):
+        o, s, lo = int(table.key[i]), int(table.scenario[i]), int(table.location[i])
+        a, z = float(table.start_s[i]), float(table.end_s[i])
+        rows.append((new[o], s, lo, a, z))
+        if o % 2 == 0:
+            rows.append((3 * (o // 2) + 2, s, lo, a - float(rng.integers(0, 2)),
+                         z + float(rng.integers(0, 2))))  # fmt: skip
+    for b in range(n_blocks):  # the extra failures of the third option: own candidates
+        for s in np.nonzero(fail[3 * b + 2] & ~fail[3 * b])[0]:
+            if rng.random() < 0.6:
+                a = float(rng.integers(0, 4))
+                rows.append((3 * b + 2, int(s), int(rng.integers(0, n_loc)), a, a + 2.0))
+    n = len(ob)
+    import dataclasses
+
+    menu = dataclasses.replace(
+        menu, option_block=np.array(ob), opportunity_charging=np.zeros(n, bool),
+        heater=np.zeros(n, bool), buffer=np.ones(n), option_terminals=((),) * n,
+        fail=np.array(fail), fuel_l=np.zeros(n), cost_usd_per_day=np.array(cost))  # fmt: skip
+    cols = list(zip(*rows, strict=True))
+    table = RescueTable(np.array(cols[0], np.int64), np.array(cols[1], np.int64),
+                        np.array(cols[2], np.int64), np.array(cols[3], float),
+                        np.array(cols[4], float))  # fmt: skip
+    return menu, table, usd
+
+
+def covers_by_definition(menu: Menu, usable: RescueTable, j: int, i: int) -> bool:
+    """``j`` dominates ``i`` with spares, straight from spares.md "Spare-aware dominance"."""
+    fail = np.asarray(menu.fail, bool)
+    if menu.option_block[j] != menu.option_block[i] or menu.cost_usd_per_day[j] > \
+            menu.cost_usd_per_day[i] or np.any(fail[j] & ~fail[i]):  # fmt: skip
+        return False
+    cand = {(int(usable.key[r]), int(usable.scenario[r])): r for r in range(len(usable))}
+    for s in range(menu.n_scenarios):
+        ri = cand.get((i, s))
+        if not fail[j, s] or ri is None:
+            continue
+        rj = cand.get((j, s))
+        if rj is None or usable.location[rj] != usable.location[ri] or not (
+                usable.start_s[ri] <= usable.start_s[rj] and usable.end_s[rj] <= usable.end_s[ri]):  # fmt: skip
+            return False
+    return True
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_spare_dominators_follow_the_definition(seed):
+    from wrbus_opt.optimise.spare_dominance import prune_spares, spare_dominators
+
+    menu, table, usd = dominated_case(seed)
+    usable = SpareInputs(table, usd).usable(menu)
+    dom = spare_dominators(menu, usable)
+    for i, j in enumerate(dom):
+        if j >= 0:
+            assert dom[j] < 0 and covers_by_definition(menu, usable, int(j), i)
+    pruned = prune_spares(menu, usable)
+    assert np.array_equal(pruned.kept, np.nonzero(dom < 0)[0])
+    # the kept options' candidates, re-keyed, and nothing else
+    want = sorted((int(pruned.kept[k]), int(s), int(lo)) for k, s, lo in zip(
+        pruned.rescues.key, pruned.rescues.scenario, pruned.rescues.location, strict=True))  # fmt: skip
+    have = sorted((int(k), int(s), int(lo)) for k, s, lo in zip(
+        usable.key, usable.scenario, usable.location, strict=True) if dom[int(k)] < 0)  # fmt: skip
+    assert want == have
+
+
+@pytest.mark.parametrize("measure,alpha,k", [("fleet-mean", 0.2, 0), ("fleet-mean", 0.0, 0),
+                                             ("per-block", 0.34, 0), ("joint", 0.34, 0),
+                                             ("joint", 0.0, 1)])  # fmt: skip
+@pytest.mark.parametrize("seed", range(6))
+def test_pruned_spare_model_matches_brute_force(seed, measure, alpha, k):
+    menu, table, usd = dominated_case(seed)
+    spec = RiskSpec(measure, alpha, k)
+    want = brute_optimum(menu, table, usd, spec)
+    plan = solve_menu(menu, None, spec, spares=SpareInputs(table, usd))
+    if math.isinf(want):
+        assert plan.status == "infeasible"
+    else:
+        assert plan.objective_usd_per_day == pytest.approx(want, rel=1e-6, abs=1e-6)
+        if measure != "per-block":
+            assert plan.in_sample_failure <= alpha + 1e-9
+        sp = plan.provenance["spares"]
+        # N_max bounds the plan's spares; the count is within what the bound allows
+        assert sum(r["count"] for r in plan.spare_buses) <= sp.get("max_spares", math.inf)
+
+
+def test_dominance_and_bound_cases_are_not_vacuous():
+    """Across the seeds spare-aware dominance removes options and the spare model still
+    buys spares (so the pruned model is exercised, not only the plan without spares)."""
+    from wrbus_opt.optimise.spare_dominance import spare_dominators
+
+    removed = bought = proved_none = bounded = 0
+    for seed in range(6):
+        menu, table, usd = dominated_case(seed)
+        removed += int((spare_dominators(menu, SpareInputs(table, usd).usable(menu)) >= 0).sum())
+        plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.34),
+                          spares=SpareInputs(table, usd))  # fmt: skip
+        bought += bool(plan.spare_buses)
+        n_max = plan.provenance["spares"].get("max_spares")
+        proved_none += n_max == 0  # the bound alone proves the plan without spares optimal
+        bounded += n_max is not None and n_max >= 1 and bool(plan.spare_buses)
+    assert removed >= 3 and bought >= 1 and proved_none >= 1 and bounded >= 1
+
+
+def test_max_spares_bound():
+    from wrbus_opt.optimise.spare_bound import lower_bound_usd, max_spares
+
+    assert max_spares(100.0, 40.0, 30.0) == 2  # (100 - 40) / 30: a tie is allowed
+    assert max_spares(100.0, 40.0, 31.0) == 1
+    assert max_spares(100.0, 100.0, 5.0) == 0
+    assert lower_bound_usd(200.0, 0.01) == pytest.approx(198.0)
+    with pytest.raises(ValueError):
+        max_spares(1.0, 0.0, 0.0)
