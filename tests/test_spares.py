@@ -396,3 +396,38 @@ def test_max_spares_bound():
     assert lower_bound_usd(200.0, 0.01) == pytest.approx(198.0)
     with pytest.raises(ValueError):
         max_spares(1.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("measure,alpha,k", [("fleet-mean", 0.1, 0), ("per-block", 0.3, 0),
+                                             ("joint", 0.2, 1)])  # fmt: skip
+@pytest.mark.parametrize("site", [False, True])
+@pytest.mark.parametrize("seed", range(3))
+def test_pruned_and_bounded_solve_equals_the_unpruned_model(seed, site, measure, alpha, k):
+    """On kernel-scored validation menus (with and without siting): the solve with
+    spare-aware dominance and ``spare_total`` reaches the optimum of the spare model on every
+    option and candidate."""
+    from wrbus_opt.optimise.menu import ModelOptions
+    from wrbus_opt.optimise.options import OptionSpace
+    from wrbus_opt.optimise.solve import load_profile, solve_model
+    from wrbus_opt.optimise.validation import case_menu
+    from wrbus_opt.optimise.validation import random_case as validation_case
+
+    mn, _ = case_menu(validation_case(seed, n_blocks=3, n_trips=3, n_scenarios=8),
+                      OptionSpace(site_chargers=site))  # fmt: skip
+    rng = np.random.default_rng(seed)
+    o, s = np.nonzero(mn.fail)
+    keep = rng.random(len(o)) < 0.8
+    o, s = o[keep], s[keep]
+    start = rng.integers(0, 6, len(o)).astype(float)
+    table = RescueTable(o, s, rng.integers(0, 2, len(o)), start,
+                        start + rng.integers(1, 4, len(o)))  # fmt: skip
+    spec = RiskSpec(measure, alpha, k)
+    usd = float(np.median(mn.cost_usd_per_day)) + 1.0
+    plan = solve_menu(mn, None, spec, site_chargers=site, spares=SpareInputs(table, usd))
+    m = build_spares_model(mn, SpareInputs(table, usd), ModelOptions(spec, site_chargers=site))
+    out = solve_model(m, load_profile("highs"))
+    if out.status == "infeasible":
+        assert plan.status == "infeasible"
+    else:
+        assert out.status == "optimal" and plan.status == "optimal"
+        assert plan.objective_usd_per_day == pytest.approx(out.objective, rel=1e-6, abs=1e-6)
