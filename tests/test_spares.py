@@ -255,12 +255,13 @@ def test_every_spares_model_component_is_named_in_formulations(measure, k, site,
     table = RescueTable(o, s, np.arange(n) % 2, np.arange(n, dtype=float),
                         np.arange(n, dtype=float) + 3.0)  # fmt: skip
     m = build_spares_model(mn, SpareInputs(table, 5.0), ModelOptions(
-        RiskSpec(measure, 0.2, k), site_chargers=site, min_risk=min_risk, robust=robust))  # fmt: skip
+        RiskSpec(measure, 0.2, k), site_chargers=site, min_risk=min_risk, robust=robust),
+        max_total=3)  # fmt: skip
     names = {c.local_name for c in m.component_objects(
         (pyo.Var, pyo.Constraint, pyo.Objective, pyo.Set, pyo.RangeSet, pyo.Param,
          pyo.Expression), descend_into=True)}  # fmt: skip
     names = {nm for nm in names if not nm.endswith("_index")}
-    assert {"spares", "rescue", "rescue_one", "spare_capacity"} <= names
+    assert {"spares", "rescue", "rescue_one", "spare_capacity", "spare_total"} <= names
     assert names - _doc_names() == set()
 
 
