@@ -157,9 +157,11 @@ def with_winter_cv(
     folds: dict[int, list] = {i: [] for i in order}
     for fold in tqdm(prep.folds, desc="winter check", unit="winter", disable=not progress):
         warm = None
-        fold_menu, fold_energies = prep.menu_for(fold.train_days)
-        sweep = AlphaSweep(fold_menu, fold_energies, measure, k, formulation, site_chargers,
-                           profile, robust)  # fmt: skip
+        sweep = None  # with spares every alpha rebuilds the fold's model (spares.md)
+        if prep.spares is None:
+            fold_menu, fold_energies = prep.menu_for(fold.train_days)
+            sweep = AlphaSweep(fold_menu, fold_energies, measure, k, formulation, site_chargers,
+                               profile, robust)  # fmt: skip
         for i in order:
             spec = RiskSpec(measure, plans[i].alpha, k)
             p, c = solve_fold(prep, fold, spec, spec, settings, warm, sweep)

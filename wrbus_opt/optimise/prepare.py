@@ -90,6 +90,9 @@ class Prepared:
     observed_oos: PlanScorer | None = None
     spares: SpareInputs | None = None
     """The spare-bus lever's rescue candidates on ``menu``'s scenarios (``--spare-buses``)."""
+    spares_scored: SpareInputs | None = None
+    """The same on every scored day's columns (``scored_days``): a fold's candidates are its
+    columns (:func:`~wrbus_opt.optimise.spare_prepare.fold_spares`)."""
     bus_types: TypeScores | None = None
     """``--bus-types``: every type's parameters, layout and scores (``menu`` is over types;
     ``layout``/``scores`` are the reference type's; :mod:`~wrbus_opt.optimise.bus_type_menu`)."""
@@ -129,9 +132,11 @@ class Prepared:
         return dataclasses.replace(menu, one_bus_type=self.menu.one_bus_type)
 
 
-def _day_columns(scored: Sequence[date], days: Sequence[date], draws: int) -> np.ndarray:
+def day_columns(scored: Sequence[date], days: Sequence[date], draws: int) -> np.ndarray:
+    """Scenario columns of ``days`` (in that order) among the ``draws`` per day of ``scored``."""
     index = {d: i for i, d in enumerate(scored)}
     return np.concatenate([np.arange(index[d] * draws, (index[d] + 1) * draws) for d in days])
+
 
 
 def assemble_days(
@@ -145,7 +150,7 @@ def assemble_days(
     from wrbus_opt.optimise.scoring import slice_scores
 
     r = int(draws_per_day)
-    cols = _day_columns(scored_days, days, r)
+    cols = day_columns(scored_days, days, r)
     sub = scores if len(cols) == scores.n_scenarios and np.array_equal(
         cols, np.arange(len(cols))) else slice_scores(scores, cols)  # fmt: skip
     day_index = np.repeat(np.arange(len(days)), r)
@@ -277,7 +282,7 @@ def prepare(
     model given by name is made there first when missing (:func:`~wrbus_opt.energy.ensure.
     ensure_model`). The provenance records the EPW source and the caches' hashes.
     ``spare_buses``: also find every option's rescue candidates on the in-sample scenarios
-    (formulations/spares.md; :func:`~wrbus_opt.optimise.spare_prepare.in_sample_spares`);
+    (formulations/spares.md; :func:`~wrbus_opt.optimise.spare_prepare.scored_spares`);
     ``spare_locations``: terminal ids where spares may be stationed (default any).
     ``bus_types`` (True, a comma string or ids; None: off): the menu also chooses each block's
     bus type from the catalogue (:func:`~wrbus_opt.bus_types.select_bus_types`); ``one_bus_type``:
@@ -378,14 +383,14 @@ def prepare(
         prov["bus_types"] = [t.to_dict() for t in typed.catalogue.types]
         prov["bus_types_catalogue"] = typed.catalogue.path
         prov["one_bus_type"] = bool(one_bus_type)
-    spares = None
+    spares = spares_scored = None
     if spare_locations and not spare_buses:
         raise InputError("--spare-locations", None, "needs --spare-buses")
-    if spare_buses:
-        from wrbus_opt.optimise.spare_prepare import in_sample_spares
+    if spare_buses:  # every scored day's candidates; the in-sample days' are their columns
+        from wrbus_opt.optimise.spare_prepare import scored_spares, spares_of_columns
 
-        spares = in_sample_spares(tt, params, layout, tasks, map_fn, folds, design is not None,
-                                  _day_columns(scored_days, days, draws), spare_locations)  # fmt: skip
+        spares_scored = scored_spares(tt, params, layout, tasks, map_fn, spare_locations)
+        spares = spares_of_columns(spares_scored, day_columns(scored_days, days, draws))
         prov["spare_buses"] = True
     return Prepared(
         folder=folder, inst=inst, tt=tt, model=model, days=tuple(days),
@@ -394,7 +399,7 @@ def prepare(
         spec_oos=spec_oos, weather=weather, folds=folds, winter_of=winter_of,
         scored_days=scored_days, layout=layout, scores=scores,
         buffer_base_h=base_h, temp_shift_c=shifts, observed_folds=observed_folds,
-        observed_oos=observed_oos, spares=spares, bus_types=typed,
+        observed_oos=observed_oos, spares=spares, spares_scored=spares_scored, bus_types=typed,
     )  # fmt: skip
 
 

@@ -27,21 +27,37 @@ from wrbus_opt.simulate.spare_dispatch import (
 )
 
 
-def in_sample_spares(tt: Any, params: Any, layout: Any, tasks: Sequence[Any], map_fn: Any,
-                     folds: Sequence[Any], design: bool, columns: np.ndarray,
-                     locations: Sequence[str] | None = None) -> SpareInputs:  # fmt: skip
-    """Every option's rescue candidates on the in-sample ``columns`` of the scored tasks;
-    ``locations``: terminal ids where spares may be stationed (None: any)."""
-    if folds or design:
-        raise InputError("--spare-buses", None, "is not yet combined with the leave-one-winter-"
-                         "out check or design days; add --no-winter-cv and drop "
-                         "--design-return-years")  # fmt: skip
+def scored_spares(tt: Any, params: Any, layout: Any, tasks: Sequence[Any], map_fn: Any,
+                  locations: Sequence[str] | None = None) -> SpareInputs:  # fmt: skip
+    """Every option's rescue candidates on the scenario columns of the scored ``tasks`` (every
+    scored day: the in-sample days and every fold's); ``locations``: terminal ids where spares
+    may be stationed (None: any)."""
+    allowed = location_indices(tt, locations)
     rows = run_rescue_tasks(tasks, map_fn)
-    table = option_rescue_table(tt, layout, rows)
+    return SpareInputs(option_rescue_table(tt, layout, rows), spare_usd_per_day(params), allowed)
+
+
+def spares_of_columns(spares: SpareInputs, columns: np.ndarray) -> SpareInputs:
+    """``spares`` on scenario ``columns`` (in that order, renumbered ``0 ..``; the identity
+    returns ``spares`` itself)."""
     cols = np.asarray(columns, dtype=np.int64)
-    if not (len(cols) and np.array_equal(cols, np.arange(len(cols)))):
-        table = table.columns(cols)
-    return SpareInputs(table, spare_usd_per_day(params), location_indices(tt, locations))
+    if len(cols) and np.array_equal(cols, np.arange(len(cols))) and (
+            not len(spares.rescues) or int(spares.rescues.scenario.max()) < len(cols)):  # fmt: skip
+        return spares
+    return spares.columns(cols)
+
+
+def fold_spares(prep: Any, days: Sequence[date]) -> SpareInputs | None:
+    """The rescue candidates of the in-sample scenarios of ``days`` (scored days; a fold's
+    training days), the columns :meth:`~wrbus_opt.optimise.prepare.Prepared.menu_for` takes;
+    None without the lever."""
+    from wrbus_opt.optimise.prepare import day_columns
+
+    days = tuple(days)
+    if prep.spares is None or days == tuple(prep.days):
+        return prep.spares
+    cols = day_columns(prep.scored_days, days, int(prep.spec_in.draws_per_day))
+    return spares_of_columns(prep.spares_scored, cols)
 
 
 def location_indices(tt: Any, locations: Sequence[str] | None) -> tuple[int, ...] | None:
@@ -93,20 +109,41 @@ def plan_spare_failed(tt: Any, weather_by_day: dict[date, Any], params: Any, mod
     return apply_spares(failed, table, counts)
 
 
+def scorer_spare_failed(scorer: Any, choice: Sequence[int], counts: dict[int, int],
+                        days: Sequence[date]) -> np.ndarray:  # fmt: skip
+    """``(B, S)`` failures of a plan with ``counts`` spares on the fresh draws of ``days`` of
+    an out-of-sample scorer (:class:`~wrbus_opt.optimise.oos.OosScorer`: the plan's own check,
+    a fold's held-out winter or a design plan's observed winter)."""
+    import dataclasses
+
+    days = tuple(days)
+    o = np.asarray(list(choice), dtype=np.int64)
+    failed = scorer.failed(o, days)
+    if not counts:
+        return failed
+    spec = dataclasses.replace(scorer.spec, days=days)
+    lay = scorer.layout
+    return plan_spare_failed(scorer.tt, scorer.weather_by_day, scorer.params, scorer.model, spec,
+                             lay.heater[o], lay.buffer[o], plan_charge_kwh(scorer.tt, lay, o),
+                             failed, counts, scorer.map_fn, scorer.day_tables(days))  # fmt: skip
+
+
 def oos_spare_failed(prep: Any, choice: Sequence[int], counts: dict[int, int],
                      days: Sequence[date] | None = None) -> np.ndarray:  # fmt: skip
     """``(B, S_oos)`` out-of-sample failures of a plan with spares (``prep.oos``'s scenarios
     of ``days``, default the in-sample days)."""
-    import dataclasses
+    return scorer_spare_failed(prep.oos, choice, counts, tuple(prep.days if days is None else days))
 
-    days = tuple(prep.days if days is None else days)
-    o = np.asarray(list(choice), dtype=np.int64)
-    failed = prep.oos.failed(o, days)
-    if not counts:
-        return failed
-    oos = prep.oos
-    spec = dataclasses.replace(oos.spec, days=days)
-    lay = oos.layout
-    return plan_spare_failed(oos.tt, oos.weather_by_day, oos.params, oos.model, spec,
-                             lay.heater[o], lay.buffer[o], plan_charge_kwh(oos.tt, lay, o),
-                             failed, counts, oos.map_fn, oos.day_tables(days))  # fmt: skip
+
+def plan_oos_failed(scorer: Any, plan: Any, terminal_ids: Sequence[str],
+                    days: Sequence[date]) -> np.ndarray:  # fmt: skip
+    """``(B, S)`` failures of ``plan`` on ``scorer``'s fresh draws of ``days``, its
+    ``spare_buses`` dispatched as the simulator does (none: the kernel's failures)."""
+    from wrbus_opt.optimise.spares import counts_from_records
+
+    if plan.choice is None:
+        raise ValueError("a plan without a choice has no out-of-sample failures")
+    if not plan.spare_buses:
+        return scorer.failed(plan.choice, tuple(days))
+    counts = counts_from_records(plan.spare_buses, terminal_ids)
+    return scorer_spare_failed(scorer, plan.choice, counts, days)

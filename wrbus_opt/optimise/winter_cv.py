@@ -8,6 +8,12 @@ is a re-weighting of already scored scenarios (:meth:`Prepared.menu_for` takes t
 columns), not a new simulation; its check reads the out-of-sample scorer
 (:class:`~wrbus_opt.optimise.oos.OosScorer`) on ``W``'s days.
 
+With ``--spare-buses`` a fold is solved with the rescue candidates of its training days' columns
+(:func:`~wrbus_opt.optimise.spare_prepare.fold_spares`) and its held-out check dispatches the
+fold plan's spares on the held-out draws as the simulator does
+(:func:`~wrbus_opt.optimise.spare_prepare.plan_oos_failed`); a design plan's observed-winter
+check dispatches its spares on each observed winter's draws.
+
 Every fold's plan is kept (``Plan.fold_plans``) with its own scenario records, so ``wrbus
 simulate --plan winter_cv/plan_<W>.json --replay-oos`` reproduces its verdict.
 """
@@ -24,6 +30,7 @@ from wrbus_opt.data.winters import WinterFold
 from wrbus_opt.optimise.oos import oos_bound
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.risk import RiskSpec
+from wrbus_opt.optimise.spare_prepare import fold_spares, plan_oos_failed
 
 
 @dataclass(frozen=True)
@@ -54,14 +61,19 @@ class FoldCheck:
     ci_high: float | None
     meets_target: bool
     cost_usd_per_day: float | None
+    spare_buses: tuple[dict[str, Any], ...] | None = None
+    """The fold plan's ``spare_buses`` (``--spare-buses``; None: the lever is off)."""
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        d = {
             "winter": self.winter, "days": [d.isoformat() for d in self.days],
             "failure": self.failure, "ci_high": self.ci_high, "meets_target": self.meets_target,
             "status": self.status, "cost_usd_per_day": self.cost_usd_per_day,
             "train_days": [d.isoformat() for d in self.train_days],
         }  # fmt: skip
+        if self.spare_buses is not None:
+            d["spare_buses"] = [dict(r) for r in self.spare_buses]
+        return d
 
 
 @dataclass(frozen=True)
@@ -81,22 +93,26 @@ def solve_fold(
     """Solve ``fold`` at ``internal`` and check it against ``spec`` on the held-out days.
     ``sweep``: an :class:`~wrbus_opt.optimise.persistent.AlphaSweep` of the fold's menu and
     these settings (the fold's model built once for all its alphas; default a fresh solve)."""
-    if sweep is not None:
+    spares = fold_spares(prep, fold.train_days)
+    if sweep is not None and spares is None:
         plan = sweep.solve(internal.alpha, warm_choice)
-    else:
+    else:  # with spares: the fold's rescue candidates, the model rebuilt (spares.md)
         menu, energies = prep.menu_for(fold.train_days)
         plan = solve_menu(menu, energies, internal, settings.formulation,
                           settings.site_chargers, settings.profile, warm_choice=warm_choice,
-                          robust=settings.robust)  # fmt: skip
+                          robust=settings.robust, spares=spares)  # fmt: skip
     plan = dataclasses.replace(plan, alpha=spec.alpha)
+    spare_buses = None if spares is None else tuple(plan.spare_buses)
     if plan.choice is None:
         check = FoldCheck(fold.winter, fold.test_days, fold.train_days, plan.status, None, None,
-                          False, None)  # fmt: skip
+                          False, None, spare_buses)  # fmt: skip
     else:
-        r = oos_bound(prep.oos.failed(plan.choice, fold.test_days), spec)
+        failed = plan_oos_failed(prep.oos, plan, prep.menu.terminal_ids, fold.test_days)
+        r = oos_bound(failed, spec)
         plan = plan.with_oos(r.failure, r.ci_high, r.meets_target)
         check = FoldCheck(fold.winter, fold.test_days, fold.train_days, plan.status, r.failure,
-                          r.ci_high, r.meets_target, float(plan.objective_usd_per_day))  # fmt: skip
+                          r.ci_high, r.meets_target, float(plan.objective_usd_per_day),
+                          spare_buses)  # fmt: skip
     plan = dataclasses.replace(
         plan, instance_hash=prep.provenance["instance_hash"],
         scenarios=prep.scenario_records(fold.train_days, fold.test_days),
@@ -140,10 +156,13 @@ def observed_winter_checks(prep: Any, plan: Plan, spec: RiskSpec) -> tuple[list[
 
     in_sample = prep.scenario_records()["in_sample"]
     plans, checks = [], []
+    spare_buses = None if prep.spares is None else tuple(plan.spare_buses)
     for fold in prep.observed_folds:
-        r = oos_bound(prep.observed_oos.failed(plan.choice, fold.test_days), spec)
+        failed = plan_oos_failed(prep.observed_oos, plan, prep.menu.terminal_ids, fold.test_days)
+        r = oos_bound(failed, spec)
         checks.append(FoldCheck(fold.winter, fold.test_days, (), plan.status, r.failure,
-                                r.ci_high, r.meets_target, float(plan.objective_usd_per_day)))  # fmt: skip
+                                r.ci_high, r.meets_target, float(plan.objective_usd_per_day),
+                                spare_buses))  # fmt: skip
         oos_spec = dataclasses.replace(prep.observed_oos.spec, days=fold.test_days)
         records = {"in_sample": in_sample,
                    "out_of_sample": scenario_record(oos_spec, in_sample.energy_model)}  # fmt: skip
