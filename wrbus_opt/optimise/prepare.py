@@ -332,9 +332,6 @@ def prepare(
     if keep_energies:
         check_extensive_size(layout, tt, spec_all.n_scenarios)
     catalogue = select_bus_types(folder, True if one_bus_type and bus_types is None else bus_types)
-    if spare_buses and catalogue is not None:
-        raise InputError("--spare-buses", None, "is not yet combined with --bus-types / "
-                         "--one-bus-type; drop one of them")  # fmt: skip
     typed = None
     if catalogue is not None:  # no per-option energies: the extensive formulation refuses
         typed = score_bus_types(tt, weather, params, model, spec_all, space, catalogue, map_fn)
@@ -387,9 +384,19 @@ def prepare(
     if spare_locations and not spare_buses:
         raise InputError("--spare-locations", None, "needs --spare-buses")
     if spare_buses:  # every scored day's candidates; the in-sample days' are their columns
-        from wrbus_opt.optimise.spare_prepare import scored_spares, spares_of_columns
+        from wrbus_opt.optimise.spare_prepare import (
+            location_indices,
+            scored_spares,
+            spares_of_columns,
+        )
 
-        spares_scored = scored_spares(tt, params, layout, tasks, map_fn, spare_locations)
+        if typed is None:
+            spares_scored = scored_spares(tt, params, layout, tasks, map_fn, spare_locations)
+        else:  # per type's options; a spare is the reference type (spare_types.py)
+            from wrbus_opt.optimise.spare_types import typed_spares
+
+            spares_scored = typed_spares(tt, weather, params, model, spec_all, typed, typ, local,
+                                         map_fn, location_indices(tt, spare_locations))  # fmt: skip
         spares = spares_of_columns(spares_scored, day_columns(scored_days, days, draws))
         prov["spare_buses"] = True
     return Prepared(

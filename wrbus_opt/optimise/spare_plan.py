@@ -77,6 +77,10 @@ def solve_with_spares(
             m.spares[lo].set_value(0)
         for i in m.RESCUE:
             m.rescue[i].set_value(0)
+        if hasattr(m, "use_type") and menu.bus_type is not None:  # --one-bus-type
+            used = {int(np.asarray(menu.bus_type)[o]) for o in warm_choice}
+            for t in m.BT:
+                m.use_type[t].set_value(1 if t in used else 0)
     out = solve_model(m, prof, deadline, warm_start=warm_choice is not None)
     if out.status == "infeasible":
         mr = build_spares_model(menu, spares, dataclasses.replace(opts, min_risk=True))

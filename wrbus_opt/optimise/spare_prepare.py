@@ -84,16 +84,18 @@ def plan_charge_kwh(tt: Any, layout: Any, choice: np.ndarray) -> np.ndarray:
 
 def plan_rescues(tt: Any, weather_by_day: dict[date, Any], params: Any, model: Any, spec: Any,
                  heater: np.ndarray, buffer: np.ndarray, charge_kwh: np.ndarray,
-                 map_fn: Any = None, tables: dict[date, Any] | None = None) -> RescueTable:  # fmt: skip
+                 map_fn: Any = None, tables: dict[date, Any] | None = None,
+                 spare_params: Any = None) -> RescueTable:  # fmt: skip
     """Block-keyed rescue candidates of one per-block plan on ``spec``'s trip-level scenarios
-    (the tasks of :func:`~wrbus_opt.optimise.oos.plan_failures`)."""
+    (the tasks of :func:`~wrbus_opt.optimise.oos.plan_failures`); ``spare_params``: the
+    spare's parameters (None: ``params``)."""
     from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES, chunk_tasks
 
     policy = (tuple(bool(h) for h in heater), tuple(float(u) for u in buffer))
     tasks = chunk_tasks(tt, weather_by_day, params, model, spec, [policy],
                         [np.asarray(charge_kwh, dtype=np.float64)[None, :]], False,
                         SCORING_TASK_BYTES, tables, keep_fuel=False)  # fmt: skip
-    rows = run_rescue_tasks(tasks, map_fn)[policy]
+    rows = run_rescue_tasks(tasks, map_fn, spare_params)[policy]
     return plan_rescue_table(tt, rows, np.asarray(buffer, dtype=float))
 
 
@@ -117,6 +119,10 @@ def scorer_spare_failed(scorer: Any, choice: Sequence[int], counts: dict[int, in
     import dataclasses
 
     days = tuple(days)
+    if hasattr(scorer, "scorers"):  # over bus types (BusTypeOos): per type, one dispatch
+        from wrbus_opt.optimise.spare_types import typed_scorer_spare_failed
+
+        return typed_scorer_spare_failed(scorer, choice, counts, days)
     o = np.asarray(list(choice), dtype=np.int64)
     failed = scorer.failed(o, days)
     if not counts:

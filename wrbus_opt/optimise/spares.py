@@ -194,6 +194,10 @@ def build_spares_model(menu: Menu, spares: SpareInputs, opts: ModelOptions) -> p
                         menu.n_blocks, opts.risk, opts.min_risk, groups, None)  # fmt: skip
     if opts.site_chargers:
         add_menu_chargers(m, menu, "x")
+    if opts.one_bus_type or menu.one_bus_type:  # menu.md eq. one_bus_type
+        from wrbus_opt.optimise.bus_type_menu import add_one_bus_type
+
+        add_one_bus_type(m, menu, "x")
     add_cost(m, np.asarray(menu.cost_usd_per_day, float), "x")
     m.cost_usd_per_day.set_value(m.cost_usd_per_day.expr + m.spare_cost_usd_per_day)
     if opts.min_risk:

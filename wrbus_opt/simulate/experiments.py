@@ -368,11 +368,16 @@ def run_simulate(
     res = evaluate_plan(tt, weather, p, model, bp, spec, **typed)
     fleet = res.fleet
     if plan is not None and ctx.plan.spare_buses and res.failed is not None:  # spares.md
-        from wrbus_opt.simulate.plan_check import plan_spare_counts, spare_records_of
+        from wrbus_opt.simulate.plan_check import (
+            plan_spare_counts,
+            plan_spare_params,
+            spare_records_of,
+        )
         from wrbus_opt.simulate.spare_legs import fleet_with_spares, leg_level_spare_failed
 
         rescued = leg_level_spare_failed(tt, weather, p, model, spec, bp, res.failed,
-                                         plan_spare_counts(ctx))  # fmt: skip
+                                         plan_spare_counts(ctx), typed["block_params"],
+                                         plan_spare_params(ctx))  # fmt: skip
         fleet = fleet_with_spares(fleet, res.failed, rescued, spare_records_of(ctx))
     res = dataclasses.replace(res, fleet={**fleet, **extra})
     out = Path(out)

@@ -192,6 +192,17 @@ def plan_spare_counts(ctx: PlanContext) -> dict[int, int]:
     return counts_from_records(recs, [str(t) for t in ctx.tt.terminal_ids], ctx.plan.path)
 
 
+def plan_spare_params(ctx: PlanContext) -> Any:
+    """The parameters of the plan's spares: the instance's, or with bus types the catalogue's
+    reference type's (formulations/spares.md, "Bus types")."""
+    if all(t is None for t in plan_block_types(ctx.plan, _block_ids(ctx))):
+        return ctx.inst.params
+    from wrbus_opt.bus_types import load_bus_types
+    from wrbus_opt.optimise.spare_types import reference_params
+
+    return reference_params(ctx.inst.params, load_bus_types(getattr(ctx.inst, "path", None)))
+
+
 def spare_records_of(ctx: PlanContext) -> list[dict[str, Any]]:
     """The plan's ``spare_buses`` as plan.json records."""
     return [{"location": s.location, "count": s.count} for s in ctx.plan.spare_buses]
@@ -223,7 +234,8 @@ def replay_out_of_sample(
     bp = ctx.block_plan
     weather = _weather(ctx.inst, rec.days, rec.temp_shift_c)
     failed: np.ndarray | None = None
-    for params, mine in plan_type_groups(ctx.plan, ctx.inst, _block_ids(ctx)):  # per bus type
+    groups = plan_type_groups(ctx.plan, ctx.inst, _block_ids(ctx))
+    for params, mine in groups:  # per bus type
         charge = block_plan_charge(ctx.tt, params, bp).charge_kwh
         f = plan_failures(ctx.tt, weather, params, mdl, spec, bp.heater, bp.buffer, charge,
                           map_fn)  # fmt: skip
@@ -231,11 +243,12 @@ def replay_out_of_sample(
         failed[mine] = f[mine]
     assert failed is not None
     if ctx.plan.spare_buses:  # the plan's spares, dispatched as the out-of-sample check does
-        from wrbus_opt.optimise.spare_prepare import plan_spare_failed
+        from wrbus_opt.optimise.spare_types import grouped_spare_failed
 
-        charge = block_plan_charge(ctx.tt, ctx.inst.params, bp).charge_kwh
-        failed = plan_spare_failed(ctx.tt, weather, ctx.inst.params, mdl, spec, bp.heater,
-                                   bp.buffer, charge, failed, plan_spare_counts(ctx), map_fn)  # fmt: skip
+        charges = [block_plan_charge(ctx.tt, p, bp).charge_kwh for p, _ in groups]
+        failed = grouped_spare_failed(ctx.tt, weather, groups, plan_spare_params(ctx), mdl, spec,
+                                      bp.heater, bp.buffer, charges, failed,
+                                      plan_spare_counts(ctx), map_fn)  # fmt: skip
     r, verdict = _verdict(ctx, failed)
     _, lo, hi = fleet_failure_ci(failed)
     p = ctx.plan
@@ -284,7 +297,8 @@ def simulate_forecast_error(
 
         weather = _weather(ctx.inst, rec.days, rec.temp_shift_c)
         rescued = leg_level_spare_failed(ctx.tt, weather, ctx.inst.params, mdl, spec,
-                                         ctx.block_plan, failed, plan_spare_counts(ctx))  # fmt: skip
+                                         ctx.block_plan, failed, plan_spare_counts(ctx),
+                                         _typed(ctx)["block_params"], plan_spare_params(ctx))  # fmt: skip
         base = fleet_with_spares(base, failed, rescued, spare_records_of(ctx))
         failed = rescued
     _, verdict = _verdict(ctx, failed)

@@ -138,20 +138,23 @@ class RescueRows:
 
 def rescue_rows(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: np.ndarray,
                 spare_trip_kwh: np.ndarray, spare_lay_kwh: np.ndarray, buffer: np.ndarray,
-                params: Any) -> RescueRows:  # fmt: skip
+                params: Any, spare_params: Any = None) -> RescueRows:  # fmt: skip
     """:class:`RescueRows` (indices local to ``tt``) of one policy's draws ``trip_kwh``,
     ``lay_kwh`` ``(K, S)`` under charging variants ``charge_kwh`` ``(V, K)``, with the spare's
-    draws ``spare_*`` (heater off, same ``buffer`` ``(B,)``)."""
+    draws ``spare_*`` (heater off, same ``buffer`` ``(B,)``). ``params``: the failing bus's
+    (its pack bounds the recursion); ``spare_params``: the spare's pack, ``soc_min`` and depot
+    start (default ``params``; with ``--bus-types`` the reference type's)."""
     first = first_failures(tt, trip_kwh, lay_kwh, charge_kwh, params)
+    sp = params if spare_params is None else spare_params
     lay_ok = np.asarray(tt.buffered_layover_s(np.asarray(buffer, float)) >= float(
         params.spare_swap_s), dtype=bool)  # fmt: skip
     args = (
         first, np.asarray(tt.block_first_trip, np.int64), np.asarray(tt.block_n_trips, np.int64),
         np.asarray(tt.lay_after_trip, bool), lay_ok, np.asarray(tt.lay_terminal, np.int64),
         max(1, len(tt.terminal_ids)), np.ascontiguousarray(spare_trip_kwh, dtype=np.float64),
-        np.ascontiguousarray(spare_lay_kwh, dtype=np.float64), float(params.battery_usable_kwh),
-        float(params.soc_min),
-        np.ascontiguousarray(depot_start_soc(tt.block_span_s, params), dtype=np.float64),
+        np.ascontiguousarray(spare_lay_kwh, dtype=np.float64), float(sp.battery_usable_kwh),
+        float(sp.soc_min),
+        np.ascontiguousarray(depot_start_soc(tt.block_span_s, sp), dtype=np.float64),
     )  # fmt: skip
     z = np.zeros(0, dtype=np.int64)
     n = _rescue_kernel(*args, False, z, z, z, z)
@@ -163,9 +166,11 @@ def rescue_rows(tt: Any, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge_kwh: 
 @dataclass(frozen=True, eq=False)
 class RescueTask:
     """A scoring task (:class:`~wrbus_opt.optimise.scoring.ScoringTask`) whose rescue rows are
-    wanted instead of its failure bits."""
+    wanted instead of its failure bits. ``spare_params``: the spare's parameters when they are
+    not the task's (``--bus-types``: a spare is the reference type; None: the task's)."""
 
     task: Any
+    spare_params: Any = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -200,12 +205,24 @@ def rescue_task(rt: RescueTask) -> RescuePart:
         spare_index.append(j)
     n_r = spec.draws_per_day
     parts: list[list[RescueRows]] = [[] for _ in vecs]
+    spare_p, spare_tables = rt.spare_params, tables
+    if spare_p is not None and int(spare_p.cabin_heater_mode) != int(params.cabin_heater_mode):
+        from wrbus_opt.scenarios.trip_draws import spec_day_tables
+
+        spare_tables = spec_day_tables(spec, task.weather_by_day, spare_p, task.model)
     for d, day in enumerate(spec.days):
         got = {i: (dd.trip_kwh, dd.lay_kwh) for i, dd in day_trip_draws(
             tt, task.weather_by_day[day], params, spec, day, tables[day], draws, trip0=k0)}  # fmt: skip
+        spare_got = got
+        if spare_p is not None:  # the spare's own draws (same streams) under its parameters
+            want = sorted(set(spare_index))
+            spare_got = {want[i]: (dd.trip_kwh, dd.lay_kwh) for i, dd in day_trip_draws(
+                tt, task.weather_by_day[day], spare_p, spec, day, spare_tables[day],
+                [draws[j] for j in want], trip0=k0)}  # fmt: skip
         for i in range(len(vecs)):
-            sp = got[spare_index[i]]
-            r = rescue_rows(tt, got[i][0], got[i][1], charges[i], sp[0], sp[1], vecs[i][1], params)
+            sp = spare_got[spare_index[i]]
+            r = rescue_rows(tt, got[i][0], got[i][1], charges[i], sp[0], sp[1], vecs[i][1],
+                            params, spare_p)  # fmt: skip
             parts[i].append(RescueRows(r.variant, r.block + b0, r.scenario + task.column0 + d * n_r,
                                        r.trip + k0))  # fmt: skip
     return RescuePart(tuple(task.policies), tuple(concat_rows(p) for p in parts))
@@ -230,11 +247,14 @@ def reduce_rescues(parts: Iterable[RescuePart]) -> dict[Any, RescueRows]:
     return {k: concat_rows(v) for k, v in by.items()}
 
 
-def run_rescue_tasks(tasks: Sequence[Any], map_fn: Any = None) -> dict[Any, RescueRows]:
+def run_rescue_tasks(tasks: Sequence[Any], map_fn: Any = None,
+                     spare_params: Any = None) -> dict[Any, RescueRows]:  # fmt: skip
     """:func:`rescue_task` of every scoring task (``map_fn`` default: the in-process engine,
-    as :func:`~wrbus_opt.optimise.scoring.score_policies`)."""
+    as :func:`~wrbus_opt.optimise.scoring.score_policies`); ``spare_params``: the spare's
+    parameters (None: each task's own)."""
     if map_fn is None:
         from wrbus_opt.engine import make_engine
 
         map_fn = make_engine().map
-    return reduce_rescues(list(map_fn(rescue_task, [RescueTask(t) for t in tasks])))
+    return reduce_rescues(list(map_fn(rescue_task, [RescueTask(t, spare_params)
+                                                    for t in tasks])))  # fmt: skip

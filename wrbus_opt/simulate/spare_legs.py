@@ -11,6 +11,7 @@ spares. The fleet's failure fields become those after the rescues; ``blocks.csv`
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -21,29 +22,37 @@ from wrbus_opt.simulate.spare_dispatch import apply_spares, plan_rescue_table
 
 
 def leg_level_spare_failed(tt: Any, weather_by_day: dict, params: Any, model: Any, spec: Any,
-                           block_plan: Any, failed: np.ndarray, counts: dict[int, int]
-                           ) -> np.ndarray:  # fmt: skip
+                           block_plan: Any, failed: np.ndarray, counts: dict[int, int],
+                           groups: Sequence[tuple[Any, np.ndarray]] | None = None,
+                           spare_params: Any = None) -> np.ndarray:  # fmt: skip
     """``failed`` ``(B, S)`` of the leg-level run of ``block_plan`` on ``spec`` after its
-    ``counts`` spares (the draws are redrawn day by day with the same streams)."""
+    ``counts`` spares (the draws are redrawn day by day with the same streams). ``groups``:
+    ``(parameters, blocks (B,) bool)`` per bus type (None: every block under ``params``);
+    ``spare_params``: the spare's (None: ``params``). One dispatch over every block."""
     from wrbus_opt.optimise.scoring import kernel_trip_kwh
     from wrbus_opt.scenarios.leg_draws import draw_scenarios
     from wrbus_opt.simulate.policies import block_plan_charge
 
     if not counts:
         return np.asarray(failed, dtype=bool)
-    charge = block_plan_charge(tt, params, block_plan).charge_kwh
     buffer = np.asarray(block_plan.buffer, dtype=float)
+    groups = [(params, np.ones(len(buffer), dtype=bool))] if groups is None else list(groups)
+    spare = params if spare_params is None else spare_params
+    charges = [block_plan_charge(tt, p, block_plan).charge_kwh for p, _ in groups]
     off = np.zeros(len(buffer), dtype=bool)
     parts: list[RescueRows] = []
     r = int(spec.draws_per_day)
     for i, day in enumerate(spec.days):
         one = dataclasses.replace(spec, days=(day,))
         w = {day: weather_by_day[day]}
-        d = draw_scenarios(tt, w, params, model, one, block_plan.heater, buffer)
-        sp = draw_scenarios(tt, w, params, model, one, off, buffer)
-        rows = rescue_rows(tt, kernel_trip_kwh(tt, d.leg_kwh), d.lay_kwh, charge[None, :],
-                           kernel_trip_kwh(tt, sp.leg_kwh), sp.lay_kwh, buffer, params)  # fmt: skip
-        parts.append(RescueRows(rows.variant, rows.block, rows.scenario + i * r, rows.trip))
+        sp = draw_scenarios(tt, w, spare, model, one, off, buffer)
+        for (p, mine), charge in zip(groups, charges, strict=True):
+            d = draw_scenarios(tt, w, p, model, one, block_plan.heater, buffer)
+            rows = rescue_rows(tt, kernel_trip_kwh(tt, d.leg_kwh), d.lay_kwh, charge[None, :],
+                               kernel_trip_kwh(tt, sp.leg_kwh), sp.lay_kwh, buffer, p, spare)  # fmt: skip
+            keep = np.asarray(mine, dtype=bool)[rows.block]
+            parts.append(RescueRows(rows.variant[keep], rows.block[keep],
+                                    rows.scenario[keep] + i * r, rows.trip[keep]))  # fmt: skip
     return apply_spares(failed, plan_rescue_table(tt, concat_rows(parts), buffer), counts)
 
 
