@@ -232,10 +232,10 @@ def test_default_command_with_spares_on_kingston_3(tmp_path):
 # --- what stays refused ---------------------------------------------------------------------
 
 
-def test_bus_types_with_spares_is_a_one_line_error(cv_dir):
-    for kw in ({"bus_types": "all"}, {"one_bus_type": True}):
-        with pytest.raises(InputError) as exc:
-            prepare(cv_dir, PhysicsModel(), winter_cv=False, spare_buses=True,
-                    keep_energies=False, **kw)  # fmt: skip
-        msg = str(exc.value)
-        assert "--spare-buses" in msg and "--bus-types" in msg and "\n" not in msg
+def test_bad_spare_locations_are_one_line_errors(cv_dir):
+    with pytest.raises(InputError) as exc:
+        prepare(cv_dir, PhysicsModel(), winter_cv=True, spare_buses=True,
+                spare_locations=("nowhere",))  # fmt: skip
+    assert "--spare-locations" in str(exc.value) and "\n" not in str(exc.value)
+    with pytest.raises(InputError, match="needs --spare-buses"):
+        prepare(cv_dir, PhysicsModel(), winter_cv=True, spare_locations=("T1",))

@@ -113,13 +113,10 @@ def test_report_cost_table_shows_the_spares(solved):
         assert f"{r['count']} at {r['location']}" in html.split("Spare buses:")[1].split("</p>")[0]
 
 
-def test_spares_refuse_bus_types_and_locations_need_the_flag(solved):
+def test_spare_locations_need_the_flag(solved):
     from wrbus_opt.optimise.api import prepare
 
     folder, _ = solved
-    with pytest.raises(InputError, match="--bus-types"):
-        prepare(folder, "physics", winter_cv=False, spare_buses=True, bus_types="all",
-                keep_energies=False)  # fmt: skip
     with pytest.raises(InputError, match="--spare-buses"):
         prepare(folder, "physics", winter_cv=False, spare_locations=("T1",), keep_energies=False)
 
