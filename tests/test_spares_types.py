@@ -177,3 +177,27 @@ def test_typed_plan_with_spares_replays_and_simulates(folder, tmp_path):
     fe = fe.get("fleet", fe)
     assert fe["spare_buses"] == doc["spare_buses"]
     assert fe["failure_probability"] < fe["failure_probability_before_spares"]
+
+
+def test_typed_spares_with_the_winter_check_replay_every_fold(tmp_path):
+    from test_winters import write_winters_instance
+
+    f = write_winters_instance(tmp_path / "w", battery_usable_kwh=20.0, **CHEAP)
+    (f / "bus_types.csv").write_text(catalogue_text())
+    docs = {}
+    for name, extra in {"plain": [], "spares": ["--spare-buses"]}.items():
+        assert main([str(a) for a in ["solve", f, "--model", "physics", "--alpha", "0.1",
+                                      "--bus-types", "--out", tmp_path / name, *extra]]) == 0  # fmt: skip
+        docs[name] = json.loads((tmp_path / name / "plan.json").read_text())
+    plain_cost = {c["winter"]: c["cost_usd_per_day"] for c in docs["plain"]["winter_cv"]}
+    assert len(docs["spares"]["winter_cv"]) == 3
+    for c in docs["spares"]["winter_cv"]:
+        assert c["cost_usd_per_day"] <= plain_cost[c["winter"]] + 1e-6
+        path = tmp_path / "spares" / "winter_cv" / f"plan_{c['winter']}.json"
+        fold = json.loads(path.read_text())
+        assert fold["spare_buses"] == c["spare_buses"] and all(b["bus_type"] for b in fold["blocks"])
+        assert main([str(a) for a in ["simulate", f, "--plan", path, "--replay-oos", "--out",
+                                      tmp_path / f"r_{c['winter']}"]]) == 0  # fmt: skip
+        fleet = json.loads((tmp_path / f"r_{c['winter']}" / "fleet.json").read_text())["fleet"]
+        assert fleet["reproduces_plan"] is True and fleet["failure_probability"] == c["failure"]
+    assert any(c["spare_buses"] for c in docs["spares"]["winter_cv"])
