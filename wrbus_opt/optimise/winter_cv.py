@@ -65,7 +65,7 @@ class FoldCheck:
     """The fold plan's ``spare_buses`` (``--spare-buses``; None: the lever is off)."""
 
     def to_dict(self) -> dict[str, Any]:
-        d = {
+        d: dict[str, Any] = {
             "winter": self.winter, "days": [d.isoformat() for d in self.days],
             "failure": self.failure, "ci_high": self.ci_high, "meets_target": self.meets_target,
             "status": self.status, "cost_usd_per_day": self.cost_usd_per_day,
