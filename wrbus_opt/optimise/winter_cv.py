@@ -96,10 +96,12 @@ def solve_fold(
     spares = fold_spares(prep, fold.train_days)
     if sweep is not None and spares is None:
         plan = sweep.solve(internal.alpha, warm_choice)
-    else:  # with spares: the fold's rescue candidates, the model rebuilt (spares.md)
+    else:  # with spares: the fold's rescue candidates, the model rebuilt and started from
+        # the fold's plan without spares (never worse than it; spares.md)
         menu, energies = prep.menu_for(fold.train_days)
         plan = solve_menu(menu, energies, internal, settings.formulation,
-                          settings.site_chargers, settings.profile, warm_choice=warm_choice,
+                          settings.site_chargers, settings.profile,
+                          warm_choice=warm_choice if spares is None else None,
                           robust=settings.robust, spares=spares)  # fmt: skip
     plan = dataclasses.replace(plan, alpha=spec.alpha)
     spare_buses = None if spares is None else tuple(plan.spare_buses)
