@@ -138,7 +138,6 @@ def day_columns(scored: Sequence[date], days: Sequence[date], draws: int) -> np.
     return np.concatenate([np.arange(index[d] * draws, (index[d] + 1) * draws) for d in days])
 
 
-
 def assemble_days(
     tt: Timetable, params: Parameters, layout: MenuLayout, scores: PolicyScores,
     scored_days: Sequence[date], draws_per_day: int, buffer_base_h: np.ndarray,
