@@ -168,6 +168,10 @@ def test_milp_matches_brute_force_and_never_costs_more(seed, measure, alpha, k):
         if measure != "per-block":
             assert plan.in_sample_failure <= alpha + 1e-9
         assert plan.cost_breakdown is None or "spares" in plan.cost_breakdown
+        # the reported cost is the plan's own: its options and its (whole) spares, exactly
+        n_spares = sum(int(r["count"]) for r in plan.spare_buses)
+        own = float(np.asarray(menu.cost_usd_per_day)[list(plan.choice)].sum()) + usd * n_spares
+        assert got == pytest.approx(own, rel=1e-12, abs=1e-9)
     plain = solve_menu(menu, None, spec)
     plain_cost = plain.objective_usd_per_day if plain.choice is not None else math.inf
     assert got <= plain_cost + 1e-6  # adding the lever never raises the optimum

@@ -133,3 +133,28 @@ def test_frontier_with_spares_agrees_with_the_solve(solved, tmp_path):
     assert point["objective_usd_per_day"] == pytest.approx(solve["objective_usd_per_day"])
     assert point["spare_buses"] == solve["spare_buses"] and point["spare_buses"]
     assert not (tmp_path / "f" / "baselines.csv").exists()
+
+
+def test_reported_cost_is_that_of_whole_spares(tmp_path):
+    """HiGHS may hold a spare count at 0.99999998 (within its integrality tolerance); the plan
+    reports whole spares, so its cost must be theirs: ``objective_usd_per_day`` equals the sum
+    of ``cost_breakdown`` (spares = rate x whole count) to rounding (kingston-3 with cheap
+    spares and bus types at alpha 0, where this solve returned such a count)."""
+    import shutil
+
+    folder = tmp_path / "k3"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "instances/validation/kingston-3", folder)
+    toml = folder / "instance.toml"
+    toml.write_text(toml.read_text().replace(
+        "[parameters.cost]\n",
+        "[parameters.cost]\nspare_bus_capital_usd = 20000.0\nspare_driver_hours_per_day = 0.0\n",
+        1))  # fmt: skip
+    assert main(["solve", str(folder), "--alpha", "0", "--spare-buses", "--bus-types",
+                 "--out", str(tmp_path / "out")]) == 0  # fmt: skip
+    doc = json.loads((tmp_path / "out" / "plan.json").read_text())
+    n = sum(r["count"] for r in doc["spare_buses"])
+    assert n >= 1  # spares are bought (else the test says nothing)
+    cb = doc["cost_breakdown"]
+    assert cb["spares"] == pytest.approx(n * doc["provenance"]["spares"]["usd_per_spare_day"],
+                                         rel=1e-12)  # fmt: skip
+    assert sum(cb.values()) == pytest.approx(doc["objective_usd_per_day"], rel=1e-12)

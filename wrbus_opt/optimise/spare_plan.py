@@ -12,6 +12,7 @@ import math
 from typing import Any
 
 import numpy as np
+import pyomo.environ as pyo
 
 from wrbus_opt.optimise.menu import Menu, ModelOptions
 from wrbus_opt.optimise.model.menu_model import chosen_options
@@ -132,7 +133,11 @@ def solve_with_spares(
         return plan_from_model(menu, spec, "menu", out.status, math.nan, math.nan,
                                out.solve_seconds, None, None, m, prof)  # fmt: skip
     choice = pruned.full_choice(chosen_options(m, pruned.menu, "x"))
-    plan = plan_from_model(menu, spec, "menu", out.status, out.objective, out.mip_gap,
+    counts = spare_counts(m)
+    # the objective of the rounded spare counts (HiGHS may return 0.99999998 of a spare)
+    solved = sum(float(pyo.value(m.spares[lo]) or 0.0) for lo in m.L)
+    objective = out.objective + spares.usd_per_day * (sum(counts.values()) - solved)
+    plan = plan_from_model(menu, spec, "menu", out.status, objective, out.mip_gap,
                            out.solve_seconds, choice, None, m, prof)  # fmt: skip
-    return with_spares(plan, menu, spares, spec, spare_counts(m),
+    return with_spares(plan, menu, spares, spec, counts,
                        {**info, "bound_usd_per_day": out.bound})  # fmt: skip
