@@ -43,6 +43,7 @@ from wrbus_opt.optimise.menu import Menu
 if TYPE_CHECKING:
     from wrbus_opt.energy.context import EnergyContext
     from wrbus_opt.optimise.options import OptionSpace
+    from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec
 
 
@@ -73,7 +74,7 @@ class TypeScores:
         return len(self.params)
 
 
-def type_option_space(space: Any, params: Any, t: BusType) -> Any:
+def type_option_space(space: OptionSpace, params: Parameters, t: BusType) -> OptionSpace:
     """The :class:`~wrbus_opt.optimise.options.OptionSpace` of type ``t``: ``space``, with the
     heater always chosen when ``t`` is fitted with a fuel-fired heater (menu.md, "Bus
     types"; ``params``: the instance's)."""

@@ -28,9 +28,13 @@ from wrbus_opt.simulate.spare_dispatch import (
 
 if TYPE_CHECKING:
     from wrbus_opt.energy.context import EnergyContext
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.optimise.options import MenuLayout
+    from wrbus_opt.parameters import Parameters
 
 
-def scored_spares(tt: Any, params: Any, layout: Any, tasks: Sequence[Any], map_fn: Any,
+def scored_spares(tt: Timetable, params: Parameters, layout: MenuLayout, tasks: Sequence[Any],
+                  map_fn: Any,
                   locations: Sequence[str] | None = None) -> SpareInputs:  # fmt: skip
     """Every option's rescue candidates on the scenario columns of the scored ``tasks`` (every
     scored day: the in-sample days and every fold's); ``locations``: terminal ids where spares
@@ -63,7 +67,7 @@ def fold_spares(prep: Any, days: Sequence[date]) -> SpareInputs | None:
     return spares_of_columns(prep.spares_scored, cols)
 
 
-def location_indices(tt: Any, locations: Sequence[str] | None) -> tuple[int, ...] | None:
+def location_indices(tt: Timetable, locations: Sequence[str] | None) -> tuple[int, ...] | None:
     """Terminal indices of ``--spare-locations`` ids (an unknown id: one-line error)."""
     if locations is None:
         return None
@@ -75,7 +79,7 @@ def location_indices(tt: Any, locations: Sequence[str] | None) -> tuple[int, ...
     return tuple(sorted(index[str(t)] for t in locations))
 
 
-def plan_charge_kwh(tt: Any, layout: Any, choice: np.ndarray) -> np.ndarray:
+def plan_charge_kwh(tt: Timetable, layout: MenuLayout, choice: np.ndarray) -> np.ndarray:
     """``(K,)`` charger energy per layover of a plan: each option's charging on its block."""
     trip_block = np.asarray(tt.trip_block)
     charge = np.zeros(len(trip_block))
@@ -87,7 +91,7 @@ def plan_charge_kwh(tt: Any, layout: Any, choice: np.ndarray) -> np.ndarray:
 
 def plan_rescues(ctx: EnergyContext, spec: Any, heater: np.ndarray, buffer: np.ndarray,
                  charge_kwh: np.ndarray, map_fn: Any = None,
-                 spare_params: Any = None) -> RescueTable:  # fmt: skip
+                 spare_params: Parameters | None = None) -> RescueTable:  # fmt: skip
     """Block-keyed rescue candidates of one per-block plan on ``spec``'s trip-level scenarios
     (the tasks of :func:`~wrbus_opt.optimise.oos.plan_failures`); ``spare_params``: the
     spare's parameters (None: ``params``)."""

@@ -29,7 +29,10 @@ from wrbus_opt.simulate.rescue_kernel import run_rescue_tasks
 from wrbus_opt.simulate.spare_dispatch import RescueTable, apply_spares, option_rescue_table
 
 if TYPE_CHECKING:
+    from wrbus_opt.bus_types import BusTypeCatalogue
     from wrbus_opt.energy.context import EnergyContext
+    from wrbus_opt.parameters import Parameters
+    from wrbus_opt.scenarios.spec import ScenarioSpec
 
 
 def merge_tables(parts: Sequence[RescueTable]) -> RescueTable:
@@ -42,7 +45,7 @@ def merge_tables(parts: Sequence[RescueTable]) -> RescueTable:
                          for i, c in enumerate(cols)))  # fmt: skip
 
 
-def reference_params(params: Any, catalogue: Any) -> Any:
+def reference_params(params: Parameters, catalogue: BusTypeCatalogue) -> Parameters:
     """The spare's parameters: ``params`` bought as the catalogue's reference type."""
     from wrbus_opt.bus_types import type_parameters
 
@@ -79,7 +82,8 @@ def typed_spares(
 
 
 def grouped_spare_failed(
-    ctx: EnergyContext, groups: Sequence[tuple[Any, np.ndarray]], spare_params: Any, spec: Any,
+    ctx: EnergyContext, groups: Sequence[tuple[Parameters, np.ndarray]],
+    spare_params: Parameters, spec: ScenarioSpec,
     heater: np.ndarray, buffer: np.ndarray, charges: Sequence[np.ndarray], failed: np.ndarray,
     counts: dict[int, int], map_fn: Any = None,
     tables: Sequence[dict[date, Any] | None] | None = None,

@@ -132,7 +132,7 @@ class RescueTask:
     not the task's (``--bus-types``: a spare is the reference type; None: the task's)."""
 
     task: Any
-    spare_params: Any = None
+    spare_params: Parameters | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,7 +210,7 @@ def reduce_rescues(parts: Iterable[RescuePart]) -> dict[Any, RescueRows]:
 
 
 def run_rescue_tasks(tasks: Sequence[Any], map_fn: Any = None,
-                     spare_params: Any = None) -> dict[Any, RescueRows]:  # fmt: skip
+                     spare_params: Parameters | None = None) -> dict[Any, RescueRows]:  # fmt: skip
     """:func:`rescue_task` of every scoring task (``map_fn`` default: the in-process engine,
     as :func:`~wrbus_opt.optimise.scoring.score_policies`); ``spare_params``: the spare's
     parameters (None: each task's own)."""

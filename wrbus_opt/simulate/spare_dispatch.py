@@ -18,11 +18,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wrbus_opt.simulate.rescue_kernel import RescueRows
+
+if TYPE_CHECKING:
+    from wrbus_opt.energy.timetable import Timetable
+    from wrbus_opt.optimise.options import MenuLayout
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,7 +61,7 @@ class RescueTable:
         return RescueTable(t.key, new[t.scenario], t.location, t.start_s, t.end_s)
 
 
-def swap_times(tt: Any, block: np.ndarray, trip: np.ndarray, buffer_of_block: np.ndarray
+def swap_times(tt: Timetable, block: np.ndarray, trip: np.ndarray, buffer_of_block: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Busy interval ``[start_s, end_s)`` of a spare swapping in at the layover after global
     ``trip`` of ``block``: layover start to the block's last arrival, with the buffer's
@@ -75,7 +79,8 @@ def swap_times(tt: Any, block: np.ndarray, trip: np.ndarray, buffer_of_block: np
     return start, np.maximum(end, start)
 
 
-def option_rescue_table(tt: Any, layout: Any, rows: Mapping[Any, RescueRows]) -> RescueTable:
+def option_rescue_table(tt: Timetable, layout: MenuLayout,
+                        rows: Mapping[Any, RescueRows]) -> RescueTable:  # fmt: skip
     """The rescue candidates of every option of ``layout`` (rows per policy of a menu's
     scoring: option = (block, policy, charging variant))."""
     n_b = len(tt.block_ids)
@@ -96,7 +101,7 @@ def option_rescue_table(tt: Any, layout: Any, rows: Mapping[Any, RescueRows]) ->
     return _table(parts)
 
 
-def plan_rescue_table(tt: Any, rows: RescueRows, buffer_of_block: np.ndarray) -> RescueTable:
+def plan_rescue_table(tt: Timetable, rows: RescueRows, buffer_of_block: np.ndarray) -> RescueTable:
     """The rescue candidates of one plan (keyed by block) from its mixed policy's rows."""
     keep = rows.variant == 0
     b, k = rows.block[keep], rows.trip[keep]

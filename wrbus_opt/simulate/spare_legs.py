@@ -22,6 +22,7 @@ from wrbus_opt.simulate.spare_dispatch import apply_spares, plan_rescue_table
 
 if TYPE_CHECKING:
     from wrbus_opt.energy.context import EnergyContext
+    from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.simulate.policies import BlockPlan
 
@@ -29,7 +30,7 @@ if TYPE_CHECKING:
 def leg_level_spare_failed(ctx: EnergyContext, spec: ScenarioSpec, block_plan: BlockPlan,
                            failed: np.ndarray, counts: dict[int, int],
                            groups: Sequence[tuple[Any, np.ndarray]] | None = None,
-                           spare_params: Any = None) -> np.ndarray:  # fmt: skip
+                           spare_params: Parameters | None = None) -> np.ndarray:  # fmt: skip
     """``failed`` ``(B, S)`` of the leg-level run of ``block_plan`` on ``spec`` after its
     ``counts`` spares (the draws are redrawn day by day with the same streams). ``groups``:
     ``(parameters, blocks (B,) bool)`` per bus type (None: every block under ``params``);

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyomo.environ as pyo
@@ -35,8 +35,11 @@ from wrbus_opt.optimise.risk import RISK_RHS_TOL
 from wrbus_opt.parameters import daily_capital_usd
 from wrbus_opt.simulate.spare_dispatch import RescueTable
 
+if TYPE_CHECKING:
+    from wrbus_opt.parameters import Parameters
 
-def spare_usd_per_day(params: Any) -> float:
+
+def spare_usd_per_day(params: Parameters) -> float:
     """What one spare costs a day [USD/day]: its capital annuitised over
     ``spare_bus_lifetime_years`` and ``service_days_per_year``, plus
     ``spare_driver_hours_per_day x driver_usd_per_h``."""
