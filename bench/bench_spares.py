@@ -102,12 +102,16 @@ def main(argv: list[str] | None = None) -> int:
         new = new_leg(prep.menu, spares, spec, prof)
         base = baseline_leg(prep.menu, spares, spec, prof)
         both = new["status"] == base["status"] == "optimal"
-        same = not both or abs(new["objective_usd_per_day"] - base["objective_usd_per_day"]) <= (
-            1e-6 * max(1.0, abs(base["objective_usd_per_day"])))  # fmt: skip
+        tol = 1e-6 * max(1.0, abs(base["objective_usd_per_day"]))
+        # equal optima when both are proven (None: not comparable); never a dearer plan
+        same = (abs(new["objective_usd_per_day"] - base["objective_usd_per_day"]) <= tol
+                if both else None)  # fmt: skip
+        never_worse = bool(new["objective_usd_per_day"] <= base["objective_usd_per_day"] + tol)
         name = f"spare_solve_s_durham_usd{spares.usd_per_day:.0f}"
         rows.append({"name": name, "value": new["wall_s"], "unit": "s",
                      "baseline": base["wall_s"], "ratio": base["wall_s"] / new["wall_s"],
                      "usd_per_spare_day": spares.usd_per_day, "same_optimum": same,
+                     "never_worse": never_worse,
                      "leg": new, "baseline_leg": base, **common,
                      "loadavg_1_5_15_end": os.getloadavg()})  # fmt: skip
         for tag, leg in (("new", new), ("baseline", base)):
@@ -115,10 +119,10 @@ def main(argv: list[str] | None = None) -> int:
                   f"{leg['objective_usd_per_day']:.4f} USD/day, gap {leg['mip_gap']:.4%}, "
                   f"{leg['spares']} spares, {leg.get('rescue_columns')} rescue columns, "
                   f"{leg.get('spare_capacity_rows')} clique rows", flush=True)  # fmt: skip
-        if not same:
-            print(f"{name}: optima differ", flush=True)
+        if same is False or not never_worse:
+            print(f"{name}: optima differ or the new plan is dearer", flush=True)
     print(f"wrote {write_results(args.out, rows)}")
-    return 0 if all(r["same_optimum"] for r in rows) else 1
+    return 0 if all(r["same_optimum"] is not False and r["never_worse"] for r in rows) else 1
 
 
 if __name__ == "__main__":
