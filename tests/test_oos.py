@@ -46,20 +46,6 @@ def test_oos_on_fresh_draws() -> None:
     assert r.meets_target is False  # alpha = 0 is never certified by a finite sample
 
 
-@pytest.fixture(scope="module")
-def tiny_prepared(tmp_path_factory):
-    from tiny_instance import write_tiny_instance
-
-    from wrbus_opt.energy.model import PhysicsModel
-    from wrbus_opt.optimise.api import prepare
-
-    folder = write_tiny_instance(
-        tmp_path_factory.mktemp("inst") / "tiny",
-        battery_usable_kwh=22.0, draws_per_day=10, oos_draws_per_day=100,
-    )  # fmt: skip
-    return prepare(folder, PhysicsModel(), buffer_levels=(1.0, 1.1))
-
-
 def _direct_failed(prep, choice):
     """Independent re-simulation: draw the plan's mixed per-block policy on the whole
     out-of-sample set (unchunked, weather tables and random numbers of the trip-level scenario

@@ -14,20 +14,6 @@ from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.optimise.oos import OosScorer
 
 
-@pytest.fixture(scope="module")
-def tiny_prepared(tmp_path_factory):
-    from tiny_instance import write_tiny_instance
-
-    from wrbus_opt.energy.model import PhysicsModel
-    from wrbus_opt.optimise.api import prepare
-
-    folder = write_tiny_instance(
-        tmp_path_factory.mktemp("inst") / "tiny",
-        battery_usable_kwh=22.0, draws_per_day=10, oos_draws_per_day=100,
-    )  # fmt: skip
-    return prepare(folder, PhysicsModel(), buffer_levels=(1.0, 1.1))
-
-
 def _fresh(s: OosScorer, weather=None) -> OosScorer:
     return OosScorer(
         s.layout,

@@ -61,6 +61,10 @@ class TypeScores:
     scores : tuple of PolicyScores
     premium_usd_per_day : numpy.ndarray
         ``(T,)`` [USD/day] dailyised capital premium of one bus of each type.
+    tasks : tuple of tuple of ScoringTask
+        Per type, the scoring tasks that made ``scores`` (on that type's context and day
+        tables); the spare buses' rescue tasks reuse them (:func:`~wrbus_opt.optimise.
+        spare_types.typed_spares`).
     """
 
     catalogue: BusTypeCatalogue
@@ -68,6 +72,7 @@ class TypeScores:
     layouts: tuple[Any, ...]
     scores: tuple[Any, ...]
     premium_usd_per_day: np.ndarray
+    tasks: tuple[tuple[Any, ...], ...]
 
     @property
     def n_types(self) -> int:
@@ -93,7 +98,7 @@ def score_bus_types(
     from wrbus_opt.optimise.scoring import score_policies
 
     by_mode: dict[int, Any] = {}  # the tables depend on the cabin heat source, not the pack
-    ps, layouts, scores = [], [], []
+    ps, layouts, scores, type_tasks = [], [], [], []
     for t in catalogue.types:
         p = type_parameters(ctx.params, catalogue, t.bus_type)
         typed = ctx.with_params(p)
@@ -105,8 +110,10 @@ def score_bus_types(
         ps.append(p)
         layouts.append(layout)
         scores.append(score_policies(tasks, map_fn))
+        type_tasks.append(tuple(tasks))
     prem = np.array([premium_usd_per_day(ctx.params, t) for t in catalogue.types])
-    return TypeScores(catalogue, tuple(ps), tuple(layouts), tuple(scores), prem)
+    return TypeScores(catalogue, tuple(ps), tuple(layouts), tuple(scores), prem,
+                      tuple(type_tasks))  # fmt: skip
 
 
 def combine_menus(menus: Sequence[Menu], premium_usd_per_day: np.ndarray,

@@ -404,7 +404,7 @@ def prepare(
         else:  # per type's options; a spare is the reference type (spare_types.py)
             from wrbus_opt.optimise.spare_types import typed_spares
 
-            spares_scored = typed_spares(ctx, spec_all, typed, typ, local, map_fn,
+            spares_scored = typed_spares(ctx, typed, typ, local, map_fn,
                                          location_indices(tt, spare_locations))  # fmt: skip
         spares = spares_of_columns(spares_scored, day_columns(scored_days, days, draws))
         prov["spare_buses"] = True

@@ -53,27 +53,20 @@ def reference_params(params: Parameters, catalogue: BusTypeCatalogue) -> Paramet
 
 
 def typed_spares(
-    ctx: EnergyContext, spec: Any, typed: Any, option_type: np.ndarray, option_local: np.ndarray,
+    ctx: EnergyContext, typed: Any, option_type: np.ndarray, option_local: np.ndarray,
     map_fn: Any = None, allowed: tuple[int, ...] | None = None,
 ) -> SpareInputs:  # fmt: skip
     """Rescue candidates of every option of the menu over types (``typed``:
     :class:`~wrbus_opt.optimise.bus_type_menu.TypeScores`; option ``n`` is option
-    ``option_local[n]`` of type ``option_type[n]``) on ``spec``'s scenarios (``ctx.params``:
-    the instance's own)."""
-    from wrbus_opt.optimise.options import scoring_tasks
-
+    ``option_local[n]`` of type ``option_type[n]``) on the scenarios ``typed`` was scored on:
+    its scoring tasks run as rescue tasks (``ctx.params``: the instance's own)."""
     spare = reference_params(ctx.params, typed.catalogue)
     comb = np.full((typed.n_types, int(np.max(option_local, initial=-1)) + 1), -1, np.int64)
     comb[np.asarray(option_type, np.int64), np.asarray(option_local, np.int64)] = np.arange(
         len(option_type))  # fmt: skip
-    by_mode: dict[int, Any] = {}
     parts = []
-    for t, (p, lay) in enumerate(zip(typed.params, typed.layouts, strict=True)):
-        mode = int(p.cabin_heater_mode)
-        typed_ctx = ctx.with_params(p)
-        if mode not in by_mode:
-            by_mode[mode] = typed_ctx.spec_tables(spec)
-        tasks = scoring_tasks(typed_ctx.with_tables(by_mode[mode]), spec, lay, None, False)
+    for t, (p, lay, tasks) in enumerate(zip(typed.params, typed.layouts, typed.tasks,
+                                            strict=True)):  # fmt: skip
         rows = run_rescue_tasks(tasks, map_fn, None if p is spare else spare)
         tab = option_rescue_table(ctx.tt, lay, rows)
         parts.append(RescueTable(comb[t, tab.key], tab.scenario, tab.location, tab.start_s,

@@ -17,7 +17,7 @@ import pyomo.environ as pyo
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.menu import Menu, ModelOptions
-from wrbus_opt.optimise.model.cost import add_cost
+from wrbus_opt.optimise.model.cost import add_cost, add_min_risk_objective
 from wrbus_opt.optimise.model.menu_model import add_block_options, add_menu_chargers, risk_groups
 from wrbus_opt.optimise.model.risk_rows import add_risk_target
 
@@ -185,6 +185,5 @@ def build_model(menu: Menu, en: OptionEnergies, opts: ModelOptions) -> pyo.Concr
         add_menu_chargers(m, menu)
     add_cost(m, np.asarray(menu.cost_usd_per_day, float))
     if opts.min_risk:
-        m.cost.deactivate()
-        m.min_risk = pyo.Objective(expr=m.risk_level, sense=pyo.minimize)
+        add_min_risk_objective(m)
     return m

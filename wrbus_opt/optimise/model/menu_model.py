@@ -76,7 +76,7 @@ def add_menu_chargers(m: pyo.ConcreteModel, menu: Menu) -> None:
 
 def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
     """The menu MILP (menu.md): options, risk target, chargers (optional), cost."""
-    from wrbus_opt.optimise.model.cost import add_cost
+    from wrbus_opt.optimise.model.cost import add_cost, add_min_risk_objective
 
     if opts.mutable_alpha and strengthened_joint(opts) and not opts.min_risk:
         raise ValueError("the strengthened joint rows depend on alpha: no mutable alpha")
@@ -102,8 +102,7 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
         add_one_bus_type(m, menu)
     add_cost(m, np.asarray(menu.cost_usd_per_day, float))
     if opts.min_risk:
-        m.cost.deactivate()
-        m.min_risk = pyo.Objective(expr=m.risk_level, sense=pyo.minimize)
+        add_min_risk_objective(m)
     return m
 
 

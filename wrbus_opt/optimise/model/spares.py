@@ -193,7 +193,7 @@ def build_spares_model(menu: Menu, spares: SpareInputs, opts: ModelOptions,
     that rescues would change). ``rescues``: the model's candidates (default
     ``spares.usable(menu)``; the pruned ones of :mod:`~wrbus_opt.optimise.spare_dominance`);
     ``max_total``: the spare-count bound ``N_max`` (row ``spare_total``)."""
-    from wrbus_opt.optimise.model.cost import add_cost
+    from wrbus_opt.optimise.model.cost import add_cost, add_min_risk_objective
 
     rescues = spares.usable(menu) if rescues is None else rescues
     m = pyo.ConcreteModel(name="wrbus_menu_spares")
@@ -213,10 +213,8 @@ def build_spares_model(menu: Menu, spares: SpareInputs, opts: ModelOptions,
 
         add_one_bus_type(m, menu)
     add_cost(m, np.asarray(menu.cost_usd_per_day, float))
-    m.cost_usd_per_day.set_value(m.cost_usd_per_day.expr + m.spare_cost_usd_per_day)
     if opts.min_risk:
-        m.cost.deactivate()
-        m.min_risk = pyo.Objective(expr=m.risk_level, sense=pyo.minimize)
+        add_min_risk_objective(m)
     return m
 
 
