@@ -121,3 +121,47 @@ def test_checkout_defaults_found_from_another_folder(tmp_path, monkeypatch):
         REPO / "instances" / "validation"
     )
     assert cli.common.checkout_default("instances/nowhere", "instance.toml") == Path("instances/nowhere")
+
+
+def _readme_commands() -> list[str]:
+    """The command lines of README's first code block (commands 1 and 2)."""
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    block = text.split("```bash\n", 1)[1].split("```", 1)[0]
+    return [line for line in block.splitlines() if line and not line.startswith("#")]
+
+
+def test_ci_runs_readme_command_2_verbatim():
+    install, tests = _readme_commands()
+    assert "wrbus frontier" in install and "pytest" in tests
+    ci = (REPO / ".ci" / "run").read_text(encoding="utf-8")
+    assert tests in [line.strip() for line in ci.splitlines()], "README command 2 is not a line of .ci/run"
+    assert (REPO / "tests" / "install_chromium.sh").is_file()
+
+
+def _pins() -> dict[str, str]:
+    pins = {}
+    for line in (REPO / "constraints.txt").read_text(encoding="utf-8").splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, _, version = line.partition("==")
+            assert version, f"constraints.txt: {line!r} is not NAME==VERSION"
+            pins[name.strip().lower().replace("_", "-")] = version.strip()
+    return pins
+
+
+def test_constraints_pin_every_declared_dependency_within_its_range():
+    from packaging.requirements import Requirement
+
+    pins = _pins()
+    project = _pyproject()["project"]
+    declared = [*project["dependencies"], *project["optional-dependencies"]["dev"]]
+    for spec in declared:
+        req = Requirement(spec)
+        name = req.name.lower().replace("_", "-")
+        assert name in pins, f"constraints.txt does not pin {req.name} (pyproject: {spec})"
+        assert req.specifier.contains(pins[name], prereleases=True), (
+            f"constraints.txt pins {name}=={pins[name]}, outside pyproject's {spec}"
+        )
+    # the README commands and .ci/run (tests and smoke) install with the same file
+    install, tests = _readme_commands()
+    assert "-c constraints.txt" in install and "-c constraints.txt" in tests
+    assert '-c "$repo/constraints.txt"' in (REPO / ".ci" / "run").read_text(encoding="utf-8")

@@ -207,8 +207,10 @@ def make_parameters(
     if unknown:
         raise InputError(source, unknown[0], "unknown parameter (not in wrbus_opt/parameters.csv)")
     checked = {k: CATALOGUE[k].coerce(v, source, k) for k, v in values.items()}
-    defaults: dict[str, Any] = {name: spec.default for name, spec in CATALOGUE.items()}
-    params = Parameters(**(defaults | checked))
+    # the catalogue checks every value's type; the dataclass's field types are the CSV's types
+    fields: dict[str, Any] = {name: spec.default for name, spec in CATALOGUE.items()}
+    fields.update(checked)
+    params = Parameters(**fields)
     check_consistency(params, source)
     return params
 
