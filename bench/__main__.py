@@ -1,13 +1,15 @@
 """``python -m bench``: every figure the project promises, each against its baseline in the run.
 
 Runs the benchmark scripts one after another, each in its own process (so one's memory and
-threads never disturb the next one's timing), reads the JSON each writes, and merges the
-records into ``bench/results.json`` -- a list of entries with ``name, value, unit, baseline,
-ratio, machine {platform, cpu_count}, date`` (plus each script's own details and ``source``).
-``--quick`` runs a fast subset (smaller sizes) into ``bench/results_quick.json``; ``--only``
-picks scripts by name (their entries replace theirs in the existing results file, the others
-stay). A script that fails gets an entry ``<script>_failed`` and the exit
-status is 1.
+threads never disturb the next one's timing). Each script writes its own file,
+``bench/results_<script>.json``: that file is the figure's one record. ``bench/results.json`` is
+only an aggregate, rebuilt from those files after every run (``--aggregate`` rebuilds it without
+running anything): a list of entries with ``name, value, unit, baseline, ratio, machine
+{platform, cpu_count}, date`` (plus each script's own details, ``source`` and ``script``). A figure
+name held by two files is an error. ``--quick`` runs a fast subset (smaller sizes) into
+``bench/results_quick.json`` and leaves every per-script file alone; ``--only`` picks scripts by
+name. A script that fails gets an entry ``<script>_failed`` in the aggregate and the exit status
+is 1.
 """
 
 from __future__ import annotations
@@ -58,6 +60,9 @@ SCRIPTS = (
     Script("policy", "bench_policy.py", "results_policy.json", (), ("--quick",)),
     Script("trip_draws", "bench_trip_draws.py", "results_trip_draws.json", (), ("--quick",)),
     Script("infer_blocks", "bench_infer_blocks.py", "results_infer_blocks.json", (), ("--quick",)),
+    Script("spares", "bench_spares.py", "results_spares.json", ("--time-limit", "300"), None),
+    Script("frontier_workers2", "bench_frontier.py", "results_frontier_scale_workers2.json",
+           ("--replicate", "6600", "--workers", "2"), None),
 )  # fmt: skip
 
 
@@ -101,10 +106,7 @@ def run_script(s: Script, quick: bool, out_dir: Path) -> list[dict]:
         print(f"== {s.name}: {s.file} has no --quick, skipped in a quick run", flush=True)
         return []
     target = out_dir / s.results
-    if _accepts(path, "--out"):
-        args += ["--out", str(target)]
-    else:  # writes to its default place only
-        target = BENCH / s.results
+    args += ["--out", str(target)]  # every script takes --out (tests/test_bench_results.py)
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])
     )
@@ -121,11 +123,41 @@ def run_script(s: Script, quick: bool, out_dir: Path) -> list[dict]:
         return [{**normalise({"name": f"{s.name}_failed", "value": None, "unit": None,
                               "baseline": None, "ratio": None, "error": tail}, s.file),
                  "script": s.name}]  # fmt: skip
-    records = json.loads(target.read_text(encoding="utf-8"))
-    if isinstance(records, dict):
-        records = [records]
+    records = read_records(target)
     print(f"   {len(records)} figures in {seconds:.0f} s", flush=True)
     return [{**normalise(r, s.file), "script": s.name} for r in records]
+
+
+def read_records(path: Path) -> list[dict]:
+    """The records of one script's results file (a list, or one record)."""
+    records = json.loads(path.read_text(encoding="utf-8"))
+    return [records] if isinstance(records, dict) else list(records)
+
+
+def aggregate(bench: Path = BENCH) -> list[dict]:
+    """``results.json``'s entries: every registered script's own results file, in script order.
+
+    Raises ``ValueError`` when two files hold a figure of the same name (two truths).
+    """
+    entries: list[dict] = []
+    seen: dict[str, str] = {}
+    for s in SCRIPTS:
+        path = bench / s.results
+        if not path.is_file():
+            continue
+        for rec in read_records(path):
+            name = rec["name"]
+            if name in seen:
+                raise ValueError(f"figure {name!r} is in both {seen[name]} and {s.results}")
+            seen[name] = s.results
+            entries.append({**normalise(rec, s.file), "script": s.name, "results_file": s.results})
+    return entries
+
+
+def write_json(path: Path, entries: list[dict]) -> None:
+    tmp_out = path.with_name(path.name + ".tmp")
+    tmp_out.write_text(json.dumps(entries, indent=2, default=str) + "\n", encoding="utf-8")
+    os.replace(tmp_out, path)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -135,7 +167,11 @@ def main(argv: list[str] | None = None) -> int:
         "--only", help="comma-separated script names: " + ",".join(s.name for s in SCRIPTS)
     )
     ap.add_argument(
-        "--out", help="results file (default bench/results.json, quick: results_quick.json)"
+        "--aggregate", action="store_true",
+        help="rebuild bench/results.json from the per-script files; run nothing",
+    )  # fmt: skip
+    ap.add_argument(
+        "--out", help="aggregate file (default bench/results.json, quick: results_quick.json)"
     )
     args = ap.parse_args(argv)
     wanted = set(args.only.split(",")) if args.only else {s.name for s in SCRIPTS}
@@ -147,29 +183,28 @@ def main(argv: list[str] | None = None) -> int:
         if args.out
         else BENCH / ("results_quick.json" if args.quick else "results.json")
     )
-    entries: list[dict] = []
-    with tempfile.TemporaryDirectory(prefix="wrbus-bench-") as tmp:
-        for s in SCRIPTS:
-            if s.name not in wanted or (args.quick and s.quick is None):
-                continue
-            if not (BENCH / s.file).is_file():
-                print(f"== {s.name}: {s.file} not present, skipped", flush=True)
-                continue
-            out_dir = Path(tmp) if args.quick else BENCH
-            entries += run_script(s, args.quick, out_dir)
-    if args.only and not args.out and out_path.is_file():  # keep the other scripts' entries
-        kept = [e for e in json.loads(out_path.read_text(encoding="utf-8"))
-                if e.get("script") not in wanted]  # fmt: skip
-        entries = kept + entries
-    tmp_out = out_path.with_name(out_path.name + ".tmp")
-    tmp_out.write_text(json.dumps(entries, indent=2, default=str) + "\n", encoding="utf-8")
-    os.replace(tmp_out, out_path)
+    failed: list[dict] = []
+    quick_entries: list[dict] = []
+    if not args.aggregate:
+        with tempfile.TemporaryDirectory(prefix="wrbus-bench-") as tmp:
+            for s in SCRIPTS:
+                if s.name not in wanted or (args.quick and s.quick is None):
+                    continue
+                if not (BENCH / s.file).is_file():
+                    print(f"== {s.name}: {s.file} not present, skipped", flush=True)
+                    continue
+                out_dir = Path(tmp) if args.quick else BENCH
+                got = run_script(s, args.quick, out_dir)
+                failed += [e for e in got if e["name"].endswith("_failed")]
+                quick_entries += got
+    entries = quick_entries if args.quick else aggregate() + failed
+    write_json(out_path, entries)
     print(f"{'name':<48}{'value':>14} {'unit':<12}{'baseline':>14}{'ratio':>10}")
     for e in entries:
         v, b, r = e["value"], e["baseline"], e["ratio"]
         print(f"{e['name']:<48}{_fmt(v):>14} {str(e['unit'] or ''):<12}{_fmt(b):>14}{_fmt(r):>10}")
     print(f"wrote {out_path}")
-    return 1 if any(e["name"].endswith("_failed") for e in entries) else 0
+    return 1 if failed else 0
 
 
 def _fmt(v: object) -> str:

@@ -94,6 +94,8 @@ def run(instance: Path, alphas, args, out_dir: Path) -> list[dict]:
     from wrbus_opt.optimise.scoring import engine_map_fn
 
     label = f"rep{args.replicate}" if args.replicate else instance.name
+    if args.workers:  # a figure of its own: names stay unique across results files
+        label += f"_workers{args.workers}"
     with make_engine(workers=args.workers) as engine:
         timed = TimedMap(engine_map_fn(engine))
         t0 = time.perf_counter()

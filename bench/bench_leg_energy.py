@@ -48,6 +48,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("instance", nargs="?", default="instances/durham")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--out", default=str(OUT), help="results JSON (default: %(default)s)")
     args = ap.parse_args(argv)
     inst = load_instance(args.instance)
     tt = timetable_from_instance(inst)
@@ -76,7 +77,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for r in rows:
         print(f"{r['name']}: {r['value']:.3f} s (physics {r['baseline']:.3f} s, x{r['ratio']:.2f}); "
               f"{r['legs_per_s']:.3g} legs/s")  # fmt: skip
-    write_results(OUT, rows)
+    write_results(args.out, rows)
     return rows
 
 

@@ -39,6 +39,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--draws", type=int, default=1000)
     ap.add_argument("--baseline-draws", type=int, default=10)
     ap.add_argument("--quick", action="store_true", help="one policy, 100 draws")
+    ap.add_argument("--out", default=str(OUT), help="results JSON (default: %(default)s)")
     args = ap.parse_args(argv)
     draws = 100 if args.quick else args.draws
     inst = load_instance(args.instance)
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         })  # fmt: skip
         print(f"{rows[-1]['name']}: {sec:.1f} s (per-draw path ~{baseline:.0f} s, "
               f"x{baseline / sec:.1f}); failure {rows[-1]['failure_probability']:.3f}")  # fmt: skip
-    write_results(OUT, rows)
+    write_results(args.out, rows)
     return rows
 
 

@@ -136,6 +136,7 @@ def test_block_level_telemetry_recovers_known_parameters(kingston, tmp_path):
     assert sum(b["n_rows"] for b in doc["bands"]) == doc["n_rows_heldout"]
 
 
+@pytest.mark.slow
 def test_intervals_cover_the_known_parameters(kingston, tmp_path):
     """Over 10 noise replicates each 95 % interval holds the true value at least 8 times
     (P(< 8 | p = 0.95) = 1.2 %); noise-free telemetry is fitted exactly."""

@@ -205,6 +205,7 @@ def tree_bytes(folder: Path) -> dict[str, bytes]:
             for p in sorted(folder.rglob("*")) if p.is_file()}  # fmt: skip
 
 
+@pytest.mark.slow
 def test_energy_validate_trains_into_out_and_installs_only_when_asked(tmp_path, capsys):
     # A tmp copy of Kingston, the full protocol with the Sci-ML epoch cap lowered (10-15 s a run
     # instead of 25-30 s; every model, the grid search and the five members are still trained).

@@ -160,6 +160,7 @@ def _table_rows(text: str) -> list[list[str]]:
     return [line.split() for line in lines[1:-1]]
 
 
+@pytest.mark.slow
 def test_validate_solver_checks_every_case(cases, capsys):
     names = sorted(p.name for p in cases.glob("tiny-*"))
     assert len(names) >= 2
@@ -180,6 +181,7 @@ def test_validate_solver_checks_every_case(cases, capsys):
     )
 
 
+@pytest.mark.slow
 def test_validate_solver_exit_status_reflects_disagreement(cases, capsys, monkeypatch):
     """A brute force that is wrong on one case (its costs raised by 1 USD/day): that case's
     rows disagree, the others agree, and the exit status is 1."""
@@ -211,6 +213,7 @@ def test_validate_solver_no_cases_exit_2(tmp_path, capsys):
     assert code == 2 and err.count("\n") == 1 and "no tiny-* validation cases" in err
 
 
+@pytest.mark.slow
 def test_energyplus_run_regenerates_the_shipped_reference(tmp_path, capsys):
     """`wrbus energyplus run` on a copy of Kingston reproduces its cached reference: the same
     IDF and EPW bytes and the same hourly table; two runs give byte-identical caches."""

@@ -33,6 +33,7 @@ def _sited(demand: float, seed: int = 3, n_blocks: int = 3):
     return case, menu, en
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [0.0, 0.2])
 def test_breakdown_sums_to_the_objective_and_prices_demand(alpha):
     case, menu, en = _sited(30.0)

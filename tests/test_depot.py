@@ -59,6 +59,7 @@ def test_kernel_paths_agree_on_a_low_start():
     assert sim.failed.sum() > full.failed.sum()  # here the lower start fails more (24 vs 21)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [0.0, 0.3])
 def test_menu_extensive_and_brute_force_agree_on_a_low_start(alpha):
     case = _short_depot(random_case(11, n_blocks=3, n_trips=3, n_scenarios=8))

@@ -35,6 +35,7 @@ def test_return_level_is_the_gev_quantile_by_hand():
     assert GevFit(c, loc, scale).return_level_c(50) < GevFit(c, loc, scale).return_level_c(10)
 
 
+@pytest.mark.slow
 def test_known_gev_return_level_is_recovered_within_its_interval():
     truth = GevFit(0.1, 18.0, 3.0)
     x = stats.genextreme.rvs(truth.shape, truth.loc, truth.scale, size=200, random_state=11)
@@ -80,6 +81,7 @@ def test_design_shifts_reach_the_level_and_never_warm():
     assert s == {a: -1.5, b: 0.0}
 
 
+@pytest.mark.slow
 def test_design_plan_from_the_cli(tmp_path, capsys):
     folder = write_winters_instance(tmp_path / "tiny-winters")
     out = tmp_path / "o"

@@ -18,6 +18,7 @@ def _solve(folder, map_fn):
     return prep, plan
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_plan_and_figures_identical_in_process_and_on_a_cluster(tmp_path, workers):
     folder = write_tiny_instance(
@@ -37,6 +38,7 @@ def test_plan_and_figures_identical_in_process_and_on_a_cluster(tmp_path, worker
     assert plan0.out_of_sample_ci_high == plan2.out_of_sample_ci_high
 
 
+@pytest.mark.slow
 def test_solve_cli_on_two_workers_matches_in_process(tmp_path, capsys):
     import json
 

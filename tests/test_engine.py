@@ -210,6 +210,7 @@ def test_task_error_carries_index(where: str, cluster: Engine) -> None:
     assert eng.map(fail_at_three, [0, 1, 2]) == [0, 1, 2]  # usable after an error
 
 
+@pytest.mark.slow
 def test_bad_arguments() -> None:
     with pytest.raises(InputError, match="--scheduler"):
         make_engine(scheduler="localhost:8786")

@@ -87,6 +87,7 @@ def test_pvlib_epw_solar_geometry_and_record(tmp_path):
     assert (_column(rows, "dew_point_temperature") <= dry + 0.1).all()
 
 
+@pytest.mark.slow
 @pytest.mark.energyplus
 def test_energyplus_runs_on_the_pvlib_epw_and_cache_is_keyed(tmp_path):
     a = fresh_copy(tmp_path / "a")
@@ -128,6 +129,7 @@ def test_instance_hash_ignores_the_energy_caches_only(tmp_path):
     assert instance_hash(a) != h
 
 
+@pytest.mark.slow
 @pytest.mark.energyplus
 def test_fresh_instance_solves_in_one_command(tmp_path, capsys):
     folder = fresh_copy(tmp_path / "fresh")

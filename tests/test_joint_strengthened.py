@@ -235,6 +235,7 @@ def kingston_prep(tmp_path_factory):
     return prepare(folder, PhysicsModel(), site_chargers=True, keep_energies=False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("k", [0, 2])  # k = 1 is covered by the synthetic cases (20 s here)
 def test_kingston_bigm_equals_strengthened(kingston_prep, k: int) -> None:
     menu = kingston_prep.menu
@@ -272,6 +273,7 @@ def _networkx_terminal_cliques(menu: Menu) -> dict[int, list[tuple[int, ...]]]:
     return out
 
 
+@pytest.mark.slow
 def test_kingston_sited_rows_and_optimum_unchanged(kingston_prep) -> None:
     from wrbus_opt.optimise.model.chargers import terminal_cliques
 

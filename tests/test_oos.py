@@ -71,6 +71,7 @@ def _direct_failed(prep, choice):
     return simulate(trip_timetable(tt), as_trip_draws(tt, draws), plan, p).failed
 
 
+@pytest.mark.slow
 def test_oos_lookup_equals_direct_resimulation_of_mixed_plans(tiny_prepared) -> None:
     prep = tiny_prepared
     prep.oos.ensure()  # every option scored once on the fresh draws: plans are looked up

@@ -62,6 +62,7 @@ def kingston_plans(tmp_path_factory):
     return plans
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["unsited", "sited", "joint", "per-block"])
 def test_replay_oos_reproduces_the_plan_exactly(kingston_plans, name, tmp_path, capsys):
     plan_path = kingston_plans[name]
@@ -112,6 +113,7 @@ def test_realised_plant_keeps_the_plans_buffers(kingston_plans, tmp_path, capsys
     ]
 
 
+@pytest.mark.slow
 def test_forecast_error_agrees_with_the_out_of_sample_failure(kingston_plans, tmp_path, capsys):
     plan = json.loads(kingston_plans["unsited"].read_text())
     fleet = replay(KINGSTON, kingston_plans["unsited"], tmp_path / "fe", capsys,
@@ -123,6 +125,7 @@ def test_forecast_error_agrees_with_the_out_of_sample_failure(kingston_plans, tm
     assert abs(fleet["difference_from_plan"]) <= fleet["difference_ci_half_width"]
 
 
+@pytest.mark.slow
 def test_durham_default_sciml_plan_replays_exactly(tmp_path, capsys):
     """The default energy model (the shipped Sci-ML ensemble) end to end on Durham."""
     plan = solve(DURHAM, tmp_path / "p", capsys, "--alpha", "0.1")
@@ -245,6 +248,7 @@ def _few_draws_copy(tmp_path: Path) -> Path:
     return folder
 
 
+@pytest.mark.slow
 def test_frontier_verdicts_are_each_plans_own_bound_le_alpha(tmp_path, capsys):
     folder = _few_draws_copy(tmp_path)
     out = tmp_path / "f"
@@ -265,6 +269,7 @@ def test_frontier_verdicts_are_each_plans_own_bound_le_alpha(tmp_path, capsys):
         assert plan["meets_target"] == (plan["out_of_sample_ci_high"] <= plan["alpha"])
 
 
+@pytest.mark.slow
 def test_calibrate_meets_a_target_the_plain_plan_misses(tmp_path, capsys):
     folder = _few_draws_copy(tmp_path)
     plain = solve(folder, tmp_path / "plain", capsys, "--alpha", "0.2", "--model", "physics")
@@ -291,6 +296,7 @@ def test_extensive_formulation_from_the_cli_matches_the_menu(tmp_path, capsys):
     assert ext["meets_target"] == (ext["out_of_sample_ci_high"] <= 0.2)
 
 
+@pytest.mark.slow
 def test_physics_calibrated_plan_replays_with_its_own_model(tmp_path, capsys):
     plan = solve(KINGSTON, tmp_path / "p", capsys, "--alpha", "0.1", "--model",
                  "physics_calibrated")  # fmt: skip

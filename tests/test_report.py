@@ -179,6 +179,7 @@ def assert_not_blank(img: np.ndarray) -> None:
     assert rgb[10:60, 10:400].mean() < 0.35 and rgb[-200:, :].mean() > 0.6
 
 
+@pytest.mark.slow
 def test_solve_report_in_headless_chromium(solve_out, work, capsys):
     report(solve_out, capsys)
     img = screenshot(solve_out / "report.html", work / "solve_report.png")
@@ -198,6 +199,7 @@ def test_solve_report_in_headless_chromium(solve_out, work, capsys):
     assert "This OUT is a single solve" in text
 
 
+@pytest.mark.slow
 def test_frontier_report_in_headless_chromium(frontier_out, work, capsys):
     report(frontier_out, capsys)
     img = screenshot(frontier_out / "report.html", work / "frontier_report.png")
@@ -226,6 +228,7 @@ def embedded_pngs(html: str) -> list[bytes]:
     return [base64.b64decode(m) for m in re.findall(r'src="data:image/png;base64,([^"]+)"', html)]
 
 
+@pytest.mark.slow
 def test_report_is_one_self_contained_file(solve_out, frontier_out, sited_out, capsys):
     for out, n_figures in ((solve_out, 2), (frontier_out, 5), (sited_out, 1)):
         html, _ = report(out, capsys)
@@ -242,6 +245,7 @@ def test_report_is_one_self_contained_file(solve_out, frontier_out, sited_out, c
         assert "<style>" in html and "font-family" in html  # the CSS is inline
 
 
+@pytest.mark.slow
 def test_report_twice_gives_identical_bytes(frontier_out, capsys):
     report(frontier_out, capsys)
     first = (frontier_out / "report.html").read_bytes()

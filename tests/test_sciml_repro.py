@@ -74,6 +74,7 @@ def file_bytes(folder: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(Path(folder).iterdir())}
 
 
+@pytest.mark.slow
 def test_same_seed_gives_byte_identical_saved_members_in_and_across_processes(tmp_path):
     first, second = train_small(), train_small()
     for fit in first.provenance["members"]:  # early stopping is exercised

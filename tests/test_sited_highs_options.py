@@ -21,6 +21,7 @@ from wrbus_opt.optimise.validation import brute_force, case_menu, random_case
 SPACE = OptionSpace(buffer_levels=(1.0, 1.2), site_chargers=True)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(6))
 def test_sited_options_same_optimum_as_profile_alone_and_brute_force(seed: int) -> None:
     case = random_case(100 + seed, n_blocks=3, n_trips=3, n_terminals=3, n_scenarios=6)

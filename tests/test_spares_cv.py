@@ -190,6 +190,7 @@ def test_frontier_fold_sweep_with_spares_agrees_with_the_solve(solved_cv, cv_dir
 # --- design days --------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_design_plan_with_spares_is_checked_and_replayed_on_every_winter(cv_dir, tmp_path):
     for name, extra in {"plain": [], "spares": ["--spare-buses"]}.items():
         run(["solve", cv_dir, "--model", "physics", "--alpha", "0.1", "--design-return-years",

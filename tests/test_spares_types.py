@@ -179,6 +179,7 @@ def test_typed_plan_with_spares_replays_and_simulates(folder, tmp_path):
     assert fe["failure_probability"] < fe["failure_probability_before_spares"]
 
 
+@pytest.mark.slow
 def test_typed_spares_with_the_winter_check_replay_every_fold(tmp_path):
     from test_winters import write_winters_instance
 

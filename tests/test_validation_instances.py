@@ -154,6 +154,7 @@ def test_policy_draws_are_the_generators(derived: Path) -> None:
             assert np.array_equal(got.lay_fuel_l, ref.lay_fuel_l)
 
 
+@pytest.mark.slow
 def test_validate_solver_cli_on_a_validation_instance(tmp_path: Path, capsys) -> None:
     """Menu, extensive and SCIP reach the shipped known optima; the table is printed and
     written with provenance (brute force already re-derived above: --no-brute)."""
