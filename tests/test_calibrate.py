@@ -216,16 +216,16 @@ def test_split_dates_is_seeded_and_disjoint():
 @pytest.mark.parametrize(
     ("line", "match"),
     [
-        ("2019-01-21,b1,abc,100,", "row 2, km.*expected a number"),
-        ("2019-01-21,b1,-5,100,", "row 2, km.*> 0"),
-        ("2019-01-21,b1,100,-1,", "row 2, kwh.*>= 0"),
-        ("1999-01-21,b1,100,100,", "row 2, date.*outside the instance's weather"),
-        ("21/01/2019,b1,100,100,", "row 2, date.*YYYY-MM-DD"),
-        ("2019-01-21,b1,100,100,NOPE", "row 2, block_id.*'NOPE' is not a block"),
+        ("2019-01-21,b1,abc,100,", "row 2, column 'km'.*expected a number"),
+        ("2019-01-21,b1,-5,100,", "row 2, column 'km'.*> 0"),
+        ("2019-01-21,b1,100,-1,", "row 2, column 'kwh'.*>= 0"),
+        ("1999-01-21,b1,100,100,", "row 2, column 'date'.*outside the instance's weather"),
+        ("21/01/2019,b1,100,100,", "row 2, column 'date'.*YYYY-MM-DD"),
+        ("2019-01-21,b1,100,100,NOPE", "row 2, column 'block_id'.*'NOPE' is not a block"),
         ("2019-01-20,b1,100,120,", "row 2.*duplicate of row 1"),
-        ("2019-01-21,b1,100,,", "row 2, kwh.*empty"),
-        ("2019-01-21,,100,100,", "row 2, vehicle_id"),
-        ("2019-01-21,b1,10,500,", "row 2, kwh.*kWh/km exceeds"),
+        ("2019-01-21,b1,100,,", "row 2, column 'kwh'.*empty"),
+        ("2019-01-21,,100,100,", "row 2, column 'vehicle_id'"),
+        ("2019-01-21,b1,10,500,", "row 2, column 'kwh'.*kWh/km exceeds"),
     ],
 )
 def test_bad_rows_give_one_line_errors(tmp_path, line, match):
@@ -353,12 +353,12 @@ def test_cli_calibrate_prints_and_bad_input_is_one_line(kingston, tmp_path, caps
     code = main(["energy", "calibrate", str(folder), "--telemetry", str(bad), "--out",
                  str(tmp_path / "o")])  # fmt: skip
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "row 2, km" in err
+    assert code == 2 and err.count("\n") == 1 and "row 2, column 'km'" in err
     assert not (tmp_path / "o" / "calibration.json").exists()
     csv = _write_csv(tmp_path / "t.csv", [r for r in _synth(inst, tt, TRUTH, False)
                                           if r[0] <= date(2019, 2, 5)])  # fmt: skip
     code = main(["energy", "calibrate", str(folder), "--telemetry", str(csv), "--out",
                  str(tmp_path / "o"), "--bootstrap", "10"])  # fmt: skip
     out = capsys.readouterr().out
-    assert code == 0 and "traction_scale = " in out and "held-out MAPE" in out
+    assert code == 0 and "traction_scale = " in out and "held-out WAPE" in out
     assert "instance unchanged" in out and not (folder / CALIBRATION_FILE).exists()

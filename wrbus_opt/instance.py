@@ -65,6 +65,9 @@ REJECTED_FILE = "rejected_blocks.csv"
 CALIBRATION_FILE = "calibration.toml"
 """Optional ``[parameters.<group>]`` overrides and a ``[calibration]`` provenance table written by
 ``wrbus energy calibrate --install``; hashed like every data file."""
+CALIBRATION_TABLES = ("calibration", "parameters")
+"""The top-level tables of ``calibration.toml``; any other key is an error (a misspelt table
+would otherwise be ignored)."""
 HASH_EXCLUDED_DIRS = ("energyplus_out", "__pycache__")
 """Scratch folders inside an instance that are not part of its data (not hashed, not shipped)."""
 ENERGY_CACHE_DIRS = ("energyplus", "energy_model")
@@ -235,15 +238,25 @@ def load_instance(folder: str | Path) -> Instance:
 def _apply_calibration(path: Path, params: Parameters, meta: Mapping[str, Any]) -> tuple[Any, dict]:
     """``params`` with ``calibration.toml``'s parameters over them; its ``[calibration]`` table
     as ``meta["calibration"]``."""
-    from wrbus_opt.parameters import replace_parameters
+    from wrbus_opt.parameters import make_parameters
 
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise InputError(path, None, f"invalid TOML: {exc}") from None
-    override = parameters_from_toml(doc.get("parameters", {}), path)
-    names = {n for table in doc.get("parameters", {}).values() for n in table}
-    params = replace_parameters(params, **{n: getattr(override, n) for n in sorted(names)})
+    except UnicodeDecodeError as exc:
+        raise InputError(path, f"byte offset {exc.start}",
+                         "not UTF-8 text; re-save it as UTF-8") from None  # fmt: skip
+    unknown = sorted(set(doc) - set(CALIBRATION_TABLES))
+    if unknown:
+        raise InputError(path, unknown[0], f"unknown key; expected the tables {CALIBRATION_TABLES}")
+    for key in CALIBRATION_TABLES:
+        if not isinstance(doc.get(key, {}), Mapping):
+            raise InputError(path, key, f"expected a table [{key}]")
+    tables = doc.get("parameters", {})
+    parameters_from_toml(tables, path)  # names, groups, types and ranges, one by one
+    merged = dataclasses.asdict(params) | {n: tables[g][n] for g in tables for n in tables[g]}
+    params = make_parameters(merged, path)  # and together with instance.toml's values
     return params, {**meta, "calibration": dict(doc.get("calibration", {}))}
 
 

@@ -65,19 +65,39 @@ def cmd_energy_calibrate(args: argparse.Namespace) -> int:
         fleet_kwh_per_km=args.fleet_kwh_per_km, period=args.period,
         includes_non_operating=args.includes_non_operating, model=args.model,
         heater_mode=args.heater_mode, holdout_share=args.holdout_share,
-        n_bootstrap=args.bootstrap, seed=args.seed, install=args.install, cache=args.cache))  # fmt: skip
+        n_bootstrap=args.bootstrap, seed=args.seed, install=args.install, cache=args.cache,
+        drop_invalid=args.drop_invalid))  # fmt: skip
+    if doc.get("rejected_rows") is not None:
+        n, total = doc["n_rows_rejected"], doc["n_rows_read"]
+        why = ", ".join(f"{k}: {v:,}" for k, v in doc["rows_rejected_by_reason"].items())
+        print(f"set aside {n:,} of {total:,} rows" + (f" ({why})" if why else "")
+              + f"; see {doc['rejected_rows']}")  # fmt: skip
     for name, e in doc["parameters"].items():
         iv = e["interval"]
         span = (f" [{iv[0]:.4g}, {iv[1]:.4g}]" if iv else
                 f" ({'' if e['fitted'] else 'held: '}{e.get('reason', '')})")  # fmt: skip
         print(f"{name} = {e['value']:.4g} {e['unit']} (before {e['before']:.4g}){span}")
-    mape = doc["heldout_mape_pct"]
     print(f"kWh/km on {doc['evaluated_on']}: observed {doc['kwh_per_km_observed']:.3f}, model "
-          f"before {doc['kwh_per_km_model_before']:.3f}, after {doc['kwh_per_km_model_after']:.3f}"
-          + ("" if mape is None else f"; held-out MAPE {mape:.1f} %"))  # fmt: skip
+          f"before {doc['kwh_per_km_model_before']:.3f}, after {doc['kwh_per_km_model_after']:.3f}")
+    print(heldout_error_line(doc))
     where = doc.get("installed") or "instance unchanged (--install writes DIR/calibration.toml)"
     print(f"wrote {args.out}/calibration.json and calibration.png; {where}")
     return 0
+
+def heldout_error_line(doc: dict[str, Any]) -> str:
+    """The headline error of a ``calibration.json``: the held-out WAPE (km-weighted), with the
+    uncalibrated model's and the unweighted MAPE beside it; or why there is none."""
+    wape = doc.get("heldout_wape_pct")
+    if wape is None:
+        fit = (doc.get("fit") or {}).get("wape_after_pct")
+        return (f"held-out WAPE: none ({doc.get('heldout_none_reason') or 'no held-out rows'})"
+                + ("" if fit is None else f"; WAPE on the fit dates {fit:.1f} % (not a test)"))
+    before, mape = doc.get("heldout_wape_before_pct"), doc.get("heldout_mape_pct")
+    extra = [f"before calibration {before:.1f} %"] if before is not None else []
+    extra += [f"unweighted row MAPE {mape:.1f} %"] if mape is not None else []
+    return (f"held-out WAPE {wape:.1f} % (km-weighted |model - observed| kWh / observed kWh"
+            + "".join(f"; {x}" for x in extra) + ")")
+
 
 def add_calibrate_parser(ensub: Any) -> None:
     from wrbus_opt.energy.cabin import HEATER_MODES
@@ -106,6 +126,9 @@ def add_calibrate_parser(ensub: Any) -> None:
     ec.add_argument("--install", action="store_true",
                     help="write DIR/calibration.toml (changes the instance hash)")
     ec.add_argument("--cache", type=Path, help="energy cache folder (as for wrbus solve)")
+    ec.add_argument("--drop-invalid", action="store_true",
+                    help="set telemetry rows that fail a check aside (OUT/rejected_rows.csv, "
+                         "with the reason) and fit the rest (default: the first is an error)")  # fmt: skip
     ec.set_defaults(func=cmd_energy_calibrate)
 
 

@@ -184,14 +184,41 @@ def _ratio(a: np.ndarray, km: np.ndarray) -> float | None:
     return float(a.sum() / km.sum()) if km.sum() > 0 else None
 
 
-def _mape(model: np.ndarray, obs: np.ndarray) -> float | None:
+def mape_pct(model: np.ndarray, obs: np.ndarray) -> float | None:
+    """Unweighted mean absolute percentage error of rows with ``obs > 0`` [%]:
+    ``100 mean_r |model_r - obs_r| / obs_r`` (None without such rows).
+
+    Every row counts alike, so a row of a few km (a partial day: small ``obs``, a large ratio)
+    can dominate it; :func:`wape_pct` is the headline error.
+    """
     ok = obs > 0
     return float(np.mean(np.abs(model[ok] - obs[ok]) / obs[ok]) * 100.0) if ok.any() else None
 
 
+def wape_pct(model: np.ndarray, obs: np.ndarray) -> float | None:
+    """Weighted absolute percentage error [%]: ``100 sum_r |model_r - obs_r| / sum_r |obs_r|``
+    over rows' kWh (None when ``sum_r |obs_r| = 0``, e.g. no rows).
+
+    It equals the km-weighted mean of the rows' absolute kWh/km error divided by the observed
+    kWh/km over the same rows, so a row weighs by its energy, and a row of a few km cannot
+    dominate it. ``formulations/calibration.md``, "Report on the held-out dates".
+    """
+    model, obs = np.asarray(model, dtype=float), np.asarray(obs, dtype=float)
+    total = float(np.abs(obs).sum())
+    return float(np.abs(model - obs).sum() / total * 100.0) if total > 0 else None
+
+
 def bands_table(temp_c: np.ndarray, km: np.ndarray, observed: np.ndarray | None,
-                before: np.ndarray, after: np.ndarray) -> list[dict[str, Any]]:  # fmt: skip
-    """Rows per temperature band: kWh/km observed (None without), model before and after."""
+                before: np.ndarray, after: np.ndarray,
+                heldout: bool = False) -> list[dict[str, Any]]:  # fmt: skip
+    """Rows per temperature band: kWh/km observed (None without), model before and after.
+
+    With ``observed``: ``mape_before_pct`` / ``mape_after_pct`` (:func:`mape_pct`) and
+    ``wape_before_pct`` / ``wape_after_pct`` (:func:`wape_pct`) of the band's rows. Every row
+    has ``heldout_wape_pct`` (and ``heldout_wape_before_pct``): the WAPE when the rows are
+    held-out rows (``heldout``), else None (no held-out rows: one number, or
+    ``--holdout-share 0``).
+    """
     labels = band_labels(temp_c)
     out = []
     for lab in band_names():
@@ -204,8 +231,13 @@ def bands_table(temp_c: np.ndarray, km: np.ndarray, observed: np.ndarray | None,
                "kwh_per_km_model_before": _ratio(before[m], km[m]),
                "kwh_per_km_model_after": _ratio(after[m], km[m])}  # fmt: skip
         if observed is not None:
-            row["mape_before_pct"] = _mape(before[m], observed[m])
-            row["mape_after_pct"] = _mape(after[m], observed[m])
+            row["mape_before_pct"] = mape_pct(before[m], observed[m])
+            row["mape_after_pct"] = mape_pct(after[m], observed[m])
+            row["wape_before_pct"] = wape_pct(before[m], observed[m])
+            row["wape_after_pct"] = wape_pct(after[m], observed[m])
+        held = heldout and observed is not None
+        row["heldout_wape_pct"] = row["wape_after_pct"] if held else None
+        row["heldout_wape_before_pct"] = row["wape_before_pct"] if held else None
         out.append(row)
     return out
 
@@ -222,8 +254,10 @@ def calibrate_telemetry(
     """Fit, bootstrap and held-out report of telemetry rows (see the module docstring).
 
     Returns the ``calibration.json`` body without provenance: ``parameters`` (value, interval,
-    fitted, reason), ``kwh_per_km_observed`` / ``_model_before`` / ``_model_after`` and
-    ``heldout_mape_pct`` on the held-out rows, ``bands`` (held-out rows by temperature band),
+    fitted, reason), ``kwh_per_km_observed`` / ``_model_before`` / ``_model_after``,
+    ``heldout_wape_pct`` (:func:`wape_pct`, the headline error) and ``heldout_mape_pct``
+    (:func:`mape_pct`) on the held-out rows (None with ``holdout_share`` 0, and
+    ``heldout_none_reason`` says so), ``bands`` (held-out rows by temperature band),
     ``fit`` (the same on the fit rows), ``n_rows``, the split.
     """
     dates = sorted(set(days.tolist()))
@@ -276,23 +310,31 @@ def calibrate_telemetry(
         parameters[p] = entry
     before = parts.energy_kwh(before_vals)
     after = parts.energy_kwh(after_vals)
-    ev = hold_rows if hold_rows.any() else fit_rows
+    held = bool(hold_rows.any())
+    ev = hold_rows if held else fit_rows
     km = parts.km
+
+    def on_heldout(error: Any, model: np.ndarray) -> float | None:
+        return error(model[hold_rows], y_kwh[hold_rows]) if held else None
+
     return {
         "parameters": parameters,
         "kwh_per_km_observed": _ratio(y_kwh[ev], km[ev]),
         "kwh_per_km_model_before": _ratio(before[ev], km[ev]),
         "kwh_per_km_model_after": _ratio(after[ev], km[ev]),
-        "heldout_mape_pct": _mape(after[hold_rows], y_kwh[hold_rows]) if hold_rows.any() else None,
-        "heldout_mape_before_pct": (_mape(before[hold_rows], y_kwh[hold_rows])
-                                    if hold_rows.any() else None),  # fmt: skip
-        "evaluated_on": "held-out dates" if hold_rows.any() else "fit dates (--holdout-share 0)",
-        "bands": bands_table(parts.temp_c[ev], km[ev], y_kwh[ev], before[ev], after[ev]),
+        "heldout_wape_pct": on_heldout(wape_pct, after),
+        "heldout_wape_before_pct": on_heldout(wape_pct, before),
+        "heldout_mape_pct": on_heldout(mape_pct, after),
+        "heldout_mape_before_pct": on_heldout(mape_pct, before),
+        "heldout_none_reason": None if held else "--holdout-share 0: every date is a fit date",
+        "evaluated_on": "held-out dates" if held else "fit dates (--holdout-share 0)",
+        "bands": bands_table(parts.temp_c[ev], km[ev], y_kwh[ev], before[ev], after[ev], held),
         "fit": {
             "kwh_per_km_observed": _ratio(y_kwh[fit_rows], km[fit_rows]),
             "kwh_per_km_model_before": _ratio(before[fit_rows], km[fit_rows]),
             "kwh_per_km_model_after": _ratio(after[fit_rows], km[fit_rows]),
-            "mape_after_pct": _mape(after[fit_rows], y_kwh[fit_rows]),
+            "mape_after_pct": mape_pct(after[fit_rows], y_kwh[fit_rows]),
+            "wape_after_pct": wape_pct(after[fit_rows], y_kwh[fit_rows]),
         },
         "n_rows": int(len(y_kwh)),
         "n_rows_fit": int(fit_rows.sum()),
@@ -349,7 +391,10 @@ def calibrate_fleet_figure(
         "kwh_per_km_observed": float(kwh_per_km),
         "kwh_per_km_model_before": _ratio(before, parts.km),
         "kwh_per_km_model_after": _ratio(after, parts.km),
+        "heldout_wape_pct": None,
+        "heldout_wape_before_pct": None,
         "heldout_mape_pct": None,
+        "heldout_none_reason": "one number: nothing to hold out",
         "evaluated_on": "every complete day of the period (one number: nothing to hold out)",
         "includes_non_operating": bool(includes_non_operating),
         "figure_basis": ("energy at the charger per km (model battery energy / "

@@ -23,12 +23,14 @@ import numpy as np
 from wrbus_opt.energy.cabin import HEATER_MODES
 from wrbus_opt.energy.calibrate import calibrate_fleet_figure, calibrate_telemetry
 from wrbus_opt.energy.calibrate_rows import complete_days, row_parts
-from wrbus_opt.energy.telemetry import read_telemetry
+from wrbus_opt.energy.telemetry import Telemetry, read_telemetry, write_rejected_rows
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_text_atomic
 
 CALIBRATION_JSON = "calibration.json"
 CALIBRATION_PNG = "calibration.png"
+#: Rows set aside by ``--drop-invalid`` (:func:`~wrbus_opt.energy.telemetry.write_rejected_rows`).
+REJECTED_ROWS_CSV = "rejected_rows.csv"
 #: Share of a period's days that must have complete weather for the one-number mode.
 MIN_PERIOD_COVERAGE = 0.9
 
@@ -50,6 +52,7 @@ class CalibrateRequest:
     seed: int | None = None
     install: bool = False
     cache: Path | None = None
+    drop_invalid: bool = False
 
 
 def _file_sha256(path: Path) -> str:
@@ -98,13 +101,17 @@ def run_calibration(req: CalibrateRequest) -> dict[str, Any]:
     if (req.telemetry is None) == (req.fleet_kwh_per_km is None):
         raise InputError("--telemetry", None, "give either --telemetry FILE.csv or "
                          "--fleet-kwh-per-km X --period YYYY")  # fmt: skip
+    if req.drop_invalid and req.telemetry is None:
+        raise InputError("--drop-invalid", None, "sets telemetry rows aside: it needs --telemetry")
     inst = _with_heater_mode(load_instance(req.folder), req.heater_mode)
     seed = int(inst.params.seed if req.seed is None else req.seed)
     model = ensure_model(inst, req.model, req.cache)
     tt = timetable_from_instance(inst)
+    out = Path(req.out)
     if req.telemetry is not None:
         tel = read_telemetry(req.telemetry, tt.block_ids, complete_days(inst),
-                             inst.params.battery_usable_kwh)  # fmt: skip
+                             inst.params.battery_usable_kwh, req.drop_invalid)  # fmt: skip
+        rejected = _set_aside(tel, out) if req.drop_invalid else None
         parts = row_parts(inst, tt, model, tel.day, tel.block_id, tel.km, tel.ambient_c)
         doc = calibrate_telemetry(parts, tel.kwh, tel.day, inst.params, req.holdout_share,
                                   seed, req.n_bootstrap)  # fmt: skip
@@ -112,6 +119,10 @@ def run_calibration(req: CalibrateRequest) -> dict[str, Any]:
         doc["rows_block_level"] = int(tel.is_block_level.sum())
         doc["rows_fleet_level"] = int((~tel.is_block_level).sum())
         doc["rows_kwh_from_soc"] = int((tel.kwh_source == "soc").sum())
+        doc["n_rows_read"] = tel.n_rows_read
+        doc["n_rows_rejected"] = len(tel.rejected)
+        doc["rows_rejected_by_reason"] = tel.rejected_by_reason
+        doc["rejected_rows"] = None if rejected is None else str(rejected)
         source: dict[str, Any] = {"telemetry": str(req.telemetry),
                                   "telemetry_sha256": _file_sha256(req.telemetry)}  # fmt: skip
     else:
@@ -132,13 +143,14 @@ def run_calibration(req: CalibrateRequest) -> dict[str, Any]:
     doc["provenance"] = {
         "instance": str(req.folder), "instance_hash": instance_hash(req.folder),
         "energy_model": req.model, **source, "seed": seed,
-        **({"holdout_share": req.holdout_share, "n_bootstrap": req.n_bootstrap}
-           if req.telemetry is not None else {}),
+        **({"holdout_share": req.holdout_share, "n_bootstrap": req.n_bootstrap,
+            "drop_invalid": req.drop_invalid} if req.telemetry is not None else {}),
         "wrbus_opt": version("wrbus_opt"), "casadi": version("casadi"),
         "numpy": np.__version__, "python": platform.python_version(),
     }  # fmt: skip
-    out = Path(req.out)
     out.mkdir(parents=True, exist_ok=True)
+    if not req.drop_invalid:  # a list from an earlier --drop-invalid run would mislead
+        (out / REJECTED_ROWS_CSV).unlink(missing_ok=True)
     write_text_atomic(out / CALIBRATION_JSON, json.dumps(doc, indent=2) + "\n")
     from wrbus_opt.report.energy_figures import calibration_figure
 
@@ -147,6 +159,17 @@ def run_calibration(req: CalibrateRequest) -> dict[str, Any]:
         doc["installed"] = str(install_calibration(req.folder, doc))
         write_text_atomic(out / CALIBRATION_JSON, json.dumps(doc, indent=2) + "\n")
     return doc
+
+
+def _set_aside(tel: Telemetry, out: Path) -> Path:
+    """Write ``OUT/rejected_rows.csv``; a one-line error when no row is left to fit."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = write_rejected_rows(tel, out / REJECTED_ROWS_CSV)
+    if tel.n_rows == 0:
+        raise InputError(tel.path, None,
+                         f"every one of the {tel.n_rows_read:,} rows failed a check "
+                         f"({tel.rejected_summary()}); nothing left to fit, see {path}")  # fmt: skip
+    return path
 
 
 def install_calibration(folder: Path, doc: dict[str, Any]) -> Path:
@@ -160,7 +183,8 @@ def install_calibration(folder: Path, doc: dict[str, Any]) -> Path:
     lines = ["# written by `wrbus energy calibrate --install`; applied over instance.toml",
              "", "[calibration]"]  # fmt: skip
     keep = ("energy_model", "telemetry_sha256", "fleet_kwh_per_km", "period",
-            "includes_non_operating", "seed", "holdout_share", "n_bootstrap", "wrbus_opt")  # fmt: skip
+            "includes_non_operating", "seed", "holdout_share", "n_bootstrap", "drop_invalid",
+            "wrbus_opt")  # fmt: skip
     lines.append(f'mode = "{doc["mode"]}"')
     lines.append(f'instance_hash_before = "{prov["instance_hash"]}"')
     for key in keep:
@@ -168,8 +192,9 @@ def install_calibration(folder: Path, doc: dict[str, Any]) -> Path:
             v = prov[key]
             lines.append(f"{key} = " + (json.dumps(v) if not isinstance(v, bool)
                                          else str(v).lower()))  # fmt: skip
-    if doc.get("heldout_mape_pct") is not None:
-        lines.append(f"heldout_mape_pct = {doc['heldout_mape_pct']!r}")
+    for key in ("heldout_wape_pct", "heldout_mape_pct", "n_rows_rejected"):
+        if doc.get(key) is not None:
+            lines.append(f"{key} = {doc[key]!r}")
     groups: dict[str, list[str]] = {}
     for name, value in values.items():
         spec = CATALOGUE[name]

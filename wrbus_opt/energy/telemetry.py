@@ -20,15 +20,22 @@ column          required meaning
 
 (*) ``kwh`` may be empty on a row that gives ``soc_start_pct`` and ``soc_end_pct``: then
 ``kwh = (soc_start_pct - soc_end_pct) / 100 * battery_kwh`` (``kwh_source = "soc"``). The column
-must exist. A row is never dropped: any bad value raises a one-line
+must exist. The file must be UTF-8 text (a byte-order mark is allowed).
+
+By default no row is dropped: the first bad value raises a one-line
 :class:`~wrbus_opt.errors.InputError` naming the file, the row (1-based data row, the header
-is row 0) and the field.
+is row 0) and the column. With ``drop_invalid`` a row that fails a check is set aside instead
+(:class:`RejectedRow`: its fields, row number and reason) and the others are returned; what is
+wrong with the file itself (not UTF-8, empty, a missing, unknown or repeated column) is still
+an error.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
+from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import date
@@ -37,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.io import write_text_atomic
 
 REQUIRED_COLUMNS: tuple[str, ...] = ("date", "vehicle_id", "km", "kwh")
 OPTIONAL_COLUMNS: tuple[str, ...] = (
@@ -46,6 +54,40 @@ OPTIONAL_COLUMNS: tuple[str, ...] = (
 MAX_KWH_PER_KM = 10.0
 #: Plausible ambient range [degC].
 AMBIENT_RANGE_C = (-60.0, 60.0)
+_BOM = b"\xef\xbb\xbf"
+
+
+@dataclass(frozen=True)
+class RejectedRow:
+    """A telemetry row set aside by ``drop_invalid``.
+
+    Attributes
+    ----------
+    row : int
+        1-based data row in the file (the header is row 0).
+    fields : tuple of str
+        The row's text, one per header column (``""`` where the row is short).
+    reason : str
+        The check it failed, short (``"zero km"``, ``"duplicate"``, ...): the key it is counted
+        under.
+    detail : str
+        The one-line error the row gives without ``drop_invalid`` (without the file name).
+    """
+
+    row: int
+    fields: tuple[str, ...]
+    reason: str
+    detail: str
+
+
+class RowError(InputError):
+    """A bad telemetry row: :class:`~wrbus_opt.errors.InputError` with the check's ``reason``."""
+
+    def __init__(self, path: Path, row: int, column: str | None, reason: str,
+                 message: str) -> None:  # fmt: skip
+        where = f"row {row}" + ("" if column is None else f", column {column!r}")
+        super().__init__(path, where, message)
+        self.reason = reason
 
 
 @dataclass(frozen=True)
@@ -68,6 +110,10 @@ class Telemetry:
         NaN where not given.
     row : numpy.ndarray of int
         1-based data row in the file.
+    header : tuple of str
+        The file's columns, in file order.
+    rejected : tuple of RejectedRow
+        Rows set aside (only with ``drop_invalid``; else always empty).
     """
 
     path: Path
@@ -79,11 +125,27 @@ class Telemetry:
     block_id: np.ndarray
     ambient_c: np.ndarray
     row: np.ndarray
+    header: tuple[str, ...] = ()
+    rejected: tuple[RejectedRow, ...] = ()
 
     @property
     def n_rows(self) -> int:
-        """``N``."""
+        """``N`` (rows kept)."""
         return len(self.km)
+
+    @property
+    def n_rows_read(self) -> int:
+        """Data rows in the file: kept + rejected."""
+        return self.n_rows + len(self.rejected)
+
+    @property
+    def rejected_by_reason(self) -> dict[str, int]:
+        """Rejected rows per reason, most frequent first (ties: first seen first)."""
+        return dict(Counter(r.reason for r in self.rejected).most_common())
+
+    def rejected_summary(self) -> str:
+        """``"zero km: 10, duplicate: 2"`` (:attr:`rejected_by_reason`)."""
+        return ", ".join(f"{k}: {v:,}" for k, v in self.rejected_by_reason.items())
 
     @property
     def is_block_level(self) -> np.ndarray:
@@ -100,9 +162,11 @@ def _number(text: str, path: Path, row: int, field: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise InputError(path, f"row {row}, {field}", f"expected a number, got {text!r}") from None
+        raise RowError(path, row, field, f"non-numeric {field}",
+                       f"expected a number, got {text!r}") from None  # fmt: skip
     if not math.isfinite(value):
-        raise InputError(path, f"row {row}, {field}", f"expected a finite number, got {text!r}")
+        raise RowError(path, row, field, f"non-finite {field}",
+                       f"expected a finite number, got {text!r}")  # fmt: skip
     return value
 
 
@@ -111,11 +175,103 @@ def _optional(rec: dict, name: str, path: Path, row: int) -> float:
     return math.nan if text == "" else _number(text, path, row, name)
 
 
+def _decode(path: Path) -> str:
+    """The file's text; a one-line error where it is not UTF-8 (its line and byte offset)."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputError(path, None, f"cannot read the telemetry file: {exc.strerror}") from None
+    skip = len(_BOM) if data.startswith(_BOM) else 0
+    try:
+        return data[skip:].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        at = skip + exc.start
+        line = data.count(b"\n", 0, at) + 1
+        raise InputError(path, f"line {line}, byte offset {at}",
+                         f"byte 0x{data[at]:02x} is not UTF-8: the telemetry file must be "
+                         "UTF-8 text; re-save it as UTF-8 (e.g. 'CSV UTF-8' in a spreadsheet's "
+                         "Save As, or iconv -f WINDOWS-1252 -t UTF-8)") from None  # fmt: skip
+
+
+def _read_rows(path: Path) -> tuple[list[str], list[list[str]]]:
+    """Header (stripped) and the non-blank data rows of the CSV, with the file-level checks."""
+    reader = csv.reader(io.StringIO(_decode(path), newline=""))
+    try:
+        rows = [r for r in reader if r]
+    except csv.Error as exc:
+        raise InputError(path, f"line {reader.line_num}", f"not readable as CSV: {exc}") from None
+    if not rows:
+        raise InputError(path, None, "empty file: expected a header line "
+                         f"{','.join(REQUIRED_COLUMNS)}[,...] and one row per vehicle and day")  # fmt: skip
+    header = [h.strip() for h in rows[0]]
+    for col in REQUIRED_COLUMNS:
+        if col not in header:
+            raise InputError(path, f"column {col!r}", f"missing; telemetry needs {REQUIRED_COLUMNS}")
+    unknown = [h for h in header if h not in REQUIRED_COLUMNS + OPTIONAL_COLUMNS]
+    if unknown:
+        raise InputError(path, f"column {unknown[0]!r}",
+                         f"unknown; expected {REQUIRED_COLUMNS + OPTIONAL_COLUMNS}")  # fmt: skip
+    repeated = [h for i, h in enumerate(header) if h in header[:i]]
+    if repeated:
+        raise InputError(path, f"column {repeated[0]!r}", "appears twice in the header")
+    if len(rows) == 1:
+        raise InputError(path, None, "no telemetry rows (only the header)")
+    return header, rows[1:]
+
+
+@dataclass(frozen=True)
+class _RowChecks:
+    """What a row is checked against (see :func:`read_telemetry`)."""
+
+    path: Path
+    blocks: frozenset[str]
+    covered: frozenset[date]
+    default_battery_kwh: float
+
+    def check(self, rec: dict[str, str], i: int) -> tuple[date, str, float, float, str, str, float]:
+        """``(day, vehicle, km, kwh, kwh_source, block, ambient)`` of row ``i``, or
+        :class:`RowError`."""
+        path = self.path
+        text = (rec.get("date") or "").strip()
+        try:
+            day = date.fromisoformat(text)
+        except ValueError:
+            raise RowError(path, i, "date", "not a date",
+                           f"expected YYYY-MM-DD, got {text!r}") from None  # fmt: skip
+        if day not in self.covered:
+            span = (f"{min(self.covered)} .. {max(self.covered)}, complete days only"
+                    if self.covered else "no complete day")  # fmt: skip
+            raise RowError(path, i, "date", "date outside the weather record",
+                           f"{day} is outside the instance's weather record ({span})")  # fmt: skip
+        vehicle = (rec.get("vehicle_id") or "").strip()
+        if not vehicle:
+            raise RowError(path, i, "vehicle_id", "no vehicle_id", "empty")
+        km = _number((rec.get("km") or "").strip(), path, i, "km")
+        if km <= 0.0:
+            raise RowError(path, i, "km", "zero km" if km == 0.0 else "negative km",
+                           f"expected a distance > 0 km, got {km:g}")  # fmt: skip
+        block = (rec.get("block_id") or "").strip()
+        if block and block not in self.blocks:
+            raise RowError(path, i, "block_id", "unknown block",
+                           f"{block!r} is not a block of the instance (blocks.parquet)")  # fmt: skip
+        ambient = _optional(rec, "ambient_c", path, i)
+        if not (math.isnan(ambient) or AMBIENT_RANGE_C[0] <= ambient <= AMBIENT_RANGE_C[1]):
+            raise RowError(path, i, "ambient_c", "ambient_c out of range",
+                           f"{ambient:g} degC is outside {AMBIENT_RANGE_C}")  # fmt: skip
+        kwh, source = _row_energy(rec, path, i, self.default_battery_kwh)
+        if kwh / km > MAX_KWH_PER_KM:
+            raise RowError(path, i, "kwh", "kWh/km too high",
+                           f"{kwh / km:.2f} kWh/km exceeds {MAX_KWH_PER_KM:g} kWh/km "
+                           "(kWh and km in the right units?)")  # fmt: skip
+        return day, vehicle, km, kwh, source, block, ambient
+
+
 def read_telemetry(
     path: str | Path,
     block_ids: Iterable[str],
     weather_dates: Iterable[date],
     default_battery_kwh: float,
+    drop_invalid: bool = False,
 ) -> Telemetry:
     """Read and validate a telemetry CSV.
 
@@ -128,6 +284,9 @@ def read_telemetry(
         Dates the instance weather covers completely (a row's date must be one of them).
     default_battery_kwh : float [kWh]
         Battery capacity for SoC-derived energy when the row has no ``battery_kwh``.
+    drop_invalid : bool
+        Set a row that fails a check aside (``Telemetry.rejected``) instead of raising. Every
+        row may be set aside: the result then has no rows, and the caller decides.
 
     Returns
     -------
@@ -136,73 +295,43 @@ def read_telemetry(
     Raises
     ------
     InputError
-        Missing file or column, an empty file, non-numeric / negative / out-of-range values,
-        an unparseable date or one outside the weather record, an unknown block, a row without
-        energy, or a duplicate (date, vehicle_id, block_id) row.
+        A missing or non-UTF-8 file, an empty file, a missing, unknown or repeated column;
+        without ``drop_invalid`` also the first bad row (:class:`RowError`): non-numeric /
+        negative / zero / out-of-range values, an unparseable date or one outside the weather
+        record, an unknown block, a row without energy, a duplicate (date, vehicle_id,
+        block_id) row, more fields than the header.
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(path, None, "telemetry file not found")
-    blocks = {str(b) for b in block_ids}
-    covered = set(weather_dates)
-    first, last = (min(covered), max(covered)) if covered else (None, None)
-    with path.open(newline="", encoding="utf-8-sig") as fh:
-        reader = csv.DictReader(fh)
-        header = [h.strip() for h in (reader.fieldnames or [])]
-        reader.fieldnames = header
-        for col in REQUIRED_COLUMNS:
-            if col not in header:
-                raise InputError(path, f"column {col!r}",
-                                 f"missing; telemetry needs {REQUIRED_COLUMNS}")  # fmt: skip
-        unknown = [h for h in header if h not in REQUIRED_COLUMNS + OPTIONAL_COLUMNS]
-        if unknown:
-            raise InputError(path, f"column {unknown[0]!r}",
-                             f"unknown; expected {REQUIRED_COLUMNS + OPTIONAL_COLUMNS}")  # fmt: skip
-        recs = list(reader)
-    if not recs:
-        raise InputError(path, None, "no telemetry rows")
-    out: dict[str, list] = {k: [] for k in Telemetry.__dataclass_fields__ if k != "path"}
+    header, rows = _read_rows(path)
+    checks = _RowChecks(path, frozenset(str(b) for b in block_ids), frozenset(weather_dates),
+                        float(default_battery_kwh))  # fmt: skip
+    names = ("day", "vehicle_id", "km", "kwh", "kwh_source", "block_id", "ambient_c")
+    out: dict[str, list] = {k: [] for k in (*names, "row")}
+    rejected: list[RejectedRow] = []
     seen: dict[tuple, int] = {}
-    for i, rec in enumerate(recs, start=1):
-        if None in rec:
-            raise InputError(path, f"row {i}", "more fields than the header has")
-        text = (rec.get("date") or "").strip()
+    for i, fields in enumerate(rows, start=1):
         try:
-            day = date.fromisoformat(text)
-        except ValueError:
-            raise InputError(path, f"row {i}, date", f"expected YYYY-MM-DD, got {text!r}") from None
-        if day not in covered:
-            raise InputError(path, f"row {i}, date",
-                             f"{day} is outside the instance's weather record "
-                             f"({first} .. {last}, complete days only)")  # fmt: skip
-        vehicle = (rec.get("vehicle_id") or "").strip()
-        if not vehicle:
-            raise InputError(path, f"row {i}, vehicle_id", "empty")
-        km = _number((rec.get("km") or "").strip(), path, i, "km")
-        if km <= 0.0:
-            raise InputError(path, f"row {i}, km", f"expected a distance > 0 km, got {km:g}")
-        block = (rec.get("block_id") or "").strip()
-        if block and block not in blocks:
-            raise InputError(path, f"row {i}, block_id",
-                             f"{block!r} is not a block of the instance (blocks.parquet)")  # fmt: skip
-        ambient = _optional(rec, "ambient_c", path, i)
-        if not (math.isnan(ambient) or AMBIENT_RANGE_C[0] <= ambient <= AMBIENT_RANGE_C[1]):
-            raise InputError(path, f"row {i}, ambient_c",
-                             f"{ambient:g} degC is outside {AMBIENT_RANGE_C}")  # fmt: skip
-        kwh, source = _row_energy(rec, path, i, default_battery_kwh)
-        if kwh / km > MAX_KWH_PER_KM:
-            raise InputError(path, f"row {i}, kwh",
-                             f"{kwh / km:.2f} kWh/km exceeds {MAX_KWH_PER_KM:g} kWh/km "
-                             "(kWh and km in the right units?)")  # fmt: skip
-        key = (day, vehicle, block)
-        if key in seen:
-            raise InputError(path, f"row {i}",
-                             f"duplicate of row {seen[key]} (same date, vehicle_id, block_id)")  # fmt: skip
+            if len(fields) > len(header):
+                raise RowError(path, i, None, "more fields than the header",
+                               f"{len(fields)} fields, more than the header's {len(header)}")  # fmt: skip
+            values = checks.check(dict(zip(header, fields, strict=False)), i)
+            key = (values[0], values[1], values[5])
+            if key in seen:
+                raise RowError(path, i, None, "duplicate",
+                               f"duplicate of row {seen[key]} (same date, vehicle_id, block_id)")  # fmt: skip
+        except RowError as exc:
+            if not drop_invalid:
+                raise
+            padded = tuple(fields[: len(header)]) + ("",) * max(len(header) - len(fields), 0)
+            detail = ": ".join(p for p in (exc.where, exc.message) if p)
+            rejected.append(RejectedRow(i, padded, exc.reason, detail))
+            continue
         seen[key] = i
-        for name, value in (("day", day), ("vehicle_id", vehicle), ("km", km), ("kwh", kwh),
-                            ("kwh_source", source), ("block_id", block), ("ambient_c", ambient),
-                            ("row", i)):  # fmt: skip
+        for name, value in zip(names, values, strict=True):
             out[name].append(value)
+        out["row"].append(i)
     return Telemetry(
         path=path,
         day=np.array(out["day"], dtype=object),
@@ -213,7 +342,22 @@ def read_telemetry(
         block_id=np.array(out["block_id"], dtype=object).astype(str),
         ambient_c=np.array(out["ambient_c"], dtype=float),
         row=np.array(out["row"], dtype=np.int64),
+        header=tuple(header),
+        rejected=tuple(rejected),
     )
+
+
+def write_rejected_rows(tel: Telemetry, path: str | Path) -> Path:
+    """Write ``tel.rejected`` as CSV: ``row``, the file's columns as they were, ``reason``,
+    ``detail`` (a header only when nothing was set aside)."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["row", *tel.header, "reason", "detail"])
+    for r in tel.rejected:
+        writer.writerow([r.row, *r.fields, r.reason, r.detail])
+    path = Path(path)
+    write_text_atomic(path, buf.getvalue())
+    return path
 
 
 def _row_energy(rec: dict, path: Path, i: int, default_battery_kwh: float) -> tuple[float, str]:
@@ -224,19 +368,20 @@ def _row_energy(rec: dict, path: Path, i: int, default_battery_kwh: float) -> tu
     cap = _optional(rec, "battery_kwh", path, i)
     for name, val in (("soc_start_pct", s0), ("soc_end_pct", s1)):
         if not (math.isnan(val) or 0.0 <= val <= 100.0):
-            raise InputError(path, f"row {i}, {name}", f"expected 0..100 %, got {val:g}")
+            raise RowError(path, i, name, f"{name} out of range", f"expected 0..100 %, got {val:g}")
     if not (math.isnan(cap) or cap > 0.0):
-        raise InputError(path, f"row {i}, battery_kwh", f"expected > 0 kWh, got {cap:g}")
+        raise RowError(path, i, "battery_kwh", "battery_kwh not > 0",
+                       f"expected > 0 kWh, got {cap:g}")  # fmt: skip
     if not math.isnan(kwh):
         if kwh < 0.0:
-            raise InputError(path, f"row {i}, kwh", f"expected >= 0 kWh out of the battery, "
-                             f"got {kwh:g}")  # fmt: skip
+            raise RowError(path, i, "kwh", "negative kwh",
+                           f"expected >= 0 kWh out of the battery, got {kwh:g}")  # fmt: skip
         return kwh, "kwh"
     if math.isnan(s0) or math.isnan(s1):
-        raise InputError(path, f"row {i}, kwh",
-                         "empty; give kwh or both soc_start_pct and soc_end_pct")  # fmt: skip
+        raise RowError(path, i, "kwh", "no energy",
+                       "empty; give kwh or both soc_start_pct and soc_end_pct")  # fmt: skip
     if s1 > s0:
-        raise InputError(path, f"row {i}, soc_end_pct",
-                         f"{s1:g} % above soc_start_pct {s0:g} % (charged in service: give kwh)")  # fmt: skip
+        raise RowError(path, i, "soc_end_pct", "charged in service",
+                       f"{s1:g} % above soc_start_pct {s0:g} % (charged in service: give kwh)")  # fmt: skip
     cap = default_battery_kwh if math.isnan(cap) else cap
     return (s0 - s1) / 100.0 * cap, "soc"
