@@ -305,6 +305,8 @@ def test_install_changes_hash_and_without_it_nothing_changes(kingston, tmp_path)
         assert getattr(loaded.params, name) == pytest.approx(e["value"], rel=1e-12)
     assert loaded.params.cabin_heater_mode == HEATER_RESISTIVE
     assert loaded.meta["calibration"]["instance_hash_before"] == h0
+    assert loaded.meta["calibration"]["heldout_wape_pct"] == pytest.approx(doc["heldout_wape_pct"])
+    assert loaded.meta["calibration"]["n_rows_rejected"] == 0
 
 
 def test_scales_and_heater_modes_agree_on_every_energy_path():
