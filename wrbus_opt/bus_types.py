@@ -145,9 +145,15 @@ def read_bus_types(path: str | Path) -> BusTypeCatalogue:
             rows = list(csv.reader(fh))
     except OSError as exc:
         raise InputError(path, None, f"cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(path, None, f"not UTF-8 text (byte {exc.start})") from None
+    except csv.Error as exc:
+        raise InputError(path, None, f"not CSV: {exc}") from None
     header = tuple(c.strip() for c in rows[0]) if rows else ()
     if header[: len(COLUMNS)] != COLUMNS or header[len(COLUMNS) :] not in ((), OPTIONAL_COLUMNS):
-        raise InputError(path, "header", f"expected the columns {','.join(COLUMNS)} (then "
+        missing = [c for c in COLUMNS if c not in header]
+        what = f"missing column {missing[0]!r}; " if missing and header else ""
+        raise InputError(path, "header", f"{what}expected the columns {','.join(COLUMNS)} (then "
                          f"optionally {','.join(OPTIONAL_COLUMNS)})")  # fmt: skip
     kwh, mass = CATALOGUE["battery_usable_kwh"], CATALOGUE["vehicle_mass_kg"]
     out: list[BusType] = []

@@ -34,6 +34,7 @@ from collections.abc import Mapping
 from datetime import date
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 import pandas as pd
 
@@ -190,14 +191,7 @@ def load_instance(folder: str | Path) -> Instance:
         doc = tomllib.loads(toml_path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise InputError(toml_path, None, f"invalid TOML: {exc}") from None
-    meta = doc.get("instance", {})
-    for key in ("name", "service_date", "timezone"):
-        if key not in meta:
-            raise InputError(toml_path, f"instance.{key}", "missing")
-    try:
-        service_date = date.fromisoformat(str(meta["service_date"]))
-    except ValueError:
-        raise InputError(toml_path, "instance.service_date", "expected YYYY-MM-DD") from None
+    meta, service_date = _instance_table(doc, toml_path)
     params = parameters_from_toml(doc.get("parameters", {}), toml_path)
     calib_path = folder / CALIBRATION_FILE
     if calib_path.is_file():
@@ -230,6 +224,42 @@ def load_instance(folder: str | Path) -> Instance:
         meta=meta,
         **tables,
     )
+
+
+INSTANCE_KEYS = ("name", "service_date", "timezone")
+"""The keys ``[instance]`` must hold (the builder adds sources, versions and notes)."""
+
+
+def _instance_table(doc: Mapping[str, Any], toml_path: Path) -> tuple[dict[str, Any], date]:
+    """The checked ``[instance]`` table of an ``instance.toml`` and its service date."""
+    other = sorted(set(doc) - {"instance", "parameters"})
+    if other:
+        raise InputError(toml_path, other[0], "unknown top-level key; expected the [instance] "
+                         "table and [parameters.<group>] tables")  # fmt: skip
+    meta = doc.get("instance")
+    if not isinstance(meta, dict):
+        raise InputError(toml_path, "[instance]", f"missing table; expected [instance] with "
+                         f"{', '.join(INSTANCE_KEYS)}")  # fmt: skip
+    if not isinstance(doc.get("parameters", {}), dict):
+        raise InputError(toml_path, "parameters", "expected [parameters.<group>] tables")
+    for key in INSTANCE_KEYS:
+        if key not in meta:
+            raise InputError(toml_path, f"instance.{key}", "missing")
+    for key in ("name", "timezone"):
+        if not isinstance(meta[key], str) or not meta[key]:
+            raise InputError(toml_path, f"instance.{key}",
+                             f"expected a non-empty string, got {meta[key]!r}")  # fmt: skip
+    try:
+        service_date = date.fromisoformat(str(meta["service_date"]))
+    except ValueError:
+        raise InputError(toml_path, "instance.service_date", "expected YYYY-MM-DD") from None
+    try:
+        ZoneInfo(meta["timezone"])
+    except (ZoneInfoNotFoundError, ValueError):
+        raise InputError(toml_path, "instance.timezone", f"unknown time zone "
+                         f"{meta['timezone']!r}; expected an IANA zone name such as "
+                         "'America/Toronto'") from None  # fmt: skip
+    return dict(meta), service_date
 
 
 def _apply_calibration(path: Path, params: Parameters, meta: Mapping[str, Any]) -> tuple[Any, dict]:

@@ -56,7 +56,8 @@ class ParameterSpec:
         """Check ``value`` against type and range; return it as the catalogue's type."""
         where = where or self.name
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(source, where, f"expected a number [{self.unit}], got {value!r}")
+            what = "an integer" if self.type == "int" else "a number"
+            raise InputError(source, where, f"expected {what} [{self.unit}], got {value!r}")
         if self.type == "int":
             if not float(value).is_integer():
                 raise InputError(source, where, f"expected an integer, got {value!r}")

@@ -354,7 +354,7 @@ def _block(r: _Reader, entry: Any, j: int) -> BlockDecision:
     if bus_type is not None and (not isinstance(bus_type, str) or not bus_type):
         raise r.fail(f"{where}.bus_type", f"expected a bus type id or null, got {bus_type!r}")
     return BlockDecision(
-        block_id=str(r.get(entry, "block_id", where)), opportunity_charging=oc,
+        block_id=r.text(entry, "block_id", where), opportunity_charging=oc,
         heater=r.boolean(entry, "heater", where),
         buffer=float(r.number(entry, "buffer", where, 1.0)), terminals=terms, option=option,
         bus_type=bus_type,
@@ -391,7 +391,7 @@ def read_plan(path: str | Path) -> PlanRecord:
     if not isinstance(terms_raw, list):
         raise r.fail("terminals", "expected a list")
     terminals = tuple(
-        SitedTerminal(str(r.get(e, "terminal_id", f"terminals[{j}]")),
+        SitedTerminal(r.text(e, "terminal_id", f"terminals[{j}]"),
                       r.integer(e, "chargers", f"terminals[{j}]", 1))
         for j, e in enumerate(terms_raw)
     )  # fmt: skip

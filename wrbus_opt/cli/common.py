@@ -80,10 +80,15 @@ def day_selection(value: str):
 def alpha_list(value: str) -> list[float]:
     return [probability(v) for v in value.split(",") if v.strip()]
 
-def solver_profile(value: str | None):
+def solver_arg(value: str):
+    """``--solver`` as a loaded, checked profile: a malformed profile is refused while the
+    command line is parsed, before any work (one line naming the file and the key)."""
     from wrbus_opt.optimise.solve import load_profile
 
-    return load_profile(value or "highs")
+    try:
+        return load_profile(value)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(exc.one_line()) from None
 
 def cli_engine(args: argparse.Namespace):
     from wrbus_opt.engine import make_engine
@@ -130,6 +135,12 @@ SOLVER_HELP = ("solver profile: a TOML file, or the name of one shipped with the
                "(default), highs-fast (the same files as the repository's solvers/)")
 
 
+def add_solver_arg(p: argparse.ArgumentParser) -> None:
+    """``--solver``, loaded and checked while parsing (:func:`solver_arg`)."""
+    p.add_argument("--solver", type=solver_arg, default="highs", metavar="PROFILE",
+                   help=SOLVER_HELP)
+
+
 def add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None) -> None:
     p.add_argument("dir", type=path_arg, nargs="?", default=DEFAULT_INSTANCE)
     from wrbus_opt.simulate.bounds import RISK_MEASURES
@@ -161,7 +172,7 @@ def add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None) 
                         "list of ids (the reference type is always included)")  # fmt: skip
     p.add_argument("--one-bus-type", action="store_true",
                    help="one bus type for the whole fleet (implies --bus-types)")
-    p.add_argument("--solver", help=SOLVER_HELP)
+    add_solver_arg(p)
     add_model_arg(p)
     p.add_argument("--workers", type=int, help="start a local Dask cluster of N workers")
     p.add_argument("--scheduler", help="join an existing Dask cluster at tcp://HOST:PORT")

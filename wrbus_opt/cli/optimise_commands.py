@@ -9,25 +9,35 @@ from pathlib import Path
 
 from wrbus_opt.cli import common
 from wrbus_opt.cli.common import (
-    SOLVER_HELP,
     add_solve_args,
+    add_solver_arg,
     alpha_list,
     cli_engine,
     energy_model,
     path_arg,
     probability,
     require_default,
-    solver_profile,
 )
 from wrbus_opt.cli.data_commands import cmd_instance_known_optima
 
 
-def cmd_solve(args: argparse.Namespace) -> int:
+def checked_model(args: argparse.Namespace):
+    """The energy model of a solve or frontier, made when missing -- after the cheap checks of
+    its inputs (the instance, the bus-type catalogue; ``--solver`` is checked while parsing),
+    so that bad input is refused before any work."""
+    from wrbus_opt.bus_types import select_bus_types
     from wrbus_opt.instance import load_instance
+
+    inst = load_instance(args.dir)
+    if args.bus_types is not None or args.one_bus_type:
+        select_bus_types(args.dir, True if args.bus_types is None else args.bus_types)
+    return energy_model(inst, args.model, args)
+
+def cmd_solve(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.api import prepare, solve_prepared
     from wrbus_opt.optimise.scoring import engine_map_fn
 
-    model = energy_model(load_instance(args.dir), args.model, args)
+    model = checked_model(args)
     with cli_engine(args) as engine:  # open until the out-of-sample scoring is done
         prep = prepare(
             args.dir, model, cache=args.cache, site_chargers=args.site_chargers,
@@ -42,7 +52,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         k = args.k if args.k is not None else prep.inst.params.joint_k
         plan = solve_prepared(
             prep, args.alpha, args.risk, k, args.formulation, args.site_chargers,
-            solver_profile(args.solver), calibrate=args.calibrate, robust=args.robust == "winters",
+            args.solver, calibrate=args.calibrate, robust=args.robust == "winters",
             joint_formulation=args.joint_formulation,
         )  # fmt: skip
     from wrbus_opt.optimise.frontier import write_fold_plans
@@ -87,15 +97,14 @@ def _say_winter_cv(prep) -> None:
               file=sys.stderr)
 
 def cmd_frontier(args: argparse.Namespace) -> int:
-    from wrbus_opt.instance import load_instance
     from wrbus_opt.optimise.api import DEFAULT_ALPHAS, frontier_instance
     from wrbus_opt.optimise.scoring import engine_map_fn
 
-    model = energy_model(load_instance(args.dir), args.model, args)
+    model = checked_model(args)
     with cli_engine(args) as engine:
         table, _, fixed = frontier_instance(
             args.dir, args.alphas or DEFAULT_ALPHAS, args.risk, args.k, args.formulation,
-            args.site_chargers, solver_profile(args.solver), out_dir=args.out, model=model,
+            args.site_chargers, args.solver, out_dir=args.out, model=model,
             cache=args.cache,
             map_fn=engine_map_fn(engine), selection=args.days,
             winter_cv=False if args.no_winter_cv or args.design_return_years else None,
@@ -116,7 +125,7 @@ def cmd_validate_solver(args: argparse.Namespace) -> int:
                                                             model=None, alphas=None))
     require_default(args.cases, common.DEFAULT_CASES, "*/*", "validation cases", "--cases DIR")
     table, summary = run_validate_solver(
-        args.cases, args.synthetic, args.site_chargers, solver_profile(args.solver),
+        args.cases, args.synthetic, args.site_chargers, args.solver,
         brute=not args.no_brute, scip=not args.no_scip, out=args.out,
     )  # fmt: skip
     print(table.to_string(index=False))
@@ -166,7 +175,7 @@ def register_optimise(sub: argparse._SubParsersAction) -> None:
     vs.add_argument("--out", type=path_arg, help="write validate_solver.csv and .json here")
     vs.add_argument("--derive-optima", type=path_arg, metavar="DIR",
                     help="(re)write DIR/known_optima.csv by brute force and exit")
-    vs.add_argument("--solver", help=SOLVER_HELP)
+    add_solver_arg(vs)
     vs.set_defaults(func=cmd_validate_solver)
 
     rep = sub.add_parser("report", help="the analyst's report OUT/report.html of a solve or "

@@ -27,10 +27,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise InputError("--replay-oos/--forecast-error", None, "needs --plan PLAN.json")
     if args.replay_oos and args.forecast_error:
         raise InputError("--replay-oos", None, "choose one of --replay-oos and --forecast-error")
-    if args.replay_oos or args.forecast_error:
-        if args.day is not None or args.ffh or args.buffer != 1.0 or args.opportunity_charging:
-            raise InputError("--day/--ffh/--buffer/--opportunity-charging", None,
-                             "the plan's own days and levers are simulated; drop these flags")  # fmt: skip
+    plan_check = args.replay_oos or args.forecast_error
+    if plan_check and (args.day is not None or args.ffh or args.buffer != 1.0
+                       or args.opportunity_charging):  # fmt: skip
+        raise InputError("--day/--ffh/--buffer/--opportunity-charging", None,
+                         "the plan's own days and levers are simulated; drop these flags")
+    if args.plan is not None:  # a bad plan is refused before the energy model is made
+        from wrbus_opt.simulate.plan_check import load_plan_context
+
+        load_plan_context(args.dir, args.plan)
+    if plan_check:
         return _simulate_plan_check(args)
     inst = load_instance(args.dir)
     res = run_simulate(

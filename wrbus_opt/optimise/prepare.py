@@ -310,6 +310,8 @@ def prepare(
     folder = Path(folder)
     inst = load_instance(folder)
     params = inst.params
+    # the catalogue is read before any work (a bad one is refused before the model is made)
+    catalogue = select_bus_types(folder, True if one_bus_type and bus_types is None else bus_types)
     if model is None or isinstance(model, str):
         model = ensure_model(inst, model or DEFAULT_MODEL, cache)
     if design_return_years is not None:
@@ -340,7 +342,6 @@ def prepare(
     layout = menu_layout(tt, params, space)
     if keep_energies:
         check_extensive_size(layout, tt, spec_all.n_scenarios)
-    catalogue = select_bus_types(folder, True if one_bus_type and bus_types is None else bus_types)
     typed = None
     if catalogue is not None:  # no per-option energies: the extensive formulation refuses
         typed = score_bus_types(ctx, spec_all, space, catalogue, map_fn)

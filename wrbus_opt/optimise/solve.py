@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import pyomo.environ as pyo
 from pyomo.contrib.appsi.base import TerminationCondition
@@ -28,6 +29,20 @@ installed package, never from the checkout. The repository's top-level ``solvers
 user-visible copy of the same files (a test keeps the two byte-identical)."""
 
 DEFAULT_PROFILE = {"threads": 1, "time_limit_s": 600.0, "mip_rel_gap": 1e-6, "random_seed": 0}
+
+HIGHS_INT_MAX = 2_147_483_647
+"""Largest value HiGHS accepts for an integer option (``random_seed``, ``threads``)."""
+
+PROFILE_KEYS: dict[str, tuple[str, float, float, str]] = {
+    "threads": ("int", 1, HIGHS_INT_MAX, "[]"),
+    "time_limit_s": ("number", 0.0, math.inf, "(]"),
+    "mip_rel_gap": ("number", 0.0, 1.0, "[)"),
+    "random_seed": ("int", 0, HIGHS_INT_MAX, "[]"),
+}
+"""The keys of a profile's ``[solver]`` table besides ``name``: type, range and which ends are
+included. The ranges are those HiGHS accepts for ``threads`` (>= 1 here: 0 is HiGHS's
+automatic choice, not a deterministic run), ``time_limit``, ``mip_rel_gap`` (below 1 here: a
+gap of 1 accepts any incumbent) and ``random_seed``."""
 
 
 @dataclass(frozen=True)
@@ -57,8 +72,13 @@ def profile_names() -> list[str]:
 
 def load_profile(profile: str | Path | SolverProfile | None = None) -> SolverProfile:
     """A profile from a TOML file path, the name of a shipped profile (``highs``,
-    ``highs-fast``; see :data:`PROFILES`) or the defaults; unknown names and keys and bad values
-    raise :class:`InputError`."""
+    ``highs-fast``; see :data:`PROFILES`) or the defaults.
+
+    The file holds one ``[solver]`` table: ``name`` (a string) and any of
+    :data:`PROFILE_KEYS` (integers or numbers in their ranges). An unknown profile name, a
+    missing file, invalid TOML, another top-level key, an unknown key, a value of the wrong
+    type or out of range raise a one-line :class:`InputError` naming the file and the key.
+    """
     if isinstance(profile, SolverProfile):
         return profile
     if profile is None:
@@ -69,36 +89,58 @@ def load_profile(profile: str | Path | SolverProfile | None = None) -> SolverPro
         if not shipped.is_file():
             raise InputError(profile, None, "unknown solver profile; expected a .toml file or "
                              f"one of {profile_names()}")  # fmt: skip
-        label, text = f"solver profile {profile!r}", shipped.read_text(encoding="utf-8")
+        label, data = f"solver profile {profile!r}", shipped.read_bytes()
     elif not path.is_file():
         raise InputError(path, None, "solver profile not found")
     else:
-        label, text = str(path), path.read_text(encoding="utf-8")
+        label, data = str(path), path.read_bytes()
     try:
-        doc = tomllib.loads(text)
+        doc = tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise InputError(label, None, f"not UTF-8 text (byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(label, None, f"invalid TOML: {exc}") from None
-    table = dict(doc.get("solver", {}))
-    name = str(table.pop("name", path.stem))
-    unknown = sorted(set(table) - set(DEFAULT_PROFILE))
+    return _profile_of(doc, label, path.stem)
+
+
+def _profile_of(doc: dict, label: str, stem: str) -> SolverProfile:
+    """The checked :class:`SolverProfile` of a parsed profile document."""
+    expected = f"expected one of {['name', *PROFILE_KEYS]}"
+    other = sorted(set(doc) - {"solver"})
+    if other:
+        key = other[0]
+        if key == "name" or key in PROFILE_KEYS:
+            raise InputError(label, key, "belongs in the [solver] table")
+        raise InputError(label, key, "unknown top-level key; a profile holds one [solver] "
+                         f"table ({expected})")  # fmt: skip
+    table = doc.get("solver")
+    if not isinstance(table, dict):
+        raise InputError(label, "solver", "missing [solver] table" if table is None
+                         else f"expected a [solver] table, got {table!r}")  # fmt: skip
+    table = dict(table)
+    name = table.pop("name", stem)
+    if not isinstance(name, str) or not name:
+        raise InputError(label, "solver.name", f"expected a non-empty string, got {name!r}")
+    unknown = sorted(set(table) - set(PROFILE_KEYS))
     if unknown:
-        raise InputError(
-            label, f"solver.{unknown[0]}", f"unknown key; expected {list(DEFAULT_PROFILE)}"
-        )
-    values = DEFAULT_PROFILE | table
-    try:
-        prof = SolverProfile(
-            name=name,
-            threads=int(values["threads"]),
-            time_limit_s=float(values["time_limit_s"]),
-            mip_rel_gap=float(values["mip_rel_gap"]),
-            random_seed=int(values["random_seed"]),
-        )
-    except (TypeError, ValueError) as exc:
-        raise InputError(label, "solver", f"bad value: {exc}") from None
-    if prof.threads < 1 or not prof.time_limit_s > 0 or not 0 <= prof.mip_rel_gap < 1:
-        raise InputError(label, "solver", "need threads >= 1, time_limit_s > 0, 0 <= gap < 1")
-    return prof
+        raise InputError(label, f"solver.{unknown[0]}", f"unknown key; {expected}")
+    values: dict[str, Any] = dict(DEFAULT_PROFILE)
+    for key, value in table.items():
+        kind, low, high, ends = PROFILE_KEYS[key]
+        what = "an integer" if kind == "int" else "a number"
+        if isinstance(value, bool) or not isinstance(value, int if kind == "int" else int | float):
+            raise InputError(label, f"solver.{key}", f"expected {what}, got {value!r}")
+        above = value >= low if ends[0] == "[" else value > low
+        below = value <= high if ends[1] == "]" else value < high
+        if not (math.isfinite(value) and above and below):
+            lo, hi = (f"{v:g}" if kind == "number" else str(v) for v in (low, high))
+            raise InputError(label, f"solver.{key}", f"expected {what} in {ends[0]}{lo}, "
+                             f"{hi}{ends[1]}, got {value!r}")  # fmt: skip
+        values[key] = value
+    return SolverProfile(name=name, threads=int(values["threads"]),
+                         time_limit_s=float(values["time_limit_s"]),
+                         mip_rel_gap=float(values["mip_rel_gap"]),
+                         random_seed=int(values["random_seed"]))  # fmt: skip
 
 
 class Deadline:

@@ -91,15 +91,19 @@ def agrees(known: float, values: list[float]) -> bool:
 
 
 def validate_instance(folder: str | Path, profile: Any = None, brute: bool = True,
-                      scip: bool = True, model: str | None = None) -> pd.DataFrame:  # fmt: skip
-    """The agreement rows of one validation instance (columns :data:`TABLE_COLUMNS`)."""
+                      scip: bool = True, model: str | None = None,
+                      known: pd.DataFrame | None = None) -> pd.DataFrame:  # fmt: skip
+    """The agreement rows of one validation instance (columns :data:`TABLE_COLUMNS`);
+    ``known``: its :func:`~wrbus_opt.simulate.known_optima.read_known_optima` (default: read
+    here)."""
     from wrbus_opt.optimise.plan import solve_menu
     from wrbus_opt.optimise.prepare import prepare
     from wrbus_opt.optimise.risk import RiskSpec
     from wrbus_opt.simulate.known_optima import read_known_optima, run_oracle
 
     folder = Path(folder)
-    known = read_known_optima(folder)
+    if known is None:
+        known = read_known_optima(folder)
     prep = prepare(folder, model, keep_energies=True, winter_cv=False)
     k = int(prep.inst.params.joint_k)
     opt = _scip() if scip else None
@@ -128,9 +132,14 @@ def validate_instance(folder: str | Path, profile: Any = None, brute: bool = Tru
 
 def validate_instances(folders: list[Path], profile: Any = None, brute: bool = True,
                        scip: bool = True, model: str | None = None) -> pd.DataFrame:  # fmt: skip
-    """:func:`validate_instance` of every folder, concatenated."""
-    return pd.concat([validate_instance(f, profile, brute, scip, model) for f in folders],
-                     ignore_index=True)  # fmt: skip
+    """:func:`validate_instance` of every folder, concatenated. Every folder's
+    ``known_optima.csv`` is read and checked first: a malformed one is refused before any
+    instance is solved."""
+    from wrbus_opt.simulate.known_optima import read_known_optima
+
+    known = [read_known_optima(f) for f in folders]
+    return pd.concat([validate_instance(f, profile, brute, scip, model, k)
+                      for f, k in zip(folders, known, strict=True)], ignore_index=True)  # fmt: skip
 
 
 def write_agreement(table: pd.DataFrame, out: str | Path, folders: list[Path],

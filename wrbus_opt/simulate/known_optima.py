@@ -17,6 +17,8 @@ package versions.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import math
 import platform
@@ -136,31 +138,144 @@ def write_known_optima(folder: str | Path, model: str | None = None,
 
 
 def read_known_optima(folder: str | Path) -> pd.DataFrame:
-    """``known_optima.csv`` of ``folder`` (one-line error when missing or malformed)."""
+    """``known_optima.csv`` of ``folder``, checked row by row (columns :data:`COLUMNS`).
+
+    Raises
+    ------
+    InputError
+        One line naming the file, the row (its line in the file; the header is row 1) and the
+        column of the first problem: a missing file, column or field, an unknown column, a
+        measure not in :data:`MEASURES`, an ``alpha`` that is not a number in [0, 1], a
+        ``cost_usd_per_day`` that is not a number >= 0 (or ``inf``), an ``option_choice``
+        that :func:`parse_choice` refuses (or not empty exactly when the cost is ``inf``), a
+        second row of the same (measure, alpha), or no rows at all.
+    """
     from wrbus_opt.errors import InputError
 
     path = Path(folder) / CSV_NAME
     if not path.is_file():
         raise InputError(path, None, "missing; derive it with `wrbus instance known-optima DIR`")
-    df = pd.read_csv(path, keep_default_na=False, dtype={"option_choice": str})
-    missing = [c for c in COLUMNS if c not in df.columns]
-    if missing:
-        raise InputError(path, f"column {missing[0]!r}", f"missing; expected {list(COLUMNS)}")
-    df["cost_usd_per_day"] = df["cost_usd_per_day"].astype(float)
-    return df
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(path, None, f"not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise InputError(path, None, f"cannot read: {exc.strerror}") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    try:
+        header = [c.strip() for c in next(reader, [])]
+        cols = _header(path, header)
+        rows: list[dict[str, Any]] = []
+        seen: dict[tuple[str, float], int] = {}
+        for fields in reader:
+            line = reader.line_num
+            if not any(f.strip() for f in fields):
+                continue
+            row = _row(path, line, dict(zip(cols, fields, strict=False)), len(fields), len(cols))
+            key = (row["measure"], row["alpha"])
+            if key in seen:
+                raise InputError(path, f"row {line}", f"a second row of measure {key[0]!r}, "
+                                 f"alpha {key[1]:g} (the first is row {seen[key]})")  # fmt: skip
+            seen[key] = line
+            rows.append(row)
+    except csv.Error as exc:
+        raise InputError(path, f"row {reader.line_num}", f"not CSV: {exc}") from None
+    if not rows:
+        raise InputError(path, None, "no rows; derive it with `wrbus instance known-optima DIR`")
+    return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
-def parse_choice(text: str) -> dict[str, tuple[bool, float, bool]]:
-    """``option_choice`` text -> ``{block_id: (heater, buffer, opportunity_charging)}``."""
+def _header(path: Path, header: list[str]) -> list[str]:
+    from wrbus_opt.errors import InputError
+
+    expected = f"expected the columns {','.join(COLUMNS)}"
+    if not any(header):
+        raise InputError(path, "row 1", f"empty; {expected}")
+    for c in COLUMNS:
+        if c not in header:
+            raise InputError(path, f"column {c!r}", f"missing; {expected}")
+    for c in header:
+        if c not in COLUMNS:
+            raise InputError(path, f"column {c!r}", f"unknown; {expected}")
+        if header.count(c) > 1:
+            raise InputError(path, f"column {c!r}", "appears twice")
+    return header
+
+
+def _row(path: Path, line: int, f: dict[str, str], n_fields: int, n_cols: int) -> dict[str, Any]:
+    """One checked row of ``known_optima.csv`` (``line``: its line in the file)."""
+    from wrbus_opt.errors import InputError
+
+    if n_fields != n_cols:
+        raise InputError(path, f"row {line}", f"expected {n_cols} fields, got {n_fields}")
+    f = {k: v.strip() for k, v in f.items()}
+
+    def where(col: str) -> str:
+        return f"row {line}, column {col!r}"
+
+    if f["measure"] not in MEASURES:
+        raise InputError(path, where("measure"), f"expected one of {', '.join(MEASURES)}, "
+                         f"got {f['measure']!r}")  # fmt: skip
+    try:
+        alpha = float(f["alpha"])
+    except ValueError:
+        alpha = math.nan
+    if not 0.0 <= alpha <= 1.0:  # NaN fails too
+        raise InputError(path, where("alpha"), f"expected a number in [0, 1], got {f['alpha']!r}")
+    try:
+        cost = float(f["cost_usd_per_day"])
+    except ValueError:
+        cost = math.nan
+    if not cost >= 0.0:
+        raise InputError(path, where("cost_usd_per_day"), "expected a number >= 0 [USD/day] "
+                         f"(inf: no combination meets alpha), got {f['cost_usd_per_day']!r}")  # fmt: skip
+    choice = f["option_choice"]
+    if math.isinf(cost) and choice:
+        raise InputError(path, where("option_choice"), "expected empty: the cost is inf (no "
+                         "combination meets alpha)")  # fmt: skip
+    if not math.isinf(cost):
+        if not choice:
+            raise InputError(path, where("option_choice"), "expected block:heater=H,buffer=B,"
+                             "opp=U;... (empty only when the cost is inf)")  # fmt: skip
+        parse_choice(choice, path, where("option_choice"))
+    return {"measure": f["measure"], "alpha": alpha, "cost_usd_per_day": cost,
+            "option_choice": choice, "derived_by": f["derived_by"]}  # fmt: skip
+
+
+CHOICE_FORM = "block:heater=H,buffer=B,opp=U;... (H and U 0 or 1, B a buffer >= 1)"
+"""The form of an ``option_choice`` (:meth:`~wrbus_opt.simulate.oracle.BruteTable.describe`)."""
+
+
+def parse_choice(text: str, source: str | Path = CSV_NAME, where: str = "option_choice"
+                 ) -> dict[str, tuple[bool, float, bool]]:  # fmt: skip
+    """``option_choice`` text -> ``{block_id: (heater, buffer, opportunity_charging)}``.
+
+    A part that is not of the form :data:`CHOICE_FORM`, a lever outside its set (``heater``
+    and ``opp`` 0 or 1, ``buffer`` a number >= 1) or a block named twice is an
+    :class:`~wrbus_opt.errors.InputError` naming ``source`` and ``where``.
+    """
     from wrbus_opt.errors import InputError
 
     out = {}
     for part in str(text).split(";"):
         block, _, levers = part.rpartition(":")
+        items = [item.partition("=") for item in levers.split(",")]
+        kv = {k.strip(): v.strip() for k, eq, v in items if eq}
+        if not block.strip() or len(kv) != len(items) or set(kv) != {"heater", "buffer", "opp"}:
+            raise InputError(source, where, f"expected {CHOICE_FORM}, got {part!r}")
+        block = block.strip()
+        for lever in ("heater", "opp"):
+            if kv[lever] not in ("0", "1"):
+                raise InputError(source, where, f"block {block!r}: {lever} must be 0 or 1, got "
+                                 f"{kv[lever]!r}")  # fmt: skip
         try:
-            kv = dict(item.split("=") for item in levers.split(","))
-            out[block] = (kv["heater"] == "1", float(kv["buffer"]), kv["opp"] == "1")
-        except (KeyError, ValueError):
-            raise InputError(CSV_NAME, "option_choice", f"expected block:heater=H,buffer=B,"
-                             f"opp=U;..., got {part!r}") from None  # fmt: skip
+            buffer = float(kv["buffer"])
+        except ValueError:
+            buffer = math.nan
+        if not (math.isfinite(buffer) and buffer >= 1.0):
+            raise InputError(source, where, f"block {block!r}: buffer must be a number >= 1, "
+                             f"got {kv['buffer']!r}")  # fmt: skip
+        if block in out:
+            raise InputError(source, where, f"block {block!r} appears twice")
+        out[block] = (kv["heater"] == "1", buffer, kv["opp"] == "1")
     return out
