@@ -29,6 +29,7 @@ DATA = Path(__file__).parent / "data"
 KINGSTON_CUT = DATA / "gtfs" / "kingston_cut"
 KINGSTON_ZIP = REPO / "instances/sources/gtfs_kingston_transit/kingston_transit_gtfs_20251230.zip"
 WEATHER = DATA / "weather" / "eccc_legacy_2017-01_cut.csv"
+OFFHOUR = DATA / "weather" / "eccc_current_2011-04_offhour_cut.csv"  # 21:05 at line 9
 CUT_DAY = "2026-03-17"  # service 1743 of kingston_cut runs
 WED = dt.date(2026, 3, 18)
 CUT_TRIPS = ("2182211:563353:568927", "2181996:566215:568927", "2182064:568780:568927")
@@ -123,6 +124,42 @@ def test_dangling_references_counted(tmp_path):
     assert {d["column"]: d["rows"] for d in doc["dangling_references"]} == {
         "stop_id": 1, "service_id": 1, "route_id": 2,
     }  # fmt: skip
+
+
+# --- weather rows set aside --------------------------------------------------------------
+
+
+def test_offhour_weather_rows_counted_and_reported(tmp_path, capsys):
+    out = tmp_path / "inst"
+    argv = [*build_argv(cut_copy(tmp_path), out)]
+    argv[argv.index(WEATHER)] = OFFHOUR
+    code, text, err = run(argv, capsys)
+    assert code == 0, err
+    assert (
+        "weather: 1 file(s), 1 off-hour observation(s) set aside, not used (observations "
+        f"between the hours; {OFFHOUR.name}: 1, e.g. 2011-04-17 21:05 at line 9)"
+    ) in text.splitlines()
+    assert report_json(out)["weather_offhour_observations"] == {
+        "rows": 1,
+        "files": [{"file": OFFHOUR.name, "rows": 1,
+                   "first": [{"line": 9, "time_local": "2011-04-17 21:05"}]}],
+    }  # fmt: skip
+    # the hour the special observation replaced (21:00 LST) is filled from 20:00 and 22:00
+    weather = pd.read_parquet(out / "weather.parquet").set_index("time_utc")
+    hour = weather.loc[pd.Timestamp("2011-04-18 02:00", tz="UTC")]
+    assert bool(hour["temp_c_interpolated"]) and hour["temp_c"] == pytest.approx((2.4 + 2.0) / 2)
+    assert "1 off-hour observations (between the hours) set aside" in (
+        out / "SOURCE.md"
+    ).read_text(encoding="utf-8")
+
+
+def test_no_offhour_rows_reported_as_zero_per_file(tmp_path, capsys):
+    out = tmp_path / "inst"
+    code, text, err = run([*build_argv(cut_copy(tmp_path), out), "--weather", WEATHER], capsys)
+    assert code == 0, err
+    assert "weather: 2 file(s), 0 off-hour observation(s) set aside, not used" in text.splitlines()
+    files = report_json(out)["weather_offhour_observations"]["files"]
+    assert [(f["file"], f["rows"], f["first"]) for f in files] == [(WEATHER.name, 0, [])] * 2
 
 
 # --- the terminal summary ----------------------------------------------------------------

@@ -21,6 +21,7 @@ from wrbus_opt.data.weather import (
     read_weather,
     save_weather,
 )
+from wrbus_opt.data.weather.records import OffHourRow
 from wrbus_opt.errors import InputError
 
 DATA = Path(__file__).parent / "data" / "weather"
@@ -141,6 +142,38 @@ def test_eccc_current_date_time_lst_header(tmp_path: Path) -> None:
     rec = read_weather(p)
     assert rec.fmt == "eccc_current"
     assert rec.frame["time_utc"].iloc[0] == utc("2019-11-01 05:00")
+
+
+def test_eccc_special_observation_set_aside() -> None:
+    # real Toronto Pearson rows 2011-04-17 14:00..04-18 02:00 LST; ECCC gives 21:05 (file
+    # line 9), not 21:00: that row is set aside, listed, and its hour left missing
+    rec = read_weather(DATA / "eccc_current_2011-04_offhour_cut.csv")
+    check_frame_contract(rec)
+    assert rec.offhour_rows == (OffHourRow(9, "2011-04-17 21:05"),)
+    times = set(rec.frame["time_utc"])
+    assert utc("2011-04-18 02:00") not in times  # 21:00 LST, never observed
+    assert len(rec.frame) == 12  # 13 rows less the one set aside
+    assert row_at(rec, "2011-04-18 01:00")["temp_c"] == 2.4  # 20:00 LST
+    assert row_at(rec, "2011-04-18 03:00")["temp_c"] == 2.0  # 22:00 LST, not the 21:05 value 2.6
+    assert not np.isclose(rec.frame["wind_ms"], 32 / 3.6).any()  # 21:05 wind 32 km/h, unique
+    assert read_weather(DATA / "eccc_current_2019-11_cut.csv").offhour_rows == ()
+
+
+def test_eccc_repeated_hour_is_error(tmp_path: Path) -> None:
+    lines = (DATA / "eccc_current_2011-04_offhour_cut.csv").read_bytes().split(b"\r\n")
+    p = tmp_path / "repeat.csv"
+    p.write_bytes(b"\r\n".join([*lines[:4], lines[3], *lines[4:]]))  # 16:00 LST twice
+    with pytest.raises(InputError) as err:
+        read_weather(p)
+    assert err.value.where == "row 5, column 'Date/Time'"
+    assert "hour 2011-04-17 16:00 repeats row 4" in err.value.message
+
+
+def test_weatherstats_off_hour_is_still_error(tmp_path: Path) -> None:
+    p = tmp_path / "ws.csv"
+    p.write_text("date_time_local,temperature\n1/2/2019 5:00,1.0\n1/2/2019 4:05,2.0\n")
+    with pytest.raises(InputError, match="row 3, column 'date_time_local': expected a whole hour"):
+        read_weather(p)
 
 
 # --------------------------------------------------------------------------- weatherstats

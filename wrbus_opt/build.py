@@ -14,6 +14,7 @@ from wrbus_opt.build_report import (
     BuildReport,
     make_build_report,
     require_usable_blocks,
+    with_weather,
 )
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import write_instance
@@ -76,8 +77,9 @@ def build_instance(
     -------
     BuildReport
         What was built (``report.path`` is ``out``): blocks built and rejected with the
-        reasons, orphan stop_times rows and dangling references; also written into the
-        instance as ``build_report.json``.
+        reasons, orphan stop_times rows, dangling references and the weather rows set aside
+        (ECCC special observations between the hours, counted per file); also written into
+        the instance as ``build_report.json``.
 
     Raises
     ------
@@ -110,6 +112,7 @@ def build_instance(
         if not Path(wf).is_file():
             raise InputError(wf, None, "weather file not found")
         records.append(read_weather(wf, tz=tz))
+    report = with_weather(report, records)
     series = merge_weather(records, tz=tz)
     weather = series.frame
     meta = {
@@ -125,6 +128,7 @@ def build_instance(
         "sample_seed": -1 if seed is None else int(seed),
         "weather_interpolated_hours": int(sum(series.interpolated_hours.values())),
         "weather_long_gaps": len(series.long_gaps),
+        "weather_offhour_observations": report.weather_offhour_rows,
         "blocks_inferred": bool(infer_blocks),
     }
     if tables.inferred is not None:
@@ -203,7 +207,13 @@ def _source_markdown(meta: dict, attribution: Sequence[str | Path], series) -> s
         *_inference_markdown(meta),
         f"- Hourly weather, merged in this priority: {', '.join(meta['weather_files'])}; "
         f"{meta['weather_interpolated_hours']} short-gap hours interpolated, "
-        f"{meta['weather_long_gaps']} long gaps left missing.",
+        f"{meta['weather_long_gaps']} long gaps left missing"
+        + (
+            f"; {meta['weather_offhour_observations']} off-hour observations (between the "
+            "hours) set aside, listed in build_report.json."
+            if meta["weather_offhour_observations"]
+            else "."
+        ),
         "",
         "Parameter defaults and their sources: `wrbus_opt/parameters.csv`.",
     ]

@@ -4,20 +4,23 @@
 instance as ``build_report.json`` (:data:`BUILD_REPORT_FILE`) and the CLI prints
 :meth:`BuildReport.summary_lines`. Nothing the feed holds is left out without a count: blocks
 rejected (with ``rejected_blocks.csv`` listing each), active trips without a block_id, orphan
-``stop_times`` rows and dangling references (:mod:`wrbus_opt.data.gtfs_integrity`).
+``stop_times`` rows and dangling references (:mod:`wrbus_opt.data.gtfs_integrity`), and the
+weather rows set aside (ECCC special observations between the hours, :class:`WeatherSetAside`).
 """
 
 from __future__ import annotations
 
 import json
 from collections import Counter
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from datetime import date
 from pathlib import Path
 
 import pandas as pd
 
 from wrbus_opt.data.gtfs_integrity import DanglingReference, FeedIntegrity
+from wrbus_opt.data.weather.records import OffHourRow, WeatherRecord
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import REJECTED_FILE
 
@@ -25,6 +28,46 @@ BUILD_REPORT_FILE = "build_report.json"
 
 #: Rejection reasons named on the terminal and in the no-usable-block error.
 N_TOP_REASONS = 3
+
+#: Off-hour weather rows listed by time per file (terminal and ``build_report.json``).
+N_OFFHOUR_EXAMPLES = 3
+
+
+@dataclass(frozen=True)
+class WeatherSetAside:
+    """The rows of one weather file set aside, not used: observations between whole hours.
+
+    Attributes
+    ----------
+    file : str
+        The weather file's name.
+    rows : int
+        Rows set aside.
+    first : tuple of OffHourRow
+        The first :data:`N_OFFHOUR_EXAMPLES` of them (line, local time as in the file).
+    """
+
+    file: str
+    rows: int
+    first: tuple[OffHourRow, ...] = ()
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (``file, rows, first``: list of ``{line, time_local}``)."""
+        return {
+            "file": self.file,
+            "rows": self.rows,
+            "first": [{"line": r.line, "time_local": r.time_local} for r in self.first],
+        }
+
+
+def weather_set_aside(records: Sequence[WeatherRecord]) -> tuple[WeatherSetAside, ...]:
+    """One :class:`WeatherSetAside` per record (0 rows included), in the order given."""
+    return tuple(
+        WeatherSetAside(
+            Path(r.source).name, len(r.offhour_rows), r.offhour_rows[:N_OFFHOUR_EXAMPLES]
+        )
+        for r in records
+    )
 
 
 @dataclass(frozen=True)
@@ -66,6 +109,9 @@ class BuildReport:
         Deadhead of the inferred schedule's connections (the least for that many blocks).
     published_block_id_trips : int
         Active trips with a published block_id (ignored when ``blocks_inferred``).
+    weather_offhour : tuple of WeatherSetAside
+        Per weather file, the off-hour rows set aside (ECCC special observations between
+        the hours); empty until the weather is read (:func:`with_weather`).
     """
 
     path: Path
@@ -86,6 +132,12 @@ class BuildReport:
     inferred_blocks: int = 0
     inferred_deadhead_km: float = 0.0
     published_block_id_trips: int = 0
+    weather_offhour: tuple[WeatherSetAside, ...] = ()
+
+    @property
+    def weather_offhour_rows(self) -> int:
+        """Weather rows set aside over all files."""
+        return sum(w.rows for w in self.weather_offhour)
 
     @property
     def orphan_stop_times_rows(self) -> int:
@@ -110,6 +162,7 @@ class BuildReport:
             + ("; ".join(d.describe() for d in self.dangling if d.rows) or "none")
             + f" (checked: {', '.join(d.key for d in self.dangling)})",
             *([f"not checked: {'; '.join(self.unchecked)}"] if self.unchecked else []),
+            _weather_line(self),
             f"build report: {self.path / BUILD_REPORT_FILE}",
         )
 
@@ -133,6 +186,10 @@ class BuildReport:
             "inferred_blocks": self.inferred_blocks,
             "inferred_deadhead_km": round(self.inferred_deadhead_km, 3),
             "published_block_id_trips": self.published_block_id_trips,
+            "weather_offhour_observations": {
+                "rows": self.weather_offhour_rows,
+                "files": [w.to_dict() for w in self.weather_offhour],
+            },
         }
 
     def to_json(self) -> str:
@@ -172,6 +229,28 @@ def _orphans_line(r: BuildReport) -> str:
     if o.examples:
         line += f", e.g. {', '.join(repr(v) for v in o.examples)}"
     return line + ")"
+
+
+def _weather_line(r: BuildReport) -> str:
+    n = r.weather_offhour_rows
+    line = (
+        f"weather: {len(r.weather_offhour)} file(s), {n} off-hour observation(s) set aside, "
+        "not used"
+    )
+    if not n:
+        return line
+    per_file = [
+        f"{w.file}: {w.rows}, e.g. "
+        + ", ".join(f"{o.time_local} at line {o.line}" for o in w.first)
+        for w in r.weather_offhour
+        if w.rows
+    ]
+    return line + f" (observations between the hours; {'; '.join(per_file)})"
+
+
+def with_weather(report: BuildReport, records: Sequence[WeatherRecord]) -> BuildReport:
+    """``report`` with the weather rows each of ``records`` set aside."""
+    return replace(report, weather_offhour=weather_set_aside(records))
 
 
 def rejection_counts(rejected: pd.DataFrame) -> tuple[tuple[str, int], ...]:

@@ -1,6 +1,11 @@
 """Reader of ECCC hourly bulk CSV files (legacy and current layouts); time stamps are
 Local Standard Time, converted to UTC with the zone's standard offset; wind km/h ->
 m/s; values flagged ``M`` are missing.
+
+ECCC inserts special observations between the hours (e.g. ``2011-04-17 21:05`` at Toronto
+Pearson): such a row is set aside, not used, and listed in ``ParsedRows.offhour`` so the
+build can count and report it. A whole hour given twice is an error (LST has no repeated
+hour).
 """
 
 from __future__ import annotations
@@ -11,14 +16,13 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 from wrbus_opt.data.weather.parsing import (
-    check_whole_hour,
     csv_rows,
     field_at,
     find_column,
     normalise_name,
     parse_value,
 )
-from wrbus_opt.data.weather.records import KMH_TO_MS, ParsedRows
+from wrbus_opt.data.weather.records import KMH_TO_MS, OffHourRow, ParsedRows
 from wrbus_opt.data.weather.timezones import standard_offset
 from wrbus_opt.errors import InputError
 
@@ -52,6 +56,7 @@ def read_eccc(text: str, path: Path, tz: str) -> tuple[ParsedRows, set[str], lis
     rows = ParsedRows()
     offset: timedelta | None = None
     time_name = header[i_time]
+    seen: dict[datetime, int] = {}
     for line_no, fields in csv_rows(text, header_line + 1):
         stamp = field_at(fields, i_time).strip()
         try:
@@ -62,7 +67,16 @@ def read_eccc(text: str, path: Path, tz: str) -> tuple[ParsedRows, set[str], lis
                 f"row {line_no}, column {time_name!r}",
                 f"expected time 'YYYY-MM-DD HH:MM', got {stamp!r}",
             ) from None
-        check_whole_hour(local, path, line_no, time_name)
+        if local.minute:
+            rows.offhour.append(OffHourRow(line_no, stamp))
+            continue
+        if local in seen:
+            raise InputError(
+                path,
+                f"row {line_no}, column {time_name!r}",
+                f"hour {stamp} repeats row {seen[local]}; expected each hour once",
+            )
+        seen[local] = line_no
         if offset is None:
             offset = standard_offset(tz, local.year)
         rows.times_utc.append((local - offset).replace(tzinfo=UTC))

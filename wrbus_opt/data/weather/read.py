@@ -1,6 +1,7 @@
 """Reading one weather file: :func:`read_weather` detects or checks the format, calls
 the reader of that format and turns its rows into a :class:`WeatherRecord` (sorted,
-repeated hours dropped, absent variables all-NaN).
+repeated hours dropped, absent variables all-NaN, rows set aside by the reader carried in
+``offhour_rows``).
 """
 
 from __future__ import annotations
@@ -55,8 +56,14 @@ def read_weather(
     ------
     InputError
         Unknown format, missing required column, unparseable time, empty file,
-        non-numeric value, or a nonexistent (spring-forward) local hour; the message names
-        the file, row and column.
+        non-numeric value, a nonexistent (spring-forward) local hour, or an ECCC hour given
+        twice; the message names the file, row and column.
+
+    Notes
+    -----
+    An ECCC row between whole hours (a special observation, e.g. ``21:05``) is set aside,
+    not used, and listed in ``WeatherRecord.offhour_rows``; ``wrbus instance build`` counts
+    and reports it. Other formats refuse a time that is not a whole hour.
     """
     path = Path(path)
     text = read_text(path)
@@ -107,4 +114,5 @@ def _finish_record(
         variables_present=present_vars,
         duplicates_dropped=n_dup,
         notes=tuple(notes),
+        offhour_rows=tuple(rows.offhour),
     )

@@ -1,7 +1,7 @@
 """Weather data types and constants: the variables, column lists, format names, the
 km/h -> m/s factor, :class:`WeatherRecord` (one file read), :class:`Gap`,
 :class:`WeatherSeries` (records merged on one hourly grid) and the readers' row
-accumulator ``ParsedRows``.
+accumulator ``ParsedRows`` (with :class:`OffHourRow`, a row set aside).
 """
 
 from __future__ import annotations
@@ -40,6 +40,23 @@ KMH_TO_MS = 1.0 / 3.6
 """Wind speed conversion factor, km/h -> m/s."""
 
 
+@dataclass(frozen=True)
+class OffHourRow:
+    """A row a reader set aside, not used: an observation between whole hours (ECCC inserts
+    special observations, e.g. ``2011-04-17 21:05``, between the hourly ones).
+
+    Attributes
+    ----------
+    line : int
+        1-based physical line of the file.
+    time_local : str
+        The row's time stamp as in the file (``YYYY-MM-DD HH:MM``, the file's local time).
+    """
+
+    line: int
+    time_local: str
+
+
 @dataclass(frozen=True, eq=False)
 class WeatherRecord:
     """One weather file read into hourly UTC rows.
@@ -60,6 +77,9 @@ class WeatherRecord:
         Rows dropped because they repeat an hour already read (the first one is kept).
     notes : tuple of str
         Human-readable remarks on choices made while reading (for reports).
+    offhour_rows : tuple of OffHourRow
+        Rows set aside because their time is not a whole hour (ECCC special observations),
+        in file order; not in ``frame``.
     """
 
     source: str
@@ -68,6 +88,7 @@ class WeatherRecord:
     variables_present: tuple[str, ...]
     duplicates_dropped: int = 0
     notes: tuple[str, ...] = ()
+    offhour_rows: tuple[OffHourRow, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -123,8 +144,10 @@ class WeatherSeries:
 
 @dataclass
 class ParsedRows:
-    """Mutable accumulator the format readers fill (times, source lines, values per variable)."""
+    """Mutable accumulator the format readers fill (times, source lines, values per variable,
+    rows set aside)."""
 
     times_utc: list[datetime] = field(default_factory=list)
     lines: list[int] = field(default_factory=list)
     values: dict[str, list[float]] = field(default_factory=lambda: {v: [] for v in VARIABLES})
+    offhour: list[OffHourRow] = field(default_factory=list)
