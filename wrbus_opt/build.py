@@ -100,6 +100,7 @@ def build_instance(
         raise InputError(gtfs, None, "GTFS feed not found (expected a .zip file or a folder)")
     if not weather_files:
         raise InputError("--weather", None, "at least one weather file is required")
+    template_gz = None if epw_template is None else checked_epw_template(epw_template)
     params = make_parameters()
     rules = BlockingRules.from_parameters(params) if infer_blocks else None
     feed = read_feed(gtfs, require_block_id=not infer_blocks)
@@ -134,9 +135,8 @@ def build_instance(
     if tables.inferred is not None:
         meta["block_inference"] = inference_record(tables)
     extra: dict[str, bytes] = {BUILD_REPORT_FILE: report.to_json().encode("utf-8")}
-    if epw_template is not None:
-        raw = Path(epw_template).read_bytes()
-        extra[EPW_TEMPLATE_FILE] = raw if raw[:2] == b"\x1f\x8b" else gzip.compress(raw, 9, mtime=0)
+    if epw_template is not None and template_gz is not None:
+        extra[EPW_TEMPLATE_FILE] = template_gz
         meta["epw_template"] = EPW_TEMPLATE_FILE
         meta["epw_template_source"] = Path(epw_template).name
     source_md = _source_markdown(meta, attribution, series)
@@ -150,6 +150,28 @@ def build_instance(
     }
     write_instance(out, meta, params, tabs, tables.rejected, source_md, extra_files=extra)
     return report
+
+
+def checked_epw_template(path: str | Path) -> bytes:
+    """The bytes of the EPW template ``path`` (gzipped, as stored in the instance), after
+    checking that it reads as an EPW: its 8 header lines, 35 fields a row, LOCATION, dates,
+    hours and the dry bulb, humidity and wind values.
+
+    Raises
+    ------
+    InputError
+        The file is missing or unreadable, or the first bad line, row or field (one line).
+    """
+    from wrbus_opt.data.weather import read_weather
+    from wrbus_opt.energy.energyplus_epw_format import read_epw_template
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, None, "EPW template not found (--epw-template)")
+    read_weather(path, fmt="epw")
+    read_epw_template(path)
+    raw = path.read_bytes()
+    return raw if raw[:2] == b"\x1f\x8b" else gzip.compress(raw, 9, mtime=0)
 
 
 def inference_record(tables) -> dict:

@@ -62,6 +62,41 @@ def stop_coordinates(feed: GtfsFeed) -> pd.DataFrame:
     return out
 
 
+def _first_bad(values: pd.Series, bad: pd.Series, src: str, column: str, expected: str) -> None:
+    """InputError at the first ``bad`` row (index = 0-based data row) when there is one."""
+    if not bad.any():
+        return
+    i = values.index[int(np.argmax(bad.to_numpy()))]
+    raise InputError(
+        src, f"row {i + 1} (line {i + 2}), column '{column}'",
+        f"bad value {values.loc[i]!r}; expected {expected}",
+    )  # fmt: skip
+
+
+def check_shapes(feed: GtfsFeed) -> None:
+    """Every ``shapes.txt`` point has a latitude, longitude (degrees in range) and a numeric
+    ``shape_pt_sequence`` (a bad point would otherwise be left out of the polyline silently).
+
+    Raises
+    ------
+    InputError
+        Naming the row, line, column and value of the first bad field.
+    """
+    shapes = feed.shapes
+    if shapes is None:
+        return
+    src = feed.source("shapes.txt")
+    for col, lim in (("shape_pt_lat", 90.0), ("shape_pt_lon", 180.0), ("shape_pt_sequence", None)):
+        text = shapes[col]
+        val = pd.to_numeric(text.str.strip(), errors="coerce")
+        bad = val.isna() | ~np.isfinite(val)
+        expected = "a number"
+        if lim is not None:
+            bad |= val.abs() > lim
+            expected = f"degrees within +-{lim:g}"
+        _first_bad(text, bad, src, col, expected)
+
+
 def trip_stop_rows(feed: GtfsFeed, trip_ids: pd.Index) -> pd.DataFrame:
     """Parsed stop_times rows of ``trip_ids`` (times in s), sorted by trip and sequence."""
     st = feed.stop_times
@@ -97,6 +132,11 @@ def trip_stop_rows(feed: GtfsFeed, trip_ids: pd.Index) -> pd.DataFrame:
         }
     )
     if "shape_dist_traveled" in st.columns:
+        sdt = st["shape_dist_traveled"].str.strip()
+        val = pd.to_numeric(sdt, errors="coerce")
+        bad = (sdt != "") & (val.isna() | ~np.isfinite(val))
+        _first_bad(st["shape_dist_traveled"], bad, src, "shape_dist_traveled",
+                   "a distance (a number, or empty)")  # fmt: skip
         rows["shape_dist_traveled"] = st["shape_dist_traveled"].to_numpy()
     return rows.sort_values(["trip_id", "seq"], kind="stable").reset_index(drop=True)
 

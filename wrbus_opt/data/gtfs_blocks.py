@@ -38,6 +38,7 @@ from wrbus_opt.data.gtfs_block_legs import layovers_and_deadheads, revenue_legs,
 from wrbus_opt.data.gtfs_block_trips import (
     KIND_NO_BLOCK_ID,
     check_blocks,
+    check_shapes,
     sample_blocks,
     stop_coordinates,
     trip_stop_rows,
@@ -239,10 +240,11 @@ def build_block_tables(
     Raises
     ------
     InputError
-        Bad times, sequences or coordinates in the feed; ``n_blocks`` out of range; no
-        active trip on ``service_date``; no active trip with a block_id. No usable block is
-        not an error here (the tables are empty; :func:`wrbus_opt.build.build_instance`
-        refuses to write such an instance). With ``infer`` a missing block_id is no error.
+        Bad times, sequences, coordinates, shape points or shape distances in the feed;
+        ``n_blocks`` out of range; no active trip on ``service_date``; no active trip with a
+        block_id. No usable block is not an error here (the tables are empty;
+        :func:`wrbus_opt.build.build_instance` refuses to write such an instance). With
+        ``infer`` a missing block_id is no error.
 
     Notes
     -----
@@ -282,6 +284,7 @@ def build_block_tables(
         trips = trips[trips["block_id"] != ""]
 
     stops = stop_coordinates(feed)
+    check_shapes(feed)
     rows = trip_stop_rows(feed, pd.Index(trips["trip_id"]))
     tt = trip_table(feed, trips, rows, stops)
     inferred = None

@@ -5,11 +5,14 @@ Only the files the block builder needs are read: ``trips.txt``, ``stop_times.txt
 ``routes.txt`` and ``shapes.txt`` (their keys are checked by
 :mod:`wrbus_opt.data.gtfs_integrity`). Every value is read as text (``dtype=str``) with encoding ``utf-8-sig`` (a
 UTF-8 byte-order mark is accepted); empty fields stay empty strings, so identifiers such as
-``"NA"`` are never turned into missing values.
+``"NA"`` are never turned into missing values. A control character (NUL or another C0 control
+other than tab, LF and CR) anywhere in a file is an error naming the file, line and column: a
+NUL inside a ``trip_id`` would otherwise make its rows orphans and the trip silently shorter.
 """
 
 from __future__ import annotations
 
+import csv
 import datetime as dt
 import io
 import re
@@ -53,6 +56,10 @@ NO_BLOCK_ID = (
 _WEEKDAYS = ("monday", "tuesday", "wednesday", "thursday", "friday", "saturday", "sunday")
 _TIME_PATTERN = r"^\s*(\d{1,3}):([0-5]\d):([0-5]\d)\s*$"
 _TIME_RE = re.compile(_TIME_PATTERN)
+#: C0 control bytes other than tab, LF and CR (UTF-8 never uses bytes below 0x80 inside a
+#: multi-byte character, so a byte search finds exactly the control characters).
+_CONTROL_RE = re.compile(rb"[\x00-\x08\x0b\x0c\x0e-\x1f]")
+_CONTROL_NAMES = {0x00: "NUL", 0x1A: "SUB", 0x1B: "ESC"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,7 +90,47 @@ class GtfsFeed:
         return f"{self.path}/{file_name}" if self.path.is_dir() else f"{self.path}!{file_name}"
 
 
+def check_control_characters(raw: bytes, source: str) -> None:
+    """Raise a one-line :class:`InputError` at the first control character of a GTFS file.
+
+    Parameters
+    ----------
+    raw : bytes
+        The file's content (UTF-8, optional byte-order mark).
+    source : str
+        The file, for the message.
+
+    Raises
+    ------
+    InputError
+        Naming the physical line (1-based, the header is line 1), the column (from the header
+        and the fields before the character on that line) and the character.
+    """
+    m = _CONTROL_RE.search(raw)
+    if m is None:
+        return
+    at = m.start()
+    line_start = raw.rfind(b"\n", 0, at) + 1
+    line_no = raw.count(b"\n", 0, at) + 1
+    header_end = raw.find(b"\n")
+    header_text = raw[: header_end if header_end >= 0 else len(raw)]
+    header = next(csv.reader([header_text.decode("utf-8-sig", "replace").strip("\r")]), [])
+    before = raw[line_start:at].decode("utf-8", "replace")
+    index = max(len(next(csv.reader([before]), [""])) - 1, 0)
+    column = header[index].strip() if line_no > 1 and index < len(header) else None
+    code = raw[at]
+    name = _CONTROL_NAMES.get(code, "control character")
+    where = f"line {line_no}" + (f", column '{column}'" if column else " (header)" * (line_no == 1))
+    raise InputError(
+        source,
+        where,
+        f"{name} (U+{code:04X}) in the text; GTFS fields may not hold control characters "
+        "(tab, CR and LF only as whitespace and line ends)",
+    )
+
+
 def _read_table(raw: bytes, source: str) -> pd.DataFrame:
+    check_control_characters(raw, source)
     try:
         df = pd.read_csv(
             io.BytesIO(raw),
@@ -125,13 +172,19 @@ def _raw_files(path: Path) -> dict[str, bytes]:
                 out[name] = p.read_bytes()
         return out
     try:
-        with zipfile.ZipFile(path) as zf:
-            for info in zf.infolist():
-                base = info.filename.rsplit("/", 1)[-1]
-                if base in wanted and base not in out:
-                    out[base] = zf.read(info)
+        zf = zipfile.ZipFile(path)
     except zipfile.BadZipFile as exc:
         raise InputError(path, None, "is neither a GTFS directory nor a zip file") from exc
+    with zf:
+        for info in zf.infolist():
+            base = info.filename.rsplit("/", 1)[-1]
+            if base in wanted and base not in out:
+                try:
+                    out[base] = zf.read(info)
+                except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError) as exc:
+                    raise InputError(
+                        f"{path}!{info.filename}", None, f"cannot be read from the zip ({exc})"
+                    ) from exc
     return out
 
 

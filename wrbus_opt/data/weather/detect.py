@@ -52,6 +52,10 @@ def detect_from_text(text: str, path: Path) -> str:
         if "time" in first_fields or "time(lst)" in first_fields:
             return "eccc_current"
         raise InputError(path, "row 1", "ECCC daily or monthly file; expected an hourly file")
+    if "longitude(x)" in first_fields and "climateid" in first_fields:
+        raise InputError(
+            path, "row 1", "ECCC file without the 'Date/Time' column (or 'Date/Time (LST)')"
+        )
     for line in lines[:60]:
         fields = [normalise_name(f) for f in next(csv.reader([line]), [])]
         if fields and fields[0].startswith("date/time"):

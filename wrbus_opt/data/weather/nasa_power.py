@@ -52,8 +52,10 @@ def read_nasa_csv(text: str, path: Path, tz: str) -> tuple[ParsedRows, set[str],
     header = next(csv.reader([lines[header_line - 1]]))
     idx = [find_column(header, (c,), path, header_line, True) for c in ("YEAR", "MO", "DY", "HR")]
     cols = {v: find_column(header, (p,), path, header_line, False) for v, p in _NASA_VARS.items()}
-    if all(i is None for i in cols.values()):
-        raise InputError(path, f"row {header_line}", "missing required column 'T2M'")
+    if cols["temp_c"] is None:  # temperature drives every energy model, as in the other formats
+        raise InputError(
+            path, f"row {header_line}", f"missing required column 'T2M'; header is {header}"
+        )
     rows = ParsedRows()
     for line_no, fields in csv_rows(text, header_line + 1):
         try:
@@ -89,7 +91,14 @@ def read_nasa_json(text: str, path: Path, tz: str) -> tuple[ParsedRows, set[str]
             path, "properties.parameter", f"missing in NASA POWER JSON (messages: {msgs})"
         ) from None
     header = doc.get("header", {}) or {}
-    fill = float(header.get("fill_value", -999.0))
+    if not isinstance(header, dict):
+        raise InputError(path, "header", f"expected an object, got {type(header).__name__}")
+    try:
+        fill = float(header.get("fill_value", -999.0))
+    except (TypeError, ValueError):
+        raise InputError(
+            path, "header.fill_value", f"expected a number, got {header.get('fill_value')!r}"
+        ) from None
     standard = str(header.get("time_standard", "")).upper()
     if standard not in ("UTC", "LST"):
         raise InputError(path, "header.time_standard", f"expected 'UTC' or 'LST', got {standard!r}")
@@ -100,9 +109,18 @@ def read_nasa_json(text: str, path: Path, tz: str) -> tuple[ParsedRows, set[str]
         except (KeyError, IndexError, TypeError, ValueError):
             raise InputError(path, "geometry.coordinates", "LST file needs a longitude") from None
         offset = _lst_offset_from_longitude(lon)
+    if not isinstance(params, dict) or "T2M" not in params:
+        found = sorted(params) if isinstance(params, dict) else type(params).__name__
+        raise InputError(
+            path, "properties.parameter", f"missing required parameter 'T2M' (found: {found})"
+        )
+    for p in _NASA_VARS.values():
+        if p in params and not isinstance(params[p], dict):
+            raise InputError(
+                path, f"properties.parameter.{p}",
+                f"expected an object of YYYYMMDDHH: value, got {type(params[p]).__name__}",
+            )  # fmt: skip
     present = {v for v, p in _NASA_VARS.items() if p in params}
-    if not present:
-        raise InputError(path, "properties.parameter", "missing required parameter 'T2M'")
     keys = sorted({k for p in _NASA_VARS.values() if p in params for k in params[p]})
     rows = ParsedRows()
     for key in keys:
