@@ -309,6 +309,14 @@ WEATHER_CASES = [
      ("properties.parameter.T2M.2019010101", "'cold'")),
     ("nasa_json-time", "nasa_power_hourly_utc.json", sub('"2019010101": -2.81', '"2019-01-01T01": -2.81'),
      ("properties.parameter", "'2019-01-01T01'")),
+    ("nasa_json-fill", "nasa_power_hourly_utc.json", sub('"fill_value": -999.0', '"fill_value": "n/a"'),
+     ("header.fill_value", "'n/a'")),
+    ("nasa_json-parameter", "nasa_power_hourly_utc.json",
+     sub('"WS2M": {"2019010100": 3.41, "2019010101": 3.05, "2019010102": 2.88, "2019010103": 2.64}',
+         '"WS2M": [3.41, 3.05, 2.88, 2.64]'),
+     ("properties.parameter.WS2M", "expected an object")),
+    ("nasa_json-syntax", "nasa_power_hourly_utc.json", sub('"T2M": {', '"T2M" {'),
+     ("row 6", "invalid JSON")),
     *((case, "epw_toronto_cwec_cut.epw", edit, names) for case, edit, names in EPW_CASES),
 ]  # fmt: skip
 
