@@ -166,12 +166,17 @@ def test_no_offhour_rows_reported_as_zero_per_file(tmp_path, capsys):
 
 
 def _feed_with_rejections(tmp_path: Path) -> Path:
-    """kingston_cut plus 7 rejected blocks made of copies of its real trips:
-    3 single trip, 2 overlapping trips, 1 unknown stop, 1 one-stop trip."""
+    """kingston_cut plus a one-trip block (built) and 7 rejected blocks made of copies of its
+    real trips: 3 with a stop without times, 2 overlapping trips, 1 unknown stop, 1 one-stop
+    trip."""
     feed = cut_copy(tmp_path)
     first, second = trip_rows(feed, CUT_TRIPS[0]), trip_rows(feed, CUT_TRIPS[1])
+    add_trip(feed, "SGL", "SGL:a", CUT_TRIPS[0], first)
+    untimed = first.copy()
+    untimed.loc[untimed.index[3], ["arrival_time", "departure_time"]] = ""
     for k in range(3):
-        add_trip(feed, f"SGL{k}", f"SGL{k}:a", CUT_TRIPS[0], first)
+        add_trip(feed, f"NOT{k}", f"NOT{k}:a", CUT_TRIPS[0], untimed)
+        add_trip(feed, f"NOT{k}", f"NOT{k}:b", CUT_TRIPS[1], second)
     for k in range(2):
         add_trip(feed, f"OVL{k}", f"OVL{k}:a", CUT_TRIPS[0], first)
         add_trip(feed, f"OVL{k}", f"OVL{k}:b", CUT_TRIPS[0], first)
@@ -191,21 +196,24 @@ def test_terminal_lists_blocks_built_rejected_and_top_three_reasons(tmp_path, ca
     lines = text.splitlines()
     assert lines[0] == f"wrote instance {out}"
     assert lines[1] == (
-        "blocks: 1 built; 7 rejected, commonest reasons: single trip: 3, overlapping trips: 2, "
-        "stop_id not in stops.txt: 1 (all in rejected_blocks.csv)"
+        "blocks: 2 built; 7 rejected, commonest reasons: stop_times without times: 3, "
+        "overlapping trips: 2, stop_id not in stops.txt: 1 (all in rejected_blocks.csv)"
     )
     assert "trip with fewer than 2 stops" not in text  # the fourth reason: file only
-    assert lines[2] == "trips: 14 active on 2026-03-17, 3 in the built blocks, 0 without block_id"
+    assert lines[2] == "trips: 18 active on 2026-03-17, 4 in the built blocks, 0 without block_id"
     assert "stop_times.stop_id not in stops.txt: 1 row (e.g. 'NOSUCH')" in text
     assert lines[-1] == f"build report: {out / BUILD_REPORT_FILE}"
     doc = report_json(out)
     assert doc["rejection_reasons"] == {
-        "single trip": 3, "overlapping trips": 2, "stop_id not in stops.txt": 1,
+        "stop_times without times": 3, "overlapping trips": 2, "stop_id not in stops.txt": 1,
         "trip with fewer than 2 stops": 1,
     }  # fmt: skip
     rejected = pd.read_csv(out / "rejected_blocks.csv", dtype=str, keep_default_na=False)
     assert len(rejected) == doc["blocks_rejected"] == 7
-    assert sorted(rejected["block_id"]) == ["ONE", "OVL0", "OVL1", "SGL0", "SGL1", "SGL2", "UNK"]
+    assert sorted(rejected["block_id"]) == ["NOT0", "NOT1", "NOT2", "ONE", "OVL0", "OVL1", "UNK"]
+    blocks = pd.read_parquet(out / "blocks.parquet").set_index("block_id")
+    assert blocks["n_trips"].to_dict() == {"568927": 3, "SGL": 1}  # the one-trip block is built
+    assert (pd.read_parquet(out / "layovers.parquet")["block_id"] == "SGL").sum() == 0
 
 
 # --- no usable block: exit 2, one line ----------------------------------------------------
@@ -252,12 +260,13 @@ def test_real_slice_reports_orphans_and_rejection(tmp_path, capsys, kingston):
     out = tmp_path / "inst"
     code, text, err = run(build_argv(folder, out, WED.isoformat()), capsys)
     assert code == 0, err
-    assert "blocks: 3 built; 1 rejected, commonest reasons: single trip: 1" in text
+    assert "blocks: 4 built; 0 rejected" in text  # b4 cut to its first trip: a one-trip block
     assert f"stop_times: {n_rows} rows, {n_orphans} orphan (trip_id not in trips.txt, " \
            f"e.g. {dropped!r})" in text  # fmt: skip
     assert "dangling references: none" in text and "not checked" not in text
     doc = report_json(out)
-    assert doc["trips_built"] == len(kept) - 1 == doc["active_trips"] - 1
+    assert doc["trips_built"] == len(kept) == doc["active_trips"]
+    assert doc["rejection_reasons"] == {}
 
 
 def test_sampled_build_says_so(tmp_path, capsys, kingston):
@@ -275,14 +284,21 @@ def test_sampled_build_says_so(tmp_path, capsys, kingston):
 
 def test_every_block_rejected_exits_2_with_one_line(tmp_path, capsys, kingston):
     feed, active = kingston
-    firsts = [b["trip_id"].iloc[0] for b in _multi_trip_blocks(active, 3)]
-    folder = write_slice(feed, tmp_path / "slice", firsts)
+    blocks = _multi_trip_blocks(active, 3)
+    folder = write_slice(feed, tmp_path / "slice", [t for b in blocks for t in b["trip_id"]])
+    st = read_gtfs(folder / "stop_times.txt")  # each block's last trip starts at 00:00:00
+    order = st.assign(seq=st["stop_sequence"].astype(int)).sort_values(["trip_id", "seq"])
+    first_stop = order.groupby("trip_id").head(1)
+    for b in blocks:
+        rows = first_stop[first_stop["trip_id"].isin(b["trip_id"])]
+        st.loc[rows["departure_time"].idxmax(), ["arrival_time", "departure_time"]] = "00:00:00"
+    write_gtfs(st, folder / "stop_times.txt")
     out = tmp_path / "inst"
     code, text, err = run(build_argv(folder, out, WED.isoformat()), capsys)
     assert code == 2
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert "no usable vehicle block on 2026-03-18: 3 blocks rejected" in err
-    assert "single trip: 3" in err and "no instance written" in err
+    assert "overlapping trips: 3" in err and "no instance written" in err
     assert not out.exists() and text == ""
 
 

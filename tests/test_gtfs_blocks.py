@@ -221,9 +221,8 @@ def _broken_feed(tmp_path: Path) -> Path:
 def test_rejected_blocks_with_reasons(tmp_path: Path) -> None:
     bt = build_block_tables(read_feed(_broken_feed(tmp_path)), WED)
     rej = dict(zip(bt.rejected["block_id"], bt.rejected["reason"], strict=True))
-    assert set(rej) == {"", "SINGLE", "OVER", "ONESTOP", "NOST", "BACK"}
+    assert set(rej) == {"", "OVER", "ONESTOP", "NOST", "BACK"}  # SINGLE (one trip) is built
     assert rej[""] == "2 active trips have no block_id"
-    assert "single trip" in rej["SINGLE"]
     assert "overlapping" in rej["OVER"] and "O2" in rej["OVER"]
     assert "fewer than 2 stops" in rej["ONESTOP"] and "P1" in rej["ONESTOP"]
     assert "no stop_times" in rej["NOST"] and "N2" in rej["NOST"]
@@ -231,15 +230,14 @@ def test_rejected_blocks_with_reasons(tmp_path: Path) -> None:
     kinds = dict(zip(bt.rejected["block_id"], bt.rejected["kind"], strict=True))
     assert kinds == {
         "": "no block_id",
-        "SINGLE": "single trip",
         "OVER": "overlapping trips",
         "ONESTOP": "trip with fewer than 2 stops",
         "NOST": "trip without stop_times",
         "BACK": "stop times decrease or stop_sequence repeats",
     }
-    assert (bt.n_active_trips, bt.n_trips_without_block, bt.n_usable_blocks) == (14, 2, 1)
-    assert bt.blocks["block_id"].tolist() == ["BLK1"]
-    assert set(bt.legs["trip_id"]) == {"T1", "T2", "T3", ""}
+    assert (bt.n_active_trips, bt.n_trips_without_block, bt.n_usable_blocks) == (14, 2, 2)
+    assert bt.blocks["block_id"].tolist() == ["BLK1", "SINGLE"]
+    assert set(bt.legs["trip_id"]) == {"T1", "T2", "T3", "X1", ""}
 
 
 def test_bad_time_error(tmp_path: Path) -> None:
@@ -294,14 +292,37 @@ def test_kingston_cut_against_raw_file() -> None:
     assert bt.blocks["n_trips"].tolist() == [3]
 
 
-def test_all_blocks_rejected_gives_empty_tables(tmp_path: Path) -> None:
-    d = tmp_path / "allbad"
+def test_one_trip_blocks_are_built(tmp_path: Path) -> None:
+    # the SPECIAL day: S1 (A->B, 08:00-08:10) and S2 (B->A, 08:20-08:30), each its own block
+    d = tmp_path / "trippers"
     shutil.copytree(THREE, d)
     trips = (d / "trips.txt").read_text().replace("R1,SPECIAL,S2,BLK9,", "R1,SPECIAL,S2,BLK8,")
     (d / "trips.txt").write_text(trips)
     bt = build_block_tables(read_feed(d), dt.date(2026, 3, 21))
-    assert bt.rejected["block_id"].tolist() == ["BLK8", "BLK9"]
-    assert bt.rejected["reason"].str.contains("single trip").all()
+    assert bt.rejected.empty and bt.n_usable_blocks == 2
+    assert bt.layovers.empty and tuple(bt.layovers.columns) == LAYOVER_COLUMNS
+    assert bt.terminals.empty and tuple(bt.terminals.columns) == TERMINAL_COLUMNS
+    blocks = bt.blocks.set_index("block_id")
+    assert blocks["n_trips"].to_dict() == {"BLK8": 1, "BLK9": 1}
+    assert blocks["n_legs"].to_dict() == {"BLK8": 1, "BLK9": 1}
+    assert blocks.loc["BLK9", ["start_s", "end_s"]].tolist() == [8 * 3600, 8 * 3600 + 600]
+    assert blocks.loc["BLK8", ["start_s", "end_s"]].tolist() == [8 * 3600 + 1200, 8 * 3600 + 1800]
+    # A and B are 0.009 deg of latitude apart on one meridian (stops.txt): R * 0.009 deg
+    km = 6371.0088 * math.radians(0.009)
+    np.testing.assert_allclose(blocks["distance_km"], km, rtol=1e-9)
+    legs = bt.legs.set_index("block_id")
+    assert legs.loc["BLK9", ["trip_id", "from_stop_id", "to_stop_id"]].tolist() == ["S1", "A", "B"]
+    assert (bt.legs["kind"] == "revenue").all()
+
+
+def test_all_blocks_rejected_gives_empty_tables(tmp_path: Path) -> None:
+    d = tmp_path / "allbad"
+    shutil.copytree(THREE, d)
+    st = (d / "stop_times.txt").read_text().replace("S2,08:20:00,08:20:00", "S2,08:05:00,08:05:00")
+    (d / "stop_times.txt").write_text(st)  # S2 now starts before S1 ends
+    bt = build_block_tables(read_feed(d), dt.date(2026, 3, 21))
+    assert bt.rejected["block_id"].tolist() == ["BLK9"]
+    assert bt.rejected["kind"].tolist() == ["overlapping trips"]
     for name, cols in (
         ("blocks", BLOCK_COLUMNS),
         ("trips", TRIP_COLUMNS),

@@ -312,7 +312,7 @@ def test_cli_build_without_block_id_infers_blocks(tmp_path, capsys, kingston):
     assert doc["trips"] == len(trip_ids)
     single = json.loads((out / "build_report.json").read_text())
     assert single["blocks_inferred"] is True and single["inferred_blocks"] == expected
-    assert doc["blocks"] == expected - single["rejection_reasons"].get("single trip", 0)
+    assert doc["blocks"] == expected and single["rejection_reasons"] == {}  # one-trip chains too
     meta = tomllib.loads((out / "instance.toml").read_text(encoding="utf-8"))
     assert meta["instance"]["blocks_inferred"] is True
     assert meta["instance"]["block_inference"]["inferred_blocks"] == expected

@@ -60,7 +60,8 @@ def build_instance(
     out : path
         Instance folder to write (replaced atomically).
     n_blocks, seed : int, optional
-        Sample this many usable multi-trip blocks with this seed (default: all blocks).
+        Sample this many usable blocks with this seed (default: all blocks). A block of one
+        trip (a tripper) is usable like any other.
     attribution : sequence of path
         Markdown files (the data's SOURCE.md) whose text is copied into the instance SOURCE.md.
     epw_template : path, optional

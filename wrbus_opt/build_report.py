@@ -104,7 +104,7 @@ class BuildReport:
         Blocks were inferred from the timetable (``--infer-blocks``), not read from block_id.
     inferred_blocks : int
         Blocks of the inferred schedule (the fewest vehicles under the rules), before
-        single-trip and bad-trip blocks are rejected; 0 unless ``blocks_inferred``.
+        bad-trip blocks are rejected; 0 unless ``blocks_inferred``.
     inferred_deadhead_km : float [km]
         Deadhead of the inferred schedule's connections (the least for that many blocks).
     published_block_id_trips : int

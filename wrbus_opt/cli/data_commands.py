@@ -132,7 +132,7 @@ def register_instance(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--gtfs", required=True, help="GTFS feed (.zip or folder)")
     b.add_argument("--weather", required=True, action="append", help="hourly weather file (repeat)")
     b.add_argument("--service-date", required=True, type=iso_date, help="YYYY-MM-DD")
-    b.add_argument("--blocks", type=int, help="sample N multi-trip blocks (default: all)")
+    b.add_argument("--blocks", type=int, help="sample N usable blocks (default: all)")
     b.add_argument("--seed", type=int, help="seed of the block sample")
     b.add_argument("--name", help="instance name (default: the --out folder name)")
     b.add_argument("--attribution", action="append", help="SOURCE.md to copy into the instance")

@@ -22,12 +22,11 @@ KIND_NO_TIMES = "stop_times without times"
 KIND_UNKNOWN_STOP = "stop_id not in stops.txt"
 KIND_ONE_STOP = "trip with fewer than 2 stops"
 KIND_NO_STOP_TIMES = "trip without stop_times"
-KIND_SINGLE_TRIP = "single trip"
 KIND_OVERLAP = "overlapping trips"
 KIND_NO_BLOCK_ID = "no block_id"
 REJECTION_KINDS = (
     KIND_TIMES_DECREASE, KIND_ZERO_DURATION, KIND_NO_TIMES, KIND_UNKNOWN_STOP, KIND_ONE_STOP,
-    KIND_NO_STOP_TIMES, KIND_SINGLE_TRIP, KIND_OVERLAP, KIND_NO_BLOCK_ID,
+    KIND_NO_STOP_TIMES, KIND_OVERLAP, KIND_NO_BLOCK_ID,
 )  # fmt: skip
 
 
@@ -185,7 +184,7 @@ def sample_blocks(usable: list[str], n_blocks: int | None, seed: int | None) -> 
         raise InputError(
             "--blocks",
             None,
-            f"asked for {n_blocks} blocks; expected 1..{len(usable)} (usable multi-trip blocks)",
+            f"asked for {n_blocks} blocks; expected 1..{len(usable)} (usable blocks)",
         )
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(usable), size=n_blocks, replace=False)
@@ -194,7 +193,11 @@ def sample_blocks(usable: list[str], n_blocks: int | None, seed: int | None) -> 
 
 def check_blocks(tt: pd.DataFrame) -> tuple[list[str], list[tuple[str, str, str]]]:
     """Split blocks (``tt``: one row per trip, index trip_id) into usable and rejected
-    ``(block_id, reason, kind)``."""
+    ``(block_id, reason, kind)``.
+
+    A block of one good trip (a tripper) is usable: a real vehicle block without layovers,
+    whose battery can fail like any other's.
+    """
     usable: list[str] = []
     rejected: list[tuple[str, str, str]] = []
     for bid, b in tt.groupby("block_id", sort=True):
@@ -202,9 +205,6 @@ def check_blocks(tt: pd.DataFrame) -> tuple[list[str], list[tuple[str, str, str]
         if bad.any():
             kinds = "; ".join(sorted(set(b.loc[bad, "problem_kind"])))
             rejected.append((bid, "; ".join(sorted(b.loc[bad, "problem"])), kinds))
-            continue
-        if len(b) < 2:
-            rejected.append((bid, f"single trip ({b.index[0]})", KIND_SINGLE_TRIP))
             continue
         b = b.sort_values(["start_s", "end_s"])
         overlap = b["start_s"].to_numpy()[1:] < b["end_s"].to_numpy()[:-1]

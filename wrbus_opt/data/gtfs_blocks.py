@@ -13,7 +13,8 @@ gap at trip k+1's first stop.
 Times are integer seconds after the service day's midnight (they may exceed 86 400). A trip of
 another service day that runs past midnight into ``service_date`` is not included.
 Blocks that cannot be used are listed in ``rejected`` with the reason and its kind (one of
-:data:`~wrbus_opt.data.gtfs_block_trips.REJECTION_KINDS`), never dropped silently.
+:data:`~wrbus_opt.data.gtfs_block_trips.REJECTION_KINDS`), never dropped silently. A block of
+one trip (a tripper) is used like any other: it has its legs and no layover.
 
 With ``infer`` (``wrbus instance build --infer-blocks``) the feed's ``block_id`` is ignored and
 the usable trips of the day are chained into blocks by :func:`wrbus_opt.data.gtfs_infer.infer_blocks`
