@@ -215,6 +215,19 @@ def test_bad_shape_dist_traveled(tmp_path, capsys):
                           "stop_times.txt", "line 3", "shape_dist_traveled", "'1.0km'")  # fmt: skip
 
 
+def test_utf16_table(tmp_path, capsys):
+    feed = base_feed(tmp_path)
+    text = (feed / "trips.txt").read_text(encoding="utf-8")
+    (feed / "trips.txt").write_bytes(text.encode("utf-16"))  # with its byte-order mark
+    assert_one_line_error(build_argv(tmp_path, feed), capsys, "trips.txt", "UTF-16", "UTF-8")
+
+
+def test_empty_table(tmp_path, capsys):
+    feed = base_feed(tmp_path)
+    (feed / "stop_times.txt").write_bytes(b"")
+    assert_one_line_error(build_argv(tmp_path, feed), capsys, "stop_times.txt", "cannot be read")
+
+
 def test_non_utf8_table(tmp_path, capsys):
     feed = base_feed(tmp_path)
     (feed / "stops.txt").write_bytes(

@@ -106,6 +106,8 @@ def check_control_characters(raw: bytes, source: str) -> None:
         Naming the physical line (1-based, the header is line 1), the column (from the header
         and the fields before the character on that line) and the character.
     """
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):  # its NUL bytes are the encoding's, not the text's
+        raise InputError(source, None, "UTF-16 text; GTFS files must be UTF-8 (save it as UTF-8)")
     m = _CONTROL_RE.search(raw)
     if m is None:
         return
