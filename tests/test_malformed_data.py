@@ -17,6 +17,7 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from cli_errors import assert_one_line_error
 
@@ -66,7 +67,9 @@ def test_base_feed_and_weather_build(tmp_path, capsys):
     argv = build_argv(tmp_path, base_feed(tmp_path), extra=("--epw-template",
                       WEATHER_DIR / "epw_toronto_cwec_cut.epw"))  # fmt: skip
     assert cli.main([str(a) for a in argv]) == 0, capsys.readouterr().err
-    assert (tmp_path / "inst" / "trips.parquet").is_file()
+    legs = pd.read_parquet(tmp_path / "inst" / "legs.parquet")
+    # shapes.txt is read: T1 runs on SH1 and its distances are projected onto it
+    assert set(legs.loc[legs["trip_id"] == "T1", "distance_method"]) == {"shape_projection"}
 
 
 # --- the feed itself ------------------------------------------------------------------------
@@ -332,6 +335,12 @@ WEATHER_CASES = [
      ("row 6", "invalid JSON")),
     *((case, "epw_toronto_cwec_cut.epw", edit, names) for case, edit, names in EPW_CASES),
 ]  # fmt: skip
+
+
+@pytest.mark.parametrize("fixture", sorted({c[1] for c in WEATHER_CASES}))
+def test_unedited_weather_fixtures_build(tmp_path, capsys, fixture):
+    argv = build_argv(tmp_path, base_feed(tmp_path), WEATHER_DIR / fixture)
+    assert cli.main([str(a) for a in argv]) == 0, capsys.readouterr().err
 
 
 @pytest.mark.parametrize(("fixture", "edit", "names"), [c[1:] for c in WEATHER_CASES],
