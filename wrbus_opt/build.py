@@ -14,6 +14,7 @@ from wrbus_opt.build_report import (
     BuildReport,
     make_build_report,
     require_usable_blocks,
+    with_weather,
 )
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import write_instance
@@ -59,7 +60,8 @@ def build_instance(
     out : path
         Instance folder to write (replaced atomically).
     n_blocks, seed : int, optional
-        Sample this many usable multi-trip blocks with this seed (default: all blocks).
+        Sample this many usable blocks with this seed (default: all blocks). A block of one
+        trip (a tripper) is usable like any other.
     attribution : sequence of path
         Markdown files (the data's SOURCE.md) whose text is copied into the instance SOURCE.md.
     epw_template : path, optional
@@ -76,8 +78,9 @@ def build_instance(
     -------
     BuildReport
         What was built (``report.path`` is ``out``): blocks built and rejected with the
-        reasons, orphan stop_times rows and dangling references; also written into the
-        instance as ``build_report.json``.
+        reasons, orphan stop_times rows, dangling references and the weather rows set aside
+        (ECCC special observations between the hours, counted per file); also written into
+        the instance as ``build_report.json``.
 
     Raises
     ------
@@ -98,6 +101,7 @@ def build_instance(
         raise InputError(gtfs, None, "GTFS feed not found (expected a .zip file or a folder)")
     if not weather_files:
         raise InputError("--weather", None, "at least one weather file is required")
+    template_gz = None if epw_template is None else checked_epw_template(epw_template)
     params = make_parameters()
     rules = BlockingRules.from_parameters(params) if infer_blocks else None
     feed = read_feed(gtfs, require_block_id=not infer_blocks)
@@ -110,6 +114,7 @@ def build_instance(
         if not Path(wf).is_file():
             raise InputError(wf, None, "weather file not found")
         records.append(read_weather(wf, tz=tz))
+    report = with_weather(report, records)
     series = merge_weather(records, tz=tz)
     weather = series.frame
     meta = {
@@ -125,14 +130,14 @@ def build_instance(
         "sample_seed": -1 if seed is None else int(seed),
         "weather_interpolated_hours": int(sum(series.interpolated_hours.values())),
         "weather_long_gaps": len(series.long_gaps),
+        "weather_offhour_observations": report.weather_offhour_rows,
         "blocks_inferred": bool(infer_blocks),
     }
     if tables.inferred is not None:
         meta["block_inference"] = inference_record(tables)
     extra: dict[str, bytes] = {BUILD_REPORT_FILE: report.to_json().encode("utf-8")}
-    if epw_template is not None:
-        raw = Path(epw_template).read_bytes()
-        extra[EPW_TEMPLATE_FILE] = raw if raw[:2] == b"\x1f\x8b" else gzip.compress(raw, 9, mtime=0)
+    if epw_template is not None and template_gz is not None:
+        extra[EPW_TEMPLATE_FILE] = template_gz
         meta["epw_template"] = EPW_TEMPLATE_FILE
         meta["epw_template_source"] = Path(epw_template).name
     source_md = _source_markdown(meta, attribution, series)
@@ -146,6 +151,28 @@ def build_instance(
     }
     write_instance(out, meta, params, tabs, tables.rejected, source_md, extra_files=extra)
     return report
+
+
+def checked_epw_template(path: str | Path) -> bytes:
+    """The bytes of the EPW template ``path`` (gzipped, as stored in the instance), after
+    checking that it reads as an EPW: its 8 header lines, 35 fields a row, LOCATION, dates,
+    hours and the dry bulb, humidity and wind values.
+
+    Raises
+    ------
+    InputError
+        The file is missing or unreadable, or the first bad line, row or field (one line).
+    """
+    from wrbus_opt.data.weather import read_weather
+    from wrbus_opt.energy.energyplus_epw_format import read_epw_template
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, None, "EPW template not found (--epw-template)")
+    read_weather(path, fmt="epw")
+    read_epw_template(path)
+    raw = path.read_bytes()
+    return raw if raw[:2] == b"\x1f\x8b" else gzip.compress(raw, 9, mtime=0)
 
 
 def inference_record(tables) -> dict:
@@ -203,7 +230,13 @@ def _source_markdown(meta: dict, attribution: Sequence[str | Path], series) -> s
         *_inference_markdown(meta),
         f"- Hourly weather, merged in this priority: {', '.join(meta['weather_files'])}; "
         f"{meta['weather_interpolated_hours']} short-gap hours interpolated, "
-        f"{meta['weather_long_gaps']} long gaps left missing.",
+        f"{meta['weather_long_gaps']} long gaps left missing"
+        + (
+            f"; {meta['weather_offhour_observations']} off-hour observations (between the "
+            "hours) set aside, listed in build_report.json."
+            if meta["weather_offhour_observations"]
+            else "."
+        ),
         "",
         "Parameter defaults and their sources: `wrbus_opt/parameters.csv`.",
     ]

@@ -22,12 +22,11 @@ KIND_NO_TIMES = "stop_times without times"
 KIND_UNKNOWN_STOP = "stop_id not in stops.txt"
 KIND_ONE_STOP = "trip with fewer than 2 stops"
 KIND_NO_STOP_TIMES = "trip without stop_times"
-KIND_SINGLE_TRIP = "single trip"
 KIND_OVERLAP = "overlapping trips"
 KIND_NO_BLOCK_ID = "no block_id"
 REJECTION_KINDS = (
     KIND_TIMES_DECREASE, KIND_ZERO_DURATION, KIND_NO_TIMES, KIND_UNKNOWN_STOP, KIND_ONE_STOP,
-    KIND_NO_STOP_TIMES, KIND_SINGLE_TRIP, KIND_OVERLAP, KIND_NO_BLOCK_ID,
+    KIND_NO_STOP_TIMES, KIND_OVERLAP, KIND_NO_BLOCK_ID,
 )  # fmt: skip
 
 
@@ -60,6 +59,41 @@ def stop_coordinates(feed: GtfsFeed) -> pd.DataFrame:
         dup = out["stop_id"][out["stop_id"].duplicated()].iloc[0]
         raise InputError(src, "column 'stop_id'", f"stop_id {dup!r} appears more than once")
     return out
+
+
+def _first_bad(values: pd.Series, bad: pd.Series, src: str, column: str, expected: str) -> None:
+    """InputError at the first ``bad`` row (index = 0-based data row) when there is one."""
+    if not bad.any():
+        return
+    i = values.index[int(np.argmax(bad.to_numpy()))]
+    raise InputError(
+        src, f"row {i + 1} (line {i + 2}), column '{column}'",
+        f"bad value {values.loc[i]!r}; expected {expected}",
+    )  # fmt: skip
+
+
+def check_shapes(feed: GtfsFeed) -> None:
+    """Every ``shapes.txt`` point has a latitude, longitude (degrees in range) and a numeric
+    ``shape_pt_sequence`` (a bad point would otherwise be left out of the polyline silently).
+
+    Raises
+    ------
+    InputError
+        Naming the row, line, column and value of the first bad field.
+    """
+    shapes = feed.shapes
+    if shapes is None:
+        return
+    src = feed.source("shapes.txt")
+    for col, lim in (("shape_pt_lat", 90.0), ("shape_pt_lon", 180.0), ("shape_pt_sequence", None)):
+        text = shapes[col]
+        val = pd.to_numeric(text.str.strip(), errors="coerce")
+        bad = val.isna() | ~np.isfinite(val)
+        expected = "a number"
+        if lim is not None:
+            bad |= val.abs() > lim
+            expected = f"degrees within +-{lim:g}"
+        _first_bad(text, bad, src, col, expected)
 
 
 def trip_stop_rows(feed: GtfsFeed, trip_ids: pd.Index) -> pd.DataFrame:
@@ -97,6 +131,11 @@ def trip_stop_rows(feed: GtfsFeed, trip_ids: pd.Index) -> pd.DataFrame:
         }
     )
     if "shape_dist_traveled" in st.columns:
+        sdt = st["shape_dist_traveled"].str.strip()
+        val = pd.to_numeric(sdt, errors="coerce")
+        bad = (sdt != "") & (val.isna() | ~np.isfinite(val))
+        _first_bad(st["shape_dist_traveled"], bad, src, "shape_dist_traveled",
+                   "a distance (a number, or empty)")  # fmt: skip
         rows["shape_dist_traveled"] = st["shape_dist_traveled"].to_numpy()
     return rows.sort_values(["trip_id", "seq"], kind="stable").reset_index(drop=True)
 
@@ -145,7 +184,7 @@ def sample_blocks(usable: list[str], n_blocks: int | None, seed: int | None) -> 
         raise InputError(
             "--blocks",
             None,
-            f"asked for {n_blocks} blocks; expected 1..{len(usable)} (usable multi-trip blocks)",
+            f"asked for {n_blocks} blocks; expected 1..{len(usable)} (usable blocks)",
         )
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(usable), size=n_blocks, replace=False)
@@ -154,7 +193,11 @@ def sample_blocks(usable: list[str], n_blocks: int | None, seed: int | None) -> 
 
 def check_blocks(tt: pd.DataFrame) -> tuple[list[str], list[tuple[str, str, str]]]:
     """Split blocks (``tt``: one row per trip, index trip_id) into usable and rejected
-    ``(block_id, reason, kind)``."""
+    ``(block_id, reason, kind)``.
+
+    A block of one good trip (a tripper) is usable: a real vehicle block without layovers,
+    whose battery can fail like any other's.
+    """
     usable: list[str] = []
     rejected: list[tuple[str, str, str]] = []
     for bid, b in tt.groupby("block_id", sort=True):
@@ -162,9 +205,6 @@ def check_blocks(tt: pd.DataFrame) -> tuple[list[str], list[tuple[str, str, str]
         if bad.any():
             kinds = "; ".join(sorted(set(b.loc[bad, "problem_kind"])))
             rejected.append((bid, "; ".join(sorted(b.loc[bad, "problem"])), kinds))
-            continue
-        if len(b) < 2:
-            rejected.append((bid, f"single trip ({b.index[0]})", KIND_SINGLE_TRIP))
             continue
         b = b.sort_values(["start_s", "end_s"])
         overlap = b["start_s"].to_numpy()[1:] < b["end_s"].to_numpy()[:-1]
