@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -93,10 +92,8 @@ def test_energyplus_runs_on_the_pvlib_epw_and_cache_is_keyed(tmp_path):
     inst = load_instance(a)
     before = instance_hash(a)
     cache = tmp_path / "cache"
-    t0 = time.perf_counter()
     lines: list[str] = []
     ref = ensure_reference(inst, cache, say=lines.append)
-    elapsed = time.perf_counter() - t0
     assert len(lines) == 1 and "running EnergyPlus" in lines[0]
     assert ref == cache / f"kingston-{before[:16]}" / "energyplus"
     assert not (a / "energyplus").exists()  # --cache: the instance is not written
@@ -105,9 +102,10 @@ def test_energyplus_runs_on_the_pvlib_epw_and_cache_is_keyed(tmp_path):
     hourly = pd.read_csv(ref / "heating_hourly.csv.gz")
     assert len(hourly) == 8760 and hourly["heating_kwh"].sum() > 1000
     assert (hourly["heating_kwh"] >= 0).all()
-    assert elapsed < 60
+    stamp = (ref / "heating_hourly.csv.gz").stat().st_mtime_ns
     again: list[str] = []
     assert ensure_reference(inst, cache, say=again.append) == ref and again == []
+    assert (ref / "heating_hourly.csv.gz").stat().st_mtime_ns == stamp  # reused, not rerun
     # another instance (other data) has another key; the same data the same key
     b = fresh_copy(tmp_path / "b")
     assert energy_dirs(load_instance(b), cache).root == energy_dirs(inst, cache).root
@@ -134,9 +132,7 @@ def test_fresh_instance_solves_in_one_command(tmp_path, capsys):
     h = instance_hash(folder)
     out1, out2 = tmp_path / "o1", tmp_path / "o2"
     base = ["solve", folder, "--alpha", "0.1", "--no-winter-cv"]
-    t0 = time.perf_counter()
     code = main([str(a) for a in [*base, "--max-epochs", "3", "--out", out1]])
-    first_s = time.perf_counter() - t0
     _, err = capsys.readouterr()
     assert code == 0, err
     said = [ln for ln in err.splitlines() if ln.startswith("wrbus:")]
@@ -154,13 +150,14 @@ def test_fresh_instance_solves_in_one_command(tmp_path, capsys):
     assert prov["energy_model"] == "sciml" and prov["instance_hash"] == h
     assert prov["epw_source"].startswith(EPW_SOURCE_PVLIB) and len(prov["sciml_sha256"]) == 64
 
-    t0 = time.perf_counter()
+    cached = [folder / "energyplus" / "heating_hourly.csv.gz",
+              folder / "energy_model" / "sciml" / "sciml.json"]  # fmt: skip
+    stamps = [p.stat().st_mtime_ns for p in cached]
     code = main([str(a) for a in [*base, "--out", out2]])
-    second_s = time.perf_counter() - t0
     _, err = capsys.readouterr()
     assert code == 0, err
     assert not [ln for ln in err.splitlines() if ln.startswith("wrbus:")], err  # no retraining
-    assert second_s < first_s
+    assert [p.stat().st_mtime_ns for p in cached] == stamps  # the caches were read, not rewritten
     again = json.loads((out2 / "plan.json").read_text())
     assert again["provenance"]["sciml_sha256"] == prov["sciml_sha256"]
     assert again["objective_usd_per_day"] == pytest.approx(plan["objective_usd_per_day"])
@@ -184,4 +181,3 @@ def test_fresh_instance_solves_in_one_command(tmp_path, capsys):
     assert point["objective_usd_per_day"] == pytest.approx(plan["objective_usd_per_day"],
                                                            rel=1e-6)  # fmt: skip
     assert (tmp_path / "front" / "baselines.csv").is_file()
-    print(f"first solve {first_s:.1f} s, second {second_s:.1f} s")

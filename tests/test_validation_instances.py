@@ -29,6 +29,11 @@ VALIDATION = REPO / "instances" / "validation"
 SHIPPED = sorted(p for p in VALIDATION.iterdir() if (p / "instance.toml").is_file())
 SMALLEST = VALIDATION / "kingston-3"
 REL_TOL = 1e-6  # wrbus_opt.optimise.validation_instances.REL_TOL
+RERUN_REL_TOL = 1e-6
+"""A cost re-derived here against the shipped one (derived on another CPU) [1]. Not exact up to
+summation order: the heater fuel in the cost comes through the Sci-ML ensemble, evaluated in
+float32 by torch, whose kernels differ between CPUs (kingston-3: 1.1e-9 relative on the 2-core
+test machine, up to 3.5e-9 on another); the lever choices are compared exactly."""
 
 
 def _copy(src: Path, tmp_path: Path) -> Path:
@@ -82,13 +87,18 @@ def derived(tmp_path_factory) -> Path:
 
 
 def test_rederived_optima_match_shipped(derived: Path) -> None:
-    """The oracle re-run on a copy reproduces the shipped known_optima.csv."""
+    """The oracle re-run on a copy reproduces the shipped known_optima.csv: the same lever
+    choice in every row, exactly, and its cost to :data:`RERUN_REL_TOL`."""
     fresh, shipped = read_known_optima(derived), read_known_optima(SMALLEST)
     assert len(fresh) == len(shipped) == 3 * 6
     for a, b in zip(fresh.itertuples(), shipped.itertuples(), strict=True):
         assert (a.measure, a.alpha) == (b.measure, b.alpha)
-        assert a.cost_usd_per_day == b.cost_usd_per_day
         assert a.option_choice == b.option_choice
+        if math.isinf(b.cost_usd_per_day):
+            assert math.isinf(a.cost_usd_per_day)
+        else:
+            assert a.cost_usd_per_day == pytest.approx(b.cost_usd_per_day, rel=RERUN_REL_TOL,
+                                                       abs=0)  # fmt: skip
     prov = json.loads((derived / "known_optima.json").read_text())
     assert prov["combinations"] == 16**3 and prov["seed"] == 20260101
     assert prov["instance_hash"] == json.loads((SMALLEST / "known_optima.json").read_text())[
@@ -259,3 +269,40 @@ def test_slice_of_a_source_without_energy_caches_is_refused(tmp_path: Path) -> N
         slice_instance(bare, spec, tmp_path / "s")
     assert "energy_model/sciml" in str(err.value) and "\n" not in str(err.value)
     assert not (tmp_path / "s").exists()
+
+
+OTHERS = [p for p in SHIPPED if p != SMALLEST]  # kingston-3: the CLI test above (with SCIP)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("folder", OTHERS, ids=[p.name for p in OTHERS])
+def test_every_validation_instance_reaches_its_known_optima(folder: Path, tmp_path: Path) -> None:
+    """Each other shipped validation instance solved as ``wrbus validate-solver`` solves it:
+    the menu MILP at every row of its known_optima.csv, the extensive MILP at every row whose
+    optimum is new for its measure (alpha 0 and each alpha where the known cost drops; the
+    other rows repeat an optimum it already reached), each objective within REL_TOL of the
+    shipped known optimum (an infeasible row only with ``inf``)."""
+    from wrbus_opt.optimise.plan import solve_menu
+    from wrbus_opt.optimise.prepare import prepare
+    from wrbus_opt.optimise.risk import RiskSpec
+
+    inst = _copy(folder, tmp_path)
+    known = read_known_optima(folder)
+    assert len(known) == 3 * 6
+    prep = prepare(inst, None, keep_energies=True, winter_cv=False)
+    k = int(prep.inst.params.joint_k)
+    n_extensive, previous = 0, {}
+    for r in known.itertuples():
+        spec = RiskSpec(r.measure, float(r.alpha), k)
+        forms = ["menu"]
+        if not _close(previous.get(r.measure, math.nan), r.cost_usd_per_day):
+            forms.append("extensive")
+        previous[r.measure] = r.cost_usd_per_day
+        for form in forms:
+            plan = solve_menu(prep.menu, prep.energies, spec, form, False, None)
+            got = math.inf if plan.status == "infeasible" else plan.objective_usd_per_day
+            assert plan.status in ("optimal", "infeasible"), (form, r.measure, r.alpha)
+            assert _close(float(got), r.cost_usd_per_day), (form, r.measure, r.alpha, got)
+        n_extensive += len(forms) - 1
+    # distinct optima over alpha: the check can fail at more than one cost per measure
+    assert n_extensive >= 3 + 2 + 2
