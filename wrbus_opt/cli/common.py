@@ -136,7 +136,9 @@ def add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None) 
 
     p.add_argument("--risk", choices=RISK_MEASURES, default="fleet-mean", help="risk measure")
     p.add_argument("--k", type=int, help="joint risk: P(more than k blocks fail) <= alpha")
-    p.add_argument("--formulation", choices=("menu", "extensive"), default="menu")
+    p.add_argument("--formulation", choices=("menu", "extensive"), default="menu",
+                   help="MILP formulation: menu (default) or extensive (same optimum; "
+                        "formulations/menu.md, extensive.md)")  # fmt: skip
     p.add_argument("--site-chargers", action="store_true", help="choose terminal chargers too")
     p.add_argument("--days", type=day_selection, default=None,
                    help="in-sample days: coldest:N (default N: the catalogue's n_cold_days) or "

@@ -152,8 +152,9 @@ def register_instance(sub: argparse._SubParsersAction) -> None:
     )
     rp.add_argument("dir", type=path_arg)
     rp.add_argument("--blocks", type=int, required=True, help="number of blocks N")
-    rp.add_argument("--seed", type=int, required=True)
-    rp.add_argument("--out", required=True, type=path_arg)
+    rp.add_argument("--seed", type=int, required=True, help="seed of the resample (same seed, "
+                    "same instance)")
+    rp.add_argument("--out", required=True, type=path_arg, help="instance folder to write")
     rp.set_defaults(func=cmd_instance_replicate)
 
     sl = isub.add_parser("slice", help="a few real blocks of DIR with its weather and energy "
@@ -182,7 +183,8 @@ def register_weather(sub: argparse._SubParsersAction) -> None:
     wsub = wea.add_subparsers(dest="weather_command", required=True, parser_class=Parser)
     cw = wsub.add_parser("coldwaves", help="list the cold-wave windows of an instance")
     cw.add_argument("dir", type=path_arg)
-    cw.add_argument("--percentile", type=float, default=10.0)
+    cw.add_argument("--percentile", type=float, default=10.0,
+                    help="threshold: this percentile of all daily minima (default 10)")
     cw.add_argument("--json", action="store_true")
     cw.set_defaults(func=cmd_weather_coldwaves)
     wf = wsub.add_parser("fetch", help="download hourly weather (needs internet)")
@@ -191,7 +193,8 @@ def register_weather(sub: argparse._SubParsersAction) -> None:
     wf.add_argument("--lon", type=float, required=True)
     wf.add_argument("--start", type=iso_date, required=True)
     wf.add_argument("--end", type=iso_date, required=True)
-    wf.add_argument("--format", choices=["csv", "json"], default="csv")
+    wf.add_argument("--format", choices=["csv", "json"], default="csv",
+                    help="NASA POWER response format to save (default csv)")
     wf.add_argument("--out", help="file to write (default nasa_power_LAT_LON_START_END.FORMAT)")
     wf.set_defaults(func=cmd_weather_fetch)
 

@@ -99,15 +99,18 @@ def register_simulate(sub: argparse._SubParsersAction) -> None:
     sim.add_argument("--forecast-error", action="store_true",
                      help="with --plan: leg-level draws on the plan's days with forecast error, "
                           "fresh seed (--draws N per day, --seed S)")  # fmt: skip
-    sim.add_argument("--seed", type=int)
+    sim.add_argument("--seed", type=int,
+                     help="seed of the draws (default: the instance's seed; --forecast-error: the "
+                          "plan's out-of-sample seed + 1000)")  # fmt: skip
     add_model_arg(sim, default=None)
     sim.add_argument("--out", required=True, type=path_arg)
     sim.set_defaults(func=cmd_simulate)
 
     bm = sub.add_parser("benchmark", help="the seed's policy benchmark, ablation and envelope")
     bm.add_argument("dir", type=path_arg, nargs="?", default=common.DEFAULT_INSTANCE)
-    bm.add_argument("--draws", type=int)
-    bm.add_argument("--seed", type=int)
+    bm.add_argument("--draws", type=int, help="draws per day (default: the instance's "
+                    "draws_per_day)")
+    bm.add_argument("--seed", type=int, help="seed of the draws (default: the instance's seed)")
     add_model_arg(bm)
     bm.add_argument("--out", required=True, type=path_arg)
     bm.set_defaults(func=cmd_benchmark)

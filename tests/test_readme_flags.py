@@ -1,0 +1,113 @@
+"""The README's "## Commands" table against the real parser (``wrbus_opt.cli.build_parser``).
+
+Every ``--flag`` a row gives for a command is an option of that subcommand's parser (flags are a
+contract: a documented flag that no longer parses is a break), and every option a subcommand's
+parser has is documented: in the README row of that command, or in its ``--help`` (a non-empty
+help string). What each flag changes is tested where its job is (tests/test_cli_flags.py and
+the module tests); here only the contract between the text and the parser.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+
+import pytest
+
+from wrbus_opt.cli import build_parser
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+FLAG = re.compile(r"--[a-z][a-z0-9-]*")
+SPAN = re.compile(r"`(wrbus [^`]+)`")
+
+
+def commands_table(text: str) -> list[str]:
+    """The first cell of every row of the table under ``## Commands``."""
+    section = text.split("\n## Commands\n", 1)[1].split("\n## ", 1)[0]
+    rows = [ln for ln in section.splitlines() if ln.startswith("| `wrbus")]
+    assert rows, "no command rows found under ## Commands"
+    # a cell ends at the first unescaped "|" after the first one
+    return [re.split(r"(?<!\\)\|", row[1:], maxsplit=1)[0] for row in rows]
+
+
+def subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
+
+
+def resolve(span: str) -> list[tuple[str, argparse.ArgumentParser]]:
+    """``[(command path, parser)]`` named by a code span ``wrbus a\\|b sub ...``."""
+    found = [("", build_parser())]
+    for token in span.split()[1:]:
+        alternatives = token.split("\\|")
+        nxt = []
+        for path, p in found:
+            subs = subparsers(p)
+            nxt += [(f"{path} {a}".strip(), subs[a]) for a in alternatives if a in subs]
+        if not nxt:
+            break
+        found = nxt
+    return found
+
+
+def documented() -> list[tuple[str, argparse.ArgumentParser, set[str]]]:
+    """``(command, parser, flags of its README rows)`` of every command the table names."""
+    out: dict[str, tuple[argparse.ArgumentParser, set[str]]] = {}
+    for cell in commands_table(README.read_text(encoding="utf-8")):
+        for span in SPAN.findall(cell):
+            flags = set(FLAG.findall(span))
+            for path, parser in resolve(span):
+                assert path, f"README names no known command: {span!r}"
+                out.setdefault(path, (parser, set()))[1].update(flags)
+    return [(path, p, flags) for path, (p, flags) in sorted(out.items())]
+
+
+def options(parser: argparse.ArgumentParser) -> dict[str, argparse.Action]:
+    return {s: a for a in parser._actions for s in a.option_strings if s.startswith("--")}
+
+
+def leaves(parser: argparse.ArgumentParser, path: str = "") -> list[tuple[str, argparse.ArgumentParser]]:
+    subs = subparsers(parser)
+    if not subs:
+        return [(path, parser)]
+    return [leaf for name, p in subs.items() for leaf in leaves(p, f"{path} {name}".strip())]
+
+
+DOCUMENTED = documented()
+
+
+def test_the_table_is_read():
+    names = {path for path, _, _ in DOCUMENTED}
+    assert {"instance build", "solve", "frontier", "simulate", "benchmark", "validate-solver",
+            "energy calibrate", "instance slice", "instance known-optima", "report"} <= names
+    flags = {path: f for path, _, f in DOCUMENTED}
+    assert {"--joint-formulation", "--solver", "--days", "--one-bus-type", "--scheduler",
+            "--cache"} <= flags["solve"]  # rows naming several commands reach each
+    assert "--cache" in flags["benchmark"] and "--derive-optima" in flags["validate-solver"]
+
+
+@pytest.mark.parametrize("path,parser,flags", DOCUMENTED, ids=[d[0] for d in DOCUMENTED])
+def test_every_readme_flag_is_parsed(path, parser, flags):
+    known = options(parser)
+    missing = sorted(f for f in flags if f not in known)
+    assert not missing, f"README gives `wrbus {path}` flags its parser does not know: {missing}"
+
+
+def test_the_checker_can_fail():
+    parser = dict((p, q) for p, q, _ in DOCUMENTED)["solve"]
+    assert "--no-such-flag" not in options(parser)
+
+
+@pytest.mark.parametrize("path,parser", leaves(build_parser()),
+                         ids=[p for p, _ in leaves(build_parser())])  # fmt: skip
+def test_every_parsed_flag_is_documented(path, parser):
+    readme = next((f for p, _, f in DOCUMENTED if p == path), set())
+    undocumented = sorted(
+        flag for flag, a in options(parser).items()
+        if flag not in readme and a.help in (None, "", argparse.SUPPRESS)
+        and flag not in ("--help",)
+    )  # fmt: skip
+    assert not undocumented, f"`wrbus {path}` flags in neither the README nor --help: {undocumented}"
