@@ -53,10 +53,10 @@ def resolve(span: str) -> list[tuple[str, argparse.ArgumentParser]]:
     return found
 
 
-def documented() -> list[tuple[str, argparse.ArgumentParser, set[str]]]:
+def documented(text: str) -> list[tuple[str, argparse.ArgumentParser, set[str]]]:
     """``(command, parser, flags of its README rows)`` of every command the table names."""
     out: dict[str, tuple[argparse.ArgumentParser, set[str]]] = {}
-    for cell in commands_table(README.read_text(encoding="utf-8")):
+    for cell in commands_table(text):
         for span in SPAN.findall(cell):
             flags = set(FLAG.findall(span))
             for path, parser in resolve(span):
@@ -76,7 +76,7 @@ def leaves(parser: argparse.ArgumentParser, path: str = "") -> list[tuple[str, a
     return [leaf for name, p in subs.items() for leaf in leaves(p, f"{path} {name}".strip())]
 
 
-DOCUMENTED = documented()
+DOCUMENTED = documented(README.read_text(encoding="utf-8"))
 
 
 def test_the_table_is_read():
@@ -97,8 +97,17 @@ def test_every_readme_flag_is_parsed(path, parser, flags):
 
 
 def test_the_checker_can_fail():
-    parser = dict((p, q) for p, q, _ in DOCUMENTED)["solve"]
-    assert "--no-such-flag" not in options(parser)
+    """A row with a flag the parser lacks, and one naming two commands, read as such."""
+    text = ("# x\n\n## Commands\n\n| command | does |\n|---|---|\n"
+            "| `wrbus solve\\|frontier [DIR] --alpha A [--no-such-flag N]` | x \\| y |\n"
+            "| `wrbus instance slice SRC --blocks B` (= `wrbus validate-solver --cases C`) | z |\n"
+            "\n## Next\n")  # fmt: skip
+    got = {path: (p, flags) for path, p, flags in documented(text)}
+    assert set(got) == {"solve", "frontier", "instance slice", "validate-solver"}
+    assert got["solve"][1] == got["frontier"][1] == {"--alpha", "--no-such-flag"}
+    assert "--no-such-flag" not in options(got["solve"][0])
+    assert "--alpha" not in options(got["frontier"][0])  # frontier has --alphas only
+    assert got["validate-solver"][1] == {"--cases"} and got["instance slice"][1] == {"--blocks"}
 
 
 @pytest.mark.parametrize("path,parser", leaves(build_parser()),
