@@ -10,6 +10,8 @@ from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.risk import RiskSpec, risk_value
 
+ABS_TOL = 1e-9  # a HiGHS objective of integer costs [USD/day]: exact up to its tolerances
+
 FAILED = np.array([[1, 0, 0, 0], [1, 1, 0, 0], [0, 0, 0, 1]], dtype=bool)  # (B=3, S=4)
 W = np.full(4, 0.25)
 
@@ -43,12 +45,15 @@ def test_joint_versus_fleet_mean_by_hand() -> None:
     # per block: option 0 free, fails in scenario s=b; option 1 costs 1, never fails
     fail = np.array([[1, 0], [0, 0], [0, 1], [0, 0]], dtype=bool)
     menu = _menu(fail, np.array([0.0, 1.0, 0.0, 1.0]), np.array([0, 0, 1, 1]))
+
+    def cost(spec: RiskSpec) -> float:  # HiGHS's objective: exact up to its tolerances
+        return solve_menu(menu, None, spec).objective_usd_per_day
     # fleet-mean 0.25 allows one failing (block, scenario) pair of 4: cost 1
-    assert solve_menu(menu, None, RiskSpec("fleet-mean", 0.25)).objective_usd_per_day == 1.0
+    assert cost(RiskSpec("fleet-mean", 0.25)) == pytest.approx(1.0, abs=ABS_TOL)
     # joint k=0, alpha 0.5: one of two scenarios may break: cost 1
-    assert solve_menu(menu, None, RiskSpec("joint", 0.5)).objective_usd_per_day == 1.0
+    assert cost(RiskSpec("joint", 0.5)) == pytest.approx(1.0, abs=ABS_TOL)
     # joint k=1: at most one block fails in each scenario anyway: cost 0
-    assert solve_menu(menu, None, RiskSpec("joint", 0.0, 1)).objective_usd_per_day == 0.0
+    assert cost(RiskSpec("joint", 0.0, 1)) == pytest.approx(0.0, abs=ABS_TOL)
     # per-block 0.5: each block may fail half the time: cost 0
-    assert solve_menu(menu, None, RiskSpec("per-block", 0.5)).objective_usd_per_day == 0.0
-    assert solve_menu(menu, None, RiskSpec("per-block", 0.4)).objective_usd_per_day == 2.0
+    assert cost(RiskSpec("per-block", 0.5)) == pytest.approx(0.0, abs=ABS_TOL)
+    assert cost(RiskSpec("per-block", 0.4)) == pytest.approx(2.0, abs=ABS_TOL)
