@@ -602,3 +602,15 @@ def test_instance_build_name_attribution_and_several_weather_files(tmp_path, cap
     assert observed == 31 + 8 and int(rec["temp_c"].notna().sum()) == observed
     assert rec["time_local"].min() == pd.Timestamp("2017-01-01 00:00")
     assert rec["time_local"].dt.month.isin([9]).any() and rec["time_local"].dt.month.isin([1]).any()
+
+
+def test_weather_takes_several_files_after_one_flag_and_repeated_flags():
+    """``--weather a b --weather c`` (a shell glob of monthly files after one flag) keeps every
+    file, in order."""
+    from wrbus_opt.cli import build_parser
+
+    args = build_parser().parse_args(
+        ["instance", "build", "--gtfs", "feed.zip", "--weather", "a.csv", "b.csv",
+         "--weather", "c.csv", "--service-date", "2026-03-18", "--out", "x"]
+    )  # fmt: skip
+    assert args.weather == ["a.csv", "b.csv", "c.csv"]

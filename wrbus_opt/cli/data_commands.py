@@ -130,7 +130,9 @@ def register_instance(sub: argparse._SubParsersAction) -> None:
     isub = inst.add_subparsers(dest="instance_command", required=True, parser_class=Parser)
     b = isub.add_parser("build", help="build an instance from a GTFS feed and weather files")
     b.add_argument("--gtfs", required=True, help="GTFS feed (.zip or folder)")
-    b.add_argument("--weather", required=True, action="append", help="hourly weather file (repeat)")
+    b.add_argument("--weather", required=True, action="extend", nargs="+", metavar="FILE",
+                   help="hourly weather file(s): repeat the flag or list several after it "
+                        "(a shell glob of monthly files works)")  # fmt: skip
     b.add_argument("--service-date", required=True, type=iso_date, help="YYYY-MM-DD")
     b.add_argument("--blocks", type=int, help="sample N usable blocks (default: all)")
     b.add_argument("--seed", type=int, help="seed of the block sample")
