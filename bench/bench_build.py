@@ -1,7 +1,7 @@
 """Pyomo build + HiGHS hand-off time of the menu formulation vs model size.
 
-Synthetic menus of growing size (:func:`wrbus_opt.optimise.validation.random_case` scored by
-:func:`~wrbus_opt.optimise.validation.case_menu`: blocks x scenarios grow, 4 buffer levels x
+Synthetic menus of growing size (:func:`wrbus_opt.validation.ladder.random_case` scored by
+:func:`~wrbus_opt.validation.ladder.case_menu`: blocks x scenarios grow, 4 buffer levels x
 heater on/off x opportunity charging on/off per block). For each size:
 
 - ``build_s``: :func:`wrbus_opt.optimise.model.menu_model.build_model` (joint risk measure, the largest
@@ -49,9 +49,9 @@ def measure_size(n_blocks: int, n_scenarios: int, seed: int = 0) -> dict:
     from wrbus_opt.optimise.menu import ModelOptions
     from wrbus_opt.optimise.model.menu_model import build_model
     from wrbus_opt.optimise.options import OptionSpace
-    from wrbus_opt.optimise.risk import RiskSpec
     from wrbus_opt.optimise.solve import SolverProfile, solve_model
-    from wrbus_opt.optimise.validation import case_menu, random_case
+    from wrbus_opt.simulate.risk import RiskSpec
+    from wrbus_opt.validation.ladder import case_menu, random_case
 
     case = random_case(seed, n_blocks=n_blocks, n_trips=4, n_terminals=3,
                        n_scenarios=n_scenarios)  # fmt: skip

@@ -6,7 +6,7 @@ default energy model, the coldest complete cold-wave days and the out-of-sample 
 settings (seed + 1, ``--draws`` per day); the tasks are exactly those of an out-of-sample
 scoring pass (:func:`wrbus_opt.optimise.options.scoring_tasks`: one per day x block chunk,
 every (heater, buffer) policy, both charging variants), run through
-:func:`wrbus_opt.optimise.scoring.engine_map_fn` -- the timetable, weather, parameters and
+:func:`wrbus_opt.simulate.scoring.engine_map_fn` -- the timetable, weather, parameters and
 model are uploaded to each worker once per call, as in ``wrbus frontier --workers N``. The
 weather tables are computed once before timing (they are the caller's work in every mode).
 
@@ -78,7 +78,7 @@ def build_tasks(folder: Path, n_days: int, n_draws: int) -> tuple[list, Any]:
 
 def run_on(engine: Any, tasks: list) -> tuple[Any, float]:
     """(reduced scores, seconds of the timed run) after a warm-up run of the same tasks."""
-    from wrbus_opt.optimise.scoring import engine_map_fn, score_policies
+    from wrbus_opt.simulate.scoring import engine_map_fn, score_policies
 
     map_fn = engine_map_fn(engine)
     score_policies(tasks[: max(1, engine.n_workers)], map_fn)  # warm-up on every worker

@@ -44,8 +44,8 @@ from _common import machine, write_results
 from _timing import TimedMap
 
 from wrbus_opt.optimise import api
-from wrbus_opt.optimise.oos import oos_bound, plan_policy, simulate_policy
-from wrbus_opt.optimise.risk import RiskSpec
+from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_policy
+from wrbus_opt.simulate.risk import RiskSpec
 
 REPO = Path(__file__).resolve().parents[1]
 TARGET_S = 180.0
@@ -91,7 +91,7 @@ def main() -> None:
 
 def run(instance: Path, alphas, args, out_dir: Path) -> list[dict]:
     from wrbus_opt.engine import make_engine
-    from wrbus_opt.optimise.scoring import engine_map_fn
+    from wrbus_opt.simulate.scoring import engine_map_fn
 
     label = f"rep{args.replicate}" if args.replicate else instance.name
     if args.workers:  # a figure of its own: names stay unique across results files

@@ -44,7 +44,7 @@ import json, resource, sys, time
 from pathlib import Path
 from wrbus_opt.engine import make_engine
 from wrbus_opt.optimise import api
-from wrbus_opt.optimise.scoring import engine_map_fn
+from wrbus_opt.simulate.scoring import engine_map_fn
 
 sys.path.insert(0, sys.argv[3])  # this checkout's bench/: the one TimedMap
 from _timing import TimedMap

@@ -127,8 +127,8 @@ def sited_phases(instance: Path) -> dict[str, Any]:
     from wrbus_opt.optimise.model.chargers import SITED_HIGHS_OPTIONS, terminal_cliques
     from wrbus_opt.optimise.model.menu_model import build_model
     from wrbus_opt.optimise.prepare import prepare
-    from wrbus_opt.optimise.risk import RiskSpec
     from wrbus_opt.optimise.solve import load_profile, solve_model
+    from wrbus_opt.simulate.risk import RiskSpec
 
     out: dict[str, Any] = {}
     t0 = time.perf_counter()

@@ -98,7 +98,7 @@ def published_violations(tables, feed, rules) -> dict:
 
 
 def measure_feed(name: str, zip_path: Path, networkx: bool) -> dict:
-    from wrbus_opt.build import build_instance
+    from wrbus_opt.data.build import build_instance
     from wrbus_opt.data.gtfs import build_block_tables, read_feed
     from wrbus_opt.data.gtfs_block_trips import stop_coordinates
     from wrbus_opt.data.gtfs_infer import (

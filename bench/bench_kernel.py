@@ -30,7 +30,7 @@ import numpy as np
 from _common import machine, write_results
 
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import Timetable
+from wrbus_opt.energy.physics.legs import Timetable
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.leg_draws import ScenarioDraws
 from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, simulate
@@ -90,8 +90,8 @@ def gamma_draws(
 
 def real_draws(folder: str, n_s: int) -> tuple[Timetable, object, ScenarioDraws]:
     """Durham draws under observed weather of the coldest complete cold-wave days."""
-    from wrbus_opt.energy.legs import timetable_from_instance
-    from wrbus_opt.energy.model import PhysicsModel
+    from wrbus_opt.energy.physics.legs import timetable_from_instance
+    from wrbus_opt.energy.physics.model import PhysicsModel
     from wrbus_opt.instance import load_instance
     from wrbus_opt.scenarios.leg_draws import draw_scenarios
     from wrbus_opt.scenarios.spec import ScenarioSpec

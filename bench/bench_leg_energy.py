@@ -1,6 +1,6 @@
 """Cost of the one leg-energy function on a whole instance x its cold-wave days.
 
-Times :func:`wrbus_opt.energy.legs.leg_energy` for every leg of the instance (Durham: ~94k
+Times :func:`wrbus_opt.energy.physics.legs.leg_energy` for every leg of the instance (Durham: ~94k
 legs) on each of the ``n_cold_days`` coldest cold-wave days with complete weather, with and
 without heaters, for the default Sci-ML ensemble (ensemble mean and variance, eqs. ens_mean /
 ens_var) -- the call the simulator and the optimiser share. Baseline in the same run: the same
@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 from _common import machine, write_results
 
-from wrbus_opt.energy.legs import leg_energy, timetable_from_instance
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.legs import leg_energy, timetable_from_instance
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.energy.registry import load_energy_model
 from wrbus_opt.instance import load_instance
 from wrbus_opt.simulate.experiments import complete_cold_days

@@ -1,6 +1,6 @@
 """Menu vs extensive formulation: same instance, same optimum, wall-clock ratio.
 
-Synthetic cases (:func:`wrbus_opt.optimise.validation.random_case`) of sizes where the
+Synthetic cases (:func:`wrbus_opt.validation.ladder.random_case`) of sizes where the
 extensive formulation (SoC recursion as MILP rows) still solves in under a minute. Both
 formulations go through :func:`wrbus_opt.optimise.plan.solve_menu` (build + HiGHS solve +
 read back, 1 thread, gap 1e-6) on the same kernel-scored menu; their optima must agree to
@@ -34,9 +34,9 @@ TARGET = 100.0
 def measure_case(seed: int, n_blocks: int, n_trips: int, n_scen: int, alpha: float) -> dict:
     from wrbus_opt.optimise.options import OptionSpace
     from wrbus_opt.optimise.plan import solve_menu
-    from wrbus_opt.optimise.risk import RiskSpec
     from wrbus_opt.optimise.solve import SolverProfile
-    from wrbus_opt.optimise.validation import case_menu, random_case
+    from wrbus_opt.simulate.risk import RiskSpec
+    from wrbus_opt.validation.ladder import case_menu, random_case
 
     case = random_case(seed, n_blocks=n_blocks, n_trips=n_trips, n_terminals=2,
                        n_scenarios=n_scen)  # fmt: skip

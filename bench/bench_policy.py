@@ -20,7 +20,7 @@ import numpy as np
 from _common import machine, write_results
 
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import timetable_from_instance
+from wrbus_opt.energy.physics.legs import timetable_from_instance
 from wrbus_opt.energy.registry import load_energy_model
 from wrbus_opt.instance import load_instance
 from wrbus_opt.scenarios.leg_draws import draw_scenarios

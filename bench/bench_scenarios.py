@@ -32,8 +32,8 @@ import numpy as np
 from _common import machine, write_results
 
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import timetable_from_instance
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.legs import timetable_from_instance
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.instance import load_instance
 from wrbus_opt.scenarios.leg_draws import draw_scenarios
 from wrbus_opt.scenarios.leg_noise import clear_noise_cache

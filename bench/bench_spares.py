@@ -83,8 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--note", default="", help="free text recorded in every entry (load, ...)")
     args = ap.parse_args(argv)
     from wrbus_opt.optimise.prepare import prepare
-    from wrbus_opt.optimise.risk import RiskSpec
     from wrbus_opt.optimise.solve import load_profile
+    from wrbus_opt.simulate.risk import RiskSpec
 
     load_start = os.getloadavg()
     t0 = time.perf_counter()

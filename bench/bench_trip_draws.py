@@ -5,7 +5,7 @@ cold-wave days, forecast offsets on) this script measures
 
 - ``trip_draws_scoring_s``: scoring every (heater, buffer) policy of the default option space
   (both charging variants) on ``days x draws`` scenarios with the streamed trip-level tasks
-  (:func:`wrbus_opt.optimise.scoring.score_task`, in process, one thread); baseline: the
+  (:func:`wrbus_opt.simulate.scoring.score_task`, in process, one thread); baseline: the
   leg-level path on the same scenarios -- ``draw_scenarios`` per policy (legs ``(L, S)``), the
   kernel's trip sums and ``simulate`` per charging variant;
 - ``trip_draws_failure_difference``: fleet failure probability of each policy from the two
@@ -30,18 +30,18 @@ from pathlib import Path
 import numpy as np
 from _common import machine, write_results
 
-from wrbus_opt.energy.batch import leg_energy_batch
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.moments import truncation_mass_kwh
+from wrbus_opt.energy.physics.batch import leg_energy_batch
+from wrbus_opt.energy.physics.moments import truncation_mass_kwh
 from wrbus_opt.energy.registry import load_energy_model
 from wrbus_opt.energy.timetable import timetable_from_instance
 from wrbus_opt.instance import load_instance
 from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
-from wrbus_opt.optimise.scoring import reduce_parts, score_task
 from wrbus_opt.scenarios.leg_draws import draw_scenarios
 from wrbus_opt.scenarios.spec import ScenarioSpec, scenario_realisations, traction_cv
 from wrbus_opt.simulate.experiments import complete_cold_days
 from wrbus_opt.simulate.kernel import ChargePlan, simulate
+from wrbus_opt.simulate.scoring import reduce_parts, score_task
 
 REPO = Path(__file__).resolve().parents[1]
 

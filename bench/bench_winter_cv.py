@@ -104,14 +104,14 @@ def leg_frontier(instance: Path, alphas: tuple[float, ...], winter_cv: bool) -> 
 
 def leg_folds(instance: Path, alphas: tuple[float, ...]) -> dict[str, Any]:
     """Every winter fold as a separate solve: its own preparation, test-day scorer and sweep."""
-    from wrbus_opt.data.winters import DaySelection, design_days, winter_folds
-    from wrbus_opt.energy.legs import day_weather
+    from wrbus_opt.energy.physics.legs import day_weather
     from wrbus_opt.instance import load_instance
     from wrbus_opt.optimise import api
     from wrbus_opt.optimise.frontier import run_frontier
-    from wrbus_opt.optimise.oos import OosScorer, oos_bound
     from wrbus_opt.optimise.prepare import scenario_spec
-    from wrbus_opt.optimise.risk import RiskSpec
+    from wrbus_opt.scenarios.winters import DaySelection, design_days, winter_folds
+    from wrbus_opt.simulate.oos import OosScorer, oos_bound
+    from wrbus_opt.simulate.risk import RiskSpec
 
     timed = TimedMap()
     t0 = time.perf_counter()

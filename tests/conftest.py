@@ -11,7 +11,7 @@ def tiny_prepared(tmp_path_factory):
     (10 in-sample and 100 out-of-sample draws per day; one per test module)."""
     from tiny_instance import write_tiny_instance
 
-    from wrbus_opt.energy.model import PhysicsModel
+    from wrbus_opt.energy.physics.model import PhysicsModel
     from wrbus_opt.optimise.api import prepare
 
     folder = write_tiny_instance(

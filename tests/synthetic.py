@@ -9,7 +9,7 @@ from datetime import date, datetime
 import numpy as np
 import pandas as pd
 
-from wrbus_opt.energy.legs import DayWeather
+from wrbus_opt.energy.physics.legs import DayWeather
 
 DAY = date(2019, 1, 21)
 

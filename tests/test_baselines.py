@@ -1,11 +1,11 @@
-"""Tests of the physics and pure-ML baselines (wrbus_opt.energy.baselines)."""
+"""Tests of the physics and pure-ML baselines (wrbus_opt.energy.validation.baselines)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from wrbus_opt.energy import baselines
+from wrbus_opt.energy.validation import baselines
 from wrbus_opt.errors import InputError
 
 

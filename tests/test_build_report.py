@@ -19,9 +19,9 @@ import pandas as pd
 import pytest
 from tiny_instance import write_tiny_instance
 
-from wrbus_opt.build import build_instance
-from wrbus_opt.build_report import BUILD_REPORT_FILE, BuildReport
 from wrbus_opt.cli import main
+from wrbus_opt.data.build import build_instance
+from wrbus_opt.data.build_report import BUILD_REPORT_FILE, BuildReport
 from wrbus_opt.data.gtfs import active_service_ids, read_feed
 
 REPO = Path(__file__).resolve().parents[1]

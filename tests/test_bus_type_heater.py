@@ -16,14 +16,14 @@ import pytest
 from tiny_instance import write_tiny_instance
 
 from wrbus_opt.cli import main
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.api import prepare
 from wrbus_opt.optimise.dominance import prune_menu
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.simulate.plan_check import load_plan_context
 from wrbus_opt.simulate.plan_types import plan_type_groups
+from wrbus_opt.simulate.risk import RiskSpec
 
 HEADER = ("bus_type,usable_kwh,curb_mass_kg,capital_premium_usd,lifetime_years,max_charge_kw,"
           "source,description,cabin_heater_mode\n")  # fmt: skip

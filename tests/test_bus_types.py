@@ -26,22 +26,22 @@ from wrbus_opt.bus_types import (
 from wrbus_opt.cli import main
 from wrbus_opt.cost import COST_BREAKDOWN_KEYS
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import day_weather
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.legs import day_weather
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.api import prepare, solve_prepared
 from wrbus_opt.optimise.bus_type_menu import combine_menus
 from wrbus_opt.optimise.dominance import dominators
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.scoring import as_trip_draws
 from wrbus_opt.parameters import CATALOGUE
-from wrbus_opt.plan_schema import read_plan
 from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 from wrbus_opt.simulate.kernel import charge_plan, simulate
+from wrbus_opt.simulate.plan_schema import read_plan
 from wrbus_opt.simulate.policies import BlockPlan
 from wrbus_opt.simulate.results import daily_cost_usd
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.simulate.scoring import as_trip_draws
 from wrbus_opt.simulate.trip_view import trip_timetable
 
 LEVELS = (1.0, 1.1)

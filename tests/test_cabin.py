@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wrbus_opt.energy.cabin import (
+from wrbus_opt.energy.physics.cabin import (
     cabin_demand_kw,
     cabin_electric_kw,
     cabin_heat_demand_kw,

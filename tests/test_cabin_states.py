@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from synthetic import ToyEnsemble, const_weather, fleet_tables
 
-from wrbus_opt.energy import moments
-from wrbus_opt.energy.cabin_states import cabin_states, states_pay
-from wrbus_opt.energy.leg_constants import leg_constants
-from wrbus_opt.energy.legs import timetable_from_tables
-from wrbus_opt.energy.model import PhysicsModel
-from wrbus_opt.energy.tables import make_day_tables
+from wrbus_opt.energy.physics import moments
+from wrbus_opt.energy.physics.cabin_states import cabin_states, states_pay
+from wrbus_opt.energy.physics.leg_constants import leg_constants
+from wrbus_opt.energy.physics.legs import timetable_from_tables
+from wrbus_opt.energy.physics.model import PhysicsModel
+from wrbus_opt.energy.physics.tables import make_day_tables
 from wrbus_opt.parameters import make_parameters
 
 WEATHER = const_weather(-14.0 + 7.0 * np.sin(np.arange(36) / 4.0))

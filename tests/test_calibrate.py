@@ -16,20 +16,24 @@ from synthetic import ToyEnsemble
 from synthetic import const_weather as _weather
 from synthetic import leg_tables as _tables
 
-from wrbus_opt.energy.affine import leg_energy_affine
-from wrbus_opt.energy.batch import leg_energy_batch
-from wrbus_opt.energy.cabin import HEATER_FUEL_FIRED, HEATER_RESISTIVE, cop_from_params
-from wrbus_opt.energy.calibrate import calibrate_fleet_figure, calibrate_telemetry, split_dates
-from wrbus_opt.energy.calibrate_rows import complete_days, row_parts
-from wrbus_opt.energy.calibrate_run import CalibrateRequest, period_days, run_calibration
-from wrbus_opt.energy.legs import (
+from wrbus_opt.energy.calibration.fit import (
+    calibrate_fleet_figure,
+    calibrate_telemetry,
+    split_dates,
+)
+from wrbus_opt.energy.calibration.rows import complete_days, row_parts
+from wrbus_opt.energy.calibration.run import CalibrateRequest, period_days, run_calibration
+from wrbus_opt.energy.calibration.telemetry import read_telemetry
+from wrbus_opt.energy.physics.affine import leg_energy_affine
+from wrbus_opt.energy.physics.batch import leg_energy_batch
+from wrbus_opt.energy.physics.cabin import HEATER_FUEL_FIRED, HEATER_RESISTIVE, cop_from_params
+from wrbus_opt.energy.physics.legs import (
     day_weather,
     leg_energy,
     timetable_from_instance,
     timetable_from_tables,
 )
-from wrbus_opt.energy.model import PhysicsModel
-from wrbus_opt.energy.telemetry import read_telemetry
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import CALIBRATION_FILE, instance_hash, load_instance
 from wrbus_opt.parameters import make_parameters, replace_parameters

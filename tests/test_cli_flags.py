@@ -264,7 +264,7 @@ def test_joint_formulation_builds_other_rows_same_optimum(k3, tmp_path, highs_ca
     """--joint-formulation bigm: the aggregated big-M rows (joint_excess, no joint_cap);
     strengthened (default): joint_cap and, for k = 0, the per-block joint_excess_block rows.
     Both reach the shipped known optimum of the joint measure."""
-    from wrbus_opt.simulate.known_optima import read_known_optima
+    from wrbus_opt.validation.known_optima import read_known_optima
 
     k = int(load_instance(k3).params.joint_k)
     assert k == 0
@@ -381,7 +381,7 @@ def test_scheduler_runs_the_scoring_on_an_existing_cluster(tmp_path):
     def loaded() -> bool:
         import sys
 
-        return "wrbus_opt.optimise.scoring" in sys.modules
+        return "wrbus_opt.simulate.scoring" in sys.modules
 
     docs = []
     with make_engine(workers=1) as engine:

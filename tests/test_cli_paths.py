@@ -18,7 +18,7 @@ import pytest
 from wrbus_opt.cli import main
 from wrbus_opt.data.coldwaves import daily_minima, detect_cold_waves
 from wrbus_opt.instance import instance_hash, load_instance
-from wrbus_opt.optimise import validation
+from wrbus_opt.validation import ladder as validation
 
 REPO = Path(__file__).resolve().parents[1]
 

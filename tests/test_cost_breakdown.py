@@ -10,9 +10,9 @@ import pytest
 from wrbus_opt.cost import COST_BREAKDOWN_KEYS, cost_rates, siting_cost_usd_per_day
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.validation import brute_force, case_menu, random_case
 from wrbus_opt.parameters import make_parameters, replace_parameters
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.validation.ladder import brute_force, case_menu, random_case
 
 
 def test_demand_charge_per_charger_by_hand():

@@ -9,12 +9,12 @@ import pytest
 
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.validation import brute_force, case_menu, random_case
 from wrbus_opt.parameters import make_parameters, replace_parameters
 from wrbus_opt.simulate.depot import depot_start_soc, depot_window_h
 from wrbus_opt.simulate.kernel import ChargePlan, failures, simulate
 from wrbus_opt.simulate.kernel_reference import simulate_loop
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.validation.ladder import brute_force, case_menu, random_case
 
 
 def test_start_soc_by_hand():
@@ -39,7 +39,7 @@ def test_kernel_paths_agree_on_a_low_start():
     case = _short_depot(random_case(11, n_blocks=3, n_trips=3, n_scenarios=8))
     s0 = depot_start_soc(case.tt.block_span_s, case.params)
     assert (s0 < case.params.soc_max).all()  # the start really is lower here
-    from wrbus_opt.optimise.validation import synthetic_draws
+    from wrbus_opt.validation.ladder import synthetic_draws
 
     n_b = len(case.tt.block_ids)
     d = synthetic_draws(case, np.zeros(n_b, bool), np.ones(n_b))
@@ -49,7 +49,7 @@ def test_kernel_paths_agree_on_a_low_start():
     np.testing.assert_array_equal(sim.failed, ref["failed"])
     np.testing.assert_allclose(sim.min_soc, ref["min_soc"])
     assert (sim.min_soc <= s0[:, None]).all()
-    from wrbus_opt.optimise.scoring import kernel_trip_kwh
+    from wrbus_opt.simulate.scoring import kernel_trip_kwh
 
     f = failures(case.tt, kernel_trip_kwh(case.tt, d.leg_kwh), d.lay_kwh, charge.charge_kwh[None],
                  case.params)[0]  # fmt: skip

@@ -12,14 +12,14 @@ from scipy import stats
 from test_winters import COLD, write_winters_instance
 
 from wrbus_opt.cli import main
-from wrbus_opt.data.design import (
+from wrbus_opt.errors import InputError
+from wrbus_opt.scenarios.design import (
     GevFit,
     design_shifts,
     fit_gev,
     return_level,
     winter_minima,
 )
-from wrbus_opt.errors import InputError
 
 
 def test_return_level_is_the_gev_quantile_by_hand():

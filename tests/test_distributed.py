@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from tiny_instance import write_tiny_instance
 
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.engine import make_engine
 from wrbus_opt.optimise.api import prepare, solve_prepared
-from wrbus_opt.optimise.scoring import engine_map_fn
+from wrbus_opt.simulate.scoring import engine_map_fn
 
 
 def _solve(folder, map_fn):

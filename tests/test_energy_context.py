@@ -13,13 +13,13 @@ from synthetic import ThreeMembers, fleet_tables
 from synthetic import sine_weather as weather
 
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import timetable_from_tables
+from wrbus_opt.energy.physics.legs import timetable_from_tables
 from wrbus_opt.energy.timetable import timetable_blocks
 from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
-from wrbus_opt.optimise.scoring import _light, _shared_context, score_light_task, score_task
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.scenarios.trip_draws import spec_day_tables
+from wrbus_opt.simulate.scoring import _light, _shared_context, score_light_task, score_task
 
 DAY1, DAY2 = date(2019, 1, 21), date(2019, 2, 3)
 WEATHER = {DAY1: weather(DAY1), DAY2: weather(DAY2, -20.0)}

@@ -1,16 +1,16 @@
 """Every leg-energy implementation against the float64 reference on real legs (Kingston).
 
-The reference is :func:`wrbus_opt.energy.legs.leg_energy` (one realisation, float64). Checked
+The reference is :func:`wrbus_opt.energy.physics.legs.leg_energy` (one realisation, float64). Checked
 against it here, on the first blocks of the shipped Kingston timetable on its coldest
 complete cold-wave day (read only), under a mixed policy (heaters on alternate blocks, some
 buffers) and an ensemble with factor sd (the heater's smoothed slope is exercised):
 
-* the float32 batch (:func:`~wrbus_opt.energy.batch.leg_energy_batch`): legs within float32
+* the float32 batch (:func:`~wrbus_opt.energy.physics.batch.leg_energy_batch`): legs within float32
   rounding, layovers identical (the same float64 code);
-* the factored batch (:func:`~wrbus_opt.energy.affine.leg_energy_affine`): within float32
+* the factored batch (:func:`~wrbus_opt.energy.physics.affine.leg_energy_affine`): within float32
   rounding;
-* the compiled loops (:mod:`wrbus_opt.energy.kernels` through
-  :func:`~wrbus_opt.energy.moments.trip_moments` and
+* the compiled loops (:mod:`wrbus_opt.energy.physics.kernels` through
+  :func:`~wrbus_opt.energy.physics.moments.trip_moments` and
   :func:`~wrbus_opt.scenarios.trip_draws.layover_draws`): trip sums of the reference's leg means
   and variances, block fuel, and (noise-free) layover energies and fuel.
 """
@@ -24,12 +24,12 @@ import numpy as np
 import pytest
 from synthetic import ThreeMembers
 
-from wrbus_opt.energy.affine import AFFINE_FIELDS, leg_energy_affine
-from wrbus_opt.energy.batch import leg_energy_batch
-from wrbus_opt.energy.legs import leg_energy, timetable_from_instance
-from wrbus_opt.energy.model import PhysicsModel
-from wrbus_opt.energy.moments import trip_moments
-from wrbus_opt.energy.tables import make_day_tables
+from wrbus_opt.energy.physics.affine import AFFINE_FIELDS, leg_energy_affine
+from wrbus_opt.energy.physics.batch import leg_energy_batch
+from wrbus_opt.energy.physics.legs import leg_energy, timetable_from_instance
+from wrbus_opt.energy.physics.model import PhysicsModel
+from wrbus_opt.energy.physics.moments import trip_moments
+from wrbus_opt.energy.physics.tables import make_day_tables
 from wrbus_opt.energy.timetable import timetable_blocks
 from wrbus_opt.instance import load_instance
 from wrbus_opt.scenarios.trip_draws import layover_draws

@@ -12,15 +12,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wrbus_opt.energy.energyplus import (
+from wrbus_opt.energy.energyplus.cabin import BusCabinSpec, RunPeriod
+from wrbus_opt.energy.energyplus.epw import choose_reference_year, write_epw
+from wrbus_opt.energy.energyplus.idf import bus_cabin_idf_text, write_bus_cabin_idf
+from wrbus_opt.energy.energyplus.reference import (
     EnergyPlusError,
     energyplus_reference,
     load_energyplus_reference,
 )
-from wrbus_opt.energy.energyplus_cabin import BusCabinSpec, RunPeriod
-from wrbus_opt.energy.energyplus_epw import choose_reference_year, write_epw
-from wrbus_opt.energy.energyplus_idf import bus_cabin_idf_text, write_bus_cabin_idf
-from wrbus_opt.energy.energyplus_run import parse_err, run_energyplus
+from wrbus_opt.energy.energyplus.run import parse_err, run_energyplus
 from wrbus_opt.errors import InputError
 
 DATA = Path(__file__).parent / "data" / "energyplus"

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from test_kernel import make_timetable
 
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.simulate.experiments import POLICY_COLUMNS, run_benchmark
 

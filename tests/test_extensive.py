@@ -8,8 +8,8 @@ import pytest
 from wrbus_opt.optimise.model.extensive import pair_bounds
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.validation import case_menu, random_case
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.validation.ladder import case_menu, random_case
 
 
 def test_pair_bounds_by_hand() -> None:

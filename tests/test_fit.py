@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wrbus_opt.energy.cabin import cabin_demand_kw, cop
-from wrbus_opt.energy.fit import FittedPhysicsModel, fit_cabin, fit_cop
-from wrbus_opt.energy.model import (
+from wrbus_opt.energy.physics.cabin import cabin_demand_kw, cop
+from wrbus_opt.energy.physics.fit import FittedPhysicsModel, fit_cabin, fit_cop
+from wrbus_opt.energy.physics.model import (
     EnergyModel,
     PhysicsModel,
     calibration_gain,

@@ -17,8 +17,8 @@ import pytest
 from wrbus_opt.optimise.model import extensive
 from wrbus_opt.optimise.model import menu_model as menu
 from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.validation import case_menu, random_case
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.validation.ladder import case_menu, random_case
 
 FORMULATIONS = Path(__file__).resolve().parents[1] / "formulations"
 

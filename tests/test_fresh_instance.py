@@ -13,15 +13,19 @@ import pandas as pd
 import pytest
 
 from wrbus_opt.cli import main
-from wrbus_opt.energy.energyplus_epw import write_epw
-from wrbus_opt.energy.energyplus_epw_format import (
+from wrbus_opt.data.weather.epw_format import (
     EPW_FIELDS,
     epw_instants_lst,
     read_epw_template,
     to_local_standard,
 )
+from wrbus_opt.energy.energyplus.epw import write_epw
+from wrbus_opt.energy.energyplus.epw_pvlib import (
+    EPW_SOURCE_PVLIB,
+    instance_site,
+    write_pvlib_template,
+)
 from wrbus_opt.energy.ensure import energy_dirs, ensure_reference
-from wrbus_opt.energy.epw_pvlib import EPW_SOURCE_PVLIB, instance_site, write_pvlib_template
 from wrbus_opt.instance import instance_hash, load_instance
 
 KINGSTON = Path(__file__).resolve().parents[1] / "instances" / "kingston"

@@ -19,8 +19,8 @@ from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.model.joint import joint_bounds
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec, risk_value
-from wrbus_opt.optimise.validation import brute_force, case_menu, load_case, random_case
+from wrbus_opt.simulate.risk import RiskSpec, risk_value
+from wrbus_opt.validation.ladder import brute_force, case_menu, load_case, random_case
 
 REL_TOL = 1e-6
 REPO = Path(__file__).resolve().parents[1]
@@ -227,7 +227,7 @@ def test_robust_winters_and_warm_start() -> None:
 
 @pytest.fixture(scope="module")
 def kingston_prep(tmp_path_factory):
-    from wrbus_opt.energy.model import PhysicsModel
+    from wrbus_opt.energy.physics.model import PhysicsModel
     from wrbus_opt.optimise.prepare import prepare
 
     folder = tmp_path_factory.mktemp("inst") / "kingston"

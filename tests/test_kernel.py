@@ -19,7 +19,7 @@ TOL = 1e-9
 
 def make_timetable(blocks, lay_duration_s=None, lay_terminal=None, running_s=None):
     """A Timetable with the contract's fields from ``blocks[b][trip] = [leg distance km]``."""
-    from wrbus_opt.energy.legs import Timetable
+    from wrbus_opt.energy.physics.legs import Timetable
 
     leg_block, leg_trip, trip_block, first, last = [], [], [], [], []
     block_first, block_n, dist = [], [], []
@@ -262,8 +262,8 @@ def test_kernel_matches_reference_in_all_three_trip_regimes(seed):
 @pytest.mark.parametrize("seed", [4, 5, 6])
 def test_failures_equal_simulate_bit_for_bit(seed):
     """The compiled failure-only recursion gives simulate()'s flags under every variant."""
-    from wrbus_opt.optimise.scoring import kernel_trip_kwh
     from wrbus_opt.simulate.kernel import failures
+    from wrbus_opt.simulate.scoring import kernel_trip_kwh
 
     rng = np.random.default_rng(seed)
     tt, draws = random_case(rng, n_blocks=8, n_scen=40)

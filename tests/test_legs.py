@@ -12,13 +12,13 @@ from synthetic import ToyEnsemble as _Ensemble
 from synthetic import const_weather as _weather
 from synthetic import leg_tables as _tables
 
-from wrbus_opt.energy.legs import (
+from wrbus_opt.energy.physics.legs import (
     day_weather,
     leg_energy,
     timetable_from_tables,
 )
-from wrbus_opt.energy.model import PhysicsModel
-from wrbus_opt.energy.traction import traction_energy
+from wrbus_opt.energy.physics.model import PhysicsModel
+from wrbus_opt.energy.physics.traction import traction_energy
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import make_parameters
 
@@ -217,7 +217,7 @@ BATCH_FIELDS = ("traction_kwh", "regen_kwh", "cabin_kwh", "cabin_sd_kwh", "fuel_
 
 
 def _assert_batch_matches(tt, w, p, model, heater, buffer, offsets, members):
-    from wrbus_opt.energy.batch import leg_energy_batch
+    from wrbus_opt.energy.physics.batch import leg_energy_batch
 
     be = leg_energy_batch(tt, w, p, model, heater, buffer, offsets, members)
     for r, (o, m) in enumerate(zip(offsets, members, strict=True)):
@@ -247,9 +247,9 @@ def test_batch_equals_per_realisation_calls(tt):
 
 
 def test_drag_linear_traction_equals_general_formula(tt):
-    from wrbus_opt.energy.leg_constants import drag_linear_traction
-    from wrbus_opt.energy.legs import leg_profile
-    from wrbus_opt.energy.traction import air_density_kg_m3
+    from wrbus_opt.energy.physics.leg_constants import drag_linear_traction
+    from wrbus_opt.energy.physics.legs import leg_profile
+    from wrbus_opt.energy.physics.traction import air_density_kg_m3
 
     p = make_parameters()
     prof = leg_profile(tt, p)
@@ -270,8 +270,8 @@ def test_drag_linear_traction_equals_general_formula(tt):
 
 
 def test_batch_falls_back_on_nonlinear_legs(tt):
-    from wrbus_opt.energy.leg_constants import drag_linear_traction
-    from wrbus_opt.energy.legs import leg_profile
+    from wrbus_opt.energy.physics.leg_constants import drag_linear_traction
+    from wrbus_opt.energy.physics.legs import leg_profile
 
     # steep descent: cruise force R + k v^2 < 0 and braking regenerates differently
     p = make_parameters({"grade_rad": -0.15})
@@ -281,7 +281,7 @@ def test_batch_falls_back_on_nonlinear_legs(tt):
 
 
 def test_batch_rejects_bad_member(tt):
-    from wrbus_opt.energy.batch import leg_energy_batch
+    from wrbus_opt.energy.physics.batch import leg_energy_batch
 
     with pytest.raises(InputError, match="member"):
         leg_energy_batch(tt, _weather(), make_parameters(), _Ensemble(), *_policy(tt),
@@ -289,8 +289,8 @@ def test_batch_rejects_bad_member(tt):
 
 
 def test_affine_form_equals_elementwise_batch(tt):
-    from wrbus_opt.energy.affine import AFFINE_FIELDS, AFFINE_TABLES, leg_energy_affine
-    from wrbus_opt.energy.batch import leg_energy_batch
+    from wrbus_opt.energy.physics.affine import AFFINE_FIELDS, AFFINE_TABLES, leg_energy_affine
+    from wrbus_opt.energy.physics.batch import leg_energy_batch
 
     w = _weather(-12.0 + 6.0 * np.sin(np.arange(36) / 3.0))
     offsets = np.array([-3.0, -1.0, 0.0, 0.5, 2.5, 4.0])

@@ -265,7 +265,7 @@ def test_good_solver_profile_reaches_the_work(command, tmp_path, no_work):
 
 def test_profile_given_is_the_profile_used(tmp_path, monkeypatch):
     """The profile checked while parsing is the one the work receives."""
-    from wrbus_opt.optimise import validation_instances
+    from wrbus_opt.validation import instances as validation_instances
 
     seen = {}
 
@@ -405,7 +405,7 @@ def test_known_optima_read_back_as_written():
 
     import pandas as pd
 
-    from wrbus_opt.simulate.known_optima import COLUMNS, parse_choice, read_known_optima
+    from wrbus_opt.validation.known_optima import COLUMNS, parse_choice, read_known_optima
 
     for folder in sorted(p for p in VALIDATION.iterdir() if (p / "known_optima.csv").is_file()):
         got = read_known_optima(folder)

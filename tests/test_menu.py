@@ -12,9 +12,9 @@ from wrbus_opt.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.options import OptionSpace, terminal_subsets
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.validation import case_menu, random_case
 from wrbus_opt.parameters import daily_capital_usd, make_parameters
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.validation.ladder import case_menu, random_case
 
 
 def test_terminal_subsets_cap() -> None:

@@ -65,14 +65,14 @@ def test_checker_flags_underscore_imports():
         "from _common import machine\n"
         "from wrbus_opt import __version__\n"
         "def f():\n"
-        "    from wrbus_opt.energy.sciml import _late\n"
+        "    from wrbus_opt.energy.sciml.ensemble import _late\n"
     )
     assert underscore_imports(src, "m") == [
         "m: wrbus_opt.io._private_helper",
         "m: wrbus_opt._internal",
         "m: wrbus_opt.simulate._hidden",
         "m: None._sibling",
-        "m: wrbus_opt.energy.sciml._late",
+        "m: wrbus_opt.energy.sciml.ensemble._late",
     ]
 
 
@@ -101,12 +101,12 @@ def test_every_module_is_at_most_500_lines():
 @pytest.mark.parametrize(
     "module",
     [
-        "wrbus_opt/energy/sciml.py",
-        "wrbus_opt/energy/validate.py",
+        "wrbus_opt/energy/sciml/ensemble.py",
+        "wrbus_opt/energy/validation/validate.py",
         "wrbus_opt/data/gtfs_blocks.py",
-        "wrbus_opt/energy/energyplus_idf.py",
+        "wrbus_opt/energy/energyplus/idf.py",
         "wrbus_opt/simulate/kernel.py",
-        "wrbus_opt/energy/energyplus_epw.py",
+        "wrbus_opt/energy/energyplus/epw.py",
     ],
 )
 def test_split_modules_stay_under_450_lines(module):

@@ -12,13 +12,13 @@ from synthetic import const_weather as _weather
 from synthetic import fleet_tables
 from synthetic import leg_tables as _tables
 
-from wrbus_opt.energy.leg_constants import drag_linear_traction
-from wrbus_opt.energy.legs import leg_energy, leg_profile, timetable_from_tables
-from wrbus_opt.energy.model import PhysicsModel
-from wrbus_opt.energy.moments import trip_moments, truncation_mass_kwh
-from wrbus_opt.energy.tables import make_day_tables
+from wrbus_opt.energy.physics.leg_constants import drag_linear_traction
+from wrbus_opt.energy.physics.legs import leg_energy, leg_profile, timetable_from_tables
+from wrbus_opt.energy.physics.model import PhysicsModel
+from wrbus_opt.energy.physics.moments import trip_moments, truncation_mass_kwh
+from wrbus_opt.energy.physics.tables import make_day_tables
+from wrbus_opt.energy.physics.traction import air_density_kg_m3
 from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
-from wrbus_opt.energy.traction import air_density_kg_m3
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import make_parameters
 

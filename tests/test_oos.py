@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.optimise.oos import oos_bound, plan_policy, simulate_policy
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.validation import case_menu, random_case, synthetic_draws
 from wrbus_opt.simulate.bounds import clopper_pearson_upper
+from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_policy
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.validation.ladder import case_menu, random_case, synthetic_draws
 
 
 def test_clopper_pearson_closed_forms() -> None:
@@ -50,11 +50,11 @@ def _direct_failed(prep, choice):
     """Independent re-simulation: draw the plan's mixed per-block policy on the whole
     out-of-sample set (unchunked, weather tables and random numbers of the trip-level scenario
     module), kernel on the whole timetable."""
-    from wrbus_opt.energy.legs import day_weather
-    from wrbus_opt.optimise.scoring import as_trip_draws
+    from wrbus_opt.energy.physics.legs import day_weather
     from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
     from wrbus_opt.simulate.kernel import charge_plan, masked_plan, simulate
+    from wrbus_opt.simulate.scoring import as_trip_draws
     from wrbus_opt.simulate.trip_view import trip_timetable
 
     m, p, tt = prep.menu, prep.inst.params, prep.tt
@@ -94,7 +94,7 @@ def test_oos_lookup_equals_direct_resimulation_of_mixed_plans(tiny_prepared) -> 
 
 
 def test_oos_scorer_chunks_and_packing_do_not_change_results(tiny_prepared) -> None:
-    from wrbus_opt.optimise.oos import OosScorer
+    from wrbus_opt.simulate.oos import OosScorer
 
     prep = tiny_prepared
     s = prep.oos

@@ -11,7 +11,7 @@ import pytest
 
 import wrbus_opt.scenarios.trip_draws as trip_draws
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.optimise.oos import OosScorer
+from wrbus_opt.simulate.oos import OosScorer
 
 
 def _fresh(s: OosScorer, weather=None) -> OosScorer:

@@ -1,4 +1,4 @@
-"""The known-optima oracle (``wrbus_opt.simulate.oracle``, ``wrbus_opt.simulate.known_optima``)
+"""The known-optima oracle (``wrbus_opt.validation.oracle``, ``wrbus_opt.validation.known_optima``)
 shares no code with the optimiser: nothing it runs imports ``wrbus_opt.optimise``
 (formulations/validation.md). Checked two ways:
 
@@ -25,7 +25,7 @@ import wrbus_opt
 
 PACKAGE = Path(wrbus_opt.__file__).parent
 REPO = PACKAGE.parent
-ORACLE = ("wrbus_opt.simulate.oracle", "wrbus_opt.simulate.known_optima")
+ORACLE = ("wrbus_opt.validation.oracle", "wrbus_opt.validation.known_optima")
 FORBIDDEN = "wrbus_opt.optimise"
 
 
@@ -140,10 +140,10 @@ def test_the_static_walk_finds_function_local_and_transitive_imports():
     reaches the optimiser's scorer only through function-local imports), and the CLI reaches
     both the optimiser and the oracle."""
     reach = closure(("wrbus_opt.simulate.plan_check",))
-    assert "wrbus_opt.optimise.oos" in reach  # imported inside replay_out_of_sample only
-    assert "wrbus_opt.optimise.scoring" in reach  # and oos imports it inside functions
+    assert "wrbus_opt.simulate.oos" in reach  # imported inside replay_out_of_sample only
+    assert "wrbus_opt.simulate.scoring" in reach  # and oos imports it inside functions
     reach = closure(("wrbus_opt.cli",))
-    assert {"wrbus_opt.optimise.api", "wrbus_opt.simulate.oracle"} <= set(reach)
+    assert {"wrbus_opt.optimise.api", "wrbus_opt.validation.oracle"} <= set(reach)
 
 
 def test_oracle_imports_nothing_from_optimise_statically():
@@ -158,7 +158,7 @@ def test_oracle_run_loads_no_optimise_module(tmp_path):
     shutil.copytree(REPO / "instances" / "validation" / "kingston-3", inst)
     code = (
         "import sys\n"
-        "import wrbus_opt.simulate.oracle, wrbus_opt.simulate.known_optima as ko\n"
+        "import wrbus_opt.validation.oracle, wrbus_opt.validation.known_optima as ko\n"
         "after_import = sorted(m for m in sys.modules if m.startswith('wrbus_opt.optimise'))\n"
         f"table = ko.write_known_optima({str(inst)!r}, 'physics', (0.0, 0.2))\n"
         "assert len(table) == 6, table\n"

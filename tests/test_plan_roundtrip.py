@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 
 from wrbus_opt.cli import main
-from wrbus_opt.plan_schema import PLAN_SCHEMA_VERSION, read_plan
+from wrbus_opt.simulate.plan_schema import PLAN_SCHEMA_VERSION, read_plan
 
 REPO = Path(__file__).resolve().parents[1]
 KINGSTON = REPO / "instances" / "kingston"

@@ -128,8 +128,8 @@ def test_evaluate_plan_streams_days_without_changing_results(tmp_path):
 
     from tiny_instance import write_tiny_instance
 
-    from wrbus_opt.energy.legs import day_weather, timetable_from_instance
-    from wrbus_opt.energy.model import PhysicsModel
+    from wrbus_opt.energy.physics.legs import day_weather, timetable_from_instance
+    from wrbus_opt.energy.physics.model import PhysicsModel
     from wrbus_opt.instance import load_instance
     from wrbus_opt.scenarios.leg_draws import draw_scenarios
     from wrbus_opt.scenarios.spec import ScenarioSpec

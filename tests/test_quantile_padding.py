@@ -10,7 +10,7 @@ import pytest
 from tiny_instance import write_tiny_instance
 
 from wrbus_opt.cli import main
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.optimise.api import prepare
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.quantile_padding import (
@@ -19,8 +19,8 @@ from wrbus_opt.optimise.quantile_padding import (
     padded_draws,
     quantile_padding_plans,
 )
-from wrbus_opt.optimise.risk import RiskSpec, risk_value
-from wrbus_opt.optimise.scoring import TripDraws
+from wrbus_opt.simulate.risk import RiskSpec, risk_value
+from wrbus_opt.simulate.scoring import TripDraws
 
 QS = (0.05, 0.2, 0.5, 0.95)  # on the tiny instance at 26 kWh the choice changes between 0.2 and 0.5
 
@@ -112,7 +112,7 @@ def test_padded_failures_do_not_depend_on_the_chunk_budget(prepared):
     """Cutting the blocks into one-block chunks (the smallest budget) flags exactly the options
     the default budget's single chunk flags: each trip's quantile is its own row's."""
     from wrbus_opt.optimise.quantile_padding import padded_fail
-    from wrbus_opt.optimise.scoring import block_chunks
+    from wrbus_opt.simulate.scoring import block_chunks
 
     tt = prepared.tt
     assert len(block_chunks(tt, 1, 1)) == len(tt.block_ids) > 1  # the tiny budget does chunk

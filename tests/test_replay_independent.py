@@ -1,7 +1,7 @@
 """``wrbus simulate --plan --replay-oos`` against an independent re-simulation of the plan.
 
 The replay scores the plan with the optimiser's own out-of-sample tasks
-(``wrbus_opt.optimise.oos.plan_failures``), the code that made the plan's
+(``wrbus_opt.simulate.oos.plan_failures``), the code that made the plan's
 ``out_of_sample_failure``; agreeing with itself proves little. Here the plan's blocks are
 re-simulated on another path, from plan.json as written:
 
@@ -65,7 +65,7 @@ def plans(kingston: Path, tmp_path_factory) -> dict[str, Path]:
 
 @pytest.fixture(scope="module")
 def setup(kingston: Path):
-    from wrbus_opt.energy.model import PhysicsModel
+    from wrbus_opt.energy.physics.model import PhysicsModel
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import load_instance
 
@@ -126,9 +126,9 @@ def _soc_failures(tt, trip_kwh, lay_kwh, charge, params) -> np.ndarray:
 
 def resimulate(setup, doc: dict) -> np.ndarray:
     """(B, S) failures of plan.json ``doc`` on its recorded out-of-sample scenarios."""
-    from wrbus_opt.data.design import shifted_weather
     from wrbus_opt.energy.context import EnergyContext
-    from wrbus_opt.energy.legs import day_weather
+    from wrbus_opt.energy.physics.legs import day_weather
+    from wrbus_opt.scenarios.design import shifted_weather
     from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
     from wrbus_opt.simulate.kernel import ChargePlan

@@ -11,8 +11,8 @@ from synthetic import sine_weather as weather
 from test_kernel import make_timetable
 
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import leg_energy
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.legs import leg_energy
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.leg_draws import draw_scenarios

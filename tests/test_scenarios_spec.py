@@ -13,7 +13,7 @@ from synthetic import sine_weather as weather
 
 import wrbus_opt.scenarios as scenarios
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import timetable_from_tables
+from wrbus_opt.energy.physics.legs import timetable_from_tables
 from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.leg_draws import draw_scenarios

@@ -1,4 +1,4 @@
-"""Tests of the Sci-ML residual ensemble (wrbus_opt.energy.sciml) and its features."""
+"""Tests of the Sci-ML residual ensemble (wrbus_opt.energy.sciml.ensemble) and its features."""
 
 from __future__ import annotations
 
@@ -12,8 +12,11 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wrbus_opt.energy import sciml, sciml_fit, sciml_net, sciml_train
-from wrbus_opt.energy.features import DELTA, hourly_features
+from wrbus_opt.energy.sciml import ensemble as sciml
+from wrbus_opt.energy.sciml import fit as sciml_fit
+from wrbus_opt.energy.sciml import net as sciml_net
+from wrbus_opt.energy.sciml import train as sciml_train
+from wrbus_opt.energy.sciml.features import DELTA, hourly_features
 from wrbus_opt.errors import InputError
 
 SETPOINT_C = 19.0

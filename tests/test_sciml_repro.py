@@ -3,7 +3,7 @@
 Same seed on the same machine -> byte-identical saved members (in one process and across
 processes); training leaves torch's global state as it found it and records what decides its
 bits; the ensembles and the calibrated gain shipped with the instances keep the promises of
-``wrbus_opt.energy.sciml`` and ``wrbus_opt.energy.registry``.
+``wrbus_opt.energy.sciml.ensemble`` and ``wrbus_opt.energy.registry``.
 """
 
 from __future__ import annotations
@@ -22,17 +22,20 @@ import pandas as pd
 import pytest
 import torch
 
-from wrbus_opt.energy import sciml, sciml_fit, sciml_net, sciml_train
-from wrbus_opt.energy.features import hourly_features
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.energy.registry import (
     ENERGY_MODEL_DIR,
     load_energy_model,
     load_reference,
     reference_service_hours,
 )
-from wrbus_opt.energy.validate_checks import protocol_splits
-from wrbus_opt.energy.validate_reference import ReferenceBackbone
+from wrbus_opt.energy.sciml import ensemble as sciml
+from wrbus_opt.energy.sciml import fit as sciml_fit
+from wrbus_opt.energy.sciml import net as sciml_net
+from wrbus_opt.energy.sciml import train as sciml_train
+from wrbus_opt.energy.sciml.features import hourly_features
+from wrbus_opt.energy.validation.checks import protocol_splits
+from wrbus_opt.energy.validation.reference import ReferenceBackbone
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import load_instance
 from wrbus_opt.io import npz_bytes
@@ -220,7 +223,7 @@ def test_shipped_sciml_reproduces_its_recorded_member_fit(shipped):
     temp = ref["outdoor_temp_c"].to_numpy(float)
     y = ref["heating_kwh"].to_numpy(float)
     from wrbus_opt.data.weather import standard_offset
-    from wrbus_opt.energy.validate_reference import weather_for_reference
+    from wrbus_opt.energy.validation.reference import weather_for_reference
 
     offset = standard_offset(shipped.timezone).total_seconds() / 3600.0
     weather = weather_for_reference(shipped.model_weather, ref["time_local_standard"], offset)

@@ -18,8 +18,8 @@ import pytest
 from tiny_instance import write_tiny_instance
 
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import day_weather
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.legs import day_weather
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.energy.timetable import timetable_from_instance
 from wrbus_opt.instance import load_instance
 from wrbus_opt.optimise.options import (
@@ -29,17 +29,17 @@ from wrbus_opt.optimise.options import (
     menu_layout,
     scoring_tasks,
 )
-from wrbus_opt.optimise.scoring import (
+from wrbus_opt.scenarios.spec import ScenarioSpec
+from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
+from wrbus_opt.simulate.kernel import ChargePlan, simulate
+from wrbus_opt.simulate.results import buffer_base_hours
+from wrbus_opt.simulate.scoring import (
     as_trip_draws,
     block_chunks,
     reduce_parts,
     score_policies,
     score_task,
 )
-from wrbus_opt.scenarios.spec import ScenarioSpec
-from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
-from wrbus_opt.simulate.kernel import ChargePlan, simulate
-from wrbus_opt.simulate.results import buffer_base_hours
 from wrbus_opt.simulate.trip_view import trip_timetable
 
 DAYS = (date(2017, 1, 9), date(2017, 1, 10), date(2017, 1, 11))
@@ -136,7 +136,7 @@ def test_streamed_menu_equals_build_menu_on_whole_draws(setup) -> None:
 
 
 def test_light_tasks_carry_no_shared_data_and_score_the_same(setup) -> None:
-    from wrbus_opt.optimise.scoring import _light, _shared_context, score_light_task
+    from wrbus_opt.simulate.scoring import _light, _shared_context, score_light_task
 
     tt, weather, p, model, spec = setup
     ctx = EnergyContext(tt, weather, p, model)

@@ -14,9 +14,9 @@ from wrbus_opt.optimise.model.chargers import SITED_HIGHS_OPTIONS, site_highs_op
 from wrbus_opt.optimise.model.menu_model import build_model
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.optimise.solve import load_profile, solve_model
-from wrbus_opt.optimise.validation import brute_force, case_menu, random_case
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.validation.ladder import brute_force, case_menu, random_case
 
 SPACE = OptionSpace(buffer_levels=(1.0, 1.2), site_chargers=True)
 

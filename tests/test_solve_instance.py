@@ -19,15 +19,15 @@ from tiny_instance import write_tiny_instance
 
 from wrbus_opt.cli import main
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import day_weather
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.legs import day_weather
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.optimise.api import prepare, solve_prepared
-from wrbus_opt.optimise.scoring import as_trip_draws
 from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 from wrbus_opt.simulate.kernel import charge_plan, simulate
 from wrbus_opt.simulate.policies import BlockPlan
 from wrbus_opt.simulate.results import daily_cost_usd
+from wrbus_opt.simulate.scoring import as_trip_draws
 from wrbus_opt.simulate.trip_view import trip_timetable
 
 LEVELS = (1.0, 1.1)
@@ -100,8 +100,8 @@ def test_extensive_equals_menu_on_the_instance(prepared):
 def test_oos_check_equals_direct_resimulation(prepared):
     """plan.json's out-of-sample numbers: the bound of a direct kernel re-simulation of the
     plan on fresh draws (seed + 1, oos_draws_per_day), not of the in-sample scenarios."""
-    from wrbus_opt.optimise.oos import oos_bound, plan_policy, simulate_policy
-    from wrbus_opt.optimise.risk import RiskSpec
+    from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_policy
+    from wrbus_opt.simulate.risk import RiskSpec
 
     plan = solve_prepared(prepared, 0.25, "fleet-mean", 0, "menu")
     h, b, oc, terms = plan_policy(prepared.menu, plan.choice)

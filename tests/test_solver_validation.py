@@ -14,8 +14,9 @@ import pytest
 
 from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.validation import (
+from wrbus_opt.simulate.kernel import charge_plan, simulate
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.validation.ladder import (
     brute_force,
     case_menu,
     load_case,
@@ -23,7 +24,6 @@ from wrbus_opt.optimise.validation import (
     synthetic_draws,
     validate_solver,
 )
-from wrbus_opt.simulate.kernel import charge_plan, simulate
 
 REL_TOL = 1e-6
 SPACE = OptionSpace(buffer_levels=(1.0, 1.2))
@@ -191,8 +191,8 @@ def test_second_solver_scip_agrees_with_highs(case_name: str, form: str, site: b
     from wrbus_opt.optimise.menu import ModelOptions
     from wrbus_opt.optimise.model.menu_model import chosen_options
     from wrbus_opt.optimise.plan import build_formulation
-    from wrbus_opt.optimise.risk import risk_value
     from wrbus_opt.optimise.solve import load_profile, solve_model
+    from wrbus_opt.simulate.risk import risk_value
 
     scip = _scip()
     case = SCIP_CASES[case_name]()

@@ -14,8 +14,8 @@ import pytest
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.model.spares import SpareInputs, build_spares_model, spare_usd_per_day
 from wrbus_opt.optimise.plan import solve_menu
-from wrbus_opt.optimise.risk import RiskSpec, risk_value
 from wrbus_opt.parameters import make_parameters
+from wrbus_opt.simulate.risk import RiskSpec, risk_value
 from wrbus_opt.simulate.spare_dispatch import RescueTable, dispatch
 
 # --- brute force helpers -----------------------------------------------------------------
@@ -245,8 +245,8 @@ def test_every_spares_model_component_is_named_in_formulations(measure, k, site,
 
     from wrbus_opt.optimise.menu import ModelOptions
     from wrbus_opt.optimise.options import OptionSpace
-    from wrbus_opt.optimise.validation import case_menu
-    from wrbus_opt.optimise.validation import random_case as validation_case
+    from wrbus_opt.validation.ladder import case_menu
+    from wrbus_opt.validation.ladder import random_case as validation_case
 
     mn, _ = case_menu(validation_case(5, n_blocks=3, n_trips=3, n_scenarios=8),
                       OptionSpace(site_chargers=site))  # fmt: skip
@@ -414,8 +414,8 @@ def test_pruned_and_bounded_solve_equals_the_unpruned_model(seed, site, measure,
     from wrbus_opt.optimise.menu import ModelOptions
     from wrbus_opt.optimise.options import OptionSpace
     from wrbus_opt.optimise.solve import load_profile, solve_model
-    from wrbus_opt.optimise.validation import case_menu
-    from wrbus_opt.optimise.validation import random_case as validation_case
+    from wrbus_opt.validation.ladder import case_menu
+    from wrbus_opt.validation.ladder import random_case as validation_case
 
     mn, _ = case_menu(validation_case(seed, n_blocks=3, n_trips=3, n_scenarios=8),
                       OptionSpace(site_chargers=site))  # fmt: skip

@@ -18,12 +18,12 @@ from test_spares import feasible_sets, latest_swaps
 from test_winters import write_winters_instance
 
 from wrbus_opt.cli import main
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.prepare import prepare
-from wrbus_opt.optimise.risk import RiskSpec, risk_value
 from wrbus_opt.optimise.spare_prepare import fold_spares
+from wrbus_opt.simulate.risk import RiskSpec, risk_value
 
 CHEAP = {"spare_bus_capital_usd": 1000.0, "spare_driver_hours_per_day": 0.0}
 FIELDS = ("key", "scenario", "location", "start_s", "end_s")

@@ -12,7 +12,7 @@ import pytest
 from wrbus_opt.cli import main
 from wrbus_opt.cost import COST_BREAKDOWN_KEYS
 from wrbus_opt.errors import InputError
-from wrbus_opt.plan_schema import SpareBuses, read_plan
+from wrbus_opt.simulate.plan_schema import SpareBuses, read_plan
 
 
 @pytest.fixture(scope="module")

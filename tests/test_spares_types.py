@@ -17,14 +17,14 @@ from test_spares_cv import brute_separable
 from tiny_instance import write_tiny_instance
 
 from wrbus_opt.cli import main
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.energy.timetable import timetable_from_instance
 from wrbus_opt.instance import load_instance
 from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.prepare import prepare
-from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.rescue_kernel import first_failures, rescue_rows
+from wrbus_opt.simulate.risk import RiskSpec
 
 LEVELS = (1.0, 1.1)
 CHEAP = {"spare_bus_capital_usd": 1000.0, "spare_driver_hours_per_day": 0.0}

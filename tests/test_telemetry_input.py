@@ -18,17 +18,17 @@ from cli_errors import assert_one_line_error
 from test_calibrate import KINGSTON, TRUTH, _block_energy, _dates, _synth, _write_csv
 
 from wrbus_opt import cli
-from wrbus_opt.energy.calibrate import (
+from wrbus_opt.energy.calibration.fit import (
     bands_table,
     calibrate_fleet_figure,
     calibrate_telemetry,
     mape_pct,
     wape_pct,
 )
-from wrbus_opt.energy.calibrate_rows import complete_days, row_parts
-from wrbus_opt.energy.legs import timetable_from_instance
-from wrbus_opt.energy.model import PhysicsModel
-from wrbus_opt.energy.telemetry import read_telemetry
+from wrbus_opt.energy.calibration.rows import complete_days, row_parts
+from wrbus_opt.energy.calibration.telemetry import read_telemetry
+from wrbus_opt.energy.physics.legs import timetable_from_instance
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.instance import CALIBRATION_FILE, load_instance
 from wrbus_opt.parameters import replace_parameters
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wrbus_opt.energy.traction import (
+from wrbus_opt.energy.physics.traction import (
     CAPPED,
     GRAVITY_M_S2,
     TRAPEZOID,

@@ -13,12 +13,12 @@ from synthetic import ThreeMembers, fleet_tables
 from synthetic import sine_weather as weather
 
 import wrbus_opt.scenarios.trip_draws as trip_draws
-from wrbus_opt.energy.batch import leg_energy_batch
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import timetable_from_tables
-from wrbus_opt.energy.model import PhysicsModel
-from wrbus_opt.energy.moments import trip_moments, truncation_mass_kwh
-from wrbus_opt.energy.tables import make_day_tables
+from wrbus_opt.energy.physics.batch import leg_energy_batch
+from wrbus_opt.energy.physics.legs import timetable_from_tables
+from wrbus_opt.energy.physics.model import PhysicsModel
+from wrbus_opt.energy.physics.moments import trip_moments, truncation_mass_kwh
+from wrbus_opt.energy.physics.tables import make_day_tables
 from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.leg_draws import draw_scenarios

@@ -1,4 +1,4 @@
-"""Tests of the EnergyPlus validation driver (wrbus_opt.energy.validate)."""
+"""Tests of the EnergyPlus validation driver (wrbus_opt.energy.validation.validate)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wrbus_opt.energy import validate, validate_checks, validate_reference
-from wrbus_opt.energy.sciml import load_sciml
-from wrbus_opt.energy.sciml_net import SciMLConfig
+from wrbus_opt.energy.sciml.ensemble import load_sciml
+from wrbus_opt.energy.sciml.net import SciMLConfig
+from wrbus_opt.energy.validation import checks as validate_checks
+from wrbus_opt.energy.validation import reference as validate_reference
+from wrbus_opt.energy.validation import validate
 from wrbus_opt.errors import InputError
 from wrbus_opt.parameters import make_parameters
 

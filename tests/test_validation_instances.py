@@ -22,13 +22,13 @@ from wrbus_opt.data.slice import SliceSpec, slice_instance, table_digests
 from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import instance_hash, load_instance
-from wrbus_opt.simulate.known_optima import COLUMNS, read_known_optima
+from wrbus_opt.validation.known_optima import COLUMNS, read_known_optima
 
 REPO = Path(__file__).resolve().parents[1]
 VALIDATION = REPO / "instances" / "validation"
 SHIPPED = sorted(p for p in VALIDATION.iterdir() if (p / "instance.toml").is_file())
 SMALLEST = VALIDATION / "kingston-3"
-REL_TOL = 1e-6  # wrbus_opt.optimise.validation_instances.REL_TOL
+REL_TOL = 1e-6  # wrbus_opt.validation.instances.REL_TOL
 RERUN_REL_TOL = 1e-6
 """A cost re-derived here against the shipped one (derived on another CPU) [1]. Not exact up to
 summation order: the heater fuel in the cost comes through the Sci-ML ensemble, evaluated in
@@ -113,11 +113,11 @@ def test_optimum_rows_are_single_simulator_runs(derived: Path) -> None:
 
     from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
     from wrbus_opt.simulate.kernel import simulate
-    from wrbus_opt.simulate.known_optima import in_sample_setup, parse_choice
-    from wrbus_opt.simulate.oracle import TripDrawArrays
     from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge
     from wrbus_opt.simulate.results import daily_cost_usd
     from wrbus_opt.simulate.trip_view import trip_timetable
+    from wrbus_opt.validation.known_optima import in_sample_setup, parse_choice
+    from wrbus_opt.validation.oracle import TripDrawArrays
 
     inst, tt, weather, model, spec = in_sample_setup(derived)
     ko = read_known_optima(derived)
@@ -146,8 +146,8 @@ def test_policy_draws_are_the_generators(derived: Path) -> None:
     import numpy as np
 
     from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios, spec_day_tables
-    from wrbus_opt.simulate.known_optima import in_sample_setup
-    from wrbus_opt.simulate.oracle import policy_draws
+    from wrbus_opt.validation.known_optima import in_sample_setup
+    from wrbus_opt.validation.oracle import policy_draws
 
     inst, tt, weather, model, spec = in_sample_setup(derived)
     ctx = EnergyContext(tt, weather, inst.params, model)
@@ -168,7 +168,7 @@ def test_policy_draws_are_the_generators(derived: Path) -> None:
 def test_validate_solver_cli_on_a_validation_instance(tmp_path: Path, capsys) -> None:
     """Menu, extensive and SCIP reach the shipped known optima; the table is printed and
     written with provenance (brute force already re-derived above: --no-brute)."""
-    from wrbus_opt.optimise.validation_instances import TABLE_COLUMNS
+    from wrbus_opt.validation.instances import TABLE_COLUMNS
 
     cases, out = tmp_path / "cases", tmp_path / "out"
     _copy(SMALLEST, cases)
@@ -187,7 +187,7 @@ def test_validate_solver_cli_on_a_validation_instance(tmp_path: Path, capsys) ->
 
 def test_wrong_known_optimum_disagrees(tmp_path: Path) -> None:
     """A known optimum off by 1 USD/day is flagged (the comparison can fail)."""
-    from wrbus_opt.optimise.validation_instances import validate_instance
+    from wrbus_opt.validation.instances import validate_instance
 
     inst = _copy(SMALLEST, tmp_path)
     ko = read_known_optima(inst)
@@ -285,7 +285,7 @@ def test_every_validation_instance_reaches_its_known_optima(folder: Path, tmp_pa
     shipped known optimum (an infeasible row only with ``inf``)."""
     from wrbus_opt.optimise.plan import solve_menu
     from wrbus_opt.optimise.prepare import prepare
-    from wrbus_opt.optimise.risk import RiskSpec
+    from wrbus_opt.simulate.risk import RiskSpec
 
     inst = _copy(folder, tmp_path)
     known = read_known_optima(folder)

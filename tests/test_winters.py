@@ -22,24 +22,24 @@ from contracts import FRONTIER_COLUMNS, PLAN_JSON_KEYS, WINTER_CV_ENTRY_KEYS
 from tiny_instance import tiny_tables
 
 from wrbus_opt.cli import main
-from wrbus_opt.data.winters import (
+from wrbus_opt.energy.physics.model import PhysicsModel
+from wrbus_opt.errors import InputError
+from wrbus_opt.instance import load_instance, write_instance
+from wrbus_opt.optimise.api import prepare
+from wrbus_opt.optimise.menu import ModelOptions
+from wrbus_opt.optimise.options import OptionSpace
+from wrbus_opt.optimise.plan import build_formulation, solve_menu
+from wrbus_opt.parameters import make_parameters
+from wrbus_opt.scenarios.winters import (
     DaySelection,
     WinterDays,
     design_days,
     winter_folds,
     winter_label,
 )
-from wrbus_opt.energy.model import PhysicsModel
-from wrbus_opt.errors import InputError
-from wrbus_opt.instance import load_instance, write_instance
-from wrbus_opt.optimise.api import prepare
-from wrbus_opt.optimise.menu import ModelOptions
-from wrbus_opt.optimise.oos import oos_bound
-from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.plan import build_formulation, solve_menu
-from wrbus_opt.optimise.risk import RiskSpec, group_weights
-from wrbus_opt.optimise.validation import case_menu, random_case
-from wrbus_opt.parameters import make_parameters
+from wrbus_opt.simulate.oos import oos_bound
+from wrbus_opt.simulate.risk import RiskSpec, group_weights
+from wrbus_opt.validation.ladder import case_menu, random_case
 
 OBJ_REL_TOL = 1e-6
 """The solver profile's ``mip_rel_gap``: a solved objective lies in

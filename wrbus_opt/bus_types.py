@@ -232,7 +232,7 @@ def fitted_fuel_heater(params: Parameters, t: BusType) -> bool:
     fuel-fired (2) and the instance's is not (a fuel-fired instance's fleet has its heaters
     already, as today). Such a type's options all carry the heater (``u_ffh = 1``) and so pay
     its dailyised capital ``c_ffh,day`` (formulations/cost.md, "Bus types")."""
-    from wrbus_opt.energy.cabin import HEATER_FUEL_FIRED
+    from wrbus_opt.energy.physics.cabin import HEATER_FUEL_FIRED
 
     return (t.cabin_heater_mode == HEATER_FUEL_FIRED
             and int(params.cabin_heater_mode) != HEATER_FUEL_FIRED)  # fmt: skip

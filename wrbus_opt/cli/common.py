@@ -70,7 +70,7 @@ def return_years(value: str) -> float:
     return n
 
 def day_selection(value: str):
-    from wrbus_opt.data.winters import DaySelection
+    from wrbus_opt.scenarios.winters import DaySelection
 
     try:
         return DaySelection.parse(value)
@@ -109,7 +109,7 @@ def energy_model(inst, name: str, args: argparse.Namespace):
 def plan_energy_model(args: argparse.Namespace):
     """The energy model a plan was checked with (``--model`` when given), made when missing."""
     from wrbus_opt.instance import load_instance
-    from wrbus_opt.plan_schema import read_plan
+    from wrbus_opt.simulate.plan_schema import read_plan
 
     plan = read_plan(args.plan)
     rec = plan.out_of_sample or plan.in_sample

@@ -16,7 +16,7 @@ from wrbus_opt.cli.common import (
 
 
 def cmd_instance_build(args: argparse.Namespace) -> int:
-    from wrbus_opt.build import build_instance
+    from wrbus_opt.data.build import build_instance
 
     report = build_instance(
         gtfs=args.gtfs,
@@ -34,7 +34,7 @@ def cmd_instance_build(args: argparse.Namespace) -> int:
     return 0
 
 def cmd_instance_check(args: argparse.Namespace) -> int:
-    from wrbus_opt.check import format_summary, instance_summary
+    from wrbus_opt.data.check import format_summary, instance_summary
     from wrbus_opt.instance import load_instance
 
     summary = instance_summary(load_instance(args.dir))
@@ -60,7 +60,7 @@ def cmd_instance_slice(args: argparse.Namespace) -> int:
     return 0
 
 def cmd_instance_known_optima(args: argparse.Namespace) -> int:
-    from wrbus_opt.simulate.known_optima import ALPHAS, write_known_optima
+    from wrbus_opt.validation.known_optima import ALPHAS, write_known_optima
 
     table = write_known_optima(args.dir, args.model, tuple(args.alphas or ALPHAS))
     print(table.drop(columns=["derived_by"]).to_string(index=False))

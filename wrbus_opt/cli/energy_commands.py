@@ -58,7 +58,7 @@ def cmd_energy_validate(args: argparse.Namespace) -> int:
 
 def cmd_energy_calibrate(args: argparse.Namespace) -> int:
     """Fit the energy level to telemetry or one fleet figure; install only with --install."""
-    from wrbus_opt.energy.calibrate_run import CalibrateRequest, run_calibration
+    from wrbus_opt.energy.calibration.run import CalibrateRequest, run_calibration
 
     doc = run_calibration(CalibrateRequest(
         folder=Path(args.dir), out=Path(args.out), telemetry=args.telemetry,
@@ -100,7 +100,7 @@ def heldout_error_line(doc: dict[str, Any]) -> str:
 
 
 def add_calibrate_parser(ensub: Any) -> None:
-    from wrbus_opt.energy.cabin import HEATER_MODES
+    from wrbus_opt.energy.physics.cabin import HEATER_MODES
     from wrbus_opt.energy.registry import MODEL_NAMES
 
     ec = ensub.add_parser("calibrate", help="fit the energy level to telemetry or a fleet figure")

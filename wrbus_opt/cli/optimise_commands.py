@@ -35,7 +35,7 @@ def checked_model(args: argparse.Namespace):
 
 def cmd_solve(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.api import prepare, solve_prepared
-    from wrbus_opt.optimise.scoring import engine_map_fn
+    from wrbus_opt.simulate.scoring import engine_map_fn
 
     model = checked_model(args)
     with cli_engine(args) as engine:  # open until the out-of-sample scoring is done
@@ -98,7 +98,7 @@ def _say_winter_cv(prep) -> None:
 
 def cmd_frontier(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.api import DEFAULT_ALPHAS, frontier_instance
-    from wrbus_opt.optimise.scoring import engine_map_fn
+    from wrbus_opt.simulate.scoring import engine_map_fn
 
     model = checked_model(args)
     with cli_engine(args) as engine:
@@ -118,7 +118,7 @@ def cmd_frontier(args: argparse.Namespace) -> int:
     return 0
 
 def cmd_validate_solver(args: argparse.Namespace) -> int:
-    from wrbus_opt.optimise.validation_instances import run_validate_solver
+    from wrbus_opt.validation.instances import run_validate_solver
 
     if args.derive_optima is not None:
         return cmd_instance_known_optima(argparse.Namespace(dir=args.derive_optima,

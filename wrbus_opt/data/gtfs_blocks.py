@@ -244,7 +244,7 @@ def build_block_tables(
         Bad times, sequences, coordinates, shape points or shape distances in the feed;
         ``n_blocks`` out of range; no active trip on ``service_date``; no active trip with a
         block_id. No usable block is not an error here (the tables are empty;
-        :func:`wrbus_opt.build.build_instance` refuses to write such an instance). With
+        :func:`wrbus_opt.data.build.build_instance` refuses to write such an instance). With
         ``infer`` a missing block_id is no error.
 
     Notes

@@ -1,7 +1,7 @@
 """Referential checks of a GTFS feed: rows whose key matches no row of the file it refers to.
 
 Nothing a check finds is dropped silently: the counts go into the build report
-(:class:`wrbus_opt.build_report.BuildReport`, ``build_report.json`` of the instance and the
+(:class:`wrbus_opt.data.build_report.BuildReport`, ``build_report.json`` of the instance and the
 terminal summary of ``wrbus instance build``). What each finding does to the instance:
 
 - ``stop_times.txt`` rows whose ``trip_id`` is in no row of ``trips.txt`` (*orphan* rows)

@@ -2,11 +2,11 @@
 
 A leg's or trip's drawn energy depends on the timetable, the day's hourly weather, the
 parameter catalogue and the energy model; the batched paths also read the per-day weather
-tables of a scenario spec's realisations (:class:`~wrbus_opt.energy.tables.DayTables`).
+tables of a scenario spec's realisations (:class:`~wrbus_opt.energy.physics.tables.DayTables`).
 :class:`EnergyContext` holds these five inputs once, read-only, so that the scenario
 generators (:mod:`wrbus_opt.scenarios`), the simulator's evaluation
 (:mod:`wrbus_opt.simulate.results`) and the streamed scoring
-(:mod:`wrbus_opt.optimise.scoring`) take one argument instead of four or five.
+(:mod:`wrbus_opt.simulate.scoring`) take one argument instead of four or five.
 
 The context holds references, never copies: restricting it to some days
 (:meth:`EnergyContext.for_days`) makes new small dicts of the same weather and table objects,
@@ -22,9 +22,9 @@ from datetime import date
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from wrbus_opt.energy.legs import DayWeather
-    from wrbus_opt.energy.model import EnergyModel
-    from wrbus_opt.energy.tables import DayTables
+    from wrbus_opt.energy.physics.legs import DayWeather
+    from wrbus_opt.energy.physics.model import EnergyModel
+    from wrbus_opt.energy.physics.tables import DayTables
     from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec

@@ -16,7 +16,7 @@ Where the cache lives (:func:`energy_dirs`):
   the hash a plan records.
 
 The EnergyPlus weather file comes from the instance's ``epw_template`` when it has one, else from
-:mod:`~wrbus_opt.energy.epw_pvlib` (pvlib clear sky at the terminals' centroid). Which one is
+:mod:`~wrbus_opt.energy.energyplus.epw_pvlib` (pvlib clear sky at the terminals' centroid). Which one is
 recorded as ``epw_source`` in ``energyplus_run.json``, in ``energy_validation.json`` and in plan
 provenance (:func:`energy_provenance`).
 """
@@ -93,17 +93,17 @@ def _gzip_in_place(path: Path) -> Path:
 def run_reference(inst: Any, outdir: str | Path, year: int | None = None):
     """Run the annual EnergyPlus reference of ``inst`` into ``outdir`` (the instance's EPW
     template, else a pvlib clear-sky EPW); return the :class:`EnergyPlusResult`."""
-    from wrbus_opt.energy.energyplus import (
-        RUN_JSON_NAME,
-        bus_cabin_spec_from_params,
-        choose_reference_year,
-        energyplus_reference,
-    )
-    from wrbus_opt.energy.epw_pvlib import (
+    from wrbus_opt.energy.energyplus.epw_pvlib import (
         EPW_SOURCE_PVLIB,
         fill_from_climatology,
         instance_site,
         write_pvlib_template,
+    )
+    from wrbus_opt.energy.energyplus.reference import (
+        RUN_JSON_NAME,
+        bus_cabin_spec_from_params,
+        choose_reference_year,
+        energyplus_reference,
     )
 
     outdir = Path(outdir)
@@ -149,7 +149,7 @@ def epw_source(reference_dir: str | Path) -> str | None:
 def ensure_reference(inst: Any, cache: str | Path | None = None,
                      say: Callable[[str], None] = _stderr) -> Path:  # fmt: skip
     """The folder of ``inst``'s EnergyPlus reference, running EnergyPlus first when missing."""
-    from wrbus_opt.energy.energyplus import HOURLY_NAME
+    from wrbus_opt.energy.energyplus.reference import HOURLY_NAME
 
     dirs = energy_dirs(inst, cache)
     if (dirs.reference / HOURLY_NAME).is_file():
@@ -176,13 +176,13 @@ def _mkdir(path: Path) -> Path:
 def train_sciml(inst: Any, reference_dir: str | Path, out: str | Path,
                 max_epochs: int | None = None, model_dir: str | None = "sciml_model"):  # fmt: skip
     """Validate every energy model on the reference in ``reference_dir`` and train the Sci-ML
-    ensemble into ``out/model_dir`` (:func:`~wrbus_opt.energy.validate.validate_energy`)."""
+    ensemble into ``out/model_dir`` (:func:`~wrbus_opt.energy.validation.validate.validate_energy`)."""
     from wrbus_opt.data.weather import standard_offset
-    from wrbus_opt.energy.energyplus import load_energyplus_reference
+    from wrbus_opt.energy.energyplus.reference import load_energyplus_reference
     from wrbus_opt.energy.registry import service_hours_of
-    from wrbus_opt.energy.sciml_net import SciMLConfig
-    from wrbus_opt.energy.validate import JSON_NAME, validate_energy
-    from wrbus_opt.energy.validate_reference import weather_for_reference
+    from wrbus_opt.energy.sciml.net import SciMLConfig
+    from wrbus_opt.energy.validation.reference import weather_for_reference
+    from wrbus_opt.energy.validation.validate import JSON_NAME, validate_energy
 
     if max_epochs is not None and max_epochs < 1:
         raise InputError("--max-epochs", None, f"expected a positive integer, got {max_epochs}")
@@ -208,7 +208,7 @@ def ensure_sciml(inst: Any, cache: str | Path | None = None, max_epochs: int | N
                  say: Callable[[str], None] = _stderr) -> Path:  # fmt: skip
     """The folder of ``inst``'s Sci-ML ensemble, making the reference and training it first when
     missing (the validation tables go to ``energy_model/validation/`` beside it)."""
-    from wrbus_opt.energy.energyplus import HOURLY_NAME
+    from wrbus_opt.energy.energyplus.reference import HOURLY_NAME
 
     dirs = energy_dirs(inst, cache)
     if dirs.sciml.is_dir():

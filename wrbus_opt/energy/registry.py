@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from wrbus_opt.energy.model import PhysicsModel, calibration_gain
+from wrbus_opt.energy.physics.model import PhysicsModel, calibration_gain
 from wrbus_opt.errors import InputError
 
 MODEL_NAMES: tuple[str, ...] = ("physics", "physics_calibrated", "sciml")
@@ -58,15 +58,15 @@ def reference_service_hours(inst: Any, cache: Any = None) -> tuple[int, int] | N
 def load_reference(inst: Any, cache: Any = None):
     """The instance's cached EnergyPlus hourly reference (``wrbus energyplus run``; under
     ``cache`` when given, :func:`~wrbus_opt.energy.ensure.energy_dirs`)."""
-    from wrbus_opt.energy.energyplus import load_energyplus_reference
+    from wrbus_opt.energy.energyplus.reference import load_energyplus_reference
 
     return load_energyplus_reference(_reference_dir(inst, cache))
 
 
 def calibrated_gain(inst: Any, cache: Any = None) -> float:
     """gamma* of eq. ``calibration`` on the reference's training support (T >= -2 degC)."""
-    from wrbus_opt.energy.validate_checks import protocol_splits
-    from wrbus_opt.energy.validate_reference import ReferenceBackbone
+    from wrbus_opt.energy.validation.checks import protocol_splits
+    from wrbus_opt.energy.validation.reference import ReferenceBackbone
 
     ref = load_reference(inst, cache)
     time_local = ref["time_local_standard"].to_numpy(dtype="datetime64[s]")
@@ -78,7 +78,7 @@ def calibrated_gain(inst: Any, cache: Any = None) -> float:
 
 
 def load_energy_model(inst: Any, name: str = DEFAULT_MODEL, cache: Any = None) -> Any:
-    """The :class:`~wrbus_opt.energy.model.EnergyModel` called ``name`` for ``inst`` (its
+    """The :class:`~wrbus_opt.energy.physics.model.EnergyModel` called ``name`` for ``inst`` (its
     reference and ensemble read from ``cache`` when given; :func:`~wrbus_opt.energy.ensure.
     ensure_model` makes them when missing)."""
     if name not in MODEL_NAMES:
@@ -88,7 +88,7 @@ def load_energy_model(inst: Any, name: str = DEFAULT_MODEL, cache: Any = None) -
     if name == "physics_calibrated":
         return PhysicsModel(gain=calibrated_gain(inst, cache), name="physics_calibrated")
     from wrbus_opt.energy.ensure import energy_dirs
-    from wrbus_opt.energy.sciml import load_sciml
+    from wrbus_opt.energy.sciml.ensemble import load_sciml
 
     _instance_dir(inst)
     folder = energy_dirs(inst, cache).sciml

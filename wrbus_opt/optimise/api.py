@@ -4,10 +4,10 @@ days, scoring, menus -- is :mod:`wrbus_opt.optimise.prepare`).
 Pipeline: instance -> Timetable -> scenarios (the ``n_cold_days`` coldest cold-wave days with
 complete weather x ``draws_per_day``, forecast error on; trip-level draws,
 :mod:`wrbus_opt.scenarios.trip_draws`) per (heater, buffer) -> kernel-scored menu (streamed scoring
-tasks by day x block chunk, :mod:`wrbus_opt.optimise.scoring`) -> MILP -> plan ->
+tasks by day x block chunk, :mod:`wrbus_opt.simulate.scoring`) -> MILP -> plan ->
 out-of-sample re-simulation by the same kernel on fresh draws of the same distribution
 (seed + 1, ``oos_draws_per_day`` >= 10x in-sample): every needed option is scored once on the
-fresh draws (:class:`~wrbus_opt.optimise.oos.OosScorer`) and a plan's failure matrix is a row
+fresh draws (:class:`~wrbus_opt.simulate.oos.OosScorer`) and a plan's failure matrix is a row
 lookup, equal to re-simulating the plan (blocks are independent, draws use common random
 numbers).
 """
@@ -24,13 +24,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wrbus_opt.data.winters import DaySelection
-from wrbus_opt.optimise.oos import oos_bound
 from wrbus_opt.optimise.persistent import AlphaSweep
 from wrbus_opt.optimise.plan import Plan, solve_menu
 from wrbus_opt.optimise.prepare import Prepared, model_name, prepare
-from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.scoring import MapFn
+from wrbus_opt.scenarios.winters import DaySelection
+from wrbus_opt.simulate.oos import oos_bound
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.simulate.scoring import MapFn
 
 __all__ = ["DEFAULT_ALPHAS", "Prepared", "frontier_instance", "model_name", "oos_check",
            "prepare", "solve_instance", "solve_prepared"]  # fmt: skip

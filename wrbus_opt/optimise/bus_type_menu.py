@@ -95,7 +95,7 @@ def score_bus_types(
     """Enumerate and score every type's options on the scenarios of ``spec`` (failures and
     fuel; no per-option energies); ``ctx.params``: the instance's own (the types override)."""
     from wrbus_opt.optimise.options import menu_layout, scoring_tasks
-    from wrbus_opt.optimise.scoring import score_policies
+    from wrbus_opt.simulate.scoring import score_policies
 
     by_mode: dict[int, Any] = {}  # the tables depend on the cabin heat source, not the pack
     ps, layouts, scores, type_tasks = [], [], [], []
@@ -165,7 +165,7 @@ def typed_menu(ts: TypeScores, assemble: Any) -> tuple[Menu, np.ndarray, np.ndar
 
 class BusTypeOos:
     """Out-of-sample failures of plans over bus types: one
-    :class:`~wrbus_opt.optimise.oos.OosScorer` per type (its own parameters and layout); a
+    :class:`~wrbus_opt.simulate.oos.OosScorer` per type (its own parameters and layout); a
     plan's block ``b`` of type ``t`` reads row ``b`` of type ``t``'s scorer (blocks are
     independent, draws use common random numbers)."""
 
@@ -196,7 +196,7 @@ class BusTypeOos:
             s.ensure(pol)
 
     def prefetch_tables(self, days: Iterable[date]) -> None:
-        """Every type's :meth:`~wrbus_opt.optimise.oos.OosScorer.prefetch_tables`."""
+        """Every type's :meth:`~wrbus_opt.simulate.oos.OosScorer.prefetch_tables`."""
         for s in self.scorers:
             s.prefetch_tables(days)
 

@@ -20,8 +20,8 @@ from wrbus_opt.io import json_default, write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.persistent import AlphaSweep
 from wrbus_opt.optimise.plan import Plan, solve_menu
-from wrbus_opt.optimise.risk import RiskSpec, risk_value
 from wrbus_opt.simulate.policies import SEED_POLICIES, Policy
+from wrbus_opt.simulate.risk import RiskSpec, risk_value
 
 FRONTIER_COLUMNS = (
     "alpha", "cost_usd_per_day", "in_sample_failure", "out_of_sample_failure",

@@ -15,7 +15,7 @@ import pandas as pd
 
 from wrbus_opt.cost import CostRates
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.risk import RiskSpec
+from wrbus_opt.simulate.risk import RiskSpec
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ common random numbers, so block ``b``'s energies depend only on its own heater a
 once per charging variant (no charging; charging at every eligible terminal; or, with siting,
 the ``j``-th terminal subset of every block). The optimiser never re-implements the SoC
 recursion. The scoring itself -- streamed, chunked by day and block, on trip-level draws --
-lives in :mod:`wrbus_opt.optimise.scoring`; :func:`score_draw_fn` scores explicit draws in
+lives in :mod:`wrbus_opt.simulate.scoring`; :func:`score_draw_fn` scores explicit draws in
 process (synthetic cases, tests).
 """
 
@@ -23,7 +23,9 @@ from wrbus_opt.cost import cost_rates, option_cost_usd_per_day, per_charger_usd_
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.model.extensive import OptionEnergies
-from wrbus_opt.optimise.scoring import (
+from wrbus_opt.simulate.depot import depot_start_soc
+from wrbus_opt.simulate.kernel import charge_plan, masked_plan
+from wrbus_opt.simulate.scoring import (
     SCORING_TASK_BYTES,
     MapFn,
     PolicyScores,
@@ -33,8 +35,6 @@ from wrbus_opt.optimise.scoring import (
     score_policies,
     score_trip_draws,
 )
-from wrbus_opt.simulate.depot import depot_start_soc
-from wrbus_opt.simulate.kernel import charge_plan, masked_plan
 
 if TYPE_CHECKING:
     from wrbus_opt.energy.context import EnergyContext
@@ -289,7 +289,7 @@ def scoring_tasks(
     task_bytes: int = SCORING_TASK_BYTES,
     keep_fuel: bool = True,
 ) -> list[ScoringTask]:
-    """:func:`~wrbus_opt.optimise.scoring.chunk_tasks` of the ``policies`` of ``layout``
+    """:func:`~wrbus_opt.simulate.scoring.chunk_tasks` of the ``policies`` of ``layout``
     (indices into ``layout.policies``; default all) and their charging variants."""
     pol = range(len(layout.policies)) if policies is None else list(policies)
     return chunk_tasks(

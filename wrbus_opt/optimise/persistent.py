@@ -38,8 +38,8 @@ from wrbus_opt.optimise.plan import (
     set_warm_start,
     solve_menu,
 )
-from wrbus_opt.optimise.risk import RISK_RHS_TOL, RiskSpec
 from wrbus_opt.optimise.solve import Deadline, SolverProfile, load_profile, solve_model
+from wrbus_opt.simulate.risk import RISK_RHS_TOL, RiskSpec
 
 
 def persistent_highs() -> Highs:
@@ -74,7 +74,7 @@ class AlphaSweep:
     ----------
     menu, energies, measure, k, formulation, site_chargers, profile, robust, joint_formulation
         As for :func:`~wrbus_opt.optimise.plan.solve_menu` and
-        :class:`~wrbus_opt.optimise.risk.RiskSpec`.
+        :class:`~wrbus_opt.simulate.risk.RiskSpec`.
     persistent : bool
         False: every alpha is a fresh :func:`~wrbus_opt.optimise.plan.solve_menu` (the
         reference path; also taken automatically where alpha is not only a rhs).

@@ -21,7 +21,6 @@ from wrbus_opt.optimise.model import extensive
 from wrbus_opt.optimise.model import menu_model as menu_mod
 from wrbus_opt.optimise.model.chargers import site_highs_options
 from wrbus_opt.optimise.model.menu_model import chosen_options, strengthened_joint
-from wrbus_opt.optimise.risk import RiskSpec, group_weights, risk_value
 from wrbus_opt.optimise.solve import (
     Deadline,
     SolveOutcome,
@@ -29,12 +28,13 @@ from wrbus_opt.optimise.solve import (
     load_profile,
     solve_model,
 )
-from wrbus_opt.plan_schema import (
+from wrbus_opt.simulate.plan_schema import (
     ScenarioRecord,
     block_terminals_text,
     plan_document,
     plan_json_text,
 )
+from wrbus_opt.simulate.risk import RiskSpec, group_weights, risk_value
 
 if TYPE_CHECKING:
     from wrbus_opt.optimise.model.spares import SpareInputs
@@ -88,7 +88,7 @@ class Plan:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``plan.json`` object (:func:`wrbus_opt.plan_schema.plan_document`)."""
+        """The ``plan.json`` object (:func:`wrbus_opt.simulate.plan_schema.plan_document`)."""
         d = {f.name: getattr(self, f.name) for f in fields(self)
              if f.name not in ("instance_hash", "scenarios", "fold_plans")}  # fmt: skip
         d["provenance"] = dict(self.provenance)

@@ -20,8 +20,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from wrbus_opt.data.design import shifted_weather
-from wrbus_opt.data.winters import (
+from wrbus_opt.errors import InputError
+from wrbus_opt.optimise.menu import Menu
+from wrbus_opt.optimise.options import OptionSpace
+from wrbus_opt.scenarios.design import shifted_weather
+from wrbus_opt.scenarios.winters import (
     MIN_CV_WINTERS,
     DaySelection,
     WinterFold,
@@ -29,27 +32,24 @@ from wrbus_opt.data.winters import (
     winter_folds,
     winter_label,
 )
-from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.optimise.oos import OosScorer, PlanScorer
-from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.scoring import MapFn
-from wrbus_opt.plan_schema import ScenarioRecord, scenario_record
+from wrbus_opt.simulate.oos import OosScorer, PlanScorer
+from wrbus_opt.simulate.plan_schema import ScenarioRecord, scenario_record
+from wrbus_opt.simulate.scoring import MapFn
 
 if TYPE_CHECKING:
     from wrbus_opt.energy.context import EnergyContext
-    from wrbus_opt.energy.legs import DayWeather
-    from wrbus_opt.energy.model import EnergyModel
+    from wrbus_opt.energy.physics.legs import DayWeather
+    from wrbus_opt.energy.physics.model import EnergyModel
     from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.instance import Instance
     from wrbus_opt.optimise.bus_type_menu import TypeScores
     from wrbus_opt.optimise.model.extensive import OptionEnergies
     from wrbus_opt.optimise.model.spares import SpareInputs
     from wrbus_opt.optimise.options import MenuLayout
-    from wrbus_opt.optimise.scoring import PolicyScores
     from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.trip_draws import TripScenarioDraws
+    from wrbus_opt.simulate.scoring import PolicyScores
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,7 +155,7 @@ def assemble_days(
     """Menu and option energies of ``days`` from the scores of ``scored_days`` (their scenario
     columns), each scenario grouped by its winter."""
     from wrbus_opt.optimise.options import assemble_menu
-    from wrbus_opt.optimise.scoring import slice_scores
+    from wrbus_opt.simulate.scoring import slice_scores
 
     r = int(draws_per_day)
     cols = day_columns(scored_days, days, r)
@@ -197,7 +197,7 @@ class PolicyDraws:
 def _design(inst: Any, days: tuple[date, ...], return_years: float) -> tuple[Any, dict]:
     """The return level of the record's winter minima and each design day's shift [K]."""
     from wrbus_opt.data.coldwaves import daily_minima
-    from wrbus_opt.data.design import design_shifts, return_level, winter_minima
+    from wrbus_opt.scenarios.design import design_shifts, return_level, winter_minima
 
     dm = daily_minima(inst.model_weather)
     rl = return_level(winter_minima(dm), return_years, int(inst.params.seed))
@@ -213,7 +213,7 @@ def _observed_check(inst: Instance, ctx: EnergyContext, layout: MenuLayout, sele
     """Design plans: each winter's observed days (the selection's, per winter) and a scorer of
     fresh draws on their observed weather (seed + 1); ``ctx``: the timetable, parameters and
     energy model (its weather, the design days', is not read)."""
-    from wrbus_opt.energy.legs import day_weather
+    from wrbus_opt.energy.physics.legs import day_weather
 
     params = ctx.params
 
@@ -275,15 +275,15 @@ def prepare(
 
     ``model`` default: the registry's default energy model; ``days`` default: ``selection``
     of the design days (``coldest:N``, the catalogue's ``n_cold_days`` coldest cold-wave days
-    with complete weather, or ``cold-waves``; :mod:`wrbus_opt.data.winters`); ``winter_cv``:
+    with complete weather, or ``cold-waves``; :mod:`wrbus_opt.scenarios.winters`); ``winter_cv``:
     also score every leave-one-winter-out fold's days (None: when the record has >= 3
     winters with design days); ``map_fn`` runs the scoring tasks (results do not depend on
     it). Out-of-sample options are scored when first needed
-    (:class:`~wrbus_opt.optimise.oos.OosScorer`). ``keep_energies=False`` skips the
+    (:class:`~wrbus_opt.simulate.oos.OosScorer`). ``keep_energies=False`` skips the
     per-option trip energies that only the extensive formulation reads.
     ``design_return_years`` N: the in-sample days become design days, shifted so that each
     day's minimum reaches the N-year return level of the winter minimum
-    (:mod:`wrbus_opt.data.design`); the winter check is then off (its folds would refit the
+    (:mod:`wrbus_opt.scenarios.design`); the winter check is then off (its folds would refit the
     return level; a design plan is checked on fresh draws of its design days).
     ``cache``: where the energy caches are (:func:`~wrbus_opt.energy.ensure.energy_dirs`); a
     model given by name is made there first when missing (:func:`~wrbus_opt.energy.ensure.
@@ -298,14 +298,14 @@ def prepare(
     from wrbus_opt.bus_types import select_bus_types
     from wrbus_opt.energy.context import EnergyContext
     from wrbus_opt.energy.ensure import energy_provenance, ensure_model
-    from wrbus_opt.energy.legs import day_weather
+    from wrbus_opt.energy.physics.legs import day_weather
     from wrbus_opt.energy.registry import DEFAULT_MODEL
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import instance_hash, load_instance
     from wrbus_opt.optimise.bus_type_menu import BusTypeOos, score_bus_types, typed_menu
     from wrbus_opt.optimise.options import check_extensive_size, menu_layout, scoring_tasks
-    from wrbus_opt.optimise.scoring import score_policies
     from wrbus_opt.simulate.results import buffer_base_hours
+    from wrbus_opt.simulate.scoring import score_policies
 
     folder = Path(folder)
     inst = load_instance(folder)

@@ -27,10 +27,10 @@ import numpy as np
 import pandas as pd
 
 from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.optimise.oos import oos_bound
 from wrbus_opt.optimise.options import option_fail
-from wrbus_opt.optimise.risk import RiskSpec
-from wrbus_opt.optimise.scoring import PolicyScores, TripDraws, score_trip_draws
+from wrbus_opt.simulate.oos import oos_bound
+from wrbus_opt.simulate.risk import RiskSpec
+from wrbus_opt.simulate.scoring import PolicyScores, TripDraws, score_trip_draws
 
 if TYPE_CHECKING:
     from wrbus_opt.optimise.prepare import Prepared
@@ -104,8 +104,8 @@ def padded_fail(prep: Prepared, quantiles: Sequence[float],
     that the chunk's trip and layover energies of every policy on all in-sample scenarios fit
     ``chunk_bytes`` (:data:`PADDING_CHUNK_BYTES`)."""
     from wrbus_opt.energy.timetable import block_trip_range, timetable_blocks
-    from wrbus_opt.optimise.scoring import block_chunks
     from wrbus_opt.scenarios.trip_draws import day_trip_draws
+    from wrbus_opt.simulate.scoring import block_chunks
 
     layout, tt, params, spec = prep.layout, prep.tt, prep.inst.params, prep.spec_in
     qs = [float(q) for q in quantiles]

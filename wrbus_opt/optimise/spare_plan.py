@@ -23,10 +23,10 @@ from wrbus_opt.optimise.model.spares import (
     spare_records,
 )
 from wrbus_opt.optimise.plan import Plan, per_group_risk, plan_from_model
-from wrbus_opt.optimise.risk import RiskSpec, risk_value
 from wrbus_opt.optimise.solve import load_profile, solve_model
 from wrbus_opt.optimise.spare_bound import free_rescue_menu, lower_bound_usd, max_spares
 from wrbus_opt.optimise.spare_dominance import prune_spares
+from wrbus_opt.simulate.risk import RiskSpec, risk_value
 from wrbus_opt.simulate.spare_dispatch import RescueTable, apply_spares, chosen_rescues
 
 

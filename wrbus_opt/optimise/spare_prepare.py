@@ -4,7 +4,7 @@
 In sample, every option's candidates come from :class:`~wrbus_opt.simulate.rescue_kernel.
 RescueTask` s over the same scoring tasks as the menu (run only with ``--spare-buses``). Out of
 sample, a plan's candidates come from its mixed per-block policy on the fresh draws -- the same
-tasks as :func:`~wrbus_opt.optimise.oos.plan_failures` -- so ``wrbus simulate --replay-oos``
+tasks as :func:`~wrbus_opt.simulate.oos.plan_failures` -- so ``wrbus simulate --replay-oos``
 reproduces the verdict with the same dispatch.
 """
 
@@ -93,9 +93,9 @@ def plan_rescues(ctx: EnergyContext, spec: Any, heater: np.ndarray, buffer: np.n
                  charge_kwh: np.ndarray, map_fn: Any = None,
                  spare_params: Parameters | None = None) -> RescueTable:  # fmt: skip
     """Block-keyed rescue candidates of one per-block plan on ``spec``'s trip-level scenarios
-    (the tasks of :func:`~wrbus_opt.optimise.oos.plan_failures`); ``spare_params``: the
+    (the tasks of :func:`~wrbus_opt.simulate.oos.plan_failures`); ``spare_params``: the
     spare's parameters (None: ``params``)."""
-    from wrbus_opt.optimise.scoring import SCORING_TASK_BYTES, chunk_tasks
+    from wrbus_opt.simulate.scoring import SCORING_TASK_BYTES, chunk_tasks
 
     policy = (tuple(bool(h) for h in heater), tuple(float(u) for u in buffer))
     tasks = chunk_tasks(ctx, spec, [policy], [np.asarray(charge_kwh, dtype=np.float64)[None, :]],
@@ -117,7 +117,7 @@ def plan_spare_failed(ctx: EnergyContext, spec: Any, heater: np.ndarray, buffer:
 def scorer_spare_failed(scorer: Any, choice: Sequence[int], counts: dict[int, int],
                         days: Sequence[date]) -> np.ndarray:  # fmt: skip
     """``(B, S)`` failures of a plan with ``counts`` spares on the fresh draws of ``days`` of
-    an out-of-sample scorer (:class:`~wrbus_opt.optimise.oos.OosScorer`: the plan's own check,
+    an out-of-sample scorer (:class:`~wrbus_opt.simulate.oos.OosScorer`: the plan's own check,
     a fold's held-out winter or a design plan's observed winter)."""
     import dataclasses
 

@@ -1,12 +1,12 @@
 """Leave-one-winter-out check of a plan's settings (formulations/risk.md, "Winters").
 
-For each winter ``W`` of the record with design days (:func:`~wrbus_opt.data.winters.
+For each winter ``W`` of the record with design days (:func:`~wrbus_opt.scenarios.winters.
 winter_folds`): solve with the same settings (risk target, formulation, siting, robustness,
 internal alpha) on the in-sample scenarios of the other winters' days, then score that plan on
 ``W``'s days with fresh draws and the same bound as the plan's own out-of-sample check. A fold
 is a re-weighting of already scored scenarios (:meth:`Prepared.menu_for` takes their
 columns), not a new simulation; its check reads the out-of-sample scorer
-(:class:`~wrbus_opt.optimise.oos.OosScorer`) on ``W``'s days.
+(:class:`~wrbus_opt.simulate.oos.OosScorer`) on ``W``'s days.
 
 With ``--spare-buses`` a fold is solved with the rescue candidates of its training days' columns
 (:func:`~wrbus_opt.optimise.spare_prepare.fold_spares`) and its held-out check dispatches the
@@ -26,11 +26,11 @@ from dataclasses import dataclass
 from datetime import date
 from typing import Any
 
-from wrbus_opt.data.winters import WinterFold
-from wrbus_opt.optimise.oos import oos_bound
 from wrbus_opt.optimise.plan import Plan, solve_menu
-from wrbus_opt.optimise.risk import RiskSpec
 from wrbus_opt.optimise.spare_prepare import fold_spares, plan_oos_failed
+from wrbus_opt.scenarios.winters import WinterFold
+from wrbus_opt.simulate.oos import oos_bound
+from wrbus_opt.simulate.risk import RiskSpec
 
 
 @dataclass(frozen=True)
@@ -154,7 +154,7 @@ def observed_winter_checks(prep: Any, plan: Plan, spec: RiskSpec) -> tuple[list[
     days come from the coldest observed days of the whole record)."""
     if plan.choice is None:
         return [], []
-    from wrbus_opt.plan_schema import scenario_record
+    from wrbus_opt.simulate.plan_schema import scenario_record
 
     in_sample = prep.scenario_records()["in_sample"]
     plans, checks = [], []

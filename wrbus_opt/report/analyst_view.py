@@ -15,12 +15,12 @@ from typing import Any
 import pandas as pd
 
 from wrbus_opt import __version__
-from wrbus_opt.plan_schema import TERMINAL_SEP
 from wrbus_opt.report import report_figures as figs
 from wrbus_opt.report.costs import cost_breakdown
 from wrbus_opt.report.energy_summary import EnergyValidation
 from wrbus_opt.report.instance_facts import InstanceFacts
 from wrbus_opt.report.results import OutResults, PlanResult
+from wrbus_opt.simulate.plan_schema import TERMINAL_SEP
 
 MEASURE_TEXT = {
     "fleet-mean": "the expected share of the fleet's blocks that fail",

@@ -1,6 +1,6 @@
 """Figures of the energy validation (paper figure ``fig:ep_validation``).
 
-Reads the result tables written by :func:`wrbus_opt.energy.validate.validate_energy`; never
+Reads the result tables written by :func:`wrbus_opt.energy.validation.validate.validate_energy`; never
 touches a model.
 """
 

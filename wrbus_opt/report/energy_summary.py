@@ -1,6 +1,6 @@
 """The energy validation summary of a report, read from ``wrbus energy validate`` output.
 
-The tables of :mod:`wrbus_opt.energy.validate` (``energy_validation.csv``, and
+The tables of :mod:`wrbus_opt.energy.validation.validate` (``energy_validation.csv``, and
 ``energy_validation.json`` for the protocol) are looked for, first found wins, in: the folder
 given with ``wrbus report --energy-validation DIR``; the instance's ``energy_validation/``;
 the instance folder itself; OUT. None found: the report says so.
@@ -16,7 +16,7 @@ from typing import Any
 
 import pandas as pd
 
-from wrbus_opt.energy.validate import CSV_NAME, JSON_NAME
+from wrbus_opt.energy.validation.validate import CSV_NAME, JSON_NAME
 from wrbus_opt.errors import InputError
 
 SUMMARY_COLUMNS = ("model", "split", "rmse_kwh", "rmse_ci_low", "rmse_ci_high", "mae_kwh",

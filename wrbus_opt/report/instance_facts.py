@@ -50,7 +50,7 @@ class InstanceFacts:
     plan_hash : str
         ``instance_hash`` of the plan.
     summary : dict or None
-        :func:`wrbus_opt.check.instance_summary` (status ok only).
+        :func:`wrbus_opt.data.check.instance_summary` (status ok only).
     meta : dict or None
         The ``[instance]`` table of ``instance.toml``.
     params : Parameters or None
@@ -99,7 +99,7 @@ def instance_facts(path: Path | None, plan_hash: str) -> InstanceFacts:
 
     Never raises for a missing, changed or unreadable instance: the status and note say so.
     """
-    from wrbus_opt.check import instance_summary
+    from wrbus_opt.data.check import instance_summary
     from wrbus_opt.instance import instance_hash, load_instance
 
     if path is None:

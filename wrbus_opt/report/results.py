@@ -2,7 +2,7 @@
 
 Only files: ``plan.json`` (solve) or ``frontier.csv``, ``fixed_policies.csv``, ``frontier.json``
 and ``plan_alpha_<a>.json`` (frontier); never a solver object. Every plan file is checked
-against the plan schema (:func:`wrbus_opt.plan_schema.read_plan`); a failed solve's plan (no
+against the plan schema (:func:`wrbus_opt.simulate.plan_schema.read_plan`); a failed solve's plan (no
 blocks) is kept as it is and shown as "no plan".
 """
 
@@ -17,7 +17,7 @@ from typing import Any
 import pandas as pd
 
 from wrbus_opt.errors import InputError
-from wrbus_opt.plan_schema import PLAN_SCHEMA_VERSION, read_plan
+from wrbus_opt.simulate.plan_schema import PLAN_SCHEMA_VERSION, read_plan
 
 SOLVE_PLAN = "plan.json"
 FRONTIER_CSV = "frontier.csv"
@@ -34,7 +34,7 @@ class PlanResult:
     ----------
     path : Path
     doc : dict
-        The plan.json object as written (schema :data:`~wrbus_opt.plan_schema.PLAN_SCHEMA_VERSION`).
+        The plan.json object as written (schema :data:`~wrbus_opt.simulate.plan_schema.PLAN_SCHEMA_VERSION`).
     has_plan : bool
         False for a failed solve (status not optimal/time limit: no blocks).
     """
@@ -84,7 +84,7 @@ class OutResults:
 
 def read_plan_result(path: Path) -> PlanResult:
     """Read one plan file; a plan with blocks is validated by
-    :func:`~wrbus_opt.plan_schema.read_plan`.
+    :func:`~wrbus_opt.simulate.plan_schema.read_plan`.
 
     Raises
     ------

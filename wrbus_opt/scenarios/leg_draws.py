@@ -28,11 +28,11 @@ Efficiency (:func:`draw_scenarios`): the random numbers of a spec are generated 
 (:func:`~wrbus_opt.scenarios.leg_noise.scenario_noise`, threaded by draw) and reused for every
 policy (explicit ``noise=`` or a one-entry cache up to
 :data:`~wrbus_opt.scenarios.leg_noise.NOISE_CACHE_BYTES`). With forecast offsets a day's draws
-are evaluated together by :func:`~wrbus_opt.energy.affine.leg_energy_affine` (each leg affine in a
+are evaluated together by :func:`~wrbus_opt.energy.physics.affine.leg_energy_affine` (each leg affine in a
 few per-(hour, draw) tables: one small float32 matrix product per hour; legs near a branch
-point elementwise by :func:`~wrbus_opt.energy.batch.leg_energy_batch`); legs agree with the
+point elementwise by :func:`~wrbus_opt.energy.physics.batch.leg_energy_batch`); legs agree with the
 per-draw path within float32 rounding, layovers and offsets/members exactly; with
-``realised=True`` one float64 :func:`~wrbus_opt.energy.legs.leg_energy` per (day, member) and
+``realised=True`` one float64 :func:`~wrbus_opt.energy.physics.legs.leg_energy` per (day, member) and
 the per-draw arithmetic make the draws bit-identical to the per-draw path
 (``batched=False``, kept as the reference). Days are processed by parallel threads.
 """
@@ -48,8 +48,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from wrbus_opt.energy.affine import AffineLegEnergy, leg_energy_affine
-from wrbus_opt.energy.legs import LegEnergy, leg_energy
+from wrbus_opt.energy.physics.affine import AffineLegEnergy, leg_energy_affine
+from wrbus_opt.energy.physics.legs import LegEnergy, leg_energy
 from wrbus_opt.errors import InputError
 from wrbus_opt.scenarios.leg_noise import (
     ScenarioNoise,
@@ -138,7 +138,7 @@ def draw_scenarios(
         of the previous call with the same spec and sizes, or generate (and cache when below
         :data:`~wrbus_opt.scenarios.leg_noise.NOISE_CACHE_BYTES`).
     batched : bool
-        False = the per-draw reference path (one :func:`~wrbus_opt.energy.legs.leg_energy`
+        False = the per-draw reference path (one :func:`~wrbus_opt.energy.physics.legs.leg_energy`
         call per scenario; slow, for tests and benchmarks).
     workers : int or None
         Threads (None = one per CPU): random numbers by draw, energies by day; results do not
@@ -156,7 +156,7 @@ def draw_scenarios(
     Batched path. ``realised``: one float64 :func:`leg_energy` per (day, member) and the noise
     in float64, exactly the reference's arithmetic: results are bit-identical to
     ``batched=False``. With forecast offsets: one
-    :func:`~wrbus_opt.energy.affine.leg_energy_affine` per day and chunk of draws (float32 leg
+    :func:`~wrbus_opt.energy.physics.affine.leg_energy_affine` per day and chunk of draws (float32 leg
     arithmetic) and the noise in float32; leg draws agree with the reference within float32 rounding (a few ulp),
     layover draws are bit-identical, per-block leg fuel and components are float32 values
     summed in float64 (relative differences ~1e-7).

@@ -18,7 +18,7 @@ The realisation stream (defined here, once)
   (:mod:`wrbus_opt.scenarios.trip_draws`), ``spawn_key=(day.toordinal(), r, TRIP_STREAM, g)``.
 
 :func:`day_realisations` puts these together for one day; the leg-level draws, the trip-level
-draws and the streamed scoring tasks (:mod:`wrbus_opt.optimise.scoring`, through the day
+draws and the streamed scoring tasks (:mod:`wrbus_opt.simulate.scoring`, through the day
 tables of :func:`~wrbus_opt.scenarios.trip_draws.spec_day_tables`) all take their offsets and
 members from it, so a scenario index means the same weather realisation everywhere.
 """

@@ -8,10 +8,10 @@ so a trip's sum is drawn here directly (eq. trip_draw):
 
     E_k = max(0, M_k(o, m) + sqrt(V_k(o, m)) Z_k),   Z_k ~ N(0, 1)
 
-with ``M_k, V_k`` of :func:`~wrbus_opt.energy.moments.trip_moments`; layovers exactly as in
+with ``M_k, V_k`` of :func:`~wrbus_opt.energy.physics.moments.trip_moments`; layovers exactly as in
 :mod:`wrbus_opt.scenarios.leg_draws` (``max(0, mu_k + k sd_k W_k)``, :func:`layover_draws`). This is the leg-level
 distribution up to the truncation of individual legs at zero, whose mass
-(:func:`~wrbus_opt.energy.moments.truncation_mass_kwh`) is below 2e-7 kWh per trip on the
+(:func:`~wrbus_opt.energy.physics.moments.truncation_mass_kwh`) is below 2e-7 kWh per trip on the
 shipped instances' coldest days (``bench/bench_trip_draws.py``), and it needs ``2 K`` normals
 per scenario instead of ``2 L + K`` (Durham: 38x fewer) and no ``(L, S)`` array.
 
@@ -27,7 +27,7 @@ Random numbers (common random numbers, any subset reproducible):
 
 :func:`day_trip_draws` is the one per-day step: the reference generator
 :func:`draw_trip_scenarios` and the streamed scoring tasks
-(:func:`~wrbus_opt.optimise.scoring.score_task`) both call it.
+(:func:`~wrbus_opt.simulate.scoring.score_task`) both call it.
 """
 
 from __future__ import annotations
@@ -39,12 +39,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from wrbus_opt.energy.cabin import cabin_volume_m3
-from wrbus_opt.energy.cabin_states import state_layovers
-from wrbus_opt.energy.kernels import layover_kernel
-from wrbus_opt.energy.legs import check_policy, fleet_heaters, hour_index
-from wrbus_opt.energy.moments import TripMoments, trip_moments
-from wrbus_opt.energy.tables import NDTR_SATURATION, DayTables, check_tables, make_day_tables
+from wrbus_opt.energy.physics.cabin import cabin_volume_m3
+from wrbus_opt.energy.physics.cabin_states import state_layovers
+from wrbus_opt.energy.physics.kernels import layover_kernel
+from wrbus_opt.energy.physics.legs import check_policy, fleet_heaters, hour_index
+from wrbus_opt.energy.physics.moments import TripMoments, trip_moments
+from wrbus_opt.energy.physics.tables import (
+    NDTR_SATURATION,
+    DayTables,
+    check_tables,
+    make_day_tables,
+)
 from wrbus_opt.errors import InputError
 from wrbus_opt.scenarios.spec import (
     ScenarioSpec,
@@ -55,15 +60,15 @@ from wrbus_opt.scenarios.spec import (
 
 if TYPE_CHECKING:
     from wrbus_opt.energy.context import EnergyContext
-    from wrbus_opt.energy.legs import DayWeather
-    from wrbus_opt.energy.model import EnergyModel
+    from wrbus_opt.energy.physics.legs import DayWeather
+    from wrbus_opt.energy.physics.model import EnergyModel
     from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.parameters import Parameters
 
 LAYOVER_STATE_MIN_TRIPS_PER_HOUR = 4
 """A layover's cabin terms depend only on its hour and heater (doors closed): with at least
 this many trips per (heater, hour) table row, :func:`layover_draws` evaluates them once per
-(heater, hour, realisation) (:func:`~wrbus_opt.energy.cabin_states.state_layovers`,
+(heater, hour, realisation) (:func:`~wrbus_opt.energy.physics.cabin_states.state_layovers`,
 bit-identical), else per trip [1]."""
 
 TRIP_STREAM_GROUP = 4096
@@ -83,7 +88,7 @@ def spec_day_tables(
     params: Parameters,
     model: EnergyModel,
 ) -> dict[date, DayTables]:
-    """:class:`~wrbus_opt.energy.tables.DayTables` of each day's ``draws_per_day``
+    """:class:`~wrbus_opt.energy.physics.tables.DayTables` of each day's ``draws_per_day``
     realisations (:func:`~wrbus_opt.scenarios.spec.day_realisations`; one energy-model
     evaluation per realisation; shared by every block chunk and policy)."""
     missing = [d for d in spec.days if d not in weather_by_day]
@@ -160,10 +165,10 @@ def layover_draws(
     """Drawn layover energies ``(K, R)`` [kWh] and each block's layover fuel ``(B, R)`` [L].
 
     ``max(0, mu_k + k sd_k W_k)`` with ``mu_k, sd_k`` the layover's electric energy and its sd
-    (the arithmetic of :func:`~wrbus_opt.energy.legs.leg_energy`'s layovers: doors closed,
+    (the arithmetic of :func:`~wrbus_opt.energy.physics.legs.leg_energy`'s layovers: doors closed,
     ``layover_occupants`` aboard, lengthened by ``(buffer - 1) trip_running_s``) at each
     realisation of ``tables``; ``w`` ``(K, R)`` standard normals. One fused compiled pass
-    (:func:`~wrbus_opt.energy.kernels.layover_kernel`).
+    (:func:`~wrbus_opt.energy.physics.kernels.layover_kernel`).
     """
     heater, buffer = check_policy(tt, heater, buffer)
     heater = fleet_heaters(heater, params)

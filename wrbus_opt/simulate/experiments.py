@@ -37,8 +37,8 @@ from tqdm import tqdm
 
 from wrbus_opt.data.coldwaves import coldest_cold_wave_days, daily_minima, detect_cold_waves
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import DayWeather, day_weather, timetable_from_instance
-from wrbus_opt.energy.model import PhysicsModel
+from wrbus_opt.energy.physics.legs import DayWeather, day_weather, timetable_from_instance
+from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.scenarios.spec import ScenarioSpec

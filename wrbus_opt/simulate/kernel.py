@@ -1,6 +1,6 @@
 """Vectorised Monte Carlo block-feasibility kernel (SoC recursion over blocks x scenarios).
 
-The kernel is pure NumPy on the arrays of a :class:`~wrbus_opt.energy.legs.Timetable`
+The kernel is pure NumPy on the arrays of a :class:`~wrbus_opt.energy.physics.legs.Timetable`
 (it reads only its fields) and of a :class:`~wrbus_opt.scenarios.leg_draws.ScenarioDraws`:
 
 1. per-trip energy ``E_k^(s) = sum_{i in k} E_i^(s)``: groups of :data:`KERNEL_TRIP_BLOCK`

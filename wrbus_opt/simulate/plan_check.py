@@ -30,13 +30,6 @@ from scipy.stats import norm
 from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import json_default, write_csv_atomic, write_text_atomic
-from wrbus_opt.plan_schema import (
-    PlanRecord,
-    ScenarioRecord,
-    block_terminals_text,
-    check_plan_energy,
-    read_plan,
-)
 from wrbus_opt.simulate.bounds import (
     DEFAULT_LEVEL,
     MeasureBound,
@@ -45,6 +38,13 @@ from wrbus_opt.simulate.bounds import (
     fleet_failure_ci,
     fleet_failure_se,
     measure_bound,
+)
+from wrbus_opt.simulate.plan_schema import (
+    PlanRecord,
+    ScenarioRecord,
+    block_terminals_text,
+    check_plan_energy,
+    read_plan,
 )
 from wrbus_opt.simulate.plan_types import (
     plan_block_types,
@@ -135,8 +135,8 @@ def plan_model(ctx: PlanContext, rec: ScenarioRecord, model: Any = None,
 def _weather(inst: Any, days: tuple[date, ...],
              shift_c: dict[date, float] | None = None) -> dict[date, Any]:  # fmt: skip
     """Observed weather of ``days``; design days shifted as the plan records."""
-    from wrbus_opt.data.design import shifted_weather
-    from wrbus_opt.energy.legs import day_weather
+    from wrbus_opt.energy.physics.legs import day_weather
+    from wrbus_opt.scenarios.design import shifted_weather
 
     shift_c = shift_c or {}
     return {d: shifted_weather(day_weather(inst.model_weather, d), shift_c.get(d, 0.0))
@@ -229,7 +229,7 @@ def replay_out_of_sample(
     ``fleet["failure_probability"]`` is the fleet failure on those scenarios; for a
     fleet-mean plan it equals ``out_of_sample_failure`` exactly (``reproduces_plan``).
     """
-    from wrbus_opt.optimise.oos import plan_failures
+    from wrbus_opt.simulate.oos import plan_failures
 
     ctx = load_plan_context(folder, plan_json)
     rec = _scenarios(ctx, "--replay-oos")

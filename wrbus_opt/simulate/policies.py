@@ -5,7 +5,7 @@ A :class:`Policy` is the seed paper's intervention vector ``u = (u_ffh, u_opp, b
 seed's four fixed policies (Table "decision"), used by ``wrbus benchmark`` and by the frontier.
 :func:`policy_arrays` turns a policy into the per-block heater / buffer / opportunity-charging
 arrays the scenario generator and the kernel consume; :func:`block_plan_of` reads the same
-arrays from an optimiser ``plan.json`` (:mod:`wrbus_opt.plan_schema`), and
+arrays from an optimiser ``plan.json`` (:mod:`wrbus_opt.simulate.plan_schema`), and
 :func:`block_plan_charge` gives the kernel the charger energy of either.
 """
 
@@ -18,8 +18,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from wrbus_opt.errors import InputError
-from wrbus_opt.plan_schema import PlanRecord, check_plan_instance
 from wrbus_opt.simulate.kernel import ChargePlan, charge_plan, masked_plan
+from wrbus_opt.simulate.plan_schema import PlanRecord, check_plan_instance
 
 if TYPE_CHECKING:
     from wrbus_opt.energy.timetable import Timetable
@@ -139,7 +139,7 @@ def policy_arrays(policy: Policy, block_demand_kwh: np.ndarray) -> BlockPlan:
 
 
 def block_plan_of(plan: PlanRecord, tt: Timetable, instance_hash: str) -> BlockPlan:
-    """The per-block arrays of a ``plan.json`` record (:func:`wrbus_opt.plan_schema.read_plan`),
+    """The per-block arrays of a ``plan.json`` record (:func:`wrbus_opt.simulate.plan_schema.read_plan`),
     indexed by the timetable's blocks and terminals.
 
     Each block charges only at its own ``terminals`` (the option the optimiser chose); a sited
@@ -150,7 +150,7 @@ def block_plan_of(plan: PlanRecord, tt: Timetable, instance_hash: str) -> BlockP
     ------
     InputError
         The plan belongs to another instance or does not name each block once
-        (:func:`wrbus_opt.plan_schema.check_plan_instance`).
+        (:func:`wrbus_opt.simulate.plan_schema.check_plan_instance`).
     """
     block_ids = [str(b) for b in tt.block_ids]
     terminal_ids = [str(t) for t in tt.terminal_ids]

@@ -12,7 +12,7 @@ ending a trip below ``s_min``. The spare's energies are the same scenario draws 
 ``(heater off, the block's buffer)`` (common random numbers: block ``b``'s energies depend
 only on its own heater and buffer).
 
-:class:`RescueTask` wraps a :class:`~wrbus_opt.optimise.scoring.ScoringTask` (same day, block
+:class:`RescueTask` wraps a :class:`~wrbus_opt.simulate.scoring.ScoringTask` (same day, block
 chunk and policies) and :func:`rescue_task` returns, per policy, the sparse
 :class:`RescueRows` ``(variant, block, scenario, swap trip)`` of its rescuable failures. It runs
 only when spares are on, so default runs are unchanged.
@@ -127,7 +127,7 @@ def rescue_rows(tt: Timetable, trip_kwh: np.ndarray, lay_kwh: np.ndarray, charge
 
 @dataclass(frozen=True, eq=False)
 class RescueTask:
-    """A scoring task (:class:`~wrbus_opt.optimise.scoring.ScoringTask`) whose rescue rows are
+    """A scoring task (:class:`~wrbus_opt.simulate.scoring.ScoringTask`) whose rescue rows are
     wanted instead of its failure bits. ``spare_params``: the spare's parameters when they are
     not the task's (``--bus-types``: a spare is the reference type; None: the task's)."""
 
@@ -145,10 +145,10 @@ class RescuePart:
 
 
 def rescue_task(rt: RescueTask) -> RescuePart:
-    """Run one :class:`RescueTask` (pure; draws as :func:`~wrbus_opt.optimise.scoring.
+    """Run one :class:`RescueTask` (pure; draws as :func:`~wrbus_opt.simulate.scoring.
     score_task` draws them, plus the heater-off draws of each policy's buffers)."""
-    from wrbus_opt.optimise.scoring import task_blocks
     from wrbus_opt.scenarios.trip_draws import day_trip_draws
+    from wrbus_opt.simulate.scoring import task_blocks
 
     task = rt.task
     tb = task_blocks(task)
@@ -212,7 +212,7 @@ def reduce_rescues(parts: Iterable[RescuePart]) -> dict[Any, RescueRows]:
 def run_rescue_tasks(tasks: Sequence[Any], map_fn: Any = None,
                      spare_params: Parameters | None = None) -> dict[Any, RescueRows]:  # fmt: skip
     """:func:`rescue_task` of every scoring task (``map_fn`` default: the in-process engine,
-    as :func:`~wrbus_opt.optimise.scoring.score_policies`); ``spare_params``: the spare's
+    as :func:`~wrbus_opt.simulate.scoring.score_policies`); ``spare_params``: the spare's
     parameters (None: each task's own)."""
     if map_fn is None:
         from wrbus_opt.engine import make_engine

@@ -27,7 +27,12 @@ import pandas as pd
 
 from wrbus_opt.cost import cost_rates, cost_terms_usd_per_day, siting_cost_usd_per_day
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.energy.legs import Timetable, day_weather, leg_energy, timetable_from_instance
+from wrbus_opt.energy.physics.legs import (
+    Timetable,
+    day_weather,
+    leg_energy,
+    timetable_from_instance,
+)
 from wrbus_opt.scenarios.leg_draws import COMPONENTS, ScenarioDraws, draw_scenarios
 from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.simulate.bounds import clopper_pearson, fleet_failure, fleet_failure_ci
@@ -35,7 +40,7 @@ from wrbus_opt.simulate.kernel import SimResult, simulate
 from wrbus_opt.simulate.policies import BlockPlan, Policy, block_plan_charge, policy_arrays
 
 if TYPE_CHECKING:
-    from wrbus_opt.energy.model import EnergyModel
+    from wrbus_opt.energy.physics.model import EnergyModel
     from wrbus_opt.parameters import Parameters
 
 

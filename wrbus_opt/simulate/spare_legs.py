@@ -35,9 +35,9 @@ def leg_level_spare_failed(ctx: EnergyContext, spec: ScenarioSpec, block_plan: B
     ``counts`` spares (the draws are redrawn day by day with the same streams). ``groups``:
     ``(parameters, blocks (B,) bool)`` per bus type (None: every block under ``params``);
     ``spare_params``: the spare's (None: ``params``). One dispatch over every block."""
-    from wrbus_opt.optimise.scoring import kernel_trip_kwh
     from wrbus_opt.scenarios.leg_draws import draw_scenarios
     from wrbus_opt.simulate.policies import block_plan_charge
+    from wrbus_opt.simulate.scoring import kernel_trip_kwh
 
     if not counts:
         return np.asarray(failed, dtype=bool)

@@ -16,7 +16,7 @@ from wrbus_opt.optimise.menu import Menu, ModelOptions
 from wrbus_opt.optimise.model.chargers import add_terminal_chargers, terminal_cliques
 from wrbus_opt.optimise.model.joint import JointBounds, joint_bounds
 from wrbus_opt.optimise.model.risk_rows import add_option_risk_target, add_risk_target
-from wrbus_opt.optimise.risk import group_weights
+from wrbus_opt.simulate.risk import group_weights
 
 
 def add_block_options(m: pyo.ConcreteModel, menu: Menu) -> None:

@@ -3,8 +3,8 @@
 Both formulations hand :func:`add_risk_target` an affine failure indicator ``f[b, s]`` (menu:
 ``sum_o fail[o,s] x[b,o]``; extensive: ``z[b,s]``) or a constant 0/1 where the pair is decided
 before the solve, plus the scenario weights ``p_s``. The measure itself (:class:`~wrbus_opt.
-optimise.risk.RiskSpec`, :func:`~wrbus_opt.optimise.risk.risk_value`) is in
-:mod:`wrbus_opt.optimise.risk`.
+optimise.risk.RiskSpec`, :func:`~wrbus_opt.simulate.risk.risk_value`) is in
+:mod:`wrbus_opt.simulate.risk`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 import pyomo.environ as pyo
 
 from wrbus_opt.optimise.model.joint import JointBounds, add_joint_strengthened
-from wrbus_opt.optimise.risk import RISK_RHS_TOL, RiskSpec
+from wrbus_opt.simulate.risk import RISK_RHS_TOL, RiskSpec
 
 
 def add_risk_target(

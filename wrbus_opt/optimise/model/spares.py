@@ -31,8 +31,8 @@ from wrbus_opt.optimise.model.menu_model import (
     risk_groups,
 )
 from wrbus_opt.optimise.model.risk_rows import add_risk_target
-from wrbus_opt.optimise.risk import RISK_RHS_TOL
 from wrbus_opt.parameters import daily_capital_usd
+from wrbus_opt.simulate.risk import RISK_RHS_TOL
 from wrbus_opt.simulate.spare_dispatch import RescueTable
 
 if TYPE_CHECKING:
