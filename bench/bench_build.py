@@ -48,8 +48,8 @@ def measure_size(n_blocks: int, n_scenarios: int, seed: int = 0) -> dict:
 
     from wrbus_opt.optimise.menu import ModelOptions
     from wrbus_opt.optimise.model.menu_model import build_model
-    from wrbus_opt.optimise.options import OptionSpace
     from wrbus_opt.optimise.solve import SolverProfile, solve_model
+    from wrbus_opt.simulate.options import OptionSpace
     from wrbus_opt.simulate.risk import RiskSpec
     from wrbus_opt.validation.ladder import case_menu, random_case
 

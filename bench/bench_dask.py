@@ -4,7 +4,7 @@ Workload: a scale-test instance replicated from ``instances/durham``
 (:func:`~wrbus_opt.data.replicate.replicate_instance`, built in a temporary folder), its
 default energy model, the coldest complete cold-wave days and the out-of-sample scenario
 settings (seed + 1, ``--draws`` per day); the tasks are exactly those of an out-of-sample
-scoring pass (:func:`wrbus_opt.optimise.options.scoring_tasks`: one per day x block chunk,
+scoring pass (:func:`wrbus_opt.simulate.options.scoring_tasks`: one per day x block chunk,
 every (heater, buffer) policy, both charging variants), run through
 :func:`wrbus_opt.simulate.scoring.engine_map_fn` -- the timetable, weather, parameters and
 model are uploaded to each worker once per call, as in ``wrbus frontier --workers N``. The
@@ -63,9 +63,9 @@ def build_tasks(folder: Path, n_days: int, n_draws: int) -> tuple[list, Any]:
     from wrbus_opt.energy.registry import load_energy_model
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import load_instance
-    from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
     from wrbus_opt.optimise.prepare import scenario_spec
-    from wrbus_opt.simulate.experiments import complete_cold_days
+    from wrbus_opt.scenarios.winters import complete_cold_days
+    from wrbus_opt.simulate.options import OptionSpace, menu_layout, scoring_tasks
 
     inst = load_instance(folder)
     p, tt = inst.params, timetable_from_instance(inst)

@@ -95,7 +95,7 @@ def real_draws(folder: str, n_s: int) -> tuple[Timetable, object, ScenarioDraws]
     from wrbus_opt.instance import load_instance
     from wrbus_opt.scenarios.leg_draws import draw_scenarios
     from wrbus_opt.scenarios.spec import ScenarioSpec
-    from wrbus_opt.simulate.experiments import complete_cold_days
+    from wrbus_opt.scenarios.winters import complete_cold_days
 
     inst = load_instance(folder)
     tt = timetable_from_instance(inst)

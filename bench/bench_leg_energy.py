@@ -25,7 +25,7 @@ from wrbus_opt.energy.physics.legs import leg_energy, timetable_from_instance
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.energy.registry import load_energy_model
 from wrbus_opt.instance import load_instance
-from wrbus_opt.simulate.experiments import complete_cold_days
+from wrbus_opt.scenarios.winters import complete_cold_days
 
 OUT = Path(__file__).with_name("results_leg_energy.json")
 

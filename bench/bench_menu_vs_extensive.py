@@ -2,7 +2,7 @@
 
 Synthetic cases (:func:`wrbus_opt.validation.ladder.random_case`) of sizes where the
 extensive formulation (SoC recursion as MILP rows) still solves in under a minute. Both
-formulations go through :func:`wrbus_opt.optimise.plan.solve_menu` (build + HiGHS solve +
+formulations go through :func:`wrbus_opt.optimise.solve_plan.solve_menu` (build + HiGHS solve +
 read back, 1 thread, gap 1e-6) on the same kernel-scored menu; their optima must agree to
 1e-6 relative. ``value`` = extensive seconds / menu seconds (target >= 100x), ``baseline`` =
 the menu seconds.
@@ -32,9 +32,9 @@ TARGET = 100.0
 
 
 def measure_case(seed: int, n_blocks: int, n_trips: int, n_scen: int, alpha: float) -> dict:
-    from wrbus_opt.optimise.options import OptionSpace
-    from wrbus_opt.optimise.plan import solve_menu
     from wrbus_opt.optimise.solve import SolverProfile
+    from wrbus_opt.optimise.solve_plan import solve_menu
+    from wrbus_opt.simulate.options import OptionSpace
     from wrbus_opt.simulate.risk import RiskSpec
     from wrbus_opt.validation.ladder import case_menu, random_case
 

@@ -25,7 +25,7 @@ from wrbus_opt.energy.registry import load_energy_model
 from wrbus_opt.instance import load_instance
 from wrbus_opt.scenarios.leg_draws import draw_scenarios
 from wrbus_opt.scenarios.spec import ScenarioSpec
-from wrbus_opt.simulate.experiments import complete_cold_days
+from wrbus_opt.scenarios.winters import complete_cold_days
 from wrbus_opt.simulate.kernel import charge_plan, simulate
 from wrbus_opt.simulate.policies import SEED_POLICIES
 from wrbus_opt.simulate.results import simulate_policy

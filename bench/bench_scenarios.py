@@ -38,7 +38,7 @@ from wrbus_opt.instance import load_instance
 from wrbus_opt.scenarios.leg_draws import draw_scenarios
 from wrbus_opt.scenarios.leg_noise import clear_noise_cache
 from wrbus_opt.scenarios.spec import ScenarioSpec
-from wrbus_opt.simulate.experiments import complete_cold_days
+from wrbus_opt.scenarios.winters import complete_cold_days
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -41,8 +41,8 @@ def baseline_leg(menu: Any, spares: Any, spec: Any, prof: Any) -> dict[str, Any]
     """The unpruned spare model, MIP start the plan without spares."""
     from wrbus_opt.optimise.menu import ModelOptions
     from wrbus_opt.optimise.model.spares import build_spares_model, spare_counts
-    from wrbus_opt.optimise.plan import solve_menu
     from wrbus_opt.optimise.solve import solve_model
+    from wrbus_opt.optimise.solve_plan import solve_menu
 
     t0 = time.perf_counter()
     plain = solve_menu(menu, None, spec, profile=prof)
@@ -63,7 +63,7 @@ def baseline_leg(menu: Any, spares: Any, spec: Any, prof: Any) -> dict[str, Any]
 
 
 def new_leg(menu: Any, spares: Any, spec: Any, prof: Any) -> dict[str, Any]:
-    from wrbus_opt.optimise.plan import solve_menu
+    from wrbus_opt.optimise.solve_plan import solve_menu
 
     t0 = time.perf_counter()
     plan = solve_menu(menu, None, spec, profile=prof, spares=spares)

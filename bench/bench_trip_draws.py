@@ -36,11 +36,11 @@ from wrbus_opt.energy.physics.moments import truncation_mass_kwh
 from wrbus_opt.energy.registry import load_energy_model
 from wrbus_opt.energy.timetable import timetable_from_instance
 from wrbus_opt.instance import load_instance
-from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
 from wrbus_opt.scenarios.leg_draws import draw_scenarios
 from wrbus_opt.scenarios.spec import ScenarioSpec, scenario_realisations, traction_cv
-from wrbus_opt.simulate.experiments import complete_cold_days
+from wrbus_opt.scenarios.winters import complete_cold_days
 from wrbus_opt.simulate.kernel import ChargePlan, simulate
+from wrbus_opt.simulate.options import OptionSpace, menu_layout, scoring_tasks
 from wrbus_opt.simulate.scoring import reduce_parts, score_task
 
 REPO = Path(__file__).resolve().parents[1]

@@ -20,7 +20,7 @@ from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.api import prepare
 from wrbus_opt.optimise.dominance import prune_menu
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.plan_check import load_plan_context
 from wrbus_opt.simulate.plan_types import plan_type_groups
 from wrbus_opt.simulate.risk import RiskSpec

@@ -32,7 +32,7 @@ from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.api import prepare, solve_prepared
 from wrbus_opt.optimise.bus_type_menu import combine_menus
 from wrbus_opt.optimise.dominance import dominators
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import CATALOGUE
 from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios

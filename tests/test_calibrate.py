@@ -26,7 +26,7 @@ from wrbus_opt.energy.calibration.run import CalibrateRequest, period_days, run_
 from wrbus_opt.energy.calibration.telemetry import read_telemetry
 from wrbus_opt.energy.physics.affine import leg_energy_affine
 from wrbus_opt.energy.physics.batch import leg_energy_batch
-from wrbus_opt.energy.physics.cabin import HEATER_FUEL_FIRED, HEATER_RESISTIVE, cop_from_params
+from wrbus_opt.energy.physics.cabin import cop_from_params
 from wrbus_opt.energy.physics.legs import (
     day_weather,
     leg_energy,
@@ -36,7 +36,12 @@ from wrbus_opt.energy.physics.legs import (
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import CALIBRATION_FILE, instance_hash, load_instance
-from wrbus_opt.parameters import make_parameters, replace_parameters
+from wrbus_opt.parameters import (
+    HEATER_FUEL_FIRED,
+    HEATER_RESISTIVE,
+    make_parameters,
+    replace_parameters,
+)
 
 KINGSTON = Path(__file__).resolve().parents[1] / "instances" / "kingston"
 TRUTH = {"traction_scale": 1.3, "aux_power_kw": 6.5, "cabin_heat_scale": 1.6}
@@ -299,7 +304,9 @@ def test_install_changes_hash_and_without_it_nothing_changes(kingston, tmp_path)
                 "kwh_per_km_model_after", "heldout_mape_pct", "n_rows", "provenance", "bands"):
         assert key in on_disk, key
     assert on_disk["provenance"]["instance_hash"] == h0
-    assert (tmp_path / "out" / "calibration.png").stat().st_size > 1000
+    from wrbus_opt.report.energy_figures import calibration_figure
+
+    assert calibration_figure(doc, tmp_path / "calibration.png").stat().st_size > 1000
     assert doc["cabin_heater_mode"] == "resistive"
     doc = run_calibration(dataclasses.replace(req, install=True))
     assert instance_hash(src) != h0 and (src / CALIBRATION_FILE).is_file()

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wrbus_opt.optimise.model.chargers import interval_cliques, terminal_cliques
+from wrbus_opt.optimise.model.chargers import terminal_cliques
+from wrbus_opt.simulate.occupancy import interval_cliques
 
 
 def test_interval_cliques_by_hand() -> None:

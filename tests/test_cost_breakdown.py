@@ -8,9 +8,9 @@ import json
 import pytest
 
 from wrbus_opt.cost import COST_BREAKDOWN_KEYS, cost_rates, siting_cost_usd_per_day
-from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import make_parameters, replace_parameters
+from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.validation.ladder import brute_force, case_menu, random_case
 

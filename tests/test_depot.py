@@ -7,12 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import make_parameters, replace_parameters
 from wrbus_opt.simulate.depot import depot_start_soc, depot_window_h
 from wrbus_opt.simulate.kernel import ChargePlan, failures, simulate
 from wrbus_opt.simulate.kernel_reference import simulate_loop
+from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.validation.ladder import brute_force, case_menu, random_case
 

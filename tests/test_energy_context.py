@@ -15,10 +15,10 @@ from synthetic import sine_weather as weather
 from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.physics.legs import timetable_from_tables
 from wrbus_opt.energy.timetable import timetable_blocks
-from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.spec import ScenarioSpec
-from wrbus_opt.scenarios.trip_draws import spec_day_tables
+from wrbus_opt.scenarios.trip_draws import spec_day_tables, spec_tables
+from wrbus_opt.simulate.options import OptionSpace, menu_layout, scoring_tasks
 from wrbus_opt.simulate.scoring import _light, _shared_context, score_light_task, score_task
 
 DAY1, DAY2 = date(2019, 1, 21), date(2019, 2, 3)
@@ -40,11 +40,11 @@ def test_restrictions_share_the_objects_and_drop_stale_tables() -> None:
     assert list(one.weather_by_day) == [DAY2] and one.weather_by_day[DAY2] is WEATHER[DAY2]
     assert one.tables is not None and one.tables[DAY2] is tables[DAY2] and DAY1 not in one.tables
     assert one.tt is ctx.tt and one.params is ctx.params and one.model is ctx.model
-    assert full.spec_tables(SPEC) is tables  # its own tables, not made again
+    assert spec_tables(full, SPEC) is tables  # its own tables, not made again
     # the tables depend on the parameters and the weather: both changes drop them
     hotter = dataclasses.replace(PARAMS, cabin_setpoint_c=PARAMS.cabin_setpoint_c + 3.0)
     assert full.with_params(hotter).tables is None and full.with_weather(WEATHER).tables is None
-    remade = full.with_params(hotter).spec_tables(SPEC)
+    remade = spec_tables(full.with_params(hotter), SPEC)
     assert not np.array_equal(remade[DAY1].tabs["a"], tables[DAY1].tabs["a"])
     # ... not on the timetable (per realisation and hour): a block chunk keeps them
     chunk = full.with_timetable(timetable_blocks(ctx.tt, 1, 3))

@@ -33,7 +33,7 @@ from wrbus_opt.energy.physics.tables import make_day_tables
 from wrbus_opt.energy.timetable import timetable_blocks
 from wrbus_opt.instance import load_instance
 from wrbus_opt.scenarios.trip_draws import layover_draws
-from wrbus_opt.simulate.experiments import complete_cold_days
+from wrbus_opt.scenarios.winters import complete_cold_days
 
 KINGSTON = Path(__file__).resolve().parents[1] / "instances" / "kingston"
 N_BLOCKS = 24

@@ -45,6 +45,9 @@ def test_benchmark_writes_tables_and_claims(tmp_path, monkeypatch):
     assert len(res["ablation"]) == 8
     # the coldest days are the last ones of the synthetic record
     assert (tmp_path / "summary.md").read_text().count("| ") >= 5
+    from wrbus_opt.report.sim_figures import write_figures
+
+    write_figures(res["policies"], res["ablation"], res["envelope"], tmp_path)
     for name in ("envelope.png", "decision.png", "ablation.png", "cost_robustness.png"):
         assert (tmp_path / name).stat().st_size > 1000
     fp = dict(zip(pol.policy, pol.failure_probability_mean, strict=True))

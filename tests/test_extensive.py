@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from wrbus_opt.optimise.model.extensive import pair_bounds
-from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
+from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.validation.ladder import case_menu, random_case
 

@@ -16,7 +16,7 @@ import pytest
 
 from wrbus_opt.optimise.model import extensive
 from wrbus_opt.optimise.model import menu_model as menu
-from wrbus_opt.optimise.options import OptionSpace
+from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.validation.ladder import case_menu, random_case
 

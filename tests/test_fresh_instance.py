@@ -25,7 +25,8 @@ from wrbus_opt.energy.energyplus.epw_pvlib import (
     instance_site,
     write_pvlib_template,
 )
-from wrbus_opt.energy.ensure import energy_dirs, ensure_reference
+from wrbus_opt.energy.ensure import ensure_reference
+from wrbus_opt.energy.registry import energy_dirs
 from wrbus_opt.instance import instance_hash, load_instance
 
 KINGSTON = Path(__file__).resolve().parents[1] / "instances" / "kingston"

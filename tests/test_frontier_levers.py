@@ -96,7 +96,7 @@ def test_a_selection_of_types_has_columns_for_those_types_only(typed_folder, tmp
 def test_a_point_without_a_plan_has_empty_lever_cells(typed_folder):
     from wrbus_opt.energy.physics.model import PhysicsModel
     from wrbus_opt.optimise.api import prepare
-    from wrbus_opt.optimise.plan import solve_menu
+    from wrbus_opt.optimise.solve_plan import solve_menu
     from wrbus_opt.simulate.risk import RiskSpec
 
     menu = prepare(typed_folder, PhysicsModel(), bus_types=True).menu

@@ -17,8 +17,8 @@ import pytest
 from wrbus_opt.optimise.dominance import dominators, prune_menu
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.model.joint import joint_bounds
-from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
+from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
 from wrbus_opt.validation.ladder import brute_force, case_menu, load_case, random_case
 

@@ -10,9 +10,9 @@ from contracts import PLAN_JSON_KEYS
 
 from wrbus_opt.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.options import OptionSpace, terminal_subsets
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import daily_capital_usd, make_parameters
+from wrbus_opt.simulate.options import OptionSpace, terminal_subsets
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.validation.ladder import case_menu, random_case
 
@@ -25,7 +25,7 @@ def test_terminal_subsets_cap() -> None:
 
 
 def test_layout_rows_and_sort_order() -> None:
-    from wrbus_opt.optimise.options import menu_layout
+    from wrbus_opt.simulate.options import menu_layout
 
     case = random_case(3, n_blocks=3)
     lay = menu_layout(case.tt, case.params, OptionSpace(buffer_levels=(1.0, 1.1)))

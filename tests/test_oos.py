@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from wrbus_opt.energy.context import EnergyContext
-from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.bounds import clopper_pearson_upper
 from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_policy
+from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.validation.ladder import case_menu, random_case, synthetic_draws
 

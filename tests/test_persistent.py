@@ -13,7 +13,7 @@ from wrbus_opt.optimise.frontier import run_frontier
 from wrbus_opt.optimise.menu import Menu, ModelOptions
 from wrbus_opt.optimise.model.menu_model import build_model
 from wrbus_opt.optimise.persistent import AlphaSweep
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.risk import RISK_RHS_TOL, RiskSpec, risk_value
 
 ALPHAS = (0.0, 0.05, 0.1, 0.2, 0.35, 0.5, 1.0)

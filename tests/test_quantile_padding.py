@@ -12,13 +12,13 @@ from tiny_instance import write_tiny_instance
 from wrbus_opt.cli import main
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.optimise.api import prepare
-from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.quantile_padding import (
     BASELINE_COLUMNS,
     cheapest_feasible,
     padded_draws,
     quantile_padding_plans,
 )
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
 from wrbus_opt.simulate.scoring import TripDraws
 

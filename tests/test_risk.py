@@ -7,7 +7,7 @@ import pytest
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
 
 ABS_TOL = 1e-9  # a HiGHS objective of integer costs [USD/day]: exact up to its tolerances

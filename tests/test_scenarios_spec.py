@@ -14,7 +14,6 @@ from synthetic import sine_weather as weather
 import wrbus_opt.scenarios as scenarios
 from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.physics.legs import timetable_from_tables
-from wrbus_opt.optimise.options import OptionSpace, menu_layout, scoring_tasks
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.leg_draws import draw_scenarios
 from wrbus_opt.scenarios.leg_noise import scenario_noise, scenario_normals
@@ -26,6 +25,7 @@ from wrbus_opt.scenarios.spec import (
     trip_group_seed,
 )
 from wrbus_opt.scenarios.trip_draws import spec_day_tables
+from wrbus_opt.simulate.options import OptionSpace, menu_layout, scoring_tasks
 
 DAY1, DAY2 = date(2019, 1, 21), date(2019, 2, 3)
 WEATHER = {DAY1: weather(DAY1), DAY2: weather(DAY2, -20.0)}

@@ -22,16 +22,11 @@ from wrbus_opt.energy.physics.legs import day_weather
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.energy.timetable import timetable_from_instance
 from wrbus_opt.instance import load_instance
-from wrbus_opt.optimise.options import (
-    OptionSpace,
-    build_menu,
-    build_menu_streamed,
-    menu_layout,
-    scoring_tasks,
-)
+from wrbus_opt.optimise.options import build_menu, build_menu_streamed
 from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 from wrbus_opt.simulate.kernel import ChargePlan, simulate
+from wrbus_opt.simulate.options import OptionSpace, menu_layout, scoring_tasks
 from wrbus_opt.simulate.results import buffer_base_hours
 from wrbus_opt.simulate.scoring import (
     as_trip_draws,

@@ -12,9 +12,9 @@ import pytest
 from wrbus_opt.optimise.menu import ModelOptions
 from wrbus_opt.optimise.model.chargers import SITED_HIGHS_OPTIONS, site_highs_options
 from wrbus_opt.optimise.model.menu_model import build_model
-from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.solve import load_profile, solve_model
+from wrbus_opt.optimise.solve_plan import solve_menu
+from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.validation.ladder import brute_force, case_menu, random_case
 

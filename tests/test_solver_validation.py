@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.kernel import charge_plan, simulate
+from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.validation.ladder import (
     brute_force,

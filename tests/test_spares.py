@@ -13,7 +13,7 @@ import pytest
 
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.model.spares import SpareInputs, build_spares_model, spare_usd_per_day
-from wrbus_opt.optimise.plan import solve_menu
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
 from wrbus_opt.simulate.spare_dispatch import RescueTable, dispatch
@@ -244,7 +244,7 @@ def test_every_spares_model_component_is_named_in_formulations(measure, k, site,
     import pyomo.environ as pyo
 
     from wrbus_opt.optimise.menu import ModelOptions
-    from wrbus_opt.optimise.options import OptionSpace
+    from wrbus_opt.simulate.options import OptionSpace
     from wrbus_opt.validation.ladder import case_menu
     from wrbus_opt.validation.ladder import random_case as validation_case
 
@@ -412,8 +412,8 @@ def test_pruned_and_bounded_solve_equals_the_unpruned_model(seed, site, measure,
     spare-aware dominance and ``spare_total`` reaches the optimum of the spare model on every
     option and candidate."""
     from wrbus_opt.optimise.menu import ModelOptions
-    from wrbus_opt.optimise.options import OptionSpace
     from wrbus_opt.optimise.solve import load_profile, solve_model
+    from wrbus_opt.simulate.options import OptionSpace
     from wrbus_opt.validation.ladder import case_menu
     from wrbus_opt.validation.ladder import random_case as validation_case
 

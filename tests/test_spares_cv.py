@@ -20,8 +20,8 @@ from test_winters import write_winters_instance
 from wrbus_opt.cli import main
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.prepare import prepare
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.optimise.spare_prepare import fold_spares
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
 

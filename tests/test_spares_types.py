@@ -20,8 +20,8 @@ from wrbus_opt.cli import main
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.energy.timetable import timetable_from_instance
 from wrbus_opt.instance import load_instance
-from wrbus_opt.optimise.plan import solve_menu
 from wrbus_opt.optimise.prepare import prepare
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.rescue_kernel import first_failures, rescue_rows
 from wrbus_opt.simulate.risk import RiskSpec

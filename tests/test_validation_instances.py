@@ -283,8 +283,8 @@ def test_every_validation_instance_reaches_its_known_optima(folder: Path, tmp_pa
     optimum is new for its measure (alpha 0 and each alpha where the known cost drops; the
     other rows repeat an optimum it already reached), each objective within REL_TOL of the
     shipped known optimum (an infeasible row only with ``inf``)."""
-    from wrbus_opt.optimise.plan import solve_menu
     from wrbus_opt.optimise.prepare import prepare
+    from wrbus_opt.optimise.solve_plan import solve_menu
     from wrbus_opt.simulate.risk import RiskSpec
 
     inst = _copy(folder, tmp_path)

@@ -27,8 +27,8 @@ from wrbus_opt.errors import InputError
 from wrbus_opt.instance import load_instance, write_instance
 from wrbus_opt.optimise.api import prepare
 from wrbus_opt.optimise.menu import ModelOptions
-from wrbus_opt.optimise.options import OptionSpace
-from wrbus_opt.optimise.plan import build_formulation, solve_menu
+from wrbus_opt.optimise.plan import build_formulation
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.winters import (
     DaySelection,
@@ -38,6 +38,7 @@ from wrbus_opt.scenarios.winters import (
     winter_label,
 )
 from wrbus_opt.simulate.oos import oos_bound
+from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec, group_weights
 from wrbus_opt.validation.ladder import case_menu, random_case
 

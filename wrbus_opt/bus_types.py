@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from wrbus_opt.errors import InputError
-from wrbus_opt.parameters import CATALOGUE, Parameters, daily_capital_usd
+from wrbus_opt.parameters import CATALOGUE, HEATER_FUEL_FIRED, Parameters, daily_capital_usd
 
 BUS_TYPES_PATH = Path(__file__).with_name("bus_types.csv")
 """The shipped catalogue of bus types."""
@@ -232,8 +232,6 @@ def fitted_fuel_heater(params: Parameters, t: BusType) -> bool:
     fuel-fired (2) and the instance's is not (a fuel-fired instance's fleet has its heaters
     already, as today). Such a type's options all carry the heater (``u_ffh = 1``) and so pay
     its dailyised capital ``c_ffh,day`` (formulations/cost.md, "Bus types")."""
-    from wrbus_opt.energy.physics.cabin import HEATER_FUEL_FIRED
-
     return (t.cabin_heater_mode == HEATER_FUEL_FIRED
             and int(params.cabin_heater_mode) != HEATER_FUEL_FIRED)  # fmt: skip
 

@@ -121,11 +121,11 @@ class Instance:
         same hour of the year (flagged ``<var>_from_template``; see
         :func:`wrbus_opt.data.weather.complete.model_weather`). Without a template, hours lacking
         RH or wind take the record's own climatology (flagged ``<var>_from_climatology``;
-        :func:`wrbus_opt.energy.energyplus.epw_pvlib.fill_from_climatology`), as the pvlib EPW does.
+        :func:`wrbus_opt.data.weather.complete.fill_from_climatology`), as the pvlib EPW does.
         """
         name = self.meta.get("epw_template")
         if not name or self.path is None:
-            from wrbus_opt.energy.energyplus.epw_pvlib import fill_from_climatology
+            from wrbus_opt.data.weather.complete import fill_from_climatology
 
             return fill_from_climatology(self.weather, self.timezone)
         from wrbus_opt.data.weather.complete import model_weather

@@ -20,6 +20,13 @@ from wrbus_opt.errors import InputError
 
 CATALOGUE_PATH = Path(__file__).with_name("parameters.csv")
 
+#: Values of the catalogue's ``cabin_heater_mode``: heat pump on the COP curve, resistive heat,
+#: fuel-fired heater on every bus (formulations/energy.md).
+HEATER_HEAT_PUMP, HEATER_RESISTIVE, HEATER_FUEL_FIRED = 0, 1, 2
+HEATER_MODES: dict[str, int] = {
+    "heat_pump": HEATER_HEAT_PUMP, "resistive": HEATER_RESISTIVE, "fuel_fired": HEATER_FUEL_FIRED,
+}  # fmt: skip
+
 
 @dataclasses.dataclass(frozen=True)
 class ParameterSpec:

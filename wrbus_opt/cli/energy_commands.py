@@ -35,7 +35,8 @@ SCIML_OUT_DIR = "sciml_model"
 def cmd_energy_validate(args: argparse.Namespace) -> int:
     """Validate every energy model; the ensemble goes to OUT, into the instance only with
     ``--install``."""
-    from wrbus_opt.energy.ensure import energy_dirs, replace_tree, train_sciml
+    from wrbus_opt.energy.ensure import replace_tree, train_sciml
+    from wrbus_opt.energy.registry import energy_dirs
     from wrbus_opt.instance import load_instance
 
     inst = load_instance(args.dir)
@@ -46,6 +47,11 @@ def cmd_energy_validate(args: argparse.Namespace) -> int:
     cols = ["model", "split", "rmse_kwh", "mae_kwh", "mape_pct", "n", "rmse_ci_low",
             "rmse_ci_high"]  # fmt: skip
     print(result.table[cols].round(3).to_string(index=False))
+    if len(result.cold):
+        from wrbus_opt.energy.validation.validate import FIGURE_NAME
+        from wrbus_opt.report.energy_figures import plot_cold_tail_validation
+
+        plot_cold_tail_validation(result.cold, result.table, out / FIGURE_NAME)
     cache = dirs.sciml
     if args.install:
         replace_tree(out / SCIML_OUT_DIR, cache)
@@ -58,7 +64,8 @@ def cmd_energy_validate(args: argparse.Namespace) -> int:
 
 def cmd_energy_calibrate(args: argparse.Namespace) -> int:
     """Fit the energy level to telemetry or one fleet figure; install only with --install."""
-    from wrbus_opt.energy.calibration.run import CalibrateRequest, run_calibration
+    from wrbus_opt.energy.calibration.run import CALIBRATION_PNG, CalibrateRequest, run_calibration
+    from wrbus_opt.report.energy_figures import calibration_figure
 
     doc = run_calibration(CalibrateRequest(
         folder=Path(args.dir), out=Path(args.out), telemetry=args.telemetry,
@@ -67,6 +74,7 @@ def cmd_energy_calibrate(args: argparse.Namespace) -> int:
         heater_mode=args.heater_mode, holdout_share=args.holdout_share,
         n_bootstrap=args.bootstrap, seed=args.seed, install=args.install, cache=args.cache,
         drop_invalid=args.drop_invalid))  # fmt: skip
+    calibration_figure(doc, Path(args.out) / CALIBRATION_PNG)
     if doc.get("rejected_rows") is not None:
         n, total = doc["n_rows_rejected"], doc["n_rows_read"]
         why = ", ".join(f"{k}: {v:,}" for k, v in doc["rows_rejected_by_reason"].items())
@@ -100,8 +108,8 @@ def heldout_error_line(doc: dict[str, Any]) -> str:
 
 
 def add_calibrate_parser(ensub: Any) -> None:
-    from wrbus_opt.energy.physics.cabin import HEATER_MODES
     from wrbus_opt.energy.registry import MODEL_NAMES
+    from wrbus_opt.parameters import HEATER_MODES
 
     ec = ensub.add_parser("calibrate", help="fit the energy level to telemetry or a fleet figure")
     ec.add_argument("dir", type=path_arg, nargs="?", default=common.DEFAULT_INSTANCE)

@@ -112,6 +112,9 @@ def cmd_frontier(args: argparse.Namespace) -> int:
             spare_buses=args.spare_buses, spare_locations=args.spare_locations,
             bus_types=args.bus_types, one_bus_type=args.one_bus_type,
         )  # fmt: skip
+    from wrbus_opt.report.frontier_figure import write_frontier_figure
+
+    write_frontier_figure(Path(args.out))
     print(table.to_string(index=False))
     print(fixed.to_string(index=False))
     print(f"wrote {args.out}/frontier.csv, frontier.png, frontier.json and one plan per alpha")
@@ -149,7 +152,7 @@ def register_optimise(sub: argparse._SubParsersAction) -> None:
     so.add_argument("--alpha", type=probability, required=True, help="risk target in [0, 1]")
     so.add_argument("--calibrate", action="store_true", help="tighten until out-of-sample meets")
     add_solve_args(so)
-    from wrbus_opt.optimise.model.joint import JOINT_FORMULATIONS
+    from wrbus_opt.simulate.risk import JOINT_FORMULATIONS
 
     so.add_argument("--joint-formulation", choices=JOINT_FORMULATIONS, default="strengthened",
                     help="--risk joint rows: strengthened (default) or bigm (the aggregated "

@@ -84,6 +84,9 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     tables = run_benchmark(
         inst, energy_model(inst, args.model, args), Path(args.out), draws=args.draws, seed=args.seed
     )
+    from wrbus_opt.report.sim_figures import write_figures
+
+    write_figures(tables["policies"], tables["ablation"], tables["envelope"], Path(args.out))
     print(tables["policies"].to_string(index=False))
     print(f"wrote {args.out}/policies.csv, ablation.csv, envelope.csv, figures, summary.md")
     return 0

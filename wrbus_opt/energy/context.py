@@ -27,7 +27,6 @@ if TYPE_CHECKING:
     from wrbus_opt.energy.physics.tables import DayTables
     from wrbus_opt.energy.timetable import Timetable
     from wrbus_opt.parameters import Parameters
-    from wrbus_opt.scenarios.spec import ScenarioSpec
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,7 +49,7 @@ class EnergyContext:
     tables : mapping of date to DayTables or None
         The per-(realisation, hour) weather tables of ONE scenario spec's realisations
         (:func:`~wrbus_opt.scenarios.trip_draws.spec_day_tables`), or None: made on demand
-        (:meth:`spec_tables`). They depend on the parameters (COP, cabin UA, drag, the
+        (:func:`wrbus_opt.scenarios.trip_draws.spec_tables`). They depend on the parameters (COP, cabin UA, drag, the
         ``cabin_heat_scale``), so :meth:`with_params` drops them.
     """
 
@@ -90,13 +89,3 @@ class EnergyContext:
             weather_by_day={d: self.weather_by_day[d] for d in days},
             tables=None if tables is None else {d: tables[d] for d in days},
         )
-
-    def spec_tables(self, spec: ScenarioSpec) -> Mapping[date, DayTables]:
-        """The day tables of ``spec``'s realisations: the context's own when it has them,
-        else made here (:func:`~wrbus_opt.scenarios.trip_draws.spec_day_tables`: one
-        energy-model evaluation per realisation)."""
-        if self.tables is not None:
-            return self.tables
-        from wrbus_opt.scenarios.trip_draws import spec_day_tables
-
-        return spec_day_tables(spec, self.weather_by_day, self.params, self.model)

@@ -29,14 +29,12 @@ import shutil
 import sys
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from wrbus_opt.energy.registry import energy_dirs
 from wrbus_opt.errors import InputError
 
-REFERENCE_DIR = "energyplus"
-MODEL_DIR = Path("energy_model") / "sciml"
 VALIDATION_DIR = Path("energy_model") / "validation"
 PVLIB_TEMPLATE_NAME = "pvlib_template.epw.gz"
 NEEDS_REFERENCE = ("physics_calibrated", "sciml")
@@ -46,26 +44,8 @@ def _stderr(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-@dataclass(frozen=True)
-class EnergyDirs:
-    """Cache folders of one instance: ``root``, ``reference`` (EnergyPlus) and ``sciml``."""
-
-    root: Path
-    reference: Path
-    sciml: Path
 
 
-def energy_dirs(inst: Any, cache: str | Path | None = None) -> EnergyDirs:
-    """Where ``inst``'s EnergyPlus reference and Sci-ML ensemble are (or will be) cached."""
-    from wrbus_opt.instance import instance_hash
-
-    if inst.path is None:
-        raise InputError(None, "instance", "needs an instance folder")
-    if cache is None:
-        root = Path(inst.path)
-    else:
-        root = Path(cache) / f"{inst.name}-{instance_hash(inst.path)[:16]}"
-    return EnergyDirs(root, root / REFERENCE_DIR, root / MODEL_DIR)
 
 
 def replace_tree(src: Path, dst: Path) -> None:
@@ -93,9 +73,9 @@ def _gzip_in_place(path: Path) -> Path:
 def run_reference(inst: Any, outdir: str | Path, year: int | None = None):
     """Run the annual EnergyPlus reference of ``inst`` into ``outdir`` (the instance's EPW
     template, else a pvlib clear-sky EPW); return the :class:`EnergyPlusResult`."""
+    from wrbus_opt.data.weather.complete import fill_from_climatology
     from wrbus_opt.energy.energyplus.epw_pvlib import (
         EPW_SOURCE_PVLIB,
-        fill_from_climatology,
         instance_site,
         write_pvlib_template,
     )

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,10 @@ from wrbus_opt.errors import InputError
 MODEL_NAMES: tuple[str, ...] = ("physics", "physics_calibrated", "sciml")
 DEFAULT_MODEL = "sciml"
 ENERGY_MODEL_DIR = Path("energy_model") / "sciml"
+MODEL_DIR = ENERGY_MODEL_DIR
+"""Where an instance (or its cache folder) keeps its Sci-ML ensemble."""
+REFERENCE_DIR = "energyplus"
+"""Where an instance (or its cache folder) keeps its EnergyPlus reference."""
 """Where ``wrbus energy validate --install`` caches the trained ensemble inside an instance."""
 
 
@@ -32,8 +37,6 @@ def _instance_dir(inst: Any) -> Path:
 
 
 def _reference_dir(inst: Any, cache: Any = None) -> Path:
-    from wrbus_opt.energy.ensure import energy_dirs
-
     _instance_dir(inst)
     return energy_dirs(inst, cache).reference
 
@@ -57,7 +60,7 @@ def reference_service_hours(inst: Any, cache: Any = None) -> tuple[int, int] | N
 
 def load_reference(inst: Any, cache: Any = None):
     """The instance's cached EnergyPlus hourly reference (``wrbus energyplus run``; under
-    ``cache`` when given, :func:`~wrbus_opt.energy.ensure.energy_dirs`)."""
+    ``cache`` when given, :func:`~wrbus_opt.energy.registry.energy_dirs`)."""
     from wrbus_opt.energy.energyplus.reference import load_energyplus_reference
 
     return load_energyplus_reference(_reference_dir(inst, cache))
@@ -87,7 +90,6 @@ def load_energy_model(inst: Any, name: str = DEFAULT_MODEL, cache: Any = None) -
         return PhysicsModel()
     if name == "physics_calibrated":
         return PhysicsModel(gain=calibrated_gain(inst, cache), name="physics_calibrated")
-    from wrbus_opt.energy.ensure import energy_dirs
     from wrbus_opt.energy.sciml.ensemble import load_sciml
 
     _instance_dir(inst)
@@ -100,3 +102,25 @@ def load_energy_model(inst: Any, name: str = DEFAULT_MODEL, cache: Any = None) -
             "it on first use, or run `wrbus energy validate DIR --out OUT --install`",
         )
     return load_sciml(folder)
+
+
+@dataclass(frozen=True)
+class EnergyDirs:
+    """Cache folders of one instance: ``root``, ``reference`` (EnergyPlus) and ``sciml``."""
+
+    root: Path
+    reference: Path
+    sciml: Path
+
+
+def energy_dirs(inst: Any, cache: str | Path | None = None) -> EnergyDirs:
+    """Where ``inst``'s EnergyPlus reference and Sci-ML ensemble are (or will be) cached."""
+    from wrbus_opt.instance import instance_hash
+
+    if inst.path is None:
+        raise InputError(None, "instance", "needs an instance folder")
+    if cache is None:
+        root = Path(inst.path)
+    else:
+        root = Path(cache) / f"{inst.name}-{instance_hash(inst.path)[:16]}"
+    return EnergyDirs(root, root / REFERENCE_DIR, root / MODEL_DIR)

@@ -25,8 +25,9 @@ import numpy as np
 import pandas as pd
 
 from wrbus_opt.optimise.persistent import AlphaSweep
-from wrbus_opt.optimise.plan import Plan, solve_menu
+from wrbus_opt.optimise.plan import Plan
 from wrbus_opt.optimise.prepare import Prepared, model_name, prepare
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.scenarios.winters import DaySelection
 from wrbus_opt.simulate.oos import oos_bound
 from wrbus_opt.simulate.risk import RiskSpec
@@ -45,8 +46,8 @@ def oos_check(prep: Prepared, plan: Plan, spec: RiskSpec) -> Plan:
     if plan.choice is None:
         raise ValueError("a plan without a choice (no feasible solution) has no out-of-sample check")
     if plan.spare_buses:  # the simulator's dispatch of the plan's spares (spares.md)
-        from wrbus_opt.optimise.model.spares import counts_from_records
         from wrbus_opt.optimise.spare_prepare import oos_spare_failed
+        from wrbus_opt.simulate.spare_dispatch import counts_from_records
 
         counts = counts_from_records(plan.spare_buses, prep.menu.terminal_ids)
         r = oos_bound(oos_spare_failed(prep, plan.choice, counts), spec)

@@ -2,8 +2,8 @@
 
 Each catalogue type is a parameter override (:func:`wrbus_opt.bus_types.type_parameters`):
 its options are enumerated and kernel-scored by the existing pipeline under its own
-parameters (:func:`~wrbus_opt.optimise.options.menu_layout`,
-:func:`~wrbus_opt.optimise.options.scoring_tasks`), so the pack's usable energy bounds the SoC
+parameters (:func:`~wrbus_opt.simulate.options.menu_layout`,
+:func:`~wrbus_opt.simulate.options.scoring_tasks`), so the pack's usable energy bounds the SoC
 recursion and its mass enters the traction energy. The combined menu concatenates the types'
 menus (options of a block stay contiguous, ordered by type), adds each type's dailyised
 capital premium to the option cost ``c_o`` and records every option's type (``Menu.bus_type``).
@@ -39,12 +39,13 @@ from wrbus_opt.bus_types import (
     type_parameters,
 )
 from wrbus_opt.optimise.menu import Menu
+from wrbus_opt.scenarios.trip_draws import spec_tables
 
 if TYPE_CHECKING:
     from wrbus_opt.energy.context import EnergyContext
-    from wrbus_opt.optimise.options import OptionSpace
     from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec
+    from wrbus_opt.simulate.options import OptionSpace
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,7 +81,7 @@ class TypeScores:
 
 
 def type_option_space(space: OptionSpace, params: Parameters, t: BusType) -> OptionSpace:
-    """The :class:`~wrbus_opt.optimise.options.OptionSpace` of type ``t``: ``space``, with the
+    """The :class:`~wrbus_opt.simulate.options.OptionSpace` of type ``t``: ``space``, with the
     heater always chosen when ``t`` is fitted with a fuel-fired heater (menu.md, "Bus
     types"; ``params``: the instance's)."""
     if fitted_fuel_heater(params, t):
@@ -94,7 +95,7 @@ def score_bus_types(
 ) -> TypeScores:  # fmt: skip
     """Enumerate and score every type's options on the scenarios of ``spec`` (failures and
     fuel; no per-option energies); ``ctx.params``: the instance's own (the types override)."""
-    from wrbus_opt.optimise.options import menu_layout, scoring_tasks
+    from wrbus_opt.simulate.options import menu_layout, scoring_tasks
     from wrbus_opt.simulate.scoring import score_policies
 
     by_mode: dict[int, Any] = {}  # the tables depend on the cabin heat source, not the pack
@@ -104,7 +105,7 @@ def score_bus_types(
         typed = ctx.with_params(p)
         mode = int(p.cabin_heater_mode)
         if mode not in by_mode:
-            by_mode[mode] = typed.spec_tables(spec)
+            by_mode[mode] = spec_tables(typed, spec)
         layout = menu_layout(ctx.tt, p, type_option_space(space, ctx.params, t))
         tasks = scoring_tasks(typed.with_tables(by_mode[mode]), spec, layout, None, False)
         ps.append(p)

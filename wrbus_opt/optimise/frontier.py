@@ -19,7 +19,8 @@ import pandas as pd
 from wrbus_opt.io import json_default, write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.persistent import AlphaSweep
-from wrbus_opt.optimise.plan import Plan, solve_menu
+from wrbus_opt.optimise.plan import Plan
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.policies import SEED_POLICIES, Policy
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
 
@@ -97,8 +98,8 @@ def run_frontier(
     off).
 
     ``oos`` (optional) fills a plan's out-of-sample fields. With ``out_dir``, writes
-    ``frontier.csv``, ``fixed_policies.csv``, ``plan_alpha_<a>.json/.csv`` and
-    ``frontier.png``. The solves share one model (``sweep``, default a new
+    ``frontier.csv``, ``fixed_policies.csv`` and ``plan_alpha_<a>.json/.csv`` (the figure is
+    report/'s). The solves share one model (``sweep``, default a new
     :class:`~wrbus_opt.optimise.persistent.AlphaSweep` of these settings: built once, only
     the risk target's rhs changes between alphas).
     """
@@ -247,10 +248,9 @@ def write_frontier(
     baselines: pd.DataFrame | None = None,
 ) -> None:
     """Write ``frontier.csv``, ``fixed_policies.csv``, ``frontier.json`` (provenance), one
-    ``plan_alpha_<a>.json/.csv`` per point, ``frontier.png`` and, given ``baselines`` (the
-    quantile-padding plans), ``baselines.csv``; every file atomically."""
-    from wrbus_opt.report.frontier_figure import frontier_figure
-
+    ``plan_alpha_<a>.json/.csv`` per point and, given ``baselines`` (the quantile-padding
+    plans), ``baselines.csv``; every file atomically. ``frontier.png`` is drawn from these
+    tables by :func:`wrbus_opt.report.frontier_figure.write_frontier_figure`."""
     out.mkdir(parents=True, exist_ok=True)
     write_csv_atomic(table, out / "frontier.csv")
     write_csv_atomic(fixed, out / "fixed_policies.csv")
@@ -267,7 +267,6 @@ def write_frontier(
         "provenance": provenance or {},
     }
     write_text_atomic(out / "frontier.json", json.dumps(doc, indent=2, default=json_default))
-    frontier_figure(out / "frontier.png", table, fixed, baselines)
 
 
 def write_fold_plans(out: Path, plan: Plan, prefix: str = "plan_") -> None:

@@ -8,14 +8,14 @@ per-block, robust over winters, siting, joint with big-M rows: formulations/risk
 further alpha sets the Param and re-solves: APPSI changes the bounds of the rows that read it
 (``changeRowBounds``) and nothing else is rebuilt or re-sent. The solver profile, the time
 limit (and a caller's :class:`~wrbus_opt.optimise.solve.Deadline`) and the MIP start apply to
-every solve as in :func:`~wrbus_opt.optimise.plan.solve_menu`, and each solve returns the
+every solve as in :func:`~wrbus_opt.optimise.solve_plan.solve_menu`, and each solve returns the
 same :class:`~wrbus_opt.optimise.plan.Plan` (``tests/test_persistent.py`` compares the two
 paths and a brute force).
 
 Where alpha enters the model elsewhere -- the strengthened joint rows, whose quantile big-M
 depend on it, and the extensive formulation, which is not built this way -- or where the
 built model has no ``risk_alpha`` (a block added by other code writing its own risk rows),
-every alpha is a fresh :func:`~wrbus_opt.optimise.plan.solve_menu`.
+every alpha is a fresh :func:`~wrbus_opt.optimise.solve_plan.solve_menu`.
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ from wrbus_opt.optimise.plan import (
     model_menu_for,
     plan_from_outcome,
     set_warm_start,
-    solve_menu,
 )
 from wrbus_opt.optimise.solve import Deadline, SolverProfile, load_profile, solve_model
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.risk import RISK_RHS_TOL, RiskSpec
 
 
@@ -73,10 +73,10 @@ class AlphaSweep:
     Parameters
     ----------
     menu, energies, measure, k, formulation, site_chargers, profile, robust, joint_formulation
-        As for :func:`~wrbus_opt.optimise.plan.solve_menu` and
+        As for :func:`~wrbus_opt.optimise.solve_plan.solve_menu` and
         :class:`~wrbus_opt.simulate.risk.RiskSpec`.
     persistent : bool
-        False: every alpha is a fresh :func:`~wrbus_opt.optimise.plan.solve_menu` (the
+        False: every alpha is a fresh :func:`~wrbus_opt.optimise.solve_plan.solve_menu` (the
         reference path; also taken automatically where alpha is not only a rhs).
 
     Attributes
@@ -108,7 +108,7 @@ class AlphaSweep:
 
     def solve(self, alpha: float, warm_choice: tuple[int, ...] | None = None,
               deadline: Deadline | None = None) -> Plan:  # fmt: skip
-        """The plan at ``alpha`` (what :func:`~wrbus_opt.optimise.plan.solve_menu` returns)."""
+        """The plan at ``alpha`` (what :func:`~wrbus_opt.optimise.solve_plan.solve_menu` returns)."""
         spec = self.spec(alpha)
         if not self.persistent:
             self.n_builds += 1

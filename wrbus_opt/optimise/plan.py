@@ -37,7 +37,7 @@ from wrbus_opt.simulate.plan_schema import (
 from wrbus_opt.simulate.risk import RiskSpec, group_weights, risk_value
 
 if TYPE_CHECKING:
-    from wrbus_opt.optimise.model.spares import SpareInputs
+    pass
 
 FORMULATIONS = ("menu", "extensive")
 
@@ -124,7 +124,7 @@ def build_formulation(
     raise ValueError(f"formulation must be one of {FORMULATIONS}")
 
 
-def solve_menu(
+def solve_plain(
     menu: Menu,
     en: extensive.OptionEnergies | None,
     spec: RiskSpec,
@@ -134,21 +134,9 @@ def solve_menu(
     deadline: Deadline | None = None,
     warm_choice: tuple[int, ...] | None = None,
     robust: bool = False,
-    spares: SpareInputs | None = None,
 ) -> Plan:
-    """Build, solve and read back one plan. An unmeetable ``alpha`` returns status
-    ``infeasible`` with ``min_achievable_risk`` from the min-risk problem (never raises).
-    ``robust``: the risk rows hold in every winter group of the menu (risk.md). ``spares``:
-    the spare-bus lever (spares.md; menu formulation only)."""
-    if spares is not None:
-        if formulation != "menu":
-            raise InputError("--spare-buses", None, "needs the menu formulation (`--formulation "
-                             "menu`, the default)")  # fmt: skip
-        from wrbus_opt.optimise.spare_plan import solve_with_spares
-
-        plan = solve_with_spares(menu, spares, spec, site_chargers, profile, deadline,
-                                 warm_choice, robust)  # fmt: skip
-        return replace(plan, robust="winters") if robust else plan
+    """One plan without the spare-bus lever (:func:`wrbus_opt.optimise.solve_plan.solve_menu`
+    without ``spares``; the spare solve's plan without spares)."""
     plan = _solve(menu, en, spec, formulation, site_chargers, profile, deadline, warm_choice,
                   robust)  # fmt: skip
     return replace(plan, robust="winters") if robust else plan

@@ -22,8 +22,8 @@ import numpy as np
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.optimise.options import OptionSpace
 from wrbus_opt.scenarios.design import shifted_weather
+from wrbus_opt.scenarios.spec import day_columns
 from wrbus_opt.scenarios.winters import (
     MIN_CV_WINTERS,
     DaySelection,
@@ -33,6 +33,7 @@ from wrbus_opt.scenarios.winters import (
     winter_label,
 )
 from wrbus_opt.simulate.oos import OosScorer, PlanScorer
+from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.plan_schema import ScenarioRecord, scenario_record
 from wrbus_opt.simulate.scoring import MapFn
 
@@ -45,10 +46,10 @@ if TYPE_CHECKING:
     from wrbus_opt.optimise.bus_type_menu import TypeScores
     from wrbus_opt.optimise.model.extensive import OptionEnergies
     from wrbus_opt.optimise.model.spares import SpareInputs
-    from wrbus_opt.optimise.options import MenuLayout
     from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.trip_draws import TripScenarioDraws
+    from wrbus_opt.simulate.options import MenuLayout
     from wrbus_opt.simulate.scoring import PolicyScores
 
 
@@ -141,10 +142,6 @@ class Prepared:
         return dataclasses.replace(menu, one_bus_type=self.menu.one_bus_type)
 
 
-def day_columns(scored: Sequence[date], days: Sequence[date], draws: int) -> np.ndarray:
-    """Scenario columns of ``days`` (in that order) among the ``draws`` per day of ``scored``."""
-    index = {d: i for i, d in enumerate(scored)}
-    return np.concatenate([np.arange(index[d] * draws, (index[d] + 1) * draws) for d in days])
 
 
 def assemble_days(
@@ -285,7 +282,7 @@ def prepare(
     day's minimum reaches the N-year return level of the winter minimum
     (:mod:`wrbus_opt.scenarios.design`); the winter check is then off (its folds would refit the
     return level; a design plan is checked on fresh draws of its design days).
-    ``cache``: where the energy caches are (:func:`~wrbus_opt.energy.ensure.energy_dirs`); a
+    ``cache``: where the energy caches are (:func:`~wrbus_opt.energy.registry.energy_dirs`); a
     model given by name is made there first when missing (:func:`~wrbus_opt.energy.ensure.
     ensure_model`). The provenance records the EPW source and the caches' hashes.
     ``spare_buses``: also find every option's rescue candidates on the in-sample scenarios
@@ -303,7 +300,8 @@ def prepare(
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import instance_hash, load_instance
     from wrbus_opt.optimise.bus_type_menu import BusTypeOos, score_bus_types, typed_menu
-    from wrbus_opt.optimise.options import check_extensive_size, menu_layout, scoring_tasks
+    from wrbus_opt.optimise.options import check_extensive_size
+    from wrbus_opt.simulate.options import menu_layout, scoring_tasks
     from wrbus_opt.simulate.results import buffer_base_hours
     from wrbus_opt.simulate.scoring import score_policies
 

@@ -27,8 +27,9 @@ import numpy as np
 import pandas as pd
 
 from wrbus_opt.optimise.menu import Menu
-from wrbus_opt.optimise.options import option_fail
+from wrbus_opt.scenarios.trip_draws import spec_tables
 from wrbus_opt.simulate.oos import oos_bound
+from wrbus_opt.simulate.options import option_fail
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.simulate.scoring import PolicyScores, TripDraws, score_trip_draws
 
@@ -114,7 +115,7 @@ def padded_fail(prep: Prepared, quantiles: Sequence[float],
             raise ValueError(f"padding quantile must be in (0, 1), got {q}")
     n_b, n_p, n_r = len(tt.block_ids), len(layout.policies), spec.draws_per_day
     ctx = prep.energy
-    ctx = ctx.with_tables(ctx.spec_tables(spec))
+    ctx = ctx.with_tables(spec_tables(ctx, spec))
     fail = {q: {pol: np.empty((layout.charge_kwh[i].shape[0], n_b, 1), dtype=bool)
                 for i, pol in enumerate(layout.policies)} for q in qs}  # fmt: skip
     # per (trip, scenario): one trip array per heater choice + one layover array per policy

@@ -22,7 +22,7 @@ from wrbus_opt.optimise.model.spares import (
     spare_counts,
     spare_records,
 )
-from wrbus_opt.optimise.plan import Plan, per_group_risk, plan_from_model
+from wrbus_opt.optimise.plan import Plan, per_group_risk, plan_from_model, solve_plain
 from wrbus_opt.optimise.solve import load_profile, solve_model
 from wrbus_opt.optimise.spare_bound import free_rescue_menu, lower_bound_usd, max_spares
 from wrbus_opt.optimise.spare_dominance import prune_spares
@@ -65,11 +65,9 @@ def spare_count_bound(menu: Menu, usable: RescueTable, spares: SpareInputs, spec
     """``N_max`` of :mod:`~wrbus_opt.optimise.spare_bound` from the plan without spares
     (``C_up``) and the free-rescue relaxation (``LB_free``); None when either has no
     solution."""
-    from wrbus_opt.optimise.plan import solve_menu
-
     if plain.choice is None or not len(usable):
         return None, {}
-    free = solve_menu(free_rescue_menu(menu, usable), None, spec, "menu", site_chargers, prof,
+    free = solve_plain(free_rescue_menu(menu, usable), None, spec, "menu", site_chargers, prof,
                       deadline, robust=robust)  # fmt: skip
     if free.choice is None:
         return None, {}
@@ -83,15 +81,13 @@ def solve_with_spares(
     menu: Menu, spares: SpareInputs, spec: RiskSpec, site_chargers: bool, profile: Any,
     deadline: Any, warm_choice: tuple[int, ...] | None, robust: bool,
 ) -> Plan:  # fmt: skip
-    """:func:`~wrbus_opt.optimise.plan.solve_menu` with spares: the plan without spares
+    """:func:`~wrbus_opt.optimise.solve_plan.solve_menu` with spares: the plan without spares
     first (the MIP start and ``C_up``), the spare-count bound ``N_max`` (0: that plan is
     optimal), then the spare model on the options left by spare-aware dominance
     (:mod:`~wrbus_opt.optimise.spare_dominance`), with row ``spare_total``."""
-    from wrbus_opt.optimise.plan import solve_menu
-
     prof = load_profile(profile)
     opts = ModelOptions(risk=spec, site_chargers=site_chargers, robust=robust)
-    plain = solve_menu(menu, None, spec, "menu", site_chargers, prof, deadline, robust=robust)
+    plain = solve_plain(menu, None, spec, "menu", site_chargers, prof, deadline, robust=robust)
     start = plain.choice if plain.choice is not None else warm_choice
     usable = spares.usable(menu)
     n_max, info = spare_count_bound(menu, usable, spares, spec, plain, site_chargers, prof,

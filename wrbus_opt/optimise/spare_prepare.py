@@ -20,17 +20,16 @@ from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.model.spares import SpareInputs, spare_usd_per_day
 from wrbus_opt.simulate.rescue_kernel import run_rescue_tasks
 from wrbus_opt.simulate.spare_dispatch import (
-    RescueTable,
-    apply_spares,
     option_rescue_table,
-    plan_rescue_table,
+)
+from wrbus_opt.simulate.spare_replay import (
+    scorer_spare_failed,
 )
 
 if TYPE_CHECKING:
-    from wrbus_opt.energy.context import EnergyContext
     from wrbus_opt.energy.timetable import Timetable
-    from wrbus_opt.optimise.options import MenuLayout
     from wrbus_opt.parameters import Parameters
+    from wrbus_opt.simulate.options import MenuLayout
 
 
 def scored_spares(tt: Timetable, params: Parameters, layout: MenuLayout, tasks: Sequence[Any],
@@ -58,7 +57,7 @@ def fold_spares(prep: Any, days: Sequence[date]) -> SpareInputs | None:
     """The rescue candidates of the in-sample scenarios of ``days`` (scored days; a fold's
     training days), the columns :meth:`~wrbus_opt.optimise.prepare.Prepared.menu_for` takes;
     None without the lever."""
-    from wrbus_opt.optimise.prepare import day_columns
+    from wrbus_opt.scenarios.spec import day_columns
 
     days = tuple(days)
     if prep.spares is None or days == tuple(prep.days):
@@ -79,62 +78,12 @@ def location_indices(tt: Timetable, locations: Sequence[str] | None) -> tuple[in
     return tuple(sorted(index[str(t)] for t in locations))
 
 
-def plan_charge_kwh(tt: Timetable, layout: MenuLayout, choice: np.ndarray) -> np.ndarray:
-    """``(K,)`` charger energy per layover of a plan: each option's charging on its block."""
-    trip_block = np.asarray(tt.trip_block)
-    charge = np.zeros(len(trip_block))
-    for b, oi in enumerate(np.asarray(choice, dtype=np.int64)):
-        own = trip_block == b
-        charge[own] = layout.charge_kwh[layout.option_policy[oi]][layout.option_variant[oi], own]
-    return charge
 
 
-def plan_rescues(ctx: EnergyContext, spec: Any, heater: np.ndarray, buffer: np.ndarray,
-                 charge_kwh: np.ndarray, map_fn: Any = None,
-                 spare_params: Parameters | None = None) -> RescueTable:  # fmt: skip
-    """Block-keyed rescue candidates of one per-block plan on ``spec``'s trip-level scenarios
-    (the tasks of :func:`~wrbus_opt.simulate.oos.plan_failures`); ``spare_params``: the
-    spare's parameters (None: ``params``)."""
-    from wrbus_opt.simulate.scoring import SCORING_TASK_BYTES, chunk_tasks
-
-    policy = (tuple(bool(h) for h in heater), tuple(float(u) for u in buffer))
-    tasks = chunk_tasks(ctx, spec, [policy], [np.asarray(charge_kwh, dtype=np.float64)[None, :]],
-                        False, SCORING_TASK_BYTES, keep_fuel=False)  # fmt: skip
-    rows = run_rescue_tasks(tasks, map_fn, spare_params)[policy]
-    return plan_rescue_table(ctx.tt, rows, np.asarray(buffer, dtype=float))
 
 
-def plan_spare_failed(ctx: EnergyContext, spec: Any, heater: np.ndarray, buffer: np.ndarray,
-                      charge_kwh: np.ndarray, failed: np.ndarray, counts: dict[int, int],
-                      map_fn: Any = None) -> np.ndarray:  # fmt: skip
-    """``failed`` ``(B, S)`` of a plan on ``spec`` after dispatching its ``counts`` spares."""
-    if not counts:
-        return np.asarray(failed, dtype=bool)
-    table = plan_rescues(ctx, spec, heater, buffer, charge_kwh, map_fn)
-    return apply_spares(failed, table, counts)
 
 
-def scorer_spare_failed(scorer: Any, choice: Sequence[int], counts: dict[int, int],
-                        days: Sequence[date]) -> np.ndarray:  # fmt: skip
-    """``(B, S)`` failures of a plan with ``counts`` spares on the fresh draws of ``days`` of
-    an out-of-sample scorer (:class:`~wrbus_opt.simulate.oos.OosScorer`: the plan's own check,
-    a fold's held-out winter or a design plan's observed winter)."""
-    import dataclasses
-
-    days = tuple(days)
-    if hasattr(scorer, "scorers"):  # over bus types (BusTypeOos): per type, one dispatch
-        from wrbus_opt.optimise.spare_types import typed_scorer_spare_failed
-
-        return typed_scorer_spare_failed(scorer, choice, counts, days)
-    o = np.asarray(list(choice), dtype=np.int64)
-    failed = scorer.failed(o, days)
-    if not counts:
-        return failed
-    spec = dataclasses.replace(scorer.spec, days=days)
-    lay = scorer.layout
-    return plan_spare_failed(scorer.ctx.with_tables(scorer.day_tables(days)), spec, lay.heater[o],
-                             lay.buffer[o], plan_charge_kwh(scorer.tt, lay, o), failed, counts,
-                             scorer.map_fn)  # fmt: skip
 
 
 def oos_spare_failed(prep: Any, choice: Sequence[int], counts: dict[int, int],
@@ -148,7 +97,7 @@ def plan_oos_failed(scorer: Any, plan: Any, terminal_ids: Sequence[str],
                     days: Sequence[date]) -> np.ndarray:  # fmt: skip
     """``(B, S)`` failures of ``plan`` on ``scorer``'s fresh draws of ``days``, its
     ``spare_buses`` dispatched as the simulator does (none: the kernel's failures)."""
-    from wrbus_opt.optimise.model.spares import counts_from_records
+    from wrbus_opt.simulate.spare_dispatch import counts_from_records
 
     if plan.choice is None:
         raise ValueError("a plan without a choice has no out-of-sample failures")

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 from datetime import date
 from typing import Any
 
-from wrbus_opt.optimise.plan import Plan, solve_menu
+from wrbus_opt.optimise.plan import Plan
+from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.optimise.spare_prepare import fold_spares, plan_oos_failed
 from wrbus_opt.scenarios.winters import WinterFold
 from wrbus_opt.simulate.oos import oos_bound

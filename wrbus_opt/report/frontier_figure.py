@@ -53,6 +53,17 @@ def annotate_levers(ax: Any, ok: pd.DataFrame, y: pd.Series) -> None:
                         xytext=(4, -8), textcoords="offset points")  # fmt: skip
 
 
+def write_frontier_figure(out: Path) -> Path:
+    """``out/frontier.png`` of a ``wrbus frontier`` folder, from the tables written beside it
+    (``frontier.csv``, ``fixed_policies.csv`` and, when there, ``baselines.csv``)."""
+    out = Path(out)
+    baselines = out / "baselines.csv"
+    frontier_figure(out / "frontier.png", pd.read_csv(out / "frontier.csv"),
+                    pd.read_csv(out / "fixed_policies.csv"),
+                    pd.read_csv(baselines) if baselines.is_file() else None)  # fmt: skip
+    return out / "frontier.png"
+
+
 def frontier_figure(path: Path, table: pd.DataFrame, fixed: pd.DataFrame,
                     baselines: pd.DataFrame | None = None) -> None:  # fmt: skip
     """Write ``path`` (PNG) from ``frontier.csv``'s ``table``, ``fixed_policies.csv``'s ``fixed``

@@ -25,6 +25,7 @@ members from it, so a scenario index means the same weather realisation everywhe
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import date
 from typing import TYPE_CHECKING
@@ -170,3 +171,9 @@ def scenario_realisations(
     parts = [day_realisations(spec, d, n_members) for d in days]
     return (np.concatenate([p.temp_offset_c for p in parts]),
             np.concatenate([p.member for p in parts]))  # fmt: skip
+
+
+def day_columns(scored: Sequence[date], days: Sequence[date], draws: int) -> np.ndarray:
+    """Scenario columns of ``days`` (in that order) among the ``draws`` per day of ``scored``."""
+    index = {d: i for i, d in enumerate(scored)}
+    return np.concatenate([np.arange(index[d] * draws, (index[d] + 1) * draws) for d in days])

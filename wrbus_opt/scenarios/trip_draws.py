@@ -289,7 +289,7 @@ def draw_trip_scenarios(
     (:func:`~wrbus_opt.energy.timetable.timetable_blocks`), so its random numbers are that
     timetable's.
     """
-    tables = ctx.spec_tables(spec)
+    tables = spec_tables(ctx, spec)
     ctx = ctx.with_tables(tables)
     tt = ctx.tt
     n_k, n_b, n_r = len(tt.trip_block), len(tt.block_ids), spec.draws_per_day
@@ -310,3 +310,11 @@ def draw_trip_scenarios(
         lay_fuel_l=out["lay_fuel"],
         day_index=np.repeat(np.arange(len(spec.days)), n_r), temp_offset_c=offs, member=mems,
     )  # fmt: skip
+
+
+def spec_tables(ctx: EnergyContext, spec: ScenarioSpec) -> Mapping[date, DayTables]:
+    """The day tables of ``spec``'s realisations: ``ctx``'s own when it has them, else made
+    here (:func:`spec_day_tables`: one energy-model evaluation per realisation)."""
+    if ctx.tables is not None:
+        return ctx.tables
+    return spec_day_tables(spec, ctx.weather_by_day, ctx.params, ctx.model)

@@ -20,6 +20,10 @@ from dataclasses import dataclass
 from datetime import date
 from typing import Any
 
+import pandas as pd
+
+from wrbus_opt.data.coldwaves import coldest_cold_wave_days, daily_minima, detect_cold_waves
+from wrbus_opt.energy.physics.legs import DayWeather, day_weather
 from wrbus_opt.errors import InputError
 
 MIN_CV_WINTERS = 3
@@ -104,10 +108,37 @@ class WinterDays:
         return pool if n is None else pool[:n]
 
 
+def weather_or_none(weather: pd.DataFrame, day: date) -> DayWeather | None:
+    """``day``'s :class:`DayWeather`, or None when its service hours are incomplete."""
+    try:
+        return day_weather(weather, day)
+    except InputError:
+        return None
+
+
+def complete_cold_days(inst: Any, n: int) -> tuple[list[date], dict[date, DayWeather], pd.Series]:
+    """The ``n`` coldest cold-wave days whose weather is complete for the service hours.
+
+    Returns the days (coldest first), their :class:`DayWeather` and the daily minima.
+    Cold-wave days with missing weather are skipped (not filled).
+    """
+    dm = daily_minima(inst.model_weather)
+    cw = detect_cold_waves(dm, inst.params.coldwave_percentile)
+    days, weather = [], {}
+    for d in coldest_cold_wave_days(cw, dm, len(dm)):
+        w = weather_or_none(inst.model_weather, d)
+        if w is not None:
+            days.append(d)
+            weather[d] = w
+        if len(days) == n:
+            break
+    if not days:
+        raise InputError(inst.path, "weather", "no cold-wave day has complete weather")
+    return days, weather, dm
+
+
 def design_days(inst: Any) -> WinterDays:
     """Every cold-wave day of ``inst``'s record with complete weather, by winter."""
-    from wrbus_opt.simulate.experiments import complete_cold_days
-
     days, _, dm = complete_cold_days(inst, len(inst.model_weather))
     return WinterDays(
         days=tuple(days), daily_min_c={d: float(dm[d]) for d in days},

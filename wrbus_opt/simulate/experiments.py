@@ -35,13 +35,12 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from wrbus_opt.data.coldwaves import coldest_cold_wave_days, daily_minima, detect_cold_waves
 from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.physics.legs import DayWeather, day_weather, timetable_from_instance
 from wrbus_opt.energy.physics.model import PhysicsModel
-from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_csv_atomic, write_text_atomic
 from wrbus_opt.scenarios.spec import ScenarioSpec
+from wrbus_opt.scenarios.winters import complete_cold_days, weather_or_none
 from wrbus_opt.simulate.policies import SEED_POLICIES, Policy, policy_arrays
 from wrbus_opt.simulate.results import PolicyResult, evaluate_plan, heater_ranking_demand
 
@@ -52,34 +51,6 @@ POLICY_COLUMNS = (
 )  # fmt: skip
 
 
-def _weather_or_none(weather: pd.DataFrame, day: date) -> DayWeather | None:
-    try:
-        return day_weather(weather, day)
-    except InputError:
-        return None
-
-
-def complete_cold_days(inst: Any, n: int) -> tuple[list[date], dict[date, DayWeather], pd.Series]:
-    """The ``n`` coldest cold-wave days whose weather is complete for the service hours.
-
-    Returns the days (coldest first), their :class:`DayWeather` and the daily minima.
-    Cold-wave days with missing weather are skipped (not filled).
-    """
-    dm = daily_minima(inst.model_weather)
-    cw = detect_cold_waves(dm, inst.params.coldwave_percentile)
-    days, weather = [], {}
-    for d in coldest_cold_wave_days(cw, dm, len(dm)):
-        w = _weather_or_none(inst.model_weather, d)
-        if w is not None:
-            days.append(d)
-            weather[d] = w
-        if len(days) == n:
-            break
-    if not days:
-        raise InputError(inst.path, "weather", "no cold-wave day has complete weather")
-    return days, weather, dm
-
-
 def envelope_days(inst: Any, dm: pd.Series, n: int) -> dict[date, DayWeather]:
     """About ``n`` days with complete weather spread evenly over the range of daily minima."""
     ordered = dm.sort_values(kind="stable")
@@ -88,7 +59,7 @@ def envelope_days(inst: Any, dm: pd.Series, n: int) -> dict[date, DayWeather]:
     for i in idx:
         for j in range(i, min(i + 15, len(ordered))):  # next-warmer day if incomplete
             d = ordered.index[j]
-            if d not in chosen and (w := _weather_or_none(inst.model_weather, d)) is not None:
+            if d not in chosen and (w := weather_or_none(inst.model_weather, d)) is not None:
                 chosen[d] = w
                 break
     return chosen
@@ -126,7 +97,9 @@ def run_benchmark(
     n_days: int | None = None,
     n_envelope_days: int = 24,
 ) -> dict[str, pd.DataFrame]:
-    """Run experiments (a)-(e) on ``inst`` and write them into ``out`` (atomic files).
+    """Run experiments (a)-(e) on ``inst`` and write their tables into ``out`` (atomic files;
+    the figures are drawn from the returned tables by
+    :func:`wrbus_opt.report.sim_figures.write_figures`).
 
     Parameters
     ----------
@@ -147,8 +120,6 @@ def run_benchmark(
     dict of str to pandas.DataFrame
         ``policies``, ``ablation``, ``envelope``.
     """
-    from wrbus_opt.report.sim_figures import write_figures
-
     out = Path(out)
     p = inst.params
     draws = int(p.draws_per_day if draws is None else draws)
@@ -211,7 +182,6 @@ def run_benchmark(
             "days": [d.isoformat() for d in days], "draws_per_day": draws, "seed": seed,
             "n_blocks": len(tt.block_ids), "realised": True}  # fmt: skip
     write_text_atomic(out / "benchmark.json", json.dumps(meta, indent=2))
-    write_figures(policies, ablation, envelope, out)
     write_text_atomic(out / "summary.md", summary_markdown(policies, ablation, meta, dm, envelope))
     return {"policies": policies, "ablation": ablation, "envelope": envelope}
 

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from wrbus_opt.scenarios.trip_draws import spec_tables
 from wrbus_opt.simulate.bounds import DEFAULT_LEVEL, measure_bound
 from wrbus_opt.simulate.risk import RiskSpec
 
@@ -40,9 +41,9 @@ if TYPE_CHECKING:
     from wrbus_opt.energy.physics.model import EnergyModel
     from wrbus_opt.energy.physics.tables import DayTables
     from wrbus_opt.energy.timetable import Timetable
-    from wrbus_opt.optimise.options import MenuLayout
     from wrbus_opt.parameters import Parameters
     from wrbus_opt.scenarios.spec import ScenarioSpec
+    from wrbus_opt.simulate.options import MenuLayout
 
 
 @dataclass(frozen=True)
@@ -189,7 +190,7 @@ class OosScorer:
 
     def _compute_tables(self, todo: tuple[date, ...]) -> None:
         sub = dataclasses.replace(self.spec, days=todo)
-        made = self.ctx.spec_tables(sub)
+        made = spec_tables(self.ctx, sub)
         self._tables = {**(self._tables or {}), **made}
 
     @property
@@ -231,7 +232,7 @@ class OosScorer:
     def ensure(self, policies: Iterable[int] | None = None) -> None:
         """Score the policies (indices into ``layout.policies``; default all) not yet scored,
         together (one pass over the scenario chunks)."""
-        from wrbus_opt.optimise.options import scoring_tasks
+        from wrbus_opt.simulate.options import scoring_tasks
         from wrbus_opt.simulate.scoring import score_policies
 
         todo = range(len(self.layout.policies)) if policies is None else policies

@@ -190,7 +190,7 @@ def _write(out: Path, blocks: pd.DataFrame, days: pd.DataFrame, fleet: dict[str,
 
 def plan_spare_counts(ctx: PlanContext) -> dict[int, int]:
     """``{terminal index: spares}`` of the plan's ``spare_buses`` (unknown terminal: error)."""
-    from wrbus_opt.optimise.model.spares import counts_from_records
+    from wrbus_opt.simulate.spare_dispatch import counts_from_records
 
     recs = [{"location": s.location, "count": s.count} for s in ctx.plan.spare_buses]
     return counts_from_records(recs, [str(t) for t in ctx.tt.terminal_ids], ctx.plan.path)
@@ -202,7 +202,7 @@ def plan_spare_params(ctx: PlanContext) -> Any:
     if all(t is None for t in plan_block_types(ctx.plan, _block_ids(ctx))):
         return ctx.inst.params
     from wrbus_opt.bus_types import load_bus_types
-    from wrbus_opt.optimise.spare_types import reference_params
+    from wrbus_opt.simulate.spare_replay import reference_params
 
     return reference_params(ctx.inst.params, load_bus_types(getattr(ctx.inst, "path", None)))
 
@@ -247,7 +247,7 @@ def replay_out_of_sample(
         failed[mine] = f[mine]
     assert failed is not None
     if ctx.plan.spare_buses:  # the plan's spares, dispatched as the out-of-sample check does
-        from wrbus_opt.optimise.spare_types import grouped_spare_failed
+        from wrbus_opt.simulate.spare_replay import grouped_spare_failed
 
         charges = [block_plan_charge(ctx.tt, p, bp).charge_kwh for p, _ in groups]
         failed = grouped_spare_failed(energy, groups, plan_spare_params(ctx), spec, bp.heater,

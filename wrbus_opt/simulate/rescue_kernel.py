@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numba import njit
 
+from wrbus_opt.scenarios.trip_draws import spec_tables
 from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.kernel_failures import first_failures
 
@@ -172,7 +173,7 @@ def rescue_task(rt: RescueTask) -> RescuePart:
     if spare_p is not None:  # the tables depend on the cabin heat source only, not the pack
         spare_ctx = tb.ctx.with_params(spare_p)
         same = int(spare_p.cabin_heater_mode) == int(params.cabin_heater_mode)
-        spare_ctx = spare_ctx.with_tables(tb.ctx.tables if same else spare_ctx.spec_tables(spec))
+        spare_ctx = spare_ctx.with_tables(tb.ctx.tables if same else spec_tables(spare_ctx, spec))
     for d, day in enumerate(spec.days):
         got = {i: (dd.trip_kwh, dd.lay_kwh) for i, dd in day_trip_draws(
             tb.ctx, spec, day, draws, trip0=k0)}  # fmt: skip

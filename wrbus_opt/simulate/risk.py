@@ -10,12 +10,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from wrbus_opt.errors import InputError
-from wrbus_opt.optimise.model.joint import JOINT_FORMULATIONS
 from wrbus_opt.simulate.bounds import RISK_MEASURES
 
 RISK_RHS_TOL = 1e-9
 """Slack on the rhs of the risk rows so that a target met exactly by counts is not lost to
 floating-point rounding of ``p_s`` [1]."""
+
+JOINT_FORMULATIONS = ("strengthened", "bigm")
+"""``strengthened`` (default; menu formulation only) or ``bigm`` (one aggregated row per
+scenario with ``M_s = n_s - k``; the extensive formulation always uses it)."""
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from wrbus_opt.scenarios.trip_draws import spec_tables
 from wrbus_opt.simulate.kernel import contiguous_chunks, failures, fuel_by_block
 
 if TYPE_CHECKING:
@@ -213,7 +214,7 @@ def task_blocks(task: ScoringTask) -> TaskBlocks:
     b0, b1 = task.blocks
     k0, k1 = block_trip_range(ctx.tt, b0, b1)
     tt = ctx.tt if (b0, b1) == (0, n_b_all) else timetable_blocks(ctx.tt, b0, b1)
-    tables = ctx.spec_tables(task.spec)
+    tables = spec_tables(ctx, task.spec)
     vecs = [(h[b0:b1], b[b0:b1])
             for h, b in (policy_vectors(pol, n_b_all) for pol in task.policies)]  # fmt: skip
     charges = [np.ascontiguousarray(np.atleast_2d(c)[:, k0:k1]) for c in task.charge_kwh]
@@ -277,7 +278,7 @@ def chunk_tasks(
     The day tables of ``spec``'s realisations are ``ctx.tables`` or, when the context has
     none, made here once (in the caller's process) and shared by the tasks of each day.
     """
-    ctx = ctx.with_tables(ctx.spec_tables(spec))
+    ctx = ctx.with_tables(spec_tables(ctx, spec))
     chunks = block_chunks(ctx.tt, spec.draws_per_day, task_bytes)
     charges = tuple(np.atleast_2d(np.asarray(c, dtype=np.float64)) for c in charge_kwh)
     tasks = []

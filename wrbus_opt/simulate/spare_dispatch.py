@@ -16,17 +16,19 @@ counts more failures than the MILP claims (fleet-mean, joint).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from wrbus_opt.errors import InputError
+from wrbus_opt.simulate.occupancy import interval_cliques
 from wrbus_opt.simulate.rescue_kernel import RescueRows
 
 if TYPE_CHECKING:
     from wrbus_opt.energy.timetable import Timetable
-    from wrbus_opt.optimise.options import MenuLayout
+    from wrbus_opt.simulate.options import MenuLayout
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,7 +162,6 @@ def _exact(t: RescueTable, counts: Mapping[int, int]) -> np.ndarray:
     """Max-count assignment by a MILP (blocks with several candidate locations)."""
     from scipy.optimize import Bounds, LinearConstraint, milp
 
-    from wrbus_opt.optimise.model.chargers import interval_cliques
 
     n = len(t)
     rows, rhs = [], []
@@ -221,3 +222,17 @@ def apply_spares(failed: np.ndarray, table: RescueTable, counts: Mapping[int, in
     if not counts or not len(table):
         return failed.copy()
     return failed & ~dispatch(table, counts, failed.shape[0], failed.shape[1])
+
+
+def counts_from_records(records: Sequence[dict[str, Any]], terminal_ids: Sequence[str],
+                        source: Any = "plan.json") -> dict[int, int]:  # fmt: skip
+    """``{terminal index: count}`` of plan.json ``spare_buses`` (unknown location: error)."""
+    index = {str(t): i for i, t in enumerate(terminal_ids)}
+    out: dict[int, int] = {}
+    for j, r in enumerate(records):
+        loc = str(r["location"])
+        if loc not in index:
+            raise InputError(source, f"spare_buses[{j}].location",
+                             f"terminal {loc!r} is not a terminal of the instance")  # fmt: skip
+        out[index[loc]] = out.get(index[loc], 0) + int(r["count"])
+    return out

@@ -96,8 +96,8 @@ def validate_instance(folder: str | Path, profile: Any = None, brute: bool = Tru
     """The agreement rows of one validation instance (columns :data:`TABLE_COLUMNS`);
     ``known``: its :func:`~wrbus_opt.validation.known_optima.read_known_optima` (default: read
     here)."""
-    from wrbus_opt.optimise.plan import solve_menu
     from wrbus_opt.optimise.prepare import prepare
+    from wrbus_opt.optimise.solve_plan import solve_menu
     from wrbus_opt.simulate.risk import RiskSpec
     from wrbus_opt.validation.known_optima import read_known_optima, run_oracle
 

@@ -26,13 +26,10 @@ from wrbus_opt.energy.timetable import Timetable
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.model.extensive import OptionEnergies
-from wrbus_opt.optimise.options import (
-    OptionSpace,
-    build_menu,
-    option_intervals,
-)
+from wrbus_opt.optimise.options import build_menu
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.simulate.kernel import charge_plan, masked_plan, simulate
+from wrbus_opt.simulate.options import OptionSpace, option_intervals
 from wrbus_opt.simulate.results import buffer_base_hours
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
 
@@ -290,7 +287,7 @@ def validate_solver(
         Columns: case, measure, alpha, site_chargers, brute_usd_per_day, menu_usd_per_day,
         extensive_usd_per_day, menu_status, extensive_status, agree.
     """
-    from wrbus_opt.optimise.plan import solve_menu
+    from wrbus_opt.optimise.solve_plan import solve_menu
 
     rows = []
     space = OptionSpace(buffer_levels=(1.0, 1.2), site_chargers=site_chargers)

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from wrbus_opt.scenarios.trip_draws import spec_tables
 from wrbus_opt.simulate.kernel import simulate
 from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge
 from wrbus_opt.simulate.results import daily_cost_usd
@@ -134,7 +135,7 @@ def policy_draws(ctx: EnergyContext, spec: ScenarioSpec, heater: np.ndarray,
     ``ctx.tables``: those of ``spec``'s realisations (made here when None)."""
     from wrbus_opt.scenarios.trip_draws import day_trip_draws
 
-    ctx = ctx.with_tables(ctx.spec_tables(spec))
+    ctx = ctx.with_tables(spec_tables(ctx, spec))
     tt = ctx.tt
 
     n_k, n_b, n_r, n_s = len(tt.trip_block), len(tt.block_ids), spec.draws_per_day, spec.n_scenarios
@@ -181,7 +182,7 @@ def brute_force_levers(ctx: EnergyContext, spec: ScenarioSpec,
     tt, params = ctx.tt, ctx.params
     n_b = len(tt.block_ids)
     view = trip_timetable(tt)
-    ctx = ctx.with_tables(ctx.spec_tables(spec))
+    ctx = ctx.with_tables(spec_tables(ctx, spec))
     heaters, buffers, ocs, fails, costs = [], [], [], [], []
     oc_vectors = [np.array(oc, dtype=bool)
                   for oc in itertools.product(grid.charging_choices, repeat=n_b)]  # fmt: skip

@@ -24,10 +24,9 @@ import casadi as ca
 import numpy as np
 
 from wrbus_opt.energy.calibration.rows import CALIBRATED, RowParts
-from wrbus_opt.energy.physics.cabin import HEATER_FUEL_FIRED
 from wrbus_opt.energy.physics.fit import IPOPT_OPTIONS
 from wrbus_opt.errors import InputError
-from wrbus_opt.parameters import CATALOGUE
+from wrbus_opt.parameters import CATALOGUE, HEATER_FUEL_FIRED
 
 if TYPE_CHECKING:
     from wrbus_opt.parameters import Parameters

@@ -26,7 +26,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from wrbus_opt.energy.physics.batch import leg_energy_batch
-from wrbus_opt.energy.physics.cabin import HEATER_FUEL_FIRED
 from wrbus_opt.energy.physics.legs import (
     WEATHER_VARIABLES,
     DayWeather,
@@ -34,6 +33,7 @@ from wrbus_opt.energy.physics.legs import (
     day_weather,
 )
 from wrbus_opt.errors import InputError
+from wrbus_opt.parameters import HEATER_FUEL_FIRED
 
 if TYPE_CHECKING:
     from wrbus_opt.energy.physics.model import EnergyModel

@@ -23,9 +23,9 @@ import numpy as np
 from wrbus_opt.energy.calibration.fit import calibrate_fleet_figure, calibrate_telemetry
 from wrbus_opt.energy.calibration.rows import complete_days, row_parts
 from wrbus_opt.energy.calibration.telemetry import Telemetry, read_telemetry, write_rejected_rows
-from wrbus_opt.energy.physics.cabin import HEATER_MODES
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_text_atomic
+from wrbus_opt.parameters import HEATER_MODES
 
 CALIBRATION_JSON = "calibration.json"
 CALIBRATION_PNG = "calibration.png"
@@ -152,9 +152,6 @@ def run_calibration(req: CalibrateRequest) -> dict[str, Any]:
     if not req.drop_invalid:  # a list from an earlier --drop-invalid run would mislead
         (out / REJECTED_ROWS_CSV).unlink(missing_ok=True)
     write_text_atomic(out / CALIBRATION_JSON, json.dumps(doc, indent=2) + "\n")
-    from wrbus_opt.report.energy_figures import calibration_figure
-
-    calibration_figure(doc, out / CALIBRATION_PNG)
     if req.install:
         doc["installed"] = str(install_calibration(req.folder, doc))
         write_text_atomic(out / CALIBRATION_JSON, json.dumps(doc, indent=2) + "\n")

@@ -25,7 +25,7 @@ a real template (dry bulb, RH and wind of the record; dew point derived; IR 9999
 - **dry bulb, RH, wind in hours the record lacks**: the record's own climatology -- the mean of
   the record's values at the same (month, day, hour) of local standard time over its years, else
   of the same (month, hour), else the record mean, else RH 70 % / wind 4 m/s / 0 degC (the
-  instance's model weather, :func:`fill_from_climatology`, fills RH and wind the same way so that
+  instance's model weather, :func:`wrbus_opt.data.weather.complete.fill_from_climatology`, fills RH and wind the same way so that
   the energy models see what EnergyPlus saw).
 - **missing** (EPW missing codes, EnergyPlus substitutes or ignores them): illuminances and
   zenith luminance, wind direction (999), visibility, ceiling height (77777, unlimited), present
@@ -44,12 +44,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wrbus_opt.data.weather.complete import FALLBACK, climatology
 from wrbus_opt.data.weather.epw_format import (
     EPW_FIELDS,
     EpwLocation,
     epw_hour_keys,
     epw_instants_lst,
-    to_local_standard,
 )
 from wrbus_opt.errors import InputError
 from wrbus_opt.io import write_text_atomic
@@ -60,8 +60,6 @@ EPW_SOURCE_PVLIB = (
 """The ``epw_source`` recorded when the EPW came from :func:`write_pvlib_template`."""
 CLEARSKY_MODEL = "ineichen"
 ELEVATION_M = 0.0
-FALLBACK = {"temp_c": 0.0, "rh_pct": 70.0, "wind_ms": 4.0}
-FILLED_VARIABLES: tuple[str, ...] = ("rh_pct", "wind_ms")
 _IDX = {name: i for i, name in enumerate(EPW_FIELDS)}
 
 
@@ -92,49 +90,6 @@ def instance_site(inst: Any) -> Site:
                          "no terminal coordinates: cannot place the site for the solar model")  # fmt: skip
     offset_h = standard_offset(inst.timezone).total_seconds() / 3600.0
     return Site(float(lat[ok].mean()), float(lon[ok].mean()), ELEVATION_M, offset_h)
-
-
-def _keys(lst: pd.DatetimeIndex) -> tuple[np.ndarray, np.ndarray]:
-    """(month*10000 + day*100 + hour, month*100 + hour) of naive LST; Feb 29 folds onto Feb 28."""
-    day = np.where((lst.month == 2) & (lst.day == 29), 28, lst.day)
-    return (np.asarray(lst.month * 10000 + day * 100 + lst.hour),
-            np.asarray(lst.month * 100 + lst.hour))  # fmt: skip
-
-
-def climatology(weather: pd.DataFrame, var: str, instants_lst: pd.DatetimeIndex,
-                utc_offset_h: float) -> np.ndarray:  # fmt: skip
-    """The record's climatological ``var`` at each naive-LST instant (see the module notes)."""
-    lst = to_local_standard(pd.DatetimeIndex(weather["time_utc"]), utc_offset_h)
-    values = pd.to_numeric(weather[var], errors="coerce").to_numpy(float)
-    ok = np.isfinite(values)
-    fine, coarse = _keys(lst)
-    want_fine, want_coarse = _keys(pd.DatetimeIndex(instants_lst))
-    if not ok.any():
-        return np.full(len(instants_lst), FALLBACK[var])
-    by_fine = pd.Series(values[ok]).groupby(fine[ok]).mean()
-    by_coarse = pd.Series(values[ok]).groupby(coarse[ok]).mean()
-    out = by_fine.reindex(want_fine).to_numpy(float).copy()
-    gap = ~np.isfinite(out)
-    out[gap] = by_coarse.reindex(want_coarse[gap]).to_numpy(float)
-    return np.where(np.isfinite(out), out, float(values[ok].mean()))
-
-
-def fill_from_climatology(weather: pd.DataFrame, tz: str) -> pd.DataFrame:
-    """``weather`` with NaN RH/wind taken from the record's own climatology (flagged
-    ``<var>_from_climatology``); temperature is never filled."""
-    from wrbus_opt.data.weather import standard_offset
-
-    offset_h = standard_offset(tz).total_seconds() / 3600.0
-    out = weather.copy()
-    lst = to_local_standard(pd.DatetimeIndex(out["time_utc"]), offset_h)
-    for var in FILLED_VARIABLES:
-        values = pd.to_numeric(out[var], errors="coerce").to_numpy(float).copy()
-        missing = ~np.isfinite(values)
-        if missing.any():
-            values[missing] = climatology(weather, var, lst[missing], offset_h)
-        out[var] = values
-        out[f"{var}_from_climatology"] = missing
-    return out
 
 
 def clear_sky(site: Site, year: int) -> pd.DataFrame:

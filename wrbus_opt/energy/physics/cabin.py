@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from wrbus_opt.energy.physics.traction import air_density_kg_m3
+from wrbus_opt.parameters import HEATER_RESISTIVE
 
 if TYPE_CHECKING:
     from wrbus_opt.parameters import Parameters
@@ -170,12 +171,6 @@ def cop(
     return np.maximum(cop_min, cop_ref - cop_slope_per_k * below_k)
 
 
-#: Values of the catalogue's ``cabin_heater_mode``: heat pump on the COP curve, resistive heat,
-#: fuel-fired heater on every bus.
-HEATER_HEAT_PUMP, HEATER_RESISTIVE, HEATER_FUEL_FIRED = 0, 1, 2
-HEATER_MODES: dict[str, int] = {
-    "heat_pump": HEATER_HEAT_PUMP, "resistive": HEATER_RESISTIVE, "fuel_fired": HEATER_FUEL_FIRED,
-}  # fmt: skip
 
 
 def cop_from_params(temp_c: np.ndarray | float, params: Parameters) -> np.ndarray:

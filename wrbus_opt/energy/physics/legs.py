@@ -280,9 +280,9 @@ def leg_profile(tt: Timetable, params: Parameters) -> SpeedProfile:
 
 def fleet_heaters(heater: np.ndarray, params: Parameters) -> np.ndarray:
     """Heater deployed per block: the policy's, or every block when the catalogue's
-    ``cabin_heater_mode`` is :data:`~wrbus_opt.energy.physics.cabin.HEATER_FUEL_FIRED` (the fleet heats
+    ``cabin_heater_mode`` is :data:`~wrbus_opt.parameters.HEATER_FUEL_FIRED` (the fleet heats
     with fuel-fired heaters already)."""
-    from wrbus_opt.energy.physics.cabin import HEATER_FUEL_FIRED
+    from wrbus_opt.parameters import HEATER_FUEL_FIRED
 
     if int(params.cabin_heater_mode) == HEATER_FUEL_FIRED:
         return np.ones_like(heater, dtype=bool)

@@ -109,15 +109,19 @@ class ValidationResult:
         One row per (model, split), columns :data:`TABLE_COLUMNS`.
     summary : dict
         The JSON record (provenance, Sci-ML stability and coverage, timings).
-    csv_path, json_path, figure_path, cold_csv_path : Path
+    csv_path, json_path, cold_csv_path : Path
+    cold : pandas.DataFrame
+        The cold-tail hours with every model's prediction (``cold_csv_path``'s table), from
+        which :func:`wrbus_opt.report.energy_figures.plot_cold_tail_validation` draws the
+        figure (``wrbus energy validate`` does; energy code draws no figures).
     """
 
     table: pd.DataFrame
     summary: dict[str, Any]
     csv_path: Path
     json_path: Path
-    figure_path: Path | None
     cold_csv_path: Path
+    cold: pd.DataFrame
 
 
 def grid_points(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
@@ -162,7 +166,6 @@ def validate_energy(
     config: SciMLConfig | None = None,
     n_boot: int = N_BOOT,
     mape_floor_kwh: float = MAPE_FLOOR_KWH,
-    figure: bool = True,
     model_dir: str | None = "sciml_model",
 ) -> ValidationResult:
     """Validate every cabin-energy model against the EnergyPlus hourly reference.
@@ -197,8 +200,6 @@ def validate_energy(
         Bootstrap resamples.
     mape_floor_kwh : float [kWh]
         MAPE is averaged over hours whose reference exceeds this floor.
-    figure : bool
-        Write the cold-tail figure.
     model_dir : str or None
         Sub-folder of ``out`` receiving the trained ensemble (:meth:`SciMLEnsemble.save`);
         None = not saved.
@@ -312,13 +313,6 @@ def validate_energy(
     cold_path = write_with(
         out / COLD_CSV_NAME, lambda p: cold.to_csv(p, index=False, float_format="%.6g")
     )
-    fig_path = None
-    if figure and sp.cold.any():
-        t0 = time.perf_counter()
-        from wrbus_opt.report.energy_figures import plot_cold_tail_validation
-
-        fig_path = plot_cold_tail_validation(cold, table, out / FIGURE_NAME)
-        timings["figure_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_all
 
     summary = {
@@ -373,4 +367,4 @@ def validate_energy(
     }
     text = json.dumps(json_ready(summary), indent=2, sort_keys=False)
     json_path = write_with(out / JSON_NAME, lambda p: Path(p).write_text(text, encoding="utf-8"))
-    return ValidationResult(table, summary, csv_path, json_path, fig_path, cold_path)
+    return ValidationResult(table, summary, csv_path, json_path, cold_path, cold)

@@ -3,7 +3,7 @@
 A charging option ``o`` of block ``b`` occupies a charger at terminal ``t`` during each of its
 eligible layovers there: the half-open interval ``[start, end)`` of the layover under the
 option's buffer level (the timetable slides later by the earlier layovers' extensions; see
-:func:`wrbus_opt.optimise.options.option_intervals`). Occupancy at time ``tau`` is
+:func:`wrbus_opt.simulate.options.option_intervals`). Occupancy at time ``tau`` is
 ``sum_o x[o] 1(tau in some interval of o at t)``; its maximum over ``tau`` is attained on a
 maximal clique of the interval graph (pairwise-overlapping intervals share a point, Helly), so
 one row per maximal clique is exact: no more and no fewer plans than "at every instant, the
@@ -16,6 +16,8 @@ from collections.abc import Sequence
 
 import numpy as np
 import pyomo.environ as pyo
+
+from wrbus_opt.simulate.occupancy import interval_cliques
 
 SITED_HIGHS_OPTIONS: dict[str, object] = {
     "mip_heuristic_run_rins": False,
@@ -34,43 +36,6 @@ def site_highs_options(m: pyo.ConcreteModel) -> dict[str, object]:
     return dict(SITED_HIGHS_OPTIONS) if hasattr(m, "chargers") else {}
 
 
-def interval_cliques(starts_s: np.ndarray, ends_s: np.ndarray) -> list[tuple[int, ...]]:
-    """Maximal cliques of the half-open interval graph, as sorted tuples of interval indices.
-
-    Parameters
-    ----------
-    starts_s, ends_s : numpy.ndarray
-        ``(n,)`` [s] interval bounds, ``[start, end)``; empty intervals are ignored.
-
-    Notes
-    -----
-    Edges: ``a.start < b.end and b.start < a.end``. A sweep over the start and end events
-    (ends before starts at equal times: half-open intervals touching at a point do not
-    overlap) emits the active set at every end that follows a start: exactly the maximal
-    cliques of an interval graph (each is the cover set of an instant, at most ``n`` of
-    them), in ``O(n log n + total clique size)``.
-    """
-    starts_s = np.asarray(starts_s, dtype=float)
-    ends_s = np.asarray(ends_s, dtype=float)
-    keep = np.nonzero(ends_s > starts_s)[0]
-    times = np.concatenate([ends_s[keep], starts_s[keep]])
-    kinds = np.concatenate([np.zeros(len(keep), np.int8), np.ones(len(keep), np.int8)])
-    idx = np.concatenate([keep, keep])
-    order = np.lexsort((idx, kinds, times))
-    active: set[int] = set()
-    grown = False
-    out: list[tuple[int, ...]] = []
-    for e in order:
-        i = int(idx[e])
-        if kinds[e] == 1:
-            active.add(i)
-            grown = True
-        else:
-            if grown:
-                out.append(tuple(sorted(active)))
-                grown = False
-            active.discard(i)
-    return sorted(out)
 
 
 def terminal_cliques(

@@ -15,10 +15,6 @@ from typing import Any
 import numpy as np
 import pyomo.environ as pyo
 
-JOINT_FORMULATIONS = ("strengthened", "bigm")
-"""``strengthened`` (default; menu formulation only) or ``bigm`` (one aggregated row per
-scenario with ``M_s = n_s - k``; the extensive formulation always uses it)."""
-
 QUANTILE_TOL = 2e-9
 """Slack added to ``alpha`` when the quantile bound lets scenarios be violated: at least the
 model's own ``RISK_RHS_TOL``, so the bound never cuts a plan the target row accepts [1]."""

@@ -21,9 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyomo.environ as pyo
 
-from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.menu import Menu, ModelOptions
-from wrbus_opt.optimise.model.chargers import interval_cliques
 from wrbus_opt.optimise.model.menu_model import (
     add_block_options,
     add_menu_chargers,
@@ -32,6 +30,7 @@ from wrbus_opt.optimise.model.menu_model import (
 )
 from wrbus_opt.optimise.model.risk_rows import add_risk_target
 from wrbus_opt.parameters import daily_capital_usd
+from wrbus_opt.simulate.occupancy import interval_cliques
 from wrbus_opt.simulate.risk import RISK_RHS_TOL
 from wrbus_opt.simulate.spare_dispatch import RescueTable
 
@@ -234,15 +233,3 @@ def spare_records(counts: dict[int, int], terminal_ids: Sequence[str]) -> list[d
                    for lo, n in counts.items() if n > 0), key=lambda r: r["location"])  # fmt: skip
 
 
-def counts_from_records(records: Sequence[dict[str, Any]], terminal_ids: Sequence[str],
-                        source: Any = "plan.json") -> dict[int, int]:  # fmt: skip
-    """``{terminal index: count}`` of plan.json ``spare_buses`` (unknown location: error)."""
-    index = {str(t): i for i, t in enumerate(terminal_ids)}
-    out: dict[int, int] = {}
-    for j, r in enumerate(records):
-        loc = str(r["location"])
-        if loc not in index:
-            raise InputError(source, f"spare_buses[{j}].location",
-                             f"terminal {loc!r} is not a terminal of the instance")  # fmt: skip
-        out[index[loc]] = out.get(index[loc], 0) + int(r["count"])
-    return out
