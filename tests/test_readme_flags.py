@@ -4,7 +4,9 @@ Every ``--flag`` a row gives for a command is an option of that subcommand's par
 contract: a documented flag that no longer parses is a break), and every option a subcommand's
 parser has is documented: in the README row of that command, or in its ``--help`` (a non-empty
 help string). What each flag changes is tested where its job is (tests/test_cli_flags.py and
-the module tests); here only the contract between the text and the parser.
+the module tests); here only the contract between the text and the parser. The same contract
+holds for the commands a ``docs/results`` page names as printing its figures, and every relative
+link of the README and ``docs/`` resolves.
 """
 
 from __future__ import annotations
@@ -120,3 +122,45 @@ def test_every_parsed_flag_is_documented(path, parser):
         and flag not in ("--help",)
     )  # fmt: skip
     assert not undocumented, f"`wrbus {path}` flags in neither the README nor --help: {undocumented}"
+
+
+DOCS = README.parent / "docs"
+MARKER = re.compile(r"<!-- figures: (?P<figures>.+?) -->")
+
+
+def results_page_commands() -> list[tuple[str, str]]:
+    """``(page, command)`` of every ``wrbus`` command a docs/results page's first line names as
+    printing its figures (``<!-- figures: wrbus A ...; wrbus B ... -->``); bench pages
+    (``<!-- figures: bench ... -->``) are checked by tests/test_bench_results.py."""
+    out = []
+    for page in sorted((DOCS / "results").glob("*.md")):
+        m = MARKER.fullmatch(page.read_text(encoding="utf-8").split("\n", 1)[0])
+        figures = m.group("figures") if m else ""
+        if figures.split()[:1] != ["bench"]:
+            out += [(page.name, c.strip()) for c in figures.split(";")]
+    return out
+
+
+@pytest.mark.parametrize("page,command", results_page_commands(),
+                         ids=[f"{p}:{c}" for p, c in results_page_commands()])  # fmt: skip
+def test_results_pages_name_commands_that_exist(page, command):
+    """A page's figures come from a command that is there, with the flags it gives."""
+    assert command.startswith("wrbus "), f"docs/results/{page}: {command!r} is no wrbus command"
+    found = resolve(command)
+    assert all(path for path, _ in found), f"docs/results/{page}: no such command: {command!r}"
+    for path, parser in found:
+        missing = sorted(f for f in FLAG.findall(command) if f not in options(parser))
+        assert not missing, f"docs/results/{page}: `wrbus {path}` has no {missing}"
+
+
+LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
+
+
+@pytest.mark.parametrize("doc", [README, *sorted(DOCS.rglob("*.md"))],
+                         ids=lambda p: str(p.relative_to(README.parent)))  # fmt: skip
+def test_documentation_links_resolve(doc):
+    """Every relative link of the README and docs/ points at a file or folder of the checkout."""
+    text = doc.read_text(encoding="utf-8")
+    broken = [t for t in LINK.findall(text)
+              if "://" not in t and not (doc.parent / t).exists()]  # fmt: skip
+    assert not broken, f"{doc.name}: links to nothing: {broken}"
