@@ -1,4 +1,4 @@
-"""Inferred vs published blocks on the shipped feeds (issue 12, README "Feeds without block_id").
+"""Inferred vs published blocks on the shipped feeds (issue 12, docs/results/blocks.md).
 
 For Kingston and Durham on 2026-03-18:
 

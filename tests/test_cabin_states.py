@@ -1,4 +1,4 @@
-"""Trip moments through the legs' distinct cabin states (energy/cabin_states.py) equal the
+"""Trip moments through the legs' distinct cabin states (energy/physics/cabin_states.py) equal the
 per-leg kernel's bit for bit."""
 
 from __future__ import annotations

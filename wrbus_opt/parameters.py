@@ -4,7 +4,7 @@
 valid range, the paper equation it feeds and its source. It is the single source of truth: the
 :class:`Parameters` dataclass has one statically typed field per row (``tests/test_parameters.py``
 checks names, order and types against the CSV), ``instance.toml`` files are validated against it,
-and the README's parameter table is rendered from it.
+and docs/commands.md points to it.
 """
 
 from __future__ import annotations
