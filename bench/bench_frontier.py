@@ -1,6 +1,6 @@
 """Wall time of the full frontier (``wrbus frontier`` defaults) with out-of-sample menus.
 
-Runs ``wrbus_opt.optimise.api.frontier_instance(INSTANCE, out_dir=tmp, winter_cv=False)``
+Runs ``wrbus_opt.optimise.api.frontier_instance(INSTANCE, SolveConfig(winter_cv=False), out_dir=tmp)``
 (10 alphas, default energy model and scenario settings) and records its wall time and the
 process's peak RSS. ``winter_cv=False``: these figures (and issue 14's baseline) were defined
 before the leave-one-winter-out check, which is on by default for a record of >= 3 winters
@@ -44,6 +44,7 @@ from _common import machine, write_results
 from _timing import TimedMap
 
 from wrbus_opt.optimise import api
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_policy
 from wrbus_opt.simulate.risk import RiskSpec
 
@@ -99,9 +100,9 @@ def run(instance: Path, alphas, args, out_dir: Path) -> list[dict]:
     with make_engine(workers=args.workers) as engine:
         timed = TimedMap(engine_map_fn(engine))
         t0 = time.perf_counter()
-        table, plans, fixed = api.frontier_instance(instance, alphas, out_dir=out_dir,
-                                                    progress=False, map_fn=timed,
-                                                    winter_cv=False)  # fmt: skip
+        config = SolveConfig(alphas=tuple(alphas), winter_cv=False)
+        table, plans, fixed = api.frontier_instance(instance, config, out_dir=out_dir,
+                                                    progress=False, map_fn=timed)  # fmt: skip
         total_s = time.perf_counter() - t0
         own_mb, workers_mb = _peak_rss_mb(engine)
     written = sorted(os.listdir(out_dir))
@@ -112,7 +113,7 @@ def run(instance: Path, alphas, args, out_dir: Path) -> list[dict]:
     target_s, target_mb = (900.0, 8192.0) if args.replicate else (TARGET_S, None)
 
     # baseline: one re-simulation of a plan on the whole out-of-sample set
-    prep = api.prepare(instance, keep_energies=False, winter_cv=False)
+    prep = api.prepare(instance, SolveConfig(winter_cv=False), keep_energies=False)
     plan = min((p for p in plans if p.choice is not None and p.alpha > 0), key=lambda p: p.alpha)
     spec = RiskSpec(plan.risk_measure, plan.alpha, plan.joint_k)
     t1 = time.perf_counter()

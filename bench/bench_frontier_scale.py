@@ -53,8 +53,13 @@ instance, out = sys.argv[1], Path(sys.argv[2])
 with make_engine() as engine:
     timed = TimedMap(engine_map_fn(engine))
     t0 = time.perf_counter()
+    try:  # the solve configuration (issue 23)
+        from wrbus_opt.optimise.config import SolveConfig
+        kwargs = {"config": SolveConfig(alphas=api.DEFAULT_ALPHAS, winter_cv=False)}
+    except ImportError:  # a baseline revision from before it
+        kwargs = {"winter_cv": False}
     table, plans, fixed = api.frontier_instance(instance, out_dir=out, progress=False,
-                                                map_fn=timed, winter_cv=False)
+                                                map_fn=timed, **kwargs)
     wall = time.perf_counter() - t0
 seeds = sorted(timed.seconds)
 prov = json.loads((out / "frontier.json").read_text())["provenance"]

@@ -103,10 +103,11 @@ def networkx_terminal_cliques(menu: Any) -> dict[int, list[tuple[int, ...]]]:
 
 
 def cliques_leg(instance: Path) -> dict[str, Any]:
+    from wrbus_opt.optimise.config import SolveConfig
     from wrbus_opt.optimise.model.chargers import terminal_cliques
     from wrbus_opt.optimise.prepare import prepare
 
-    menu = prepare(instance, site_chargers=True, keep_energies=False, winter_cv=False).menu
+    menu = prepare(instance, SolveConfig(site_chargers=True, winter_cv=False), keep_energies=False).menu
     t0 = time.perf_counter()
     new = terminal_cliques(menu.interval_option, menu.interval_terminal, menu.interval_start_s,
                            menu.interval_end_s, len(menu.terminal_ids))  # fmt: skip
@@ -122,6 +123,7 @@ def sited_phases(instance: Path) -> dict[str, Any]:
     """Phase walls of one sited solve in process; HiGHS with and without the sited options."""
     import dataclasses as dc
 
+    from wrbus_opt.optimise.config import SolveConfig
     from wrbus_opt.optimise.dominance import dominators, prune_menu
     from wrbus_opt.optimise.menu import ModelOptions
     from wrbus_opt.optimise.model.chargers import SITED_HIGHS_OPTIONS, terminal_cliques
@@ -132,7 +134,7 @@ def sited_phases(instance: Path) -> dict[str, Any]:
 
     out: dict[str, Any] = {}
     t0 = time.perf_counter()
-    menu = prepare(instance, site_chargers=True, keep_energies=False, winter_cv=False).menu
+    menu = prepare(instance, SolveConfig(site_chargers=True, winter_cv=False), keep_energies=False).menu
     out["prepare_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     pruned = prune_menu(menu, np.nonzero(dominators(menu, True) < 0)[0])

@@ -82,13 +82,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(OUT))
     ap.add_argument("--note", default="", help="free text recorded in every entry (load, ...)")
     args = ap.parse_args(argv)
+    from wrbus_opt.optimise.config import SolveConfig
     from wrbus_opt.optimise.prepare import prepare
     from wrbus_opt.optimise.solve import load_profile
     from wrbus_opt.simulate.risk import RiskSpec
 
     load_start = os.getloadavg()
     t0 = time.perf_counter()
-    prep = prepare(args.instance, spare_buses=True, winter_cv=False, keep_energies=False)
+    prep = prepare(args.instance, SolveConfig(spare_buses=True, winter_cv=False), keep_energies=False)
     prepare_s = time.perf_counter() - t0
     prof = dataclasses.replace(load_profile("highs"), time_limit_s=float(args.time_limit))
     spec = RiskSpec("fleet-mean", ALPHA)

@@ -1,7 +1,7 @@
 """Wall time of the Durham frontier with the leave-one-winter-out check (issue 11's target).
 
 Figure: ``frontier_wall_s_durham_winter_cv``, the wall time of
-``api.frontier_instance(INSTANCE, out_dir=tmp, winter_cv=True)`` (10 alphas, default energy
+``api.frontier_instance(INSTANCE, SolveConfig(winter_cv=True), out_dir=tmp)`` (10 alphas, default energy
 model and scenario settings; the winter check runs each fold's 10-alpha sweep on the other
 winters' days and checks it on the held-out winter's). Target < 60 s on 2 cores. Its options
 are scored once on the union of every day a fold reads; a fold's menu takes their scenario
@@ -54,6 +54,7 @@ from _common import machine, write_results
 from _timing import TimedMap
 
 from wrbus_opt.energy.context import EnergyContext
+from wrbus_opt.optimise.config import SolveConfig
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).with_name("results_winter_cv.json")
@@ -82,9 +83,9 @@ def leg_frontier(instance: Path, alphas: tuple[float, ...], winter_cv: bool) -> 
     timed = TimedMap()
     with tempfile.TemporaryDirectory(prefix="wrbus-bench-cv-") as tmp:
         t0 = time.perf_counter()
-        table, plans, fixed = api.frontier_instance(instance, alphas, out_dir=Path(tmp),
-                                                    progress=False, map_fn=timed,
-                                                    winter_cv=winter_cv)  # fmt: skip
+        config = SolveConfig(alphas=tuple(alphas), winter_cv=winter_cv)
+        table, plans, fixed = api.frontier_instance(instance, config, out_dir=Path(tmp),
+                                                    progress=False, map_fn=timed)  # fmt: skip
         wall = time.perf_counter() - t0
         n_files = sum(len(f) for _, _, f in os.walk(tmp))
     rows = []
@@ -122,8 +123,7 @@ def leg_folds(instance: Path, alphas: tuple[float, ...]) -> dict[str, Any]:
     out: dict[str, Any] = {"folds": {}, "fold_wall_s": {}}
     for fold in folds:
         t1 = time.perf_counter()
-        prep = api.prepare(instance, days=fold.train_days, keep_energies=False, map_fn=timed,
-                           winter_cv=False)  # fmt: skip
+        prep = api.prepare(instance, SolveConfig(winter_cv=False), days=fold.train_days, map_fn=timed, keep_energies=False)  # fmt: skip
         weather = {d: day_weather(inst.model_weather, d) for d in fold.test_days}
         test = OosScorer(prep.layout, EnergyContext(prep.tt, weather, params, prep.model),
                          scenario_spec(params, fold.test_days, int(params.oos_draws_per_day),

@@ -13,9 +13,10 @@ def tiny_prepared(tmp_path_factory):
 
     from wrbus_opt.energy.physics.model import PhysicsModel
     from wrbus_opt.optimise.api import prepare
+    from wrbus_opt.optimise.config import SolveConfig
 
     folder = write_tiny_instance(
         tmp_path_factory.mktemp("inst") / "tiny",
         battery_usable_kwh=22.0, draws_per_day=10, oos_draws_per_day=100,
     )  # fmt: skip
-    return prepare(folder, PhysicsModel(), buffer_levels=(1.0, 1.1))
+    return prepare(folder, SolveConfig(buffer_levels=(1.0, 1.1), winter_cv=False), PhysicsModel(), keep_energies=True)

@@ -19,6 +19,7 @@ from wrbus_opt.cli import main
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.api import prepare
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.dominance import prune_menu
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.plan_check import load_plan_context
@@ -60,7 +61,7 @@ def folder(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def typed(folder):
-    return prepare(folder, PhysicsModel(), buffer_levels=LEVELS, bus_types=True)
+    return prepare(folder, SolveConfig(buffer_levels=LEVELS, bus_types="all", winter_cv=False), PhysicsModel(), keep_energies=True)
 
 
 def test_the_instance_heats_with_a_heat_pump(typed):
@@ -191,6 +192,6 @@ def test_a_fuel_fired_instance_keeps_its_own_heaters_unpriced(tmp_path):
                             oos_draws_per_day=120, cabin_heater_mode=2)  # fmt: skip
     (f / "bus_types.csv").write_text(
         HEADER + "ref,26,13500,0,12,,test,the instance's,\nffh,26,13500,0,12,,test,same,2\n")
-    menu = prepare(f, PhysicsModel(), buffer_levels=LEVELS, bus_types=True).menu
+    menu = prepare(f, SolveConfig(buffer_levels=LEVELS, bus_types="all", winter_cv=False), PhysicsModel(), keep_energies=True).menu
     typ, heater = np.asarray(menu.bus_type), np.asarray(menu.heater)
     assert (~heater[typ == 1]).any() and np.sum(typ == 1) == np.sum(typ == 0)

@@ -31,6 +31,7 @@ from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.api import prepare, solve_prepared
 from wrbus_opt.optimise.bus_type_menu import combine_menus
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.dominance import dominators
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import CATALOGUE
@@ -70,12 +71,12 @@ def folder(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def typed(folder):
-    return prepare(folder, PhysicsModel(), buffer_levels=LEVELS, bus_types=True)
+    return prepare(folder, SolveConfig(buffer_levels=LEVELS, bus_types="all", winter_cv=False), PhysicsModel(), keep_energies=True)
 
 
 @pytest.fixture(scope="module")
 def plain(folder):
-    return prepare(folder, PhysicsModel(), buffer_levels=LEVELS)
+    return prepare(folder, SolveConfig(buffer_levels=LEVELS, winter_cv=False), PhysicsModel(), keep_energies=True)
 
 
 def premium_usd_per_day(params, premium_usd: float, years: float) -> float:
@@ -154,7 +155,7 @@ def test_each_type_is_scored_as_an_instance_with_its_parameters(folder, typed, t
         if kw is not None:
             over["opp_charger_kw"] = min(kw, p.opp_charger_kw)
         other = write_tiny_instance(tmp_path / name, **over)
-        ref = prepare(other, PhysicsModel(), buffer_levels=LEVELS).menu
+        ref = prepare(other, SolveConfig(buffer_levels=LEVELS, winter_cv=False), PhysicsModel(), keep_energies=True).menu
         mine = np.nonzero(np.asarray(menu.bus_type) == i)[0]
         assert np.array_equal(menu.fail[mine], ref.fail)
         assert np.allclose(menu.fuel_l[mine], ref.fuel_l, rtol=0, atol=1e-12)
@@ -255,10 +256,10 @@ def _restrict(menu, keep):
 
 
 def test_adding_types_never_raises_the_optimum(folder, typed, plain):
-    only_ref = prepare(folder, PhysicsModel(), buffer_levels=LEVELS, bus_types="ref")
-    two = prepare(folder, PhysicsModel(), buffer_levels=LEVELS, bus_types="big")
+    only_ref = prepare(folder, SolveConfig(buffer_levels=LEVELS, bus_types="ref", winter_cv=False), PhysicsModel(), keep_energies=True)
+    two = prepare(folder, SolveConfig(buffer_levels=LEVELS, bus_types="big", winter_cv=False), PhysicsModel(), keep_energies=True)
     for alpha in (0.0, 0.3):
-        costs = [solve_prepared(p, alpha).objective_usd_per_day
+        costs = [solve_prepared(p, alpha=alpha).objective_usd_per_day
                  for p in (plain, only_ref, two, typed)]  # fmt: skip
         assert costs[1] == pytest.approx(costs[0], rel=1e-12)  # the reference alone: no change
         assert costs[2] <= costs[1] + 1e-9 and costs[3] <= costs[2] + 1e-9
@@ -266,7 +267,7 @@ def test_adding_types_never_raises_the_optimum(folder, typed, plain):
 
 def test_without_the_flag_the_menu_has_no_types(plain, typed):
     assert plain.menu.bus_type is None and plain.bus_types is None
-    plan = solve_prepared(plain, 0.2)
+    plan = solve_prepared(plain, alpha=0.2)
     assert plan.cost_breakdown["bus_type_capital"] == 0.0 and plan.bus_type_summary is None
     assert all("bus_type" not in b for b in plan.blocks)
     # the reference type's options are the plain menu's, at the plain cost
@@ -397,10 +398,10 @@ def test_a_type_may_bring_its_own_cabin_heat_source(tmp_path):
         HEADER.rstrip("\n") + ",cabin_heater_mode\n"
         "ref,26,13500,0,12,,test,heat pump,\nresistive,26,13500,0,12,,test,resistive,1\n"
     )
-    menu = prepare(f, PhysicsModel(), buffer_levels=LEVELS, bus_types=True).menu
+    menu = prepare(f, SolveConfig(buffer_levels=LEVELS, bus_types="all", winter_cv=False), PhysicsModel(), keep_energies=True).menu
     other = write_tiny_instance(tmp_path / "res", battery_usable_kwh=26.0, draws_per_day=12,
                                 oos_draws_per_day=120, cabin_heater_mode=1)  # fmt: skip
-    want = prepare(other, PhysicsModel(), buffer_levels=LEVELS).menu
+    want = prepare(other, SolveConfig(buffer_levels=LEVELS, winter_cv=False), PhysicsModel(), keep_energies=True).menu
     typ = np.asarray(menu.bus_type)
     assert np.array_equal(menu.fail[typ == 1], want.fail)
     assert menu.fail[typ == 1].sum() > menu.fail[typ == 0].sum()  # resistive heat costs energy

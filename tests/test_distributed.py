@@ -9,12 +9,13 @@ from tiny_instance import write_tiny_instance
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.engine import make_engine
 from wrbus_opt.optimise.api import prepare, solve_prepared
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.simulate.scoring import engine_map_fn
 
 
 def _solve(folder, map_fn):
-    prep = prepare(folder, PhysicsModel(), buffer_levels=(1.0, 1.1), map_fn=map_fn)
-    plan = solve_prepared(prep, 0.25, "fleet-mean", 0, "menu")
+    prep = prepare(folder, SolveConfig(buffer_levels=(1.0, 1.1), winter_cv=False), PhysicsModel(), map_fn=map_fn, keep_energies=True)
+    plan = solve_prepared(prep, alpha=0.25)
     return prep, plan
 
 

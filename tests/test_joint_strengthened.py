@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.dominance import dominators, prune_menu
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.model.joint import joint_bounds
@@ -232,7 +233,7 @@ def kingston_prep(tmp_path_factory):
 
     folder = tmp_path_factory.mktemp("inst") / "kingston"
     shutil.copytree(REPO / "instances" / "kingston", folder)
-    return prepare(folder, PhysicsModel(), site_chargers=True, keep_energies=False)
+    return prepare(folder, SolveConfig(site_chargers=True, winter_cv=False), PhysicsModel(), keep_energies=False)
 
 
 @pytest.mark.slow

@@ -12,6 +12,7 @@ from tiny_instance import write_tiny_instance
 from wrbus_opt.cli import main
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.optimise.api import prepare
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.quantile_padding import (
     BASELINE_COLUMNS,
     cheapest_feasible,
@@ -31,7 +32,7 @@ def prepared(tmp_path_factory):
         tmp_path_factory.mktemp("inst") / "tiny",
         battery_usable_kwh=26.0, draws_per_day=12, oos_draws_per_day=120,
     )  # fmt: skip
-    return prepare(folder, PhysicsModel(), buffer_levels=(1.0, 1.1))
+    return prepare(folder, SolveConfig(buffer_levels=(1.0, 1.1), winter_cv=False), PhysicsModel(), keep_energies=True)
 
 
 def test_padded_draws_take_each_rows_quantile_and_mean_fuel():

@@ -9,6 +9,7 @@ must find the same least cost for every alpha.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 
@@ -22,6 +23,7 @@ from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.energy.physics.legs import day_weather
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.optimise.api import prepare, solve_prepared
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.scenarios.spec import ScenarioSpec
 from wrbus_opt.scenarios.trip_draws import draw_trip_scenarios
 from wrbus_opt.simulate.kernel import charge_plan, simulate
@@ -40,7 +42,7 @@ def prepared(tmp_path_factory):
         tmp_path_factory.mktemp("inst") / "tiny",
         battery_usable_kwh=25.0, draws_per_day=12, oos_draws_per_day=120,
     )  # fmt: skip
-    return prepare(folder, PhysicsModel(), buffer_levels=LEVELS)
+    return prepare(folder, SolveConfig(buffer_levels=LEVELS, winter_cv=False), PhysicsModel(), keep_energies=True)
 
 
 def brute_force(prep, alpha: float) -> float:
@@ -74,7 +76,7 @@ def brute_force(prep, alpha: float) -> float:
 
 @pytest.mark.parametrize("alpha", [0.0, 0.25, 0.5, 1.0])
 def test_planner_matches_brute_force_through_the_simulator(prepared, alpha):
-    plan = solve_prepared(prepared, alpha, "fleet-mean", 0, "menu")
+    plan = solve_prepared(prepared, alpha=alpha)
     expected = brute_force(prepared, alpha)
     if np.isinf(expected):
         assert plan.status == "infeasible"
@@ -85,15 +87,15 @@ def test_planner_matches_brute_force_through_the_simulator(prepared, alpha):
 
 
 def test_alpha_one_is_do_nothing(prepared):
-    plan = solve_prepared(prepared, 1.0, "fleet-mean", 0, "menu")
+    plan = solve_prepared(prepared, alpha=1.0)
     assert plan.objective_usd_per_day == pytest.approx(0.0, abs=TOL_USD)
     assert not any(b["heater"] or b["opportunity_charging"] for b in plan.blocks)
 
 
 def test_extensive_equals_menu_on_the_instance(prepared):
     for alpha in (0.0, 0.5):
-        a = solve_prepared(prepared, alpha, "fleet-mean", 0, "menu")
-        b = solve_prepared(prepared, alpha, "fleet-mean", 0, "extensive")
+        a = solve_prepared(prepared, alpha=alpha)
+        b = solve_prepared(prepared, dataclasses.replace(prepared.config, formulation="extensive"), alpha=alpha)
         assert a.objective_usd_per_day == pytest.approx(b.objective_usd_per_day, abs=1e-5)
 
 
@@ -103,7 +105,7 @@ def test_oos_check_equals_direct_resimulation(prepared):
     from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_policy
     from wrbus_opt.simulate.risk import RiskSpec
 
-    plan = solve_prepared(prepared, 0.25, "fleet-mean", 0, "menu")
+    plan = solve_prepared(prepared, alpha=0.25)
     h, b, oc, terms = plan_policy(prepared.menu, plan.choice)
     res = simulate_policy(prepared.tt, prepared.draw_oos, prepared.inst.params, h, b, oc, terms)
     assert res.failed.shape[1] == 120 * len(prepared.days)

@@ -20,6 +20,7 @@ from test_winters import write_winters_instance
 from wrbus_opt.cli import main
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.prepare import prepare
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.optimise.spare_prepare import fold_spares
@@ -37,7 +38,7 @@ def cv_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def prep_sp(cv_dir):
-    return prepare(cv_dir, PhysicsModel(), winter_cv=True, spare_buses=True)
+    return prepare(cv_dir, SolveConfig(spare_buses=True, winter_cv=True), PhysicsModel(), keep_energies=True)
 
 
 def run(argv: list) -> None:
@@ -54,10 +55,10 @@ def replay(folder: Path, plan: Path, out: Path) -> dict:
 
 def test_fold_candidates_equal_a_prepare_on_the_fold_days_bitwise(prep_sp, cv_dir):
     assert prep_sp.folds and prep_sp.spares is not None
-    alone = prepare(cv_dir, PhysicsModel(), days=prep_sp.days, spare_buses=True)
+    alone = prepare(cv_dir, SolveConfig(spare_buses=True, winter_cv=False), PhysicsModel(), days=prep_sp.days, keep_energies=True)
     sets = [(prep_sp.days, prep_sp.spares, alone.spares)]
     for fold in prep_sp.folds:
-        ref = prepare(cv_dir, PhysicsModel(), days=fold.train_days, spare_buses=True).spares
+        ref = prepare(cv_dir, SolveConfig(spare_buses=True, winter_cv=False), PhysicsModel(), days=fold.train_days, keep_energies=True).spares
         sets.append((fold.train_days, fold_spares(prep_sp, fold.train_days), ref))
     for days, got, ref in sets:
         assert got is not None and ref is not None and len(ref.rescues) > 0, days
@@ -235,8 +236,7 @@ def test_default_command_with_spares_on_kingston_3(tmp_path):
 
 def test_bad_spare_locations_are_one_line_errors(cv_dir):
     with pytest.raises(InputError) as exc:
-        prepare(cv_dir, PhysicsModel(), winter_cv=True, spare_buses=True,
-                spare_locations=("nowhere",))  # fmt: skip
+        prepare(cv_dir, SolveConfig(spare_buses=True, spare_locations=("nowhere",), winter_cv=True), PhysicsModel(), keep_energies=True)  # fmt: skip
     assert "--spare-locations" in str(exc.value) and "\n" not in str(exc.value)
     with pytest.raises(InputError, match="needs --spare-buses"):
-        prepare(cv_dir, PhysicsModel(), winter_cv=True, spare_locations=("T1",))
+        prepare(cv_dir, SolveConfig(spare_locations=("T1",), winter_cv=True), PhysicsModel(), keep_energies=True)

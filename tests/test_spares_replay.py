@@ -12,6 +12,7 @@ import pytest
 from wrbus_opt.cli import main
 from wrbus_opt.cost import COST_BREAKDOWN_KEYS
 from wrbus_opt.errors import InputError
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.simulate.plan_schema import SpareBuses, read_plan
 
 
@@ -118,7 +119,7 @@ def test_spare_locations_need_the_flag(solved):
 
     folder, _ = solved
     with pytest.raises(InputError, match="--spare-buses"):
-        prepare(folder, "physics", winter_cv=False, spare_locations=("T1",), keep_energies=False)
+        prepare(folder, SolveConfig(spare_locations=("T1",), winter_cv=False), "physics", keep_energies=False)
 
 
 def test_frontier_with_spares_agrees_with_the_solve(solved, tmp_path):

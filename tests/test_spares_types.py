@@ -20,6 +20,7 @@ from wrbus_opt.cli import main
 from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.energy.timetable import timetable_from_instance
 from wrbus_opt.instance import load_instance
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.prepare import prepare
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.depot import depot_start_soc
@@ -42,8 +43,7 @@ def folder(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def typed(folder):
-    return prepare(folder, PhysicsModel(), buffer_levels=LEVELS, bus_types=True,
-                   spare_buses=True, keep_energies=False)  # fmt: skip
+    return prepare(folder, SolveConfig(buffer_levels=LEVELS, spare_buses=True, bus_types="all", winter_cv=False), PhysicsModel(), keep_energies=False)  # fmt: skip
 
 
 def test_rescue_rows_fail_under_the_bus_and_finish_under_the_spare(folder):
@@ -93,8 +93,7 @@ def test_rescue_rows_fail_under_the_bus_and_finish_under_the_spare(folder):
 
 
 def test_reference_and_twin_options_have_the_untyped_candidates(typed, folder):
-    plain = prepare(folder, PhysicsModel(), buffer_levels=LEVELS, spare_buses=True,
-                    keep_energies=False)  # fmt: skip
+    plain = prepare(folder, SolveConfig(buffer_levels=LEVELS, spare_buses=True, winter_cv=False), PhysicsModel(), keep_energies=False)  # fmt: skip
     ref = plain.spares.rescues
     assert len(ref) > 0
     t = typed.spares.rescues

@@ -22,6 +22,7 @@ from wrbus_opt.data.slice import SliceSpec, slice_instance, table_digests
 from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import instance_hash, load_instance
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.validation.known_optima import COLUMNS, read_known_optima
 
 REPO = Path(__file__).resolve().parents[1]
@@ -290,7 +291,7 @@ def test_every_validation_instance_reaches_its_known_optima(folder: Path, tmp_pa
     inst = _copy(folder, tmp_path)
     known = read_known_optima(folder)
     assert len(known) == 3 * 6
-    prep = prepare(inst, None, keep_energies=True, winter_cv=False)
+    prep = prepare(inst, SolveConfig(winter_cv=False), None, keep_energies=True)
     k = int(prep.inst.params.joint_k)
     n_extensive, previous = 0, {}
     for r in known.itertuples():

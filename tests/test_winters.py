@@ -26,6 +26,7 @@ from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import load_instance, write_instance
 from wrbus_opt.optimise.api import prepare
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.menu import ModelOptions
 from wrbus_opt.optimise.plan import build_formulation
 from wrbus_opt.optimise.solve_plan import solve_menu
@@ -379,7 +380,7 @@ def winters_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def prep_cv(winters_dir):
-    return prepare(winters_dir, PhysicsModel(), winter_cv=True)
+    return prepare(winters_dir, SolveConfig(winter_cv=True), PhysicsModel(), keep_energies=True)
 
 
 def test_design_days_of_the_record(winters_dir):
@@ -410,7 +411,7 @@ def _choices(menu) -> list[tuple[int, ...]]:
 def test_fold_menu_equals_a_prepare_on_its_days_bitwise(prep_cv, winters_dir, winter):
     fold = next(f for f in prep_cv.folds if f.winter == winter)
     menu, energies = prep_cv.menu_for(fold.train_days)
-    alone = prepare(winters_dir, PhysicsModel(), days=fold.train_days)
+    alone = prepare(winters_dir, SolveConfig(winter_cv=False), PhysicsModel(), days=fold.train_days, keep_energies=True)
     assert alone.folds == ()
     ref = alone.menu
     assert menu.fail.dtype == ref.fail.dtype and np.array_equal(menu.fail, ref.fail)
@@ -423,7 +424,7 @@ def test_fold_menu_equals_a_prepare_on_its_days_bitwise(prep_cv, winters_dir, wi
     assert np.array_equal(menu.scenario_group, ref.scenario_group)
     assert menu.n_scenarios == 10 * len(fold.train_days)
     # the held-out check: fresh draws of the test days, as a prepare on those days scores them
-    test = prepare(winters_dir, PhysicsModel(), days=fold.test_days)
+    test = prepare(winters_dir, SolveConfig(winter_cv=False), PhysicsModel(), days=fold.test_days, keep_energies=True)
     for choice in _choices(menu):
         want = test.oos.failed(choice)
         assert want.shape == (2, 100 * len(fold.test_days))
@@ -443,13 +444,13 @@ def test_winter_cv_needs_three_winters(tmp_path):
     two = {k: v for k, v in COLD.items() if k < "2018-07-01"}  # 2016-17 and 2017-18 only
     folder = write_winters_instance(tmp_path / "two", cold=two)
     with pytest.raises(InputError) as exc:
-        prepare(folder, PhysicsModel(), winter_cv=True)
+        prepare(folder, SolveConfig(winter_cv=True), PhysicsModel(), keep_energies=True)
     msg = str(exc.value)
     assert "--no-winter-cv" in msg and "\n" not in msg and "2016-17, 2017-18" in msg
-    auto = prepare(folder, PhysicsModel(), winter_cv=None)  # the CLI default: off, silently
+    auto = prepare(folder, SolveConfig(winter_cv=None), PhysicsModel(), keep_energies=True)  # the CLI default: off, silently
     assert auto.folds == ()
     with pytest.raises(InputError, match="--days"):
-        prepare(folder, PhysicsModel(), days=[d("2017-01-20")], winter_cv=True)
+        prepare(folder, SolveConfig(winter_cv=True), PhysicsModel(), days=[d("2017-01-20")], keep_energies=True)
 
 
 # --- 4. the CLI on the multi-winter instance ----------------------------------------------
@@ -556,7 +557,7 @@ def test_robust_winters_plan_from_the_cli(winters_dir, tmp_path, capsys):
     assert plan["robust"] == "winters" and plan["status"] == "optimal"
     assert plan["provenance"]["days_selection"] == "cold-waves"
     assert plan["provenance"]["days"] == [v.isoformat() for v in BY_COLD]
-    prep = prepare(winters_dir, PhysicsModel(), selection="cold-waves")
+    prep = prepare(winters_dir, SolveConfig(days=DaySelection.parse("cold-waves"), winter_cv=False), PhysicsModel(), keep_energies=True)
     menu = prep.menu
     w, group = np.asarray(menu.weights), np.asarray(menu.scenario_group)
     assert menu.group_labels == WINTERS

@@ -43,7 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``wrbus`` with ``argv``; return the exit status (2 on bad input)."""
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        args.given = common.given_options(parser, argv)
         if hasattr(args, "dir"):
             require_default(args.dir, common.DEFAULT_INSTANCE, "instance.toml",
                             "default instance", "DIR")  # fmt: skip

@@ -5,8 +5,10 @@ the energy model, solver profile and engine of a run, and the solve arguments.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from datetime import date
 from pathlib import Path
+from typing import Any
 
 from wrbus_opt.errors import InputError
 
@@ -90,14 +92,81 @@ def solver_arg(value: str):
     except InputError as exc:
         raise argparse.ArgumentTypeError(exc.one_line()) from None
 
-def cli_engine(args: argparse.Namespace):
+def cli_engine(args: argparse.Namespace, config: Any = None):
+    """The engine of ``config.engine`` (default: the flags')."""
     from wrbus_opt.engine import make_engine
 
-    if args.threads is not None and (args.workers is not None or args.scheduler is not None):
-        raise InputError("--threads", None, "applies in process only (not with --workers or "
-                         "--scheduler)")  # fmt: skip
-    return make_engine(workers=args.workers, scheduler=args.scheduler, progress=True,
-                       threads=args.threads)
+    if config is None:
+        if args.threads is not None and (args.workers is not None or args.scheduler is not None):
+            raise InputError("--threads", None, "applies in process only (not with --workers "
+                             "or --scheduler)")  # fmt: skip
+        return make_engine(workers=args.workers, scheduler=args.scheduler, progress=True,
+                           threads=args.threads)
+    e = config.engine
+    return make_engine(workers=e.workers, scheduler=e.scheduler, progress=True, threads=e.threads)
+
+
+def given_options(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> set[str]:
+    """The ``dest`` of every option given on the command line (not taken from a default):
+    ``argv`` parsed again with every default of every (sub)parser suppressed."""
+    saved: list[tuple[argparse.Action, Any]] = []
+    stack = [parser]
+    while stack:
+        p = stack.pop()
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend(action.choices.values())
+            elif action.dest != "help":
+                saved.append((action, action.default))
+                action.default = argparse.SUPPRESS
+    try:
+        given = vars(parser.parse_args(argv))
+    finally:
+        for action, default in saved:
+            action.default = default
+    return set(given)
+
+
+def solve_config(args: argparse.Namespace, alphas_default: tuple[float, ...] | None = None):
+    """The :class:`~wrbus_opt.optimise.config.SolveConfig` of ``wrbus solve`` / ``frontier``:
+    ``--config FILE.toml`` (else the defaults), overridden by every flag given on the command
+    line, validated."""
+    import dataclasses
+
+    from wrbus_opt.optimise.config import EngineConfig, SolveConfig, read_config
+
+    given = getattr(args, "given", None)
+    given = set(vars(args)) if given is None else given
+    base = read_config(args.config) if getattr(args, "config", None) else None
+    if base is None:
+        base = SolveConfig(alphas=alphas_default or (0.1,))
+    changes: dict[str, Any] = {}
+    if "alpha" in given:
+        changes["alphas"] = (float(args.alpha),)
+    elif getattr(args, "alpha", None) is None and hasattr(args, "alpha") and not args.config:
+        raise InputError("--alpha", None, "is required (or give risk.alphas in --config FILE)")
+    if "alphas" in given and args.alphas:
+        changes["alphas"] = tuple(float(a) for a in args.alphas)
+    flags = {"risk": "measure", "k": "k", "joint_formulation": "joint_formulation",
+             "formulation": "formulation", "days": "days",
+             "design_return_years": "design_return_years", "spare_locations": "spare_locations",
+             "bus_types": "bus_types", "model": "model", "solver": "solver"}  # fmt: skip
+    for dest, name in flags.items():
+        if dest in given:
+            changes[name] = getattr(args, dest)
+    for dest in ("site_chargers", "spare_buses", "one_bus_type", "calibrate"):
+        if dest in given and getattr(args, dest):
+            changes[dest] = True
+    if "no_winter_cv" in given and args.no_winter_cv:
+        changes["winter_cv"] = False
+    if "robust" in given:
+        changes["robust"] = args.robust == "winters"
+    engine = {d: getattr(args, d) for d in ("workers", "scheduler", "threads") if d in given}
+    if engine:
+        changes["engine"] = dataclasses.replace(base.engine, **engine)
+    elif not isinstance(base.engine, EngineConfig):
+        changes["engine"] = EngineConfig()
+    return dataclasses.replace(base, **changes).validate()
 
 def energy_model(inst, name: str, args: argparse.Namespace):
     """The energy model ``name``, its EnergyPlus reference and Sci-ML ensemble made (and cached)
@@ -143,6 +212,10 @@ def add_solver_arg(p: argparse.ArgumentParser) -> None:
 
 def add_solve_args(p: argparse.ArgumentParser, default_out: Path | None = None) -> None:
     p.add_argument("dir", type=path_arg, nargs="?", default=DEFAULT_INSTANCE)
+    p.add_argument("--config", type=path_arg, metavar="FILE.toml",
+                   help="the solve configuration (risk, days, levers, solver, energy model; "
+                        "the config.toml a solve writes beside its plan); flags given here "
+                        "override it")  # fmt: skip
     from wrbus_opt.simulate.bounds import RISK_MEASURES
 
     p.add_argument("--risk", choices=RISK_MEASURES, default="fleet-mean", help="risk measure")

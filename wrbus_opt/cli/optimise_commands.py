@@ -17,50 +17,42 @@ from wrbus_opt.cli.common import (
     path_arg,
     probability,
     require_default,
+    solve_config,
 )
 from wrbus_opt.cli.data_commands import cmd_instance_known_optima
 
 
-def checked_model(args: argparse.Namespace):
+def checked_model(args: argparse.Namespace, config):
     """The energy model of a solve or frontier, made when missing -- after the cheap checks of
-    its inputs (the instance, the bus-type catalogue; ``--solver`` is checked while parsing),
-    so that bad input is refused before any work."""
+    its inputs (the configuration, the instance, the bus-type catalogue; ``--solver`` is
+    checked while parsing), so that bad input is refused before any work."""
     from wrbus_opt.bus_types import select_bus_types
+    from wrbus_opt.energy.registry import DEFAULT_MODEL
     from wrbus_opt.instance import load_instance
 
     inst = load_instance(args.dir)
-    if args.bus_types is not None or args.one_bus_type:
-        select_bus_types(args.dir, True if args.bus_types is None else args.bus_types)
-    return energy_model(inst, args.model, args)
+    if config.bus_type_selection is not None:
+        select_bus_types(args.dir, config.bus_type_selection)
+    return energy_model(inst, config.model or DEFAULT_MODEL, args)
 
 def cmd_solve(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.api import prepare, solve_prepared
+    from wrbus_opt.optimise.config import CONFIG_TOML
     from wrbus_opt.simulate.scoring import engine_map_fn
 
-    model = checked_model(args)
-    with cli_engine(args) as engine:  # open until the out-of-sample scoring is done
-        prep = prepare(
-            args.dir, model, cache=args.cache, site_chargers=args.site_chargers,
-            map_fn=engine_map_fn(engine), keep_energies=args.formulation == "extensive",
-            selection=args.days,
-            winter_cv=False if args.no_winter_cv or args.design_return_years else None,
-            design_return_years=args.design_return_years,
-            spare_buses=args.spare_buses, spare_locations=args.spare_locations,
-            bus_types=args.bus_types, one_bus_type=args.one_bus_type,
-        )
+    config = solve_config(args)
+    model = checked_model(args, config)
+    with cli_engine(args, config) as engine:  # open until the out-of-sample scoring is done
+        prep = prepare(args.dir, config, model, map_fn=engine_map_fn(engine), cache=args.cache)
         _say_winter_cv(prep)
-        k = args.k if args.k is not None else prep.inst.params.joint_k
-        plan = solve_prepared(
-            prep, args.alpha, args.risk, k, args.formulation, args.site_chargers,
-            args.solver, calibrate=args.calibrate, robust=args.robust == "winters",
-            joint_formulation=args.joint_formulation,
-        )  # fmt: skip
+        plan = solve_prepared(prep)
     from wrbus_opt.optimise.frontier import write_fold_plans
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plan.to_json(out / "plan.json")
     plan.to_csv(out / "plan.csv")
+    config.write(out / CONFIG_TOML)
     write_fold_plans(out, plan)
     doc = plan.to_dict()
     keys = ("status", "objective_usd_per_day", "mip_gap", "in_sample_failure",
@@ -87,7 +79,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
     for line in bus_type_lines(plan.bus_type_summary, plan.cost_breakdown):
         print(line)
-    print(f"wrote {out}/plan.json and plan.csv" + (" and winter_cv/" if plan.fold_plans else ""))
+    print(f"wrote {out}/plan.json, plan.csv and {CONFIG_TOML}"
+          + (" and winter_cv/" if plan.fold_plans else ""))  # fmt: skip
     return 0
 
 def _say_winter_cv(prep) -> None:
@@ -98,26 +91,24 @@ def _say_winter_cv(prep) -> None:
 
 def cmd_frontier(args: argparse.Namespace) -> int:
     from wrbus_opt.optimise.api import DEFAULT_ALPHAS, frontier_instance
+    from wrbus_opt.optimise.config import CONFIG_TOML
     from wrbus_opt.simulate.scoring import engine_map_fn
 
-    model = checked_model(args)
-    with cli_engine(args) as engine:
+    config = solve_config(args, DEFAULT_ALPHAS)
+    model = checked_model(args, config)
+    with cli_engine(args, config) as engine:
         table, _, fixed = frontier_instance(
-            args.dir, args.alphas or DEFAULT_ALPHAS, args.risk, args.k, args.formulation,
-            args.site_chargers, args.solver, out_dir=args.out, model=model,
-            cache=args.cache,
-            map_fn=engine_map_fn(engine), selection=args.days,
-            winter_cv=False if args.no_winter_cv or args.design_return_years else None,
-            robust=args.robust == "winters", design_return_years=args.design_return_years,
-            spare_buses=args.spare_buses, spare_locations=args.spare_locations,
-            bus_types=args.bus_types, one_bus_type=args.one_bus_type,
+            args.dir, config, model=model, out_dir=args.out, cache=args.cache,
+            map_fn=engine_map_fn(engine),
         )  # fmt: skip
+    config.write(Path(args.out) / CONFIG_TOML)
     from wrbus_opt.report.frontier_figure import write_frontier_figure
 
     write_frontier_figure(Path(args.out))
     print(table.to_string(index=False))
     print(fixed.to_string(index=False))
-    print(f"wrote {args.out}/frontier.csv, frontier.png, frontier.json and one plan per alpha")
+    print(f"wrote {args.out}/frontier.csv, frontier.png, frontier.json, {CONFIG_TOML} and one "
+          "plan per alpha")  # fmt: skip
     return 0
 
 def cmd_validate_solver(args: argparse.Namespace) -> int:
@@ -149,7 +140,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 def register_optimise(sub: argparse._SubParsersAction) -> None:
     """The ``solve``, ``frontier``, ``validate-solver`` and ``report`` subcommands."""
     so = sub.add_parser("solve", help="least-cost interventions under a failure-risk target")
-    so.add_argument("--alpha", type=probability, required=True, help="risk target in [0, 1]")
+    so.add_argument("--alpha", type=probability,
+                    help="risk target in [0, 1] (required unless --config gives it)")
     so.add_argument("--calibrate", action="store_true", help="tighten until out-of-sample meets")
     add_solve_args(so)
     from wrbus_opt.simulate.risk import JOINT_FORMULATIONS

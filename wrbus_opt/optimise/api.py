@@ -24,11 +24,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.persistent import AlphaSweep
 from wrbus_opt.optimise.plan import Plan
 from wrbus_opt.optimise.prepare import Prepared, model_name, prepare
 from wrbus_opt.optimise.solve_plan import solve_menu
-from wrbus_opt.scenarios.winters import DaySelection
 from wrbus_opt.simulate.oos import oos_bound
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.simulate.scoring import MapFn
@@ -63,35 +63,32 @@ def _oos_failed(prep: Prepared, choice: tuple[int, ...],
     return prep.oos.failed(choice, prep.days if days is None else tuple(days))
 
 
-def _with_provenance(prep: Prepared, plan: Plan, **extra: Any) -> Plan:
+def _with_provenance(prep: Prepared, plan: Plan, config: SolveConfig, **extra: Any) -> Plan:
     return dataclasses.replace(
-        plan, provenance={**plan.provenance, **prep.provenance, **extra},
+        plan, provenance={**plan.provenance, **prep.provenance, **extra,
+                          "config": config.to_dict()},
         instance_hash=prep.provenance["instance_hash"], scenarios=prep.scenario_records(),
     )  # fmt: skip
 
 
 def solve_prepared(
     prep: Prepared,
-    alpha: float,
-    measure: str = "fleet-mean",
-    k: int = 0,
-    formulation: str = "menu",
-    site_chargers: bool = False,
-    profile: Any = "highs",
-    calibrate: bool = False,
+    config: SolveConfig | None = None,
+    *,
+    alpha: float | None = None,
     warm_choice: tuple[int, ...] | None = None,
-    robust: bool = False,
-    joint_formulation: str = "strengthened",
 ) -> Plan:
-    """Solve the prepared instance for one ``alpha``, check the plan out of sample and, when
-    ``prep`` has folds, leave one winter out at a time (:mod:`~wrbus_opt.optimise.winter_cv`).
+    """Solve the prepared instance for one alpha of ``config`` (default: the configuration it
+    was prepared for, ``prep.config``; another one is refused when it asks for another
+    preparation), check the plan out of sample and, when ``prep`` has folds, leave one winter
+    out at a time (:mod:`~wrbus_opt.optimise.winter_cv`). ``alpha`` default ``config.alpha``.
 
-    ``calibrate`` re-solves with a tighter internal alpha (x0.7 per step, at most 5 steps)
-    until the out-of-sample bound and every fold's bound meet ``alpha``
-    (``provenance["calibrate_met"]`` says whether it got there). ``robust``: the risk rows hold
-    in every winter group of the in-sample scenarios; the plan records the cost premium over
-    the plain plan at the same internal alpha. ``joint_formulation``: the joint measure's rows
-    (``strengthened`` or ``bigm``, same optimum; formulations/risk.md).
+    ``config.calibrate`` re-solves with a tighter internal alpha (x0.7 per step, at most 5
+    steps) until the out-of-sample bound and every fold's bound meet ``alpha``
+    (``provenance["calibrate_met"]`` says whether it got there). ``config.robust``: the risk
+    rows hold in every winter group of the in-sample scenarios; the plan records the cost
+    premium over the plain plan at the same internal alpha. ``config.joint_formulation``: the
+    joint measure's rows (``strengthened`` or ``bigm``, same optimum; formulations/risk.md).
     """
     from wrbus_opt.optimise.winter_cv import (
         SolveSettings,
@@ -100,7 +97,13 @@ def solve_prepared(
         winter_cv_fields,
     )
 
-    spec = RiskSpec(measure, float(alpha), int(k), joint_formulation)
+    config = prep.config if config is None else config.validate()
+    en = prep.energies
+    kept = en is not None and not (en.trip_kwh.shape[1] == 0 and en.n_trips.max(initial=0) > 0)
+    config.check_prepared_for(prep.config, kept)
+    spec = config.risk_spec(config.alpha if alpha is None else alpha, prep.inst.params.joint_k)
+    formulation, site_chargers, robust = config.formulation, config.site_chargers, config.robust
+    profile, calibrate = config.profile, config.calibrate
     settings = SolveSettings(formulation, site_chargers, profile, robust)
 
     def attempt(internal: RiskSpec, warm: tuple[int, ...] | None) -> tuple[Plan, list, list]:
@@ -141,7 +144,7 @@ def solve_prepared(
         extra["winter_cv_mode"] = "design plan scored on each observed winter (no refit)"
     if robust:
         plan = _with_premium(prep, plan, internal, formulation, site_chargers, profile)
-    return _with_provenance(prep, plan, **extra)
+    return _with_provenance(prep, plan, config, **extra)
 
 
 def _with_premium(prep: Prepared, plan: Plan, internal: RiskSpec, formulation: str,
@@ -159,66 +162,34 @@ def _with_premium(prep: Prepared, plan: Plan, internal: RiskSpec, formulation: s
 
 def solve_instance(
     folder: str | Path,
-    alpha: float | None = None,
-    measure: str = "fleet-mean",
-    k: int | None = None,
-    formulation: str = "menu",
-    site_chargers: bool = False,
-    profile: Any = "highs",
-    days: list[date] | None = None,
+    config: SolveConfig | None = None,
+    *,
     model: Any = None,
-    buffer_levels: tuple[float, ...] = (1.0, 1.05, 1.1, 1.2),
-    calibrate: bool = False,
-    selection: DaySelection | str | None = None,
-    winter_cv: bool | None = None,
-    robust: bool = False,
-    spare_buses: bool = False,
-    bus_types: Any = None,
-    one_bus_type: bool = False,
+    days: list[date] | None = None,
 ) -> Plan:
-    """Prepare ``folder`` and solve it for ``alpha`` (default: the instance's ``alpha``);
-    ``winter_cv`` None: the leave-one-winter-out check runs when the record has >= 3 winters
-    with design days; ``bus_types``/``one_bus_type``: :func:`prepare`'s. ``spare_buses``: the
-    spare-bus lever (formulations/spares.md)."""
-    prep = prepare(folder, model, days, site_chargers, buffer_levels,
-                   keep_energies=formulation == "extensive", selection=selection,
-                   winter_cv=None if days is None and winter_cv is None else winter_cv,
-                   spare_buses=spare_buses, bus_types=bus_types,
-                   one_bus_type=one_bus_type)  # fmt: skip
-    p = prep.inst.params
-    return solve_prepared(
-        prep, float(p.alpha if alpha is None else alpha), measure,
-        int(p.joint_k if k is None else k), formulation, site_chargers, profile, calibrate,
-        robust=robust,
-    )  # fmt: skip
+    """Prepare ``folder`` for ``config`` and solve it for ``config.alpha`` (the leave-one-winter-
+    out check runs when ``config.winter_cv`` says so; None: when the record has >= 3 winters
+    with design days and ``days`` are not given)."""
+    config = SolveConfig() if config is None else config
+    return solve_prepared(prepare(folder, config, model, days=days))
 
 
 def frontier_instance(
     folder: str | Path,
-    alphas: Sequence[float] = DEFAULT_ALPHAS,
-    measure: str = "fleet-mean",
-    k: int | None = None,
-    formulation: str = "menu",
-    site_chargers: bool = False,
-    profile: Any = "highs",
-    out_dir: str | Path | None = None,
+    config: SolveConfig | None = None,
+    *,
     model: Any = None,
+    out_dir: str | Path | None = None,
     progress: bool = True,
     map_fn: MapFn | None = None,
-    selection: DaySelection | str | None = None,
-    winter_cv: bool | None = None,
-    robust: bool = False,
-    design_return_years: float | None = None,
     cache: str | Path | None = None,
-    spare_buses: bool = False,
-    spare_locations: Sequence[str] | None = None,
-    bus_types: Any = None,
-    one_bus_type: bool = False,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
-    """Sweep ``alphas`` on ``folder``: every point solved (warm-started) and checked out of
-    sample (and, with ``winter_cv``, each fold swept the same way and checked on its held-out
-    winter); the seed's four fixed policies scored on the same out-of-sample draws (every
-    option scored once on them up front, then looked up per plan)."""
+    """Sweep ``config.alphas`` (default :data:`DEFAULT_ALPHAS` when ``config`` is None) on
+    ``folder``: every point solved (warm-started) and checked out of sample (and, with the
+    winter check, each fold swept the same way and checked on its held-out winter); the seed's
+    four fixed policies scored on the same out-of-sample draws (every option scored once on
+    them up front, then looked up per plan). ``out_dir``: the frontier's tables and plans
+    (:func:`~wrbus_opt.optimise.frontier.write_frontier`; the figure is report/'s)."""
     from wrbus_opt.optimise.frontier import (
         frontier_levers,
         frontier_table,
@@ -227,13 +198,12 @@ def frontier_instance(
         with_winter_cv,
     )
 
-    prep = prepare(folder, model, None, site_chargers, map_fn=map_fn,
-                   keep_energies=formulation == "extensive", selection=selection,
-                   winter_cv=winter_cv, design_return_years=design_return_years,
-                   cache=cache, spare_buses=spare_buses, spare_locations=spare_locations,
-                   bus_types=bus_types, one_bus_type=one_bus_type)  # fmt: skip
+    config = SolveConfig(alphas=DEFAULT_ALPHAS) if config is None else config
+    prep = prepare(folder, config, model, map_fn=map_fn, cache=cache)
     prep.oos.ensure()
-    kk = int(prep.inst.params.joint_k if k is None else k)
+    alphas, measure, formulation = config.alphas, config.measure, config.formulation
+    site_chargers, profile, robust = config.site_chargers, config.profile, config.robust
+    kk = int(prep.inst.params.joint_k if config.k is None else config.k)
     sweep = AlphaSweep(prep.menu, prep.energies, measure, kk, formulation, site_chargers,
                        profile, robust)  # fmt: skip
     table, plans, fixed = run_frontier(
@@ -242,7 +212,7 @@ def frontier_instance(
         oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)),
         sweep=None if prep.spares is not None else sweep,
     )  # fmt: skip
-    plans = [_with_provenance(prep, p) for p in plans]
+    plans = [_with_provenance(prep, p, config) for p in plans]
     if robust:
         plans = [_with_premium(prep, p, RiskSpec(measure, p.alpha, kk), formulation,
                                site_chargers, profile) for p in plans]  # fmt: skip
@@ -267,7 +237,8 @@ def frontier_instance(
             prep, RiskSpec(measure, 1.0, kk),
             lambda a: _stochastic_peer(prep, RiskSpec(measure, a, kk), formulation, profile,
                                        peers))  # fmt: skip
-        prov = {**prep.provenance, "quantile_baseline_seconds": time.perf_counter() - t0}
+        prov = {**prep.provenance, "quantile_baseline_seconds": time.perf_counter() - t0,
+                "config": config.to_dict()}
         write_frontier(Path(out_dir), table, plans, fixed, prov, baselines)
     return table, plans, fixed
 

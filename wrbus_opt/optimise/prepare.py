@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.scenarios.design import shifted_weather
 from wrbus_opt.scenarios.spec import day_columns
@@ -98,6 +99,8 @@ class Prepared:
     bus_types: TypeScores | None = None
     """``--bus-types``: every type's parameters, layout and scores (``menu`` is over types;
     ``layout``/``scores`` are the reference type's; :mod:`~wrbus_opt.optimise.bus_type_menu`)."""
+    config: SolveConfig = SolveConfig()
+    """The configuration the data were prepared for (a solve of another one is refused)."""
 
     @property
     def energy(self) -> EnergyContext:
@@ -251,47 +254,50 @@ def _choose_days(
 
 def prepare(
     folder: str | Path,
+    config: SolveConfig | None = None,
     model: Any = None,
+    *,
     days: Sequence[date] | None = None,
-    site_chargers: bool = False,
-    buffer_levels: tuple[float, ...] = (1.0, 1.05, 1.1, 1.2),
-    draws_per_day: int | None = None,
-    oos_draws_per_day: int | None = None,
     map_fn: MapFn | None = None,
-    keep_energies: bool = True,
-    selection: DaySelection | str | None = None,
-    winter_cv: bool | None = False,
-    design_return_years: float | None = None,
     cache: str | Path | None = None,
-    spare_buses: bool = False,
-    spare_locations: Sequence[str] | None = None,
-    bus_types: Any = None,
-    one_bus_type: bool = False,
+    keep_energies: bool | None = None,
 ) -> Prepared:
-    """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel.
+    """Load ``folder``, draw the in-sample scenarios and score the option menu with the kernel,
+    for the solves of ``config`` (:class:`~wrbus_opt.optimise.config.SolveConfig`; default the
+    defaults), which the result records (``Prepared.config``).
 
-    ``model`` default: the registry's default energy model; ``days`` default: ``selection``
-    of the design days (``coldest:N``, the catalogue's ``n_cold_days`` coldest cold-wave days
-    with complete weather, or ``cold-waves``; :mod:`wrbus_opt.scenarios.winters`); ``winter_cv``:
-    also score every leave-one-winter-out fold's days (None: when the record has >= 3
-    winters with design days); ``map_fn`` runs the scoring tasks (results do not depend on
-    it). Out-of-sample options are scored when first needed
-    (:class:`~wrbus_opt.simulate.oos.OosScorer`). ``keep_energies=False`` skips the
-    per-option trip energies that only the extensive formulation reads.
-    ``design_return_years`` N: the in-sample days become design days, shifted so that each
-    day's minimum reaches the N-year return level of the winter minimum
-    (:mod:`wrbus_opt.scenarios.design`); the winter check is then off (its folds would refit the
-    return level; a design plan is checked on fresh draws of its design days).
-    ``cache``: where the energy caches are (:func:`~wrbus_opt.energy.registry.energy_dirs`); a
-    model given by name is made there first when missing (:func:`~wrbus_opt.energy.ensure.
-    ensure_model`). The provenance records the EPW source and the caches' hashes.
-    ``spare_buses``: also find every option's rescue candidates on the in-sample scenarios
-    (formulations/spares.md; :func:`~wrbus_opt.optimise.spare_prepare.scored_spares`);
-    ``spare_locations``: terminal ids where spares may be stationed (default any).
-    ``bus_types`` (True, a comma string or ids; None: off): the menu also chooses each block's
-    bus type from the catalogue (:func:`~wrbus_opt.bus_types.select_bus_types`); ``one_bus_type``:
-    one type for the whole fleet (implies every type when ``bus_types`` is None).
+    ``model`` default: ``config.model``, else the registry's default energy model (a model given
+    by name is made in ``cache`` first when missing, :func:`~wrbus_opt.energy.ensure.
+    ensure_model`); ``days`` default: ``config.days`` of the design days (``coldest:N``, the
+    catalogue's ``n_cold_days`` coldest cold-wave days with complete weather, or ``cold-waves``;
+    :mod:`wrbus_opt.scenarios.winters`); explicit ``days`` turn the automatic winter check off.
+    ``config.winter_cv``: also score every leave-one-winter-out fold's days (None: when the
+    record has >= 3 winters with design days). ``map_fn`` runs the scoring tasks (results do
+    not depend on it). Out-of-sample options are scored when first needed
+    (:class:`~wrbus_opt.simulate.oos.OosScorer`). ``keep_energies`` (default: the extensive
+    formulation's) keeps the per-option trip energies that only the extensive formulation reads.
+    ``config.design_return_years`` N: the in-sample days become design days, shifted so that
+    each day's minimum reaches the N-year return level of the winter minimum
+    (:mod:`wrbus_opt.scenarios.design`); the winter check is then off (its folds would refit
+    the return level; a design plan is checked on fresh draws of its design days).
+    ``cache``: where the energy caches are (:func:`~wrbus_opt.energy.registry.energy_dirs`). The
+    provenance records the EPW source and the caches' hashes. ``config.spare_buses``: also
+    find every option's rescue candidates on the in-sample scenarios (formulations/spares.md;
+    :func:`~wrbus_opt.optimise.spare_prepare.scored_spares`), at ``config.spare_locations``
+    (default any terminal). ``config.bus_types``: the menu also chooses each block's bus type
+    from the catalogue (:func:`~wrbus_opt.bus_types.select_bus_types`); ``one_bus_type``: one
+    type for the whole fleet (implies every type when ``bus_types`` is None).
     """
+    config = (SolveConfig() if config is None else config).validate()
+    site_chargers, buffer_levels = config.site_chargers, config.buffer_levels
+    selection, design_return_years = config.days, config.design_return_years
+    winter_cv = config.winter_cv_on
+    spare_buses, spare_locations = config.spare_buses, config.spare_locations
+    one_bus_type = config.one_bus_type
+    if keep_energies is None:
+        keep_energies = config.formulation == "extensive"
+    if model is None:
+        model = config.model
     from wrbus_opt.bus_types import select_bus_types
     from wrbus_opt.energy.context import EnergyContext
     from wrbus_opt.energy.ensure import energy_provenance, ensure_model
@@ -309,14 +315,9 @@ def prepare(
     inst = load_instance(folder)
     params = inst.params
     # the catalogue is read before any work (a bad one is refused before the model is made)
-    catalogue = select_bus_types(folder, True if one_bus_type and bus_types is None else bus_types)
+    catalogue = select_bus_types(folder, config.bus_type_selection)
     if model is None or isinstance(model, str):
         model = ensure_model(inst, model or DEFAULT_MODEL, cache)
-    if design_return_years is not None:
-        if winter_cv:
-            raise InputError("--design-return-years", None, "the winter check does not apply "
-                             "to design days; drop --winter-cv or the design")  # fmt: skip
-        winter_cv = False
     days, folds, winter_of, days_text = _choose_days(inst, days, selection, winter_cv)
     scored = list(days)
     for f in folds:
@@ -329,8 +330,7 @@ def prepare(
     if design_return_years is not None:
         design, shifts = _design(inst, days, float(design_return_years))
         weather = {d: shifted_weather(w, shifts.get(d, 0.0)) for d, w in weather.items()}
-    draws = int(params.draws_per_day if draws_per_day is None else draws_per_day)
-    oos_draws = int(params.oos_draws_per_day if oos_draws_per_day is None else oos_draws_per_day)
+    draws, oos_draws = int(params.draws_per_day), int(params.oos_draws_per_day)
     seed = int(params.seed)
     tt = timetable_from_instance(inst)
     ctx = EnergyContext(tt, weather, params, model)
@@ -389,8 +389,6 @@ def prepare(
         prov["bus_types_catalogue"] = typed.catalogue.path
         prov["one_bus_type"] = bool(one_bus_type)
     spares = spares_scored = None
-    if spare_locations and not spare_buses:
-        raise InputError("--spare-locations", None, "needs --spare-buses")
     if spare_buses:  # every scored day's candidates; the in-sample days' are their columns
         from wrbus_opt.optimise.spare_prepare import (
             location_indices,
@@ -415,6 +413,7 @@ def prepare(
         scored_days=scored_days, layout=layout, scores=scores,
         buffer_base_h=base_h, temp_shift_c=shifts, observed_folds=observed_folds,
         observed_oos=observed_oos, spares=spares, spares_scored=spares_scored, bus_types=typed,
+        config=config,
     )  # fmt: skip
 
 

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from wrbus_opt.errors import InputError
+from wrbus_opt.optimise.config import SolveConfig
 
 REL_TOL = 1e-6
 """Objectives agree when ``|a - known| <= REL_TOL * max(1, |known|)`` [1]: HiGHS stops at a
@@ -104,7 +105,7 @@ def validate_instance(folder: str | Path, profile: Any = None, brute: bool = Tru
     folder = Path(folder)
     if known is None:
         known = read_known_optima(folder)
-    prep = prepare(folder, model, keep_energies=True, winter_cv=False)
+    prep = prepare(folder, SolveConfig(winter_cv=False), model, keep_energies=True)
     k = int(prep.inst.params.joint_k)
     opt = _scip() if scip else None
     table = run_oracle(folder, model).table if brute else None
