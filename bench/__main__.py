@@ -106,7 +106,7 @@ def run_script(s: Script, quick: bool, out_dir: Path) -> list[dict]:
         print(f"== {s.name}: {s.file} has no --quick, skipped in a quick run", flush=True)
         return []
     target = out_dir / s.results
-    args += ["--out", str(target)]  # every script takes --out (tests/test_bench_results.py)
+    args += ["--out", str(target)]  # every script takes --out (tests/project/test_bench_results.py)
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])
     )

@@ -1,5 +1,5 @@
 #!/bin/sh
-# The browser the report tests render in (tests/test_report.py): Debian's `chromium` package.
+# The browser the report tests render in (tests/report/test_report.py): Debian's `chromium` package.
 # Does nothing when a Chromium is already on PATH; else installs it with apt-get (as root, or
 # through sudo), quietly, and says which version it installed. Any other system: one line that
 # says what to install. README command 2 and .ci/run call this first.

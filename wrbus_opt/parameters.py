@@ -2,7 +2,7 @@
 
 ``parameters.csv`` (beside this module) holds, per parameter, its group, unit, type, default,
 valid range, the paper equation it feeds and its source. It is the single source of truth: the
-:class:`Parameters` dataclass has one statically typed field per row (``tests/test_parameters.py``
+:class:`Parameters` dataclass has one statically typed field per row (``tests/core/test_parameters.py``
 checks names, order and types against the CSV), ``instance.toml`` files are validated against it,
 and docs/commands.md points to it.
 """
@@ -111,7 +111,7 @@ class Parameters:
 
     The catalogue is the single source of truth for each field's unit, default, valid range,
     equation and source; build instances with :func:`make_parameters` (which validates them and
-    fills defaults), not by calling the class. ``tests/test_parameters.py`` checks that these
+    fills defaults), not by calling the class. ``tests/core/test_parameters.py`` checks that these
     fields are the catalogue's rows, in its order, with its types.
     """
 

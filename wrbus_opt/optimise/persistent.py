@@ -9,7 +9,7 @@ further alpha sets the Param and re-solves: APPSI changes the bounds of the rows
 (``changeRowBounds``) and nothing else is rebuilt or re-sent. The solver profile, the time
 limit (and a caller's :class:`~wrbus_opt.optimise.solve.Deadline`) and the MIP start apply to
 every solve as in :func:`~wrbus_opt.optimise.solve_plan.solve_menu`, and each solve returns the
-same :class:`~wrbus_opt.optimise.plan.Plan` (``tests/test_persistent.py`` compares the two
+same :class:`~wrbus_opt.optimise.plan.Plan` (``tests/optimise/test_persistent.py`` compares the two
 paths and a brute force).
 
 Where alpha enters the model elsewhere -- the strengthened joint rows, whose quantile big-M

@@ -103,7 +103,7 @@ DRAW_CHUNK = 100
 working memory; not part of the random streams).
 
 Observed weather (``realised``): the draws are bit-identical whatever the chunk (the per-draw
-float64 arithmetic; ``tests/test_scenarios.py``). With forecast offsets the legs go through
+float64 arithmetic; ``tests/scenarios/test_scenarios.py``). With forecast offsets the legs go through
 float32 matrix products over the chunk's draws, whose rounding may depend on the chunk width:
 leg draws then agree across chunk sizes within float32 rounding (a few ulp), layovers,
 offsets and members exactly."""

@@ -79,7 +79,7 @@ reads its normals from stream :func:`~wrbus_opt.scenarios.spec.trip_group_seed`
 ``(seed, day, r, k // G)``, so changing ``G`` changes every draw. It is not a memory or
 chunking knob: a block chunk (:func:`draw_trip_scenarios` with ``trip0``, a scoring task)
 generates the groups it overlaps and cuts its trips out, so the draws do not depend on how the
-blocks are chunked (``tests/test_trip_draws.py``)."""
+blocks are chunked (``tests/scenarios/test_trip_draws.py``)."""
 
 
 def spec_day_tables(

@@ -28,7 +28,7 @@ KERNEL_TRIP_BLOCK = 64
 
 A cache/memory bound only: each trip is summed sequentially over its own legs whatever the
 block, so the trip sums, failures, SoC and fuel do not depend on it
-(``tests/test_kernel.py::test_chunked_deficit_equals_unchunked``). Not the trip-level draws'
+(``tests/simulate/test_kernel.py::test_chunked_deficit_equals_unchunked``). Not the trip-level draws'
 stream group (:data:`wrbus_opt.scenarios.trip_draws.TRIP_STREAM_GROUP`)."""
 
 
@@ -113,7 +113,7 @@ def failures(
     The SoC recursion of :func:`simulate` (paper eqs. soc, fail_prob) with the same float64
     operations in the same order (``s - E/C``; layover ``min(s_max, s - E_lay/C + E_chg/C)``),
     compiled and without the SoC and deficit outputs: the flags equal ``simulate(...).failed``
-    bit for bit (``tests/test_kernel.py``).
+    bit for bit (``tests/simulate/test_kernel.py``).
     """
     return _run_kernel(tt, trip_kwh, lay_kwh, charge_kwh, params, with_first=False)[0]
 

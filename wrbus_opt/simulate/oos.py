@@ -8,7 +8,7 @@ row under a plan is the row of its option scored on the fresh scenarios exactly 
 in-sample menu is scored: :class:`OosScorer` scores every needed option once (streamed
 :class:`~wrbus_opt.simulate.scoring.ScoringTask` s, failure bits packed) and any plan's
 ``(B, S_oos)`` failure matrix is a row lookup (equal to a direct re-simulation of the plan:
-``tests/test_oos.py``). Bounds (one-sided, level ``conf``):
+``tests/simulate/test_oos.py``). Bounds (one-sided, level ``conf``):
 
 * per-block: Clopper-Pearson upper bound of each block's failure count; the worst block
   counts;

@@ -130,7 +130,7 @@ def policy_draws(ctx: EnergyContext, spec: ScenarioSpec, heater: np.ndarray,
     """The in-sample draws of the mixed policies ``(heater, buffers[i])``: the generator's own
     per-day step (:func:`~wrbus_opt.scenarios.trip_draws.day_trip_draws`, the one step of
     ``draw_trip_scenarios`` and of the optimiser's scoring) on every day, the trip energies
-    computed once for the shared heater vector; ``tests/test_validation_instances.py`` checks
+    computed once for the shared heater vector; ``tests/validation/test_validation_instances.py`` checks
     the equality with ``draw_trip_scenarios`` of each policy alone, bit for bit.
     ``ctx.tables``: those of ``spec``'s realisations (made here when None)."""
     from wrbus_opt.scenarios.trip_draws import day_trip_draws

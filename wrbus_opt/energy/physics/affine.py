@@ -6,7 +6,7 @@ point crossed) is kept as coefficients; the others (``fallback``) are evaluated 
 batch (:func:`~wrbus_opt.energy.physics.batch.batch_legs`). The leg-level scenario generator with
 forecast offsets (``wrbus_opt.scenarios``, ``realised=False``: ``wrbus simulate --plan P
 --forecast-error``) draws from it. Values agree with
-:func:`~wrbus_opt.energy.physics.batch.leg_energy_batch` within float32 rounding (tests/test_legs.py).
+:func:`~wrbus_opt.energy.physics.batch.leg_energy_batch` within float32 rounding (tests/energy/test_legs.py).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ over ``(R, L)`` realisations x legs in float32 (legs) from the per-hour tables o
 :mod:`wrbus_opt.energy.physics.tables` and the per-leg constants of
 :mod:`wrbus_opt.energy.physics.leg_constants`; layovers through the reference's own
 :func:`~wrbus_opt.energy.physics.legs.layover_energy` (float64, bit-identical). Legs agree with the
-reference within float32 rounding (tests/test_legs.py, tests/test_energy_reference.py).
+reference within float32 rounding (tests/energy/test_legs.py, tests/energy/test_energy_reference.py).
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ about the whole cost of a (leg, realisation) pair.
 (:func:`cabin_states_kernel`) and then runs the leg loop of ``moments_kernel`` with those
 values looked up (:func:`moments_from_states`): the same floating-point operations on the
 same operands in the same order, so the trip means, variances and fuel are bit-identical to
-``moments_kernel``'s (``tests/test_cabin_states.py``).
+``moments_kernel``'s (``tests/energy/test_cabin_states.py``).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ scenario generator needs so that no ``(L, R)`` array is formed:
 * :func:`layover_kernel`: drawn layover energies and block layover fuel
   (:func:`~wrbus_opt.scenarios.trip_draws.layover_draws`).
 
-Checked against the reference in tests/test_moments.py and tests/test_energy_reference.py
+Checked against the reference in tests/energy/test_moments.py and tests/energy/test_energy_reference.py
 (Kingston legs). The callers in :mod:`wrbus_opt.energy.physics.moments` check shapes and policies.
 """
 

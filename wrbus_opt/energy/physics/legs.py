@@ -17,14 +17,14 @@ Implementations of the same arithmetic (each checked against :func:`leg_energy`)
 * :func:`wrbus_opt.energy.physics.batch.leg_energy_batch`: float32 elementwise over ``(R, L)``
   realisations x legs, on the per-(realisation, hour) tables of
   :mod:`wrbus_opt.energy.physics.tables` and the per-leg constants of
-  :mod:`wrbus_opt.energy.physics.leg_constants` (tests/test_legs.py: ``rtol`` 2e-6 against this
-  function; tests/test_energy_reference.py on Kingston legs).
+  :mod:`wrbus_opt.energy.physics.leg_constants` (tests/energy/test_legs.py: ``rtol`` 2e-6 against this
+  function; tests/energy/test_energy_reference.py on Kingston legs).
 * :func:`wrbus_opt.energy.physics.affine.leg_energy_affine`: the float32 batch factored as per-leg
   coefficients times per-hour tables, exact float32 batch for the legs near a branch point
-  (tests/test_legs.py: against the batch).
+  (tests/energy/test_legs.py: against the batch).
 * :mod:`wrbus_opt.energy.physics.kernels`: the compiled float64 loops behind trip moments and
-  layover draws (:mod:`wrbus_opt.energy.physics.moments`; tests/test_moments.py and
-  tests/test_energy_reference.py against this function).
+  layover draws (:mod:`wrbus_opt.energy.physics.moments`; tests/energy/test_moments.py and
+  tests/energy/test_energy_reference.py against this function).
 """
 
 from __future__ import annotations
