@@ -372,7 +372,7 @@ def _template_header_broken(text: str) -> str:
 
 TEMPLATE_CASES = [
     *EPW_CASES,
-    ("epw-header", _template_header_broken, ("line 2", "DESIGN CONDITIONS")),
+    ("epw-header", _template_header_broken, ("row 2", "DESIGN CONDITIONS")),
     ("epw-location", sub("-5.0,173.0", "EST,173.0"), ("row 1", "time zone", "'EST'")),
 ]
 

@@ -296,6 +296,20 @@ def test_epw_short_row_is_error(tmp_path: Path) -> None:
         read_weather(p)
 
 
+def test_epw_header_and_location_read_as_the_template_is(tmp_path: Path) -> None:
+    """A weather EPW is read by the format's one reader (epw_format.parse_epw), the same checks
+    as an EPW template: the 8 header keys in order and LOCATION's numbers."""
+    lines = (DATA / "epw_toronto_cwec_cut.epw").read_text().splitlines()
+    broken = [*lines[:2], "NOT A HEADER", *lines[3:]]
+    p = tmp_path / "h.epw"
+    p.write_text("\n".join(broken) + "\n")
+    with pytest.raises(InputError, match=r"row 3: expected an EPW 'TYPICAL/EXTREME PERIODS,'"):
+        read_weather(p, fmt="epw")
+    p.write_text("\n".join([lines[0].replace("43.67", "north"), *lines[1:]]) + "\n")
+    with pytest.raises(InputError, match=r"row 1, field 7: expected latitude in degrees"):
+        read_weather(p)
+
+
 # --------------------------------------------------------------------------- NASA POWER
 
 

@@ -155,8 +155,9 @@ def build_instance(
 
 def checked_epw_template(path: str | Path) -> bytes:
     """The bytes of the EPW template ``path`` (gzipped, as stored in the instance), after
-    checking that it reads as an EPW: its 8 header lines, 35 fields a row, LOCATION, dates,
-    hours and the dry bulb, humidity and wind values.
+    checking that it reads as an EPW weather file (the format's one reader,
+    :func:`wrbus_opt.data.weather.epw_format.parse_epw`: its 8 header lines, 35 fields a row,
+    LOCATION, hours; then dates and the dry bulb, humidity and wind values).
 
     Raises
     ------
@@ -164,13 +165,11 @@ def checked_epw_template(path: str | Path) -> bytes:
         The file is missing or unreadable, or the first bad line, row or field (one line).
     """
     from wrbus_opt.data.weather import read_weather
-    from wrbus_opt.data.weather.epw_format import read_epw_template
 
     path = Path(path)
     if not path.is_file():
         raise InputError(path, None, "EPW template not found (--epw-template)")
     read_weather(path, fmt="epw")
-    read_epw_template(path)
     raw = path.read_bytes()
     return raw if raw[:2] == b"\x1f\x8b" else gzip.compress(raw, 9, mtime=0)
 

@@ -1,9 +1,14 @@
-"""The EPW weather-file format as used by the EnergyPlus reference
-(:mod:`wrbus_opt.energy.energyplus.epw`): header keys, the 35 data fields and which of them
-come from the record, are derived or come from the template, the LOCATION header
-(:class:`EpwLocation`), reading a template (:func:`read_epw_template`) and the 8,760 hour keys
-and observation instants of a year (local *standard* time, hour ``h`` = 1..24 ending at
-``h``:00, Feb 29 dropped).
+"""The EPW weather-file format, read once for every use: the weather input files
+(:mod:`wrbus_opt.data.weather.epw`) and the EnergyPlus reference's template
+(:mod:`wrbus_opt.energy.energyplus.epw`).
+
+Header keys, the 35 data fields and which of them come from the record, are derived or come
+from the template, the record fields' missing-value codes, the LOCATION header
+(:class:`EpwLocation`), the reader of an EPW's text (:func:`parse_epw`: the 8 header lines in
+order, LOCATION, 35 fields a row, integer year/month/day/hour with hour 1-24) and of an EPW file
+(:func:`read_epw_template`), and the hour keys and observation instants (local *standard*
+time, hour ``h`` = 1..24 ending at ``h``:00: :func:`epw_instant`; a year's 8,760 keys with
+Feb 29 dropped: :func:`epw_hour_keys`).
 """
 
 from __future__ import annotations
@@ -83,6 +88,8 @@ FIELDS_KEPT_AS_KEYS = ("month", "day", "hour", "minute")
 FIELDS_FROM_TEMPLATE = tuple(
     f for f in EPW_FIELDS if f not in FIELDS_FROM_RECORD + FIELDS_DERIVED + FIELDS_KEPT_AS_KEYS
 )
+#: Record column -> the EPW's missing-value code of its field (any value >= 9999 is missing too).
+RECORD_MISSING = {"temp_c": 99.9, "rh_pct": 999.0, "wind_ms": 999.0}
 
 
 @dataclass(frozen=True)
@@ -120,62 +127,111 @@ class EpwLocation:
 
 @dataclass(frozen=True)
 class EpwTemplate:
-    """A parsed EPW: its 8 header lines and data rows as lists of strings."""
+    """A parsed EPW: its 8 header lines, LOCATION and data rows.
+
+    Attributes
+    ----------
+    path : Path
+    header : tuple of str
+        The 8 header lines, as read.
+    rows : tuple of tuple of str
+        The data rows' first 35 fields, as read.
+    location : EpwLocation
+    lines : tuple of int
+        The file line (1-based) of each row.
+    keys : tuple of (int, int, int, int)
+        ``(year, month, day, hour)`` of each row, hour 1..24 (:func:`epw_instant`).
+    """
 
     path: Path
     header: tuple[str, ...]
     rows: tuple[tuple[str, ...], ...]
     location: EpwLocation
+    lines: tuple[int, ...]
+    keys: tuple[tuple[int, int, int, int], ...]
 
 
 def read_epw_template(path: Path) -> EpwTemplate:
-    """Read an EPW file: 8 header lines, then data rows of 35 fields.
+    """Read an EPW file (``.epw`` or ``.epw.gz``, latin-1) with :func:`parse_epw`.
 
     Raises
     ------
     InputError
-        When a header line is missing or out of order, a row has the wrong
-        number of fields or the LOCATION header cannot be parsed.
+        When the file cannot be read, or as :func:`parse_epw`.
     """
     path = Path(path)
     try:
         raw = path.read_bytes()
         if path.suffix == ".gz":
             raw = gzip.decompress(raw)
-        lines = raw.decode("latin-1").splitlines()
+        text = raw.decode("latin-1")
     except (OSError, EOFError) as exc:
         raise InputError(path, None, f"cannot read EPW template ({exc})") from exc
+    return parse_epw(text, path)
+
+
+def parse_epw(text: str, path: Path) -> EpwTemplate:
+    """The EPW of ``text``: 8 header lines, then data rows of 35 fields (blank lines skipped).
+
+    Raises
+    ------
+    InputError
+        Naming ``path`` and the row (file line) when a header line is missing or out of
+        order, the LOCATION header cannot be parsed, a row has fewer than 35 fields or its
+        year, month, day and hour are not integers, or the hour is not 1-24.
+    """
+    lines = text.splitlines()
     if len(lines) < len(EPW_HEADER_KEYS):
         raise InputError(path, None, "expected 8 EPW header lines")
     header = tuple(lines[: len(EPW_HEADER_KEYS)])
     for i, (line, key) in enumerate(zip(header, EPW_HEADER_KEYS, strict=True)):
         if not line.upper().startswith(key + ","):
-            raise InputError(path, f"line {i + 1}", f"expected an EPW '{key},' header line")
-    rows = []
+            raise InputError(path, f"row {i + 1}", f"expected an EPW '{key},' header line")
+    location = parse_location(path, header[0])
+    rows, row_lines, keys = [], [], []
     for lineno, line in enumerate(lines[len(EPW_HEADER_KEYS) :], start=len(EPW_HEADER_KEYS) + 1):
         if not line.strip():
             continue
         parts = tuple(line.split(","))
         if len(parts) < EPW_N_FIELDS:
             raise InputError(
-                path, f"line {lineno}", f"expected {EPW_N_FIELDS} fields, got {len(parts)}"
+                path, f"row {lineno}", f"expected {EPW_N_FIELDS} fields, got {len(parts)}"
             )
+        try:
+            y, mo, d, h = (int(parts[i]) for i in range(4))
+        except ValueError:
+            raise InputError(
+                path, f"row {lineno}, fields 1-4", "expected integer year,month,day,hour"
+            ) from None
+        if not 1 <= h <= 24:
+            raise InputError(path, f"row {lineno}, field 4", f"expected hour 1-24, got {h}")
         rows.append(parts[:EPW_N_FIELDS])
-    return EpwTemplate(path, header, tuple(rows), _parse_location(path, header[0]))
+        row_lines.append(lineno)
+        keys.append((y, mo, d, h))
+    return EpwTemplate(path, header, tuple(rows), location, tuple(row_lines), tuple(keys))
 
 
-def _parse_location(path: Path, line: str) -> EpwLocation:
+_LOCATION_NUMBERS = (("latitude", "degrees"), ("longitude", "degrees"), ("time zone", "hours"),
+                     ("elevation", "metres"))  # fmt: skip
+
+
+def parse_location(path: Path, line: str) -> EpwLocation:
+    """The LOCATION header line: city, state, country, source, WMO, then latitude,
+    longitude, time zone (-12..14 h) and elevation (fields 7-10)."""
     parts = line.split(",")
     if len(parts) < 10:
-        raise InputError(path, "line 1 (LOCATION)", "expected 10 comma-separated fields")
-    try:
-        lat, lon, tz, elev = (float(p) for p in parts[6:10])
-    except ValueError as exc:
-        raise InputError(
-            path, "line 1 (LOCATION)", f"non-numeric lat/lon/tz/elevation: {exc}"
-        ) from exc
+        raise InputError(path, "row 1", "LOCATION header needs 10 fields (time zone is field 9)")
+    numbers = []
+    for i, (name, unit) in enumerate(_LOCATION_NUMBERS, start=6):
+        try:
+            numbers.append(float(parts[i]))
+        except ValueError:
+            raise InputError(
+                path, f"row 1, field {i + 1}", f"expected {name} in {unit}, got {parts[i]!r}"
+            ) from None
+    lat, lon, tz, elev = numbers
     if not -12 <= tz <= 14:
-        raise InputError(path, "line 1 (LOCATION)", f"time zone {tz} h outside -12..14")
+        raise InputError(path, "row 1, field 9", f"time zone {tz} h outside -12..14")
     city, state, country, source, wmo = parts[1:6]
     return EpwLocation(city, state, country, source, wmo, lat, lon, tz, elev)
 
@@ -190,14 +246,22 @@ def epw_hour_keys(year: int) -> list[tuple[int, int, int]]:
     return keys
 
 
-def epw_instants_lst(year: int) -> pd.DatetimeIndex:
-    """Observation instant (naive local standard time) of each EPW row of ``year``.
+def epw_instant(year: int, month: int, day: int, hour: int) -> dt.datetime:
+    """Observation instant (naive local standard time) of EPW row ``(month, day, hour)`` of
+    ``year``: ``date + hour`` hours (hour 24 is the next day's 00:00).
 
-    Row ``(month, day, h)`` is the instant ``date + h`` hours.
+    Raises
+    ------
+    ValueError
+        When ``year-month-day`` is not a date.
     """
-    return pd.DatetimeIndex(
-        [dt.datetime(year, m, d) + dt.timedelta(hours=h) for m, d, h in epw_hour_keys(year)]
-    )
+    return dt.datetime(year, month, day) + dt.timedelta(hours=hour)
+
+
+def epw_instants_lst(year: int) -> pd.DatetimeIndex:
+    """Observation instant (naive local standard time) of each EPW row of ``year``
+    (:func:`epw_instant` of :func:`epw_hour_keys`)."""
+    return pd.DatetimeIndex([epw_instant(year, m, d, h) for m, d, h in epw_hour_keys(year)])
 
 
 def to_local_standard(index_utc: pd.DatetimeIndex, utc_offset_h: float) -> pd.DatetimeIndex:

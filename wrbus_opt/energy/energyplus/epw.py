@@ -183,14 +183,8 @@ def dew_point_c(temp_c: np.ndarray, rh_pct: np.ndarray) -> np.ndarray:
 
 def _template_by_key(template: EpwTemplate) -> dict[tuple[int, int, int], tuple[str, ...]]:
     table: dict[tuple[int, int, int], tuple[str, ...]] = {}
-    for i, row in enumerate(template.rows):
-        try:
-            key = (int(row[1]), int(row[2]), int(row[3]))
-        except ValueError as exc:
-            raise InputError(
-                template.path, f"data row {i + 1}", f"bad month/day/hour: {exc}"
-            ) from exc
-        table.setdefault(key, row)
+    for (_, month, day, hour), row in zip(template.keys, template.rows, strict=True):
+        table.setdefault((month, day, hour), row)
     missing = [k for k in epw_hour_keys(2001) if k not in table]
     if missing:
         raise InputError(
