@@ -143,6 +143,10 @@ COST_BREAKDOWN_KEYS = ("heaters", "fuel", "opportunity_charging", "buffers", "ch
                        "demand_charges", "bus_type_capital", "spares")  # fmt: skip
 """Components of ``plan.json`` ``cost_breakdown`` [USD/day]; they sum to the objective."""
 
+SITING_KEYS = ("chargers", "sites", "demand_charges")
+"""The components of :data:`COST_BREAKDOWN_KEYS` that are the siting terms
+(:func:`siting_cost_usd_per_day`)."""
+
 
 def cost_breakdown_usd_per_day(
     rates: CostRates, heater: np.ndarray, opportunity_charging: np.ndarray, fuel_l: np.ndarray,

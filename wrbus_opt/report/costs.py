@@ -1,11 +1,13 @@
 """A plan's daily cost split by term of eq. cost (formulations/cost.md), from plan.json alone.
 
-Each block's ``cost_usd_per_day`` is ``c_o`` = heater + fuel + opportunity charging + buffer
-(:func:`wrbus_opt.cost.cost_terms_usd_per_day`). With the instance's parameters the first three
-are priced from the block's levers and ``fuel_l``, and the buffer term is what remains of
-``c_o`` (the buffer's base hours come from the timetable, which the plan does not carry). The
-siting capital is :func:`wrbus_opt.cost.siting_cost_usd_per_day` of the plan's terminals
-(with the parameters) or the objective less the blocks' costs (without).
+The split is the one of the solve, :func:`wrbus_opt.cost.cost_breakdown_usd_per_day` (what
+plan.json's ``cost_breakdown`` holds), applied to the plan's blocks and terminals: each block's
+``cost_usd_per_day`` is ``c_o`` = heater + fuel + opportunity charging + pack premium + buffer;
+with the instance's parameters the heater, fuel and charging terms are priced from the block's
+levers and ``fuel_l``, the buffer term is what remains of ``c_o`` (the buffer's base hours come
+from the timetable, which the plan does not carry), and the siting capital is the breakdown's
+siting terms (:data:`wrbus_opt.cost.SITING_KEYS`). Without the parameters: the blocks' costs
+and the objective less them. This module only arranges the terms for the report.
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from wrbus_opt.cost import cost_rates, siting_cost_usd_per_day
+import numpy as np
+
+from wrbus_opt.cost import SITING_KEYS, cost_breakdown_usd_per_day, cost_rates
 
 TERM_LABELS = (
     ("heater_usd_per_day", "fuel-fired heaters (capital, annuitised)"),
@@ -80,12 +84,13 @@ def cost_breakdown(doc: dict[str, Any], params: Any | None) -> CostBreakdown:
         return CostBreakdown(None, None, None, None, total_blocks,
                              max(objective - total_blocks - spares, 0.0), objective, False,
                              spares, packs)  # fmt: skip
-    rates = cost_rates(params)
-    heater = sum(rates.heater_usd_per_day for b in blocks if b["heater"])
-    fuel = sum(rates.fuel_usd_per_l * float(b["fuel_l"]) for b in blocks)
-    opp = sum(rates.opp_usd_per_block_day for b in blocks if b["opportunity_charging"])
     terms = doc.get("terminals") or []
-    siting = siting_cost_usd_per_day(rates, len(terms), sum(int(t["chargers"]) for t in terms))
-    buffer = max(total_blocks - heater - fuel - opp - packs, 0.0)
-    return CostBreakdown(float(heater), float(fuel), float(opp), float(buffer), total_blocks,
-                         float(siting), objective, True, spares, packs)  # fmt: skip
+    col = lambda key, kind: np.array([kind(b[key]) for b in blocks], dtype=kind)  # noqa: E731
+    cb = cost_breakdown_usd_per_day(
+        cost_rates(params), col("heater", bool), col("opportunity_charging", bool),
+        col("fuel_l", float), col("cost_usd_per_day", float), len(terms),
+        sum(int(t["chargers"]) for t in terms), packs, spares,
+    )  # fmt: skip
+    return CostBreakdown(cb["heaters"], cb["fuel"], cb["opportunity_charging"], cb["buffers"],
+                         total_blocks, float(sum(cb[k] for k in SITING_KEYS)), objective, True,
+                         cb["spares"], cb["bus_type_capital"])  # fmt: skip
