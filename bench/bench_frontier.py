@@ -17,7 +17,7 @@ the streamed re-simulation of one plan (the whole-fleet direct re-draw would hol
 scenario's trips at once), checked equal to the frontier's lookup.
 
 Baseline (same run): the previous implementation re-drew and re-simulated every checked plan
-and fixed policy on the whole out-of-sample set (``simulate_policy`` on ``draw_oos``). One such
+and fixed policy on the whole out-of-sample set (``simulate_on_draws`` on ``draw_oos``). One such
 direct re-simulation (the plan of the smallest positive alpha) is timed after the frontier and
 its bound is checked to equal the frontier's (``out_of_sample_failure`` and ``ci_high``, exact
 float equality); the baseline is the frontier's time without its out-of-sample scoring plus one
@@ -45,7 +45,7 @@ from _timing import TimedMap
 
 from wrbus_opt.optimise import api
 from wrbus_opt.optimise.config import SolveConfig
-from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_policy
+from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_on_draws
 from wrbus_opt.simulate.risk import RiskSpec
 
 REPO = Path(__file__).resolve().parents[1]
@@ -121,7 +121,7 @@ def run(instance: Path, alphas, args, out_dir: Path) -> list[dict]:
         direct = prep.oos.simulate_plan(plan.choice)  # streamed, chunked by day x block
     else:
         h, b, oc, terms = plan_policy(prep.menu, plan.choice)
-        direct = simulate_policy(prep.tt, prep.draw_oos, prep.inst.params, h, b, oc, terms).failed
+        direct = simulate_on_draws(prep.tt, prep.draw_oos, prep.inst.params, h, b, oc, terms).failed
     direct_s = time.perf_counter() - t1
     bound = oos_bound(direct, spec)
     baseline_s = total_s - oos_s + n_checked * direct_s

@@ -8,7 +8,7 @@ import pytest
 from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.bounds import clopper_pearson_upper
-from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_policy
+from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_on_draws
 from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec
 from wrbus_opt.validation.ladder import case_menu, random_case, synthetic_draws
@@ -37,7 +37,7 @@ def test_oos_on_fresh_draws() -> None:
     menu, _ = case_menu(case, OptionSpace(buffer_levels=(1.0, 1.1)))
     plan = solve_menu(menu, None, RiskSpec("joint", 0.0))
     heater, buffer, oc, terms = plan_policy(menu, plan.choice)
-    res = simulate_policy(case.tt, lambda h, b: synthetic_draws(case, h, b, 100, case.seed + 1),
+    res = simulate_on_draws(case.tt, lambda h, b: synthetic_draws(case, h, b, 100, case.seed + 1),
                           case.params, heater, buffer, oc, terms)  # fmt: skip
     assert res.failed.shape == (3, 100)
     r = oos_bound(res.failed, RiskSpec("joint", 0.0))

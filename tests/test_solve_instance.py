@@ -102,12 +102,12 @@ def test_extensive_equals_menu_on_the_instance(prepared):
 def test_oos_check_equals_direct_resimulation(prepared):
     """plan.json's out-of-sample numbers: the bound of a direct kernel re-simulation of the
     plan on fresh draws (seed + 1, oos_draws_per_day), not of the in-sample scenarios."""
-    from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_policy
+    from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_on_draws
     from wrbus_opt.simulate.risk import RiskSpec
 
     plan = solve_prepared(prepared, alpha=0.25)
     h, b, oc, terms = plan_policy(prepared.menu, plan.choice)
-    res = simulate_policy(prepared.tt, prepared.draw_oos, prepared.inst.params, h, b, oc, terms)
+    res = simulate_on_draws(prepared.tt, prepared.draw_oos, prepared.inst.params, h, b, oc, terms)
     assert res.failed.shape[1] == 120 * len(prepared.days)
     want = oos_bound(res.failed, RiskSpec("fleet-mean", 0.25))
     assert plan.out_of_sample_failure == want.failure

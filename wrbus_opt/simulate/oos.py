@@ -64,25 +64,34 @@ def oos_bound(failed: np.ndarray, spec: RiskSpec, conf: float = DEFAULT_LEVEL) -
     return OosResult(r.failure, r.ci_high, r.meets(spec.alpha), r.n_scenarios)
 
 
-def simulate_policy(
+def simulate_on_draws(
     tt: Timetable, draw_fn: Callable[[np.ndarray, np.ndarray], Any], params: Parameters,
     heater: np.ndarray, buffer: np.ndarray, opportunity_charging: np.ndarray,
     block_terminals: list[tuple[int, ...] | None],
 ) -> Any:  # fmt: skip
-    """Kernel result of one per-block policy on the scenarios of ``draw_fn`` (trip-level
-    draws run on the timetable's :class:`~wrbus_opt.simulate.trip_view.TripTimetable`)."""
-    from wrbus_opt.simulate.kernel import charge_plan, masked_plan, simulate
+    """Kernel result of one per-block policy on the scenarios ``draw_fn(heater, buffer)``
+    draws: the direct re-simulation a plan's out-of-sample lookup is checked against.
+
+    The policy charges as every plan does (:func:`~wrbus_opt.simulate.policies.block_plan_charge`
+    of its :class:`~wrbus_opt.simulate.policies.BlockPlan`); trip-level draws run on the
+    timetable's :class:`~wrbus_opt.simulate.trip_view.TripTimetable`. Unlike
+    :func:`wrbus_opt.simulate.results.simulate_policy` (which draws a scenario spec's
+    leg-level scenarios itself and summarises failure, deficit and cost per block, day and
+    fleet), this takes the caller's draws and returns the kernel's raw result.
+    """
+    from wrbus_opt.simulate.kernel import simulate
+    from wrbus_opt.simulate.policies import BlockPlan, block_plan_charge
     from wrbus_opt.simulate.scoring import as_trip_draws
     from wrbus_opt.simulate.trip_view import trip_timetable
 
-    draws = draw_fn(np.asarray(heater, bool), np.asarray(buffer, float))
-    plan = masked_plan(
-        tt, charge_plan(tt, params, np.asarray(opportunity_charging, bool), buffer),
-        block_terminals,
-    )  # fmt: skip
+    plan = BlockPlan("on-draws", np.asarray(heater, bool), np.asarray(buffer, float),
+                     np.asarray(opportunity_charging, bool),
+                     block_terminals=tuple(block_terminals))  # fmt: skip
+    draws = draw_fn(plan.heater, plan.buffer)
+    charge = block_plan_charge(tt, params, plan)
     if hasattr(draws, "trip_kwh"):
-        return simulate(trip_timetable(tt), as_trip_draws(tt, draws), plan, params)
-    return simulate(tt, draws, plan, params)
+        return simulate(trip_timetable(tt), as_trip_draws(tt, draws), charge, params)
+    return simulate(tt, draws, charge, params)
 
 
 def plan_policy(menu: Any, choice: tuple[int, ...]) -> tuple[np.ndarray, ...] | Any:
