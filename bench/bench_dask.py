@@ -63,7 +63,7 @@ def build_tasks(folder: Path, n_days: int, n_draws: int) -> tuple[list, Any]:
     from wrbus_opt.energy.registry import load_energy_model
     from wrbus_opt.energy.timetable import timetable_from_instance
     from wrbus_opt.instance import load_instance
-    from wrbus_opt.optimise.prepare import scenario_spec
+    from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.winters import complete_cold_days
     from wrbus_opt.simulate.options import OptionSpace, menu_layout, scoring_tasks
 
@@ -71,7 +71,7 @@ def build_tasks(folder: Path, n_days: int, n_draws: int) -> tuple[list, Any]:
     p, tt = inst.params, timetable_from_instance(inst)
     model = load_energy_model(inst)
     days, weather, _ = complete_cold_days(inst, n_days)
-    spec = scenario_spec(p, days, n_draws, int(p.seed) + 1)
+    spec = ScenarioSpec.from_params(p, days, n_draws, int(p.seed) + 1)
     layout = menu_layout(tt, p, OptionSpace())
     return scoring_tasks(EnergyContext(tt, weather, p, model), spec, layout), layout
 

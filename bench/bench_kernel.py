@@ -102,8 +102,7 @@ def real_draws(folder: str, n_s: int) -> tuple[Timetable, object, ScenarioDraws]
     p = inst.params
     n_days = 4 if n_s % 4 == 0 else 1
     days, weather, _ = complete_cold_days(inst, n_days)
-    spec = ScenarioSpec(tuple(days), n_s // len(days), 1, p.forecast_error_sd_c,
-                        p.leg_noise_scale, True)  # fmt: skip
+    spec = ScenarioSpec.from_params(p, days, n_s // len(days), 1, realised=True)
     n_b = len(tt.block_ids)
     draws = draw_scenarios(
         EnergyContext(tt, weather, p, PhysicsModel()), spec, np.zeros(n_b, bool), np.ones(n_b)

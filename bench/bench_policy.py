@@ -52,8 +52,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     machine_info = machine()
     n_b = len(tt.block_ids)
     # baseline: per-draw path on one day, scaled
-    spec_b = ScenarioSpec(days[:1], args.baseline_draws, int(p.seed), p.forecast_error_sd_c,
-                          p.leg_noise_scale, True)  # fmt: skip
+    spec_b = ScenarioSpec.from_params(p, days[:1], args.baseline_draws, realised=True)
     t0 = time.perf_counter()
     d = draw_scenarios(
         EnergyContext(tt, {days[0]: weather[days[0]]}, p, model),

@@ -107,8 +107,7 @@ def main() -> None:
               f"K={len(tt.trip_block)}, {len(days)} days", "workers": args.workers}  # fmt: skip
     out = []
 
-    spec = ScenarioSpec(tuple(days), args.draws, 1, p.forecast_error_sd_c, p.leg_noise_scale,
-                        False)  # fmt: skip
+    spec = ScenarioSpec.from_params(p, days, args.draws, 1)
     per_s, sub, ref = _per_draw_seconds(tt, weather, p, model, spec, policy, 10)
     clear_noise_cache()
     t0 = time.perf_counter()
@@ -125,8 +124,7 @@ def main() -> None:
     out.append(_record("offsets_next_policy", nxt, per_s * spec.n_scenarios, spec.n_scenarios,
                        extra))  # fmt: skip
 
-    spec = ScenarioSpec(tuple(days), args.oos_draws, 2, p.forecast_error_sd_c,
-                        p.leg_noise_scale, True)  # fmt: skip
+    spec = ScenarioSpec.from_params(p, days, args.oos_draws, 2, realised=True)
     per_s, sub, ref = _per_draw_seconds(tt, weather, p, model, spec, policy, 25)
     clear_noise_cache()
     t0 = time.perf_counter()

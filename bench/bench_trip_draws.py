@@ -88,8 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     p, tt = inst.params, timetable_from_instance(inst)
     model = load_energy_model(inst)
     days, weather, _ = complete_cold_days(inst, n_days)
-    spec = ScenarioSpec(tuple(days), n_draws, int(p.seed), p.forecast_error_sd_c,
-                        p.leg_noise_scale, realised=False)  # fmt: skip
+    spec = ScenarioSpec.from_params(p, days, n_draws)
     layout = menu_layout(tt, p, OptionSpace())
     n_b = len(tt.block_ids)
 

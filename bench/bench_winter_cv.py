@@ -109,7 +109,7 @@ def leg_folds(instance: Path, alphas: tuple[float, ...]) -> dict[str, Any]:
     from wrbus_opt.instance import load_instance
     from wrbus_opt.optimise import api
     from wrbus_opt.optimise.frontier import run_frontier
-    from wrbus_opt.optimise.prepare import scenario_spec
+    from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.winters import DaySelection, design_days, winter_folds
     from wrbus_opt.simulate.oos import OosScorer, oos_bound
     from wrbus_opt.simulate.risk import RiskSpec
@@ -126,8 +126,9 @@ def leg_folds(instance: Path, alphas: tuple[float, ...]) -> dict[str, Any]:
         prep = api.prepare(instance, SolveConfig(winter_cv=False), days=fold.train_days, map_fn=timed, keep_energies=False)  # fmt: skip
         weather = {d: day_weather(inst.model_weather, d) for d in fold.test_days}
         test = OosScorer(prep.layout, EnergyContext(prep.tt, weather, params, prep.model),
-                         scenario_spec(params, fold.test_days, int(params.oos_draws_per_day),
-                                       prep.oos_seed), timed)  # fmt: skip
+                         ScenarioSpec.from_params(params, fold.test_days,
+                                                  int(params.oos_draws_per_day), prep.oos_seed),
+                         timed)  # fmt: skip
         test.ensure()
 
         def check(plan, test=test):

@@ -97,3 +97,13 @@ def test_package_reexports_the_modules_objects():
         owners = [m for m in (spec, leg_draws, leg_noise, trip_draws) if name in vars(m)]
         assert owners, name
         assert getattr(scenarios, name) is getattr(owners[0], name), name
+
+
+def test_from_params_takes_the_catalogue_noise_and_defaults():
+    """ScenarioSpec.from_params: the catalogue's forecast error and leg noise; draws and seed
+    default to the catalogue's, given ones are used as given; a forecast unless realised."""
+    p = make_parameters({"forecast_error_sd_c": 2.5, "leg_noise_scale": 0.8})
+    s = ScenarioSpec.from_params(p, [DAY1, DAY2])
+    assert s == ScenarioSpec((DAY1, DAY2), int(p.draws_per_day), int(p.seed), 2.5, 0.8, False)
+    r = ScenarioSpec.from_params(p, (DAY2,), 3, 9, realised=True)
+    assert r == ScenarioSpec((DAY2,), 3, 9, 2.5, 0.8, True)

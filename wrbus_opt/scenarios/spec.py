@@ -87,6 +87,23 @@ class ScenarioSpec:
             if not (np.isfinite(value) and value >= 0):
                 raise InputError("ScenarioSpec", name, f"expected a finite value >= 0, got {value}")
 
+    @classmethod
+    def from_params(
+        cls, params: Parameters, days: Sequence[date], draws_per_day: int | None = None,
+        seed: int | None = None, realised: bool = False,
+    ) -> ScenarioSpec:  # fmt: skip
+        """The spec of ``days`` x ``draws_per_day`` draws with the catalogue's forecast error
+        ``forecast_error_sd_c`` and leg noise ``leg_noise_scale``: the one way a spec is made
+        from the parameters.
+
+        ``draws_per_day`` and ``seed`` default to the catalogue's ``draws_per_day`` and
+        ``seed`` (as ``int``); given ones are used as given. ``realised``: observed weather
+        (no forecast offset) instead of a forecast with error.
+        """
+        draws = int(params.draws_per_day) if draws_per_day is None else draws_per_day
+        return cls(tuple(days), draws, int(params.seed) if seed is None else seed,
+                   params.forecast_error_sd_c, params.leg_noise_scale, realised)  # fmt: skip
+
     @property
     def n_scenarios(self) -> int:
         """``S = len(days) * draws_per_day``."""

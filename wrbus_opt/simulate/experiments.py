@@ -65,11 +65,6 @@ def envelope_days(inst: Any, dm: pd.Series, n: int) -> dict[date, DayWeather]:
     return chosen
 
 
-def _spec(inst: Any, days: list[date], draws: int, seed: int) -> ScenarioSpec:
-    p = inst.params
-    return ScenarioSpec(tuple(days), draws, seed, p.forecast_error_sd_c, p.leg_noise_scale, True)
-
-
 def _policy_row(pol: Policy, res: PolicyResult) -> dict:
     d = res.days
     sd = lambda x: float(x.std(ddof=1)) if len(x) > 1 else 0.0  # noqa: E731
@@ -129,7 +124,7 @@ def run_benchmark(
     days, weather, dm = complete_cold_days(inst, n_days)
     energy = EnergyContext(tt, weather, p, model)
     demand = heater_ranking_demand(energy)
-    spec = _spec(inst, days, draws, seed)
+    spec = ScenarioSpec.from_params(p, days, draws, seed, realised=True)
     bar = tqdm(total=len(SEED_POLICIES) + 8 + 1, file=sys.stderr, desc="benchmark")
     rows, results = [], {}
     for pol in SEED_POLICIES:
@@ -140,7 +135,7 @@ def run_benchmark(
     policies = pd.DataFrame(rows, columns=list(POLICY_COLUMNS))
 
     coldest = days[0]
-    abl_spec = _spec(inst, [coldest], draws, seed)
+    abl_spec = ScenarioSpec.from_params(p, [coldest], draws, seed, realised=True)
     abl_rows = []
     for ffh, buf, oc in itertools.product((0.0, 1.0), (1.0, 1.1), (False, True)):
         pol = Policy(f"ffh={ffh:g} buffer={buf:g} oc={oc}", ffh, buf, oc)
@@ -158,7 +153,7 @@ def run_benchmark(
 
     env_weather = envelope_days(inst, dm, n_envelope_days)
     env_days = sorted(env_weather, key=lambda d: (float(dm[d]), d))
-    env_spec = _spec(inst, env_days, draws, seed)
+    env_spec = ScenarioSpec.from_params(p, env_days, draws, seed, realised=True)
     env_rows = []
     for ffh in (0.0, 1.0):
         pol = Policy("heater" if ffh else "no heater", ffh, 1.0, False)
@@ -319,8 +314,8 @@ def run_simulate(
         days, weather, _ = complete_cold_days(inst, 1)
     else:
         days, weather = [day], {day: day_weather(inst.model_weather, day)}
-    spec = _spec(inst, days, int(p.draws_per_day if draws is None else draws),
-                 int(p.seed if seed is None else seed))  # fmt: skip
+    spec = ScenarioSpec.from_params(p, days, None if draws is None else int(draws),
+                                    None if seed is None else int(seed), realised=True)
     extra: dict[str, Any] = {}
     typed: dict[str, Any] = {}
     if plan is not None:

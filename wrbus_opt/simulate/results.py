@@ -309,9 +309,7 @@ def simulate_policy(
     tt = timetable_from_instance(inst) if tt is None else tt
     weather_by_day = {d: day_weather(inst.model_weather, d) for d in days}
     p = inst.params
-    spec = ScenarioSpec(
-        tuple(days), int(draws), int(seed), p.forecast_error_sd_c, p.leg_noise_scale, realised
-    )
+    spec = ScenarioSpec.from_params(p, days, int(draws), int(seed), realised)
     ctx = EnergyContext(tt, weather_by_day, p, model)
     if isinstance(policy, Policy):
         plan = policy_arrays(policy, heater_ranking_demand(ctx))

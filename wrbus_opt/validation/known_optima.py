@@ -66,9 +66,7 @@ def in_sample_setup(folder: str | Path, model: str | None = None) -> tuple[Any, 
     p = inst.params
     energy = ensure_model(inst, model or DEFAULT_MODEL)
     days = design_days(inst).select(DaySelection("coldest"), int(p.n_cold_days))
-    spec = ScenarioSpec(days=tuple(days), draws_per_day=int(p.draws_per_day), seed=int(p.seed),
-                        forecast_error_sd_c=p.forecast_error_sd_c,
-                        leg_noise_scale=p.leg_noise_scale, realised=False)  # fmt: skip
+    spec = ScenarioSpec.from_params(p, days)
     weather = {d: day_weather(inst.model_weather, d) for d in days}
     return inst, timetable_from_instance(inst), weather, energy, spec
 
