@@ -15,7 +15,7 @@ template) are copied unchanged: they do not depend on the blocks.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -111,18 +111,27 @@ def replicate_tables(inst: Instance, copies: pd.DataFrame) -> dict[str, pd.DataF
     return out
 
 
+def copied_files(src: Path, rels: Sequence[str]) -> dict[str, bytes]:
+    """The files at ``rels`` (files, or folders copied whole; relative to the instance
+    ``src``) by relative path, byte for byte; missing ones, dot files and scratch folders
+    (:data:`~wrbus_opt.instance.HASH_EXCLUDED_DIRS`) left out. Replicas and slices carry a
+    source's energy-model data with it."""
+    files: dict[str, bytes] = {}
+    for rel in rels:
+        path = src / rel
+        paths = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+        for p in paths:
+            r = p.relative_to(src)
+            if not p.is_file() or any(part.startswith(".") or part in HASH_EXCLUDED_DIRS
+                                      for part in r.parts):  # fmt: skip
+                continue
+            files[r.as_posix()] = p.read_bytes()
+    return files
+
+
 def _extra_files(src: Path, meta: Mapping) -> dict[str, bytes]:
     """The energy-model data of the source instance, byte for byte."""
-    files: dict[str, bytes] = {}
-    for sub in COPIED_DIRS:
-        root = src / sub
-        if not root.is_dir():
-            continue
-        for path in sorted(p for p in root.rglob("*") if p.is_file()):
-            rel = path.relative_to(src)
-            if any(part.startswith(".") or part in HASH_EXCLUDED_DIRS for part in rel.parts):
-                continue
-            files[rel.as_posix()] = path.read_bytes()
+    files = copied_files(src, COPIED_DIRS)
     template = meta.get("epw_template")
     if template and (src / str(template)).is_file():
         files[str(template)] = (src / str(template)).read_bytes()

@@ -31,10 +31,9 @@ from typing import Any
 import pandas as pd
 
 from wrbus_opt import __version__
-from wrbus_opt.data.replicate import source_attribution
+from wrbus_opt.data.replicate import copied_files, source_attribution
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import (
-    HASH_EXCLUDED_DIRS,
     TABLE_COLUMNS,
     Instance,
     instance_hash,
@@ -122,16 +121,7 @@ def slice_tables(inst: Instance, spec: SliceSpec) -> dict[str, pd.DataFrame]:
 
 
 def _extra_files(src: Path, meta: Mapping[str, Any], weather: pd.DataFrame) -> dict[str, bytes]:
-    files: dict[str, bytes] = {}
-    for rel in COPIED_FILES:
-        path = src / rel
-        paths = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
-        for p in paths:
-            r = p.relative_to(src)
-            if not p.is_file() or any(part.startswith(".") or part in HASH_EXCLUDED_DIRS
-                                      for part in r.parts):  # fmt: skip
-                continue
-            files[r.as_posix()] = p.read_bytes()
+    files = copied_files(src, COPIED_FILES)
     if needs_template(weather) and meta.get("epw_template"):
         files[str(meta["epw_template"])] = (src / str(meta["epw_template"])).read_bytes()
     return files
