@@ -13,11 +13,14 @@ with second- or minute-resolution times have few states: Durham's 94,150 legs ha
 resampled Durham blocks). The heater legs' slope ``Phi`` costs one ``erfc`` per evaluation,
 about the whole cost of a (leg, realisation) pair.
 
-:func:`state_moments` evaluates ``cabin_point`` once per (state, realisation)
+:func:`state_moments` evaluates the cabin terms once per (state, realisation)
 (:func:`cabin_states_kernel`) and then runs the leg loop of ``moments_kernel`` with those
-values looked up (:func:`moments_from_states`): the same floating-point operations on the
-same operands in the same order, so the trip means, variances and fuel are bit-identical to
-``moments_kernel``'s (``tests/test_cabin_states.py``).
+values looked up (:func:`moments_from_states`). Both paths run the same compiled helpers --
+:func:`~wrbus_opt.energy.physics.kernels.cabin_at` for the cabin terms,
+:func:`~wrbus_opt.energy.physics.kernels.leg_moment_terms` for a leg's mean and variance,
+:func:`~wrbus_opt.energy.physics.kernels.layover_draw` for a layover -- on the same operands
+in the same order, so the trip means, variances, layover draws and fuel are bit-identical to
+the per-leg kernels' (``tests/test_cabin_states.py``).
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from wrbus_opt.energy.physics.kernels import cabin_point
+from wrbus_opt.energy.physics.kernels import cabin_at, layover_draw, leg_moment_terms
 
 STATE_TABLE_BYTES = 1 << 28
 """Largest (state x realisation) table set :func:`state_moments` builds [bytes] (256 MiB);
@@ -97,11 +100,9 @@ def cabin_states_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
     for u in range(s_hour.shape[0]):
         h = s_hour[u]
         for r in range(n_r):
-            qn = ta_[h, r] + tb_[h, r] * s_vol[u] - s_occ[u]  # eq. hvac_demand, [.]_+
-            if qn < 0.0:
-                qn = 0.0
-            cab, d, s = cabin_point(qn, tf_[h, r], ticop[h, r], tg[h, r], tsd[h, r],
-                                     tsdf[h, r], s_heat[u], cap, par, with_sd, sat)  # fmt: skip
+            cab, d, s = cabin_at(ta_[h, r], tb_[h, r], s_vol[u], s_occ[u], tf_[h, r],
+                                 ticop[h, r], tg[h, r], tsd[h, r], tsdf[h, r], s_heat[u], cap,
+                                 par, with_sd, sat)  # fmt: skip
             cab_out[u, r] = cab
             d_out[u, r] = d
             sd_out[u, r] = s
@@ -123,18 +124,11 @@ def moments_from_states(  # noqa: PLR0913 - flat arrays for the compiled loop
         b = leg_block[i]
         is_heat = heat[i]
         for r in range(n_r):
-            k = tk[h, r]
-            cab = cab_s[u, r]
             if is_heat:
                 fuel[b, r] += d_s[u, r] * tf[i]
-            tot = c_alpha[i] + c_beta[i] * k + cab * t_h[i]
-            if tot < 0.0:
-                tot = 0.0
-            trac = c_ta[i] + c_tb[i] * k
-            s2 = cv2 * trac * trac
-            if with_sd:
-                s = sd_s[u, r] * t_h[i]
-                s2 += k2 * s * s
+            tot, s2 = leg_moment_terms(tk[h, r], cab_s[u, r], sd_s[u, r], c_alpha[i],
+                                       c_beta[i], c_ta[i], c_tb[i], t_h[i], with_sd, k2,
+                                       cv2)  # fmt: skip
             mean[j, r] += tot
             var[j, r] += s2
 
@@ -172,12 +166,10 @@ def layover_states_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
     n_h, n_r = ta_.shape
     for heat in range(2):
         for h in range(n_h):
-            for r in range(n_r):
-                qn = ta_[h, r] + tb_[h, r] * vol - occ_kw  # eq. hvac_demand, doors closed
-                if qn < 0.0:
-                    qn = 0.0
-                e, d, s = cabin_point(qn, tf_[h, r], ticop[h, r], tg[h, r], tsd[h, r],
-                                       tsdf[h, r], heat == 1, cap, par, with_sd, sat)  # fmt: skip
+            for r in range(n_r):  # doors closed
+                e, d, s = cabin_at(ta_[h, r], tb_[h, r], vol, occ_kw, tf_[h, r], ticop[h, r],
+                                   tg[h, r], tsd[h, r], tsdf[h, r], heat == 1, cap, par,
+                                   with_sd, sat)  # fmt: skip
                 e_out[heat, h, r] = e
                 d_out[heat, h, r] = d
                 sd_out[heat, h, r] = s
@@ -200,12 +192,9 @@ def layovers_from_states(  # noqa: PLR0913 - flat arrays for the compiled loop
         is_heat = heat[j]
         c = 1 if is_heat else 0
         for r in range(n_r):
-            e = e_s[c, h, r]
             if is_heat:
                 fuel[b, r] += d_s[c, h, r] * inv_eff_lhv * hrs
-            mu = e * hrs + aux_kw * hrs
-            x = mu + k * (sd_s[c, h, r] * hrs) * w[j, r]
-            out[j, r] = x if x > 0.0 else 0.0
+            out[j, r] = layover_draw(e_s[c, h, r], sd_s[c, h, r], hrs, aux_kw, k, w[j, r])
 
 
 def state_layovers(ht: dict[str, np.ndarray], hour: np.ndarray, heat: np.ndarray,

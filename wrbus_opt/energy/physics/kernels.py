@@ -6,7 +6,12 @@ constants of :mod:`wrbus_opt.energy.physics.leg_constants`, fused with the sums 
 scenario generator needs so that no ``(L, R)`` array is formed:
 
 * :func:`cabin_point`: electric cabin power, heater-delivered heat and the power's sd at one
-  (hour, realisation) (:func:`~wrbus_opt.energy.physics.legs.cabin_energy` per unit time);
+  (hour, realisation) (:func:`~wrbus_opt.energy.physics.legs.cabin_energy` per unit time), and
+  :func:`cabin_at`, the same at the nominal demand of a ventilation volume and occupant gain;
+* :func:`leg_moment_terms` and :func:`layover_draw`: one leg's energy mean and variance, and
+  one drawn layover, from those cabin terms (shared with the cabin-state path of
+  :mod:`wrbus_opt.energy.physics.cabin_states`, which reads the terms from tables; scalars
+  only, so the inlined helpers add no reference counting to the loops);
 * :func:`moments_kernel`: trip mean and variance and block fuel of the drag-linear legs
   (:func:`~wrbus_opt.energy.physics.moments.trip_moments`);
 * :func:`layover_kernel`: drawn layover energies and block layover fuel
@@ -60,6 +65,42 @@ def cabin_point(qn, f, icop, g, sd, sdf, is_heat, cap, par, with_sd, sat):
     return e, d, s
 
 
+@njit(cache=True, nogil=True, inline="always")
+def cabin_at(a, b, vol, occ_kw, f, icop, g, sd, sdf, is_heat, cap, par, with_sd, sat):
+    """:func:`cabin_point` of the nominal demand ``Q_n = [a + b vol - c]_+`` (eq.
+    hvac_demand; ``a``, ``b`` and ``f .. sdf`` of one (hour, realisation), ``vol`` [m^3/h],
+    ``occ_kw`` = ``c`` [kW])."""
+    qn = a + b * vol - occ_kw
+    if qn < 0.0:
+        qn = 0.0
+    return cabin_point(qn, f, icop, g, sd, sdf, is_heat, cap, par, with_sd, sat)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def leg_moment_terms(k, cab, s, alpha, beta, ta, tb, t_h, with_sd, k2, cv2):
+    """``(mean, variance)`` of one leg's energy at drag factor ``k`` with cabin power ``cab``
+    and its sd ``s`` (:func:`cabin_point`): ``[alpha + beta k + cab t]_+`` and
+    ``cv^2 (ta + tb k)^2 (+ k2 (s t)^2)``."""
+    tot = alpha + beta * k + cab * t_h
+    if tot < 0.0:
+        tot = 0.0
+    trac = ta + tb * k
+    s2 = cv2 * trac * trac
+    if with_sd:
+        s *= t_h
+        s2 += k2 * s * s
+    return tot, s2
+
+
+@njit(cache=True, nogil=True, inline="always")
+def layover_draw(e, s, hrs, aux_kw, k, w):
+    """A drawn layover energy ``[(e + aux) hrs + k s hrs w]_+`` from the cabin power ``e``
+    and its sd ``s`` (:func:`cabin_point`) and the standard normal ``w``."""
+    mu = e * hrs + aux_kw * hrs
+    x = mu + k * (s * hrs) * w
+    return x if x > 0.0 else 0.0
+
+
 @njit(cache=True, nogil=True)
 def moments_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
     tk, ta_, tb_, tf_, ticop, tg, tsd, tsdf,  # (H, R) tables
@@ -76,22 +117,13 @@ def moments_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
         b = leg_block[i]
         is_heat = heat[i]
         for r in range(n_r):
-            k = tk[h, r]
-            qn = ta_[h, r] + tb_[h, r] * vol[i] - occ_kw[i]  # eq. hvac_demand, [.]_+
-            if qn < 0.0:
-                qn = 0.0
-            cab, d, s = cabin_point(qn, tf_[h, r], ticop[h, r], tg[h, r], tsd[h, r],
-                                     tsdf[h, r], is_heat, cap, par, with_sd, sat)  # fmt: skip
+            cab, d, s = cabin_at(ta_[h, r], tb_[h, r], vol[i], occ_kw[i], tf_[h, r],
+                                 ticop[h, r], tg[h, r], tsd[h, r], tsdf[h, r], is_heat, cap,
+                                 par, with_sd, sat)  # fmt: skip
             if is_heat:
                 fuel[b, r] += d * tf[i]
-            tot = c_alpha[i] + c_beta[i] * k + cab * t_h[i]
-            if tot < 0.0:
-                tot = 0.0
-            trac = c_ta[i] + c_tb[i] * k
-            s2 = cv2 * trac * trac
-            if with_sd:
-                s *= t_h[i]
-                s2 += k2 * s * s
+            tot, s2 = leg_moment_terms(tk[h, r], cab, s, c_alpha[i], c_beta[i], c_ta[i],
+                                       c_tb[i], t_h[i], with_sd, k2, cv2)  # fmt: skip
             mean[j, r] += tot
             var[j, r] += s2
 
@@ -112,14 +144,10 @@ def layover_kernel(  # noqa: PLR0913 - flat arrays for the compiled loop
         h = hour[j]
         b = trip_block[j]
         is_heat = heat[j]
-        for r in range(n_r):
-            qn = ta_[h, r] + tb_[h, r] * vol - occ_kw  # eq. hvac_demand, doors closed
-            if qn < 0.0:
-                qn = 0.0
-            e, d, s = cabin_point(qn, tf_[h, r], ticop[h, r], tg[h, r], tsd[h, r],
-                                   tsdf[h, r], is_heat, cap, par, with_sd, sat)  # fmt: skip
+        for r in range(n_r):  # doors closed: one volume and occupant gain
+            e, d, s = cabin_at(ta_[h, r], tb_[h, r], vol, occ_kw, tf_[h, r], ticop[h, r],
+                               tg[h, r], tsd[h, r], tsdf[h, r], is_heat, cap, par, with_sd,
+                               sat)  # fmt: skip
             if is_heat:
                 fuel[b, r] += d * inv_eff_lhv * hrs
-            mu = e * hrs + aux_kw * hrs
-            x = mu + k * (s * hrs) * w[j, r]
-            out[j, r] = x if x > 0.0 else 0.0
+            out[j, r] = layover_draw(e, s, hrs, aux_kw, k, w[j, r])
