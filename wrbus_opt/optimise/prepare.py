@@ -24,7 +24,7 @@ from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.scenarios.design import shifted_weather
-from wrbus_opt.scenarios.spec import day_columns
+from wrbus_opt.scenarios.spec import ScenarioSpec, day_columns
 from wrbus_opt.scenarios.winters import (
     MIN_CV_WINTERS,
     DaySelection,
@@ -48,7 +48,6 @@ if TYPE_CHECKING:
     from wrbus_opt.optimise.model.extensive import OptionEnergies
     from wrbus_opt.optimise.model.spares import SpareInputs
     from wrbus_opt.parameters import Parameters
-    from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.trip_draws import TripScenarioDraws
     from wrbus_opt.simulate.options import MenuLayout
     from wrbus_opt.simulate.scoring import PolicyScores
@@ -168,17 +167,6 @@ def assemble_days(
     return dataclasses.replace(menu, scenario_group=group, group_labels=labels), energies
 
 
-def scenario_spec(params: Parameters, days: Sequence[date], draws: int, seed: int
-                  ) -> ScenarioSpec:  # fmt: skip
-    """The scenario spec of ``days`` x ``draws`` with the catalogue's forecast error and leg
-    noise."""
-    from wrbus_opt.scenarios.spec import ScenarioSpec
-
-    return ScenarioSpec(days=tuple(days), draws_per_day=draws, seed=seed,
-                        forecast_error_sd_c=params.forecast_error_sd_c,
-                        leg_noise_scale=params.leg_noise_scale, realised=False)  # fmt: skip
-
-
 @dataclass(frozen=True, eq=False)
 class PolicyDraws:
     """Trip-level draws of a per-block ``(heater, buffer)`` policy on one scenario spec: the
@@ -223,8 +211,8 @@ def _observed_check(inst: Instance, ctx: EnergyContext, layout: MenuLayout, sele
     folds = winter_folds(wd, s, int(params.n_cold_days))
     days = tuple(d for f in folds for d in f.test_days)
     weather = {d: day_weather(inst.model_weather, d) for d in days}
-    return folds, OosScorer(layout, ctx.with_weather(weather),
-                            scenario_spec(params, days, oos_draws, int(params.seed) + 1), map_fn)  # fmt: skip
+    spec = ScenarioSpec.from_params(params, days, oos_draws, int(params.seed) + 1)
+    return folds, OosScorer(layout, ctx.with_weather(weather), spec, map_fn)
 
 
 def _choose_days(
@@ -334,8 +322,9 @@ def prepare(
     seed = int(params.seed)
     tt = timetable_from_instance(inst)
     ctx = EnergyContext(tt, weather, params, model)
-    spec_all = scenario_spec(params, scored_days, draws, seed)
-    spec_in, spec_oos = scenario_spec(params, days, draws, seed), scenario_spec(params, days, oos_draws, seed + 1)
+    spec_all = ScenarioSpec.from_params(params, scored_days, draws, seed)
+    spec_in = ScenarioSpec.from_params(params, days, draws, seed)
+    spec_oos = ScenarioSpec.from_params(params, days, oos_draws, seed + 1)
     space = OptionSpace(buffer_levels=buffer_levels, site_chargers=site_chargers)
     layout = menu_layout(tt, params, space)
     if keep_energies:
@@ -347,8 +336,8 @@ def prepare(
     else:
         tasks = scoring_tasks(ctx, spec_all, layout, None, keep_energies)
         scores = score_policies(tasks, map_fn)
-    oos: PlanScorer = OosScorer(layout, ctx, scenario_spec(params, scored_days, oos_draws,
-                                                           seed + 1), map_fn)  # fmt: skip
+    oos: PlanScorer = OosScorer(
+        layout, ctx, ScenarioSpec.from_params(params, scored_days, oos_draws, seed + 1), map_fn)
     if design is not None and typed is None:
         observed_folds, observed_oos = _observed_check(inst, ctx, layout, selection, oos_draws,
                                                        map_fn)  # fmt: skip
