@@ -86,7 +86,8 @@ def test_same_seed_gives_byte_identical_saved_members_in_and_across_processes(tm
     first.save(tmp_path / "a")
     second.save(tmp_path / "b")
     env = {**os.environ, "PYTHONHASHSEED": "12345",
-           "PYTHONPATH": os.pathsep.join([str(REPO), str(Path(__file__).resolve().parents[1])])}  # fmt: skip
+           "PYTHONPATH": os.pathsep.join([str(REPO), str(Path(__file__).resolve().parent),
+                                         str(Path(__file__).resolve().parents[1])])}  # fmt: skip
     code = f"import test_sciml_repro as t; t.train_and_save({str(tmp_path / 'c')!r})"
     subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=tmp_path, timeout=300)
     a = file_bytes(tmp_path / "a")
