@@ -32,6 +32,7 @@ TARGET = 100.0
 
 
 def measure_case(seed: int, n_blocks: int, n_trips: int, n_scen: int, alpha: float) -> dict:
+    from wrbus_opt.optimise.settings import SolveSettings
     from wrbus_opt.optimise.solve import SolverProfile
     from wrbus_opt.optimise.solve_plan import solve_menu
     from wrbus_opt.simulate.options import OptionSpace
@@ -47,7 +48,7 @@ def measure_case(seed: int, n_blocks: int, n_trips: int, n_scen: int, alpha: flo
                  "n_options": int(len(menu.option_block)), "alpha": alpha}  # fmt: skip
     for form in ("menu", "extensive"):
         t0 = time.perf_counter()
-        plan = solve_menu(menu, en, spec, form, False, prof)
+        plan = solve_menu(menu, en, spec, SolveSettings(formulation=form, site_chargers=False, profile=prof))
         rec[f"{form}_s"] = time.perf_counter() - t0
         rec[f"{form}_status"] = plan.status
         rec[f"{form}_usd_per_day"] = plan.objective_usd_per_day

@@ -41,11 +41,12 @@ def baseline_leg(menu: Any, spares: Any, spec: Any, prof: Any) -> dict[str, Any]
     """The unpruned spare model, MIP start the plan without spares."""
     from wrbus_opt.optimise.menu import ModelOptions
     from wrbus_opt.optimise.model.spares import build_spares_model, spare_counts
+    from wrbus_opt.optimise.settings import SolveSettings
     from wrbus_opt.optimise.solve import solve_model
     from wrbus_opt.optimise.solve_plan import solve_menu
 
     t0 = time.perf_counter()
-    plain = solve_menu(menu, None, spec, profile=prof)
+    plain = solve_menu(menu, None, spec, SolveSettings(profile=prof))
     m = build_spares_model(menu, spares, ModelOptions(risk=spec))
     for b, o in m.BO:
         m.x[b, o].set_value(1.0 if plain.choice is not None and plain.choice[b] == o else 0.0)
@@ -63,10 +64,11 @@ def baseline_leg(menu: Any, spares: Any, spec: Any, prof: Any) -> dict[str, Any]
 
 
 def new_leg(menu: Any, spares: Any, spec: Any, prof: Any) -> dict[str, Any]:
+    from wrbus_opt.optimise.settings import SolveSettings
     from wrbus_opt.optimise.solve_plan import solve_menu
 
     t0 = time.perf_counter()
-    plan = solve_menu(menu, None, spec, profile=prof, spares=spares)
+    plan = solve_menu(menu, None, spec, SolveSettings(profile=prof), spares=spares)
     info = plan.provenance.get("spares", {})
     return {"wall_s": time.perf_counter() - t0, "status": plan.status,
             "objective_usd_per_day": plan.objective_usd_per_day,

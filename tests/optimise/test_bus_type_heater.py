@@ -21,6 +21,7 @@ from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.api import prepare
 from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.dominance import prune_menu
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.plan_check import load_plan_context
 from wrbus_opt.simulate.plan_types import plan_type_groups
@@ -110,7 +111,7 @@ def test_a_plan_on_the_fitted_type_pays_exactly_the_heater(typed):
     objective = sum_b (heater capital + premium + fuel price x fuel), by component."""
     menu, params = typed.menu, typed.inst.params
     only = prune_menu(menu, np.nonzero(np.asarray(menu.bus_type) == 1)[0])
-    plan = solve_menu(only, None, RiskSpec("fleet-mean", 1.0, 0), profile="highs")
+    plan = solve_menu(only, None, RiskSpec("fleet-mean", 1.0, 0), SolveSettings(profile="highs"))
     assert plan.status == "optimal"
     n_b = menu.n_blocks
     assert [b["bus_type"] for b in plan.blocks] == ["ffh"] * n_b

@@ -33,6 +33,7 @@ from wrbus_opt.optimise.api import prepare, solve_prepared
 from wrbus_opt.optimise.bus_type_menu import combine_menus
 from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.dominance import dominators
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import CATALOGUE
 from wrbus_opt.scenarios.spec import ScenarioSpec
@@ -217,7 +218,7 @@ def brute_force(prep, folder, alpha: float, one_type: bool) -> float:
 @pytest.mark.parametrize("one_type", [False, True])
 def test_planner_matches_brute_force_over_types(folder, typed, alpha, one_type):
     menu = dataclasses.replace(typed.menu, one_bus_type=one_type)
-    plan = solve_menu(menu, None, RiskSpec("fleet-mean", alpha, 0))
+    plan = solve_menu(menu, None, RiskSpec("fleet-mean", alpha, 0), SolveSettings())
     want = brute_force(typed, folder, alpha, one_type)
     assert plan.status == "optimal"
     assert plan.objective_usd_per_day == pytest.approx(want, rel=1e-9, abs=1e-6)
@@ -236,13 +237,13 @@ def test_one_bus_type_joint_with_dominance_matches_fleet_wide_best(typed):
     must be of the same type, so the optimum is the best single-type plan."""
     spec = RiskSpec("joint", 0.0, 0)
     menu = dataclasses.replace(typed.menu, one_bus_type=True)
-    got = solve_menu(menu, None, spec)
+    got = solve_menu(menu, None, spec, SolveSettings())
     per_type = []
     for t in range(len(menu.bus_type_ids)):
         keep = np.nonzero(np.asarray(menu.bus_type) == t)[0]
         sub = combine_menus([_restrict(typed.menu, keep)], np.zeros(1), ("x",))[0]
         sub = dataclasses.replace(sub, cost_usd_per_day=typed.menu.cost_usd_per_day[keep])
-        per_type.append(solve_menu(sub, None, spec).objective_usd_per_day)
+        per_type.append(solve_menu(sub, None, spec, SolveSettings()).objective_usd_per_day)
     assert got.objective_usd_per_day == pytest.approx(min(per_type), rel=1e-12)
     dom = dominators(menu, False, by_type=True)
     typ = np.asarray(menu.bus_type)

@@ -8,6 +8,7 @@ import json
 import pytest
 
 from wrbus_opt.cost import COST_BREAKDOWN_KEYS, cost_rates, siting_cost_usd_per_day
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import make_parameters, replace_parameters
 from wrbus_opt.simulate.options import OptionSpace
@@ -37,7 +38,7 @@ def _sited(demand: float, seed: int = 3, n_blocks: int = 3):
 @pytest.mark.parametrize("alpha", [0.0, 0.2])
 def test_breakdown_sums_to_the_objective_and_prices_demand(alpha):
     case, menu, en = _sited(30.0)
-    plan = solve_menu(menu, en, RiskSpec("fleet-mean", alpha), "menu", site_chargers=True)
+    plan = solve_menu(menu, en, RiskSpec("fleet-mean", alpha), SolveSettings(formulation="menu", site_chargers=True))
     assert plan.status == "optimal"
     cb = plan.cost_breakdown
     assert tuple(cb) == COST_BREAKDOWN_KEYS
@@ -60,14 +61,13 @@ def test_demand_charge_never_lowers_the_optimum():
         costs = []
         for d in (0.0, 50.0):
             _, menu, en = _sited(d, seed)
-            costs.append(solve_menu(menu, en, RiskSpec("fleet-mean", 0.0), "menu",
-                                    site_chargers=True).objective_usd_per_day)  # fmt: skip
+            costs.append(solve_menu(menu, en, RiskSpec("fleet-mean", 0.0), SolveSettings(formulation="menu", site_chargers=True)).objective_usd_per_day)  # fmt: skip
         assert costs[1] >= costs[0] - 1e-9
 
 
 def test_plan_json_carries_the_breakdown(tmp_path):
     _, menu, en = _sited(10.0)
-    plan = solve_menu(menu, en, RiskSpec("fleet-mean", 0.1), "menu", site_chargers=True)
+    plan = solve_menu(menu, en, RiskSpec("fleet-mean", 0.1), SolveSettings(formulation="menu", site_chargers=True))
     doc = json.loads(plan.to_json(tmp_path / "plan.json").read_text())
     assert set(doc["cost_breakdown"]) == set(COST_BREAKDOWN_KEYS)
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from wrbus_opt.optimise.model.extensive import pair_bounds
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec
@@ -33,8 +34,8 @@ def test_menu_equals_extensive_mid_size(measure: str) -> None:
     menu, en = case_menu(case, OptionSpace())
     for alpha in (0.05, 0.2):
         spec = RiskSpec(measure, alpha)
-        a = solve_menu(menu, en, spec, "menu")
-        b = solve_menu(menu, en, spec, "extensive")
+        a = solve_menu(menu, en, spec, SolveSettings(formulation="menu"))
+        b = solve_menu(menu, en, spec, SolveSettings(formulation="extensive"))
         assert a.status == b.status
         if a.status == "optimal":
             assert a.objective_usd_per_day == pytest.approx(b.objective_usd_per_day, rel=1e-6)

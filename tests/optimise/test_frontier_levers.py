@@ -18,6 +18,7 @@ from tiny_instance import write_tiny_instance
 from wrbus_opt.cli import main
 from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.frontier import FRONTIER_COLUMNS, frontier_table
+from wrbus_opt.optimise.settings import SolveSettings
 
 HEADER = ("bus_type,usable_kwh,curb_mass_kg,capital_premium_usd,lifetime_years,max_charge_kw,"
           "source,description\n")  # fmt: skip
@@ -101,7 +102,7 @@ def test_a_point_without_a_plan_has_empty_lever_cells(typed_folder):
     from wrbus_opt.simulate.risk import RiskSpec
 
     menu = prepare(typed_folder, SolveConfig(bus_types="all", winter_cv=False), PhysicsModel(), keep_energies=True).menu
-    plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.5, 0), profile="highs")
+    plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.5, 0), SolveSettings(profile="highs"))
     failed = dataclasses.replace(plan, choice=None, bus_type_summary=None, status="infeasible")
     table = frontier_table([plan, failed], bus_type_ids=menu.bus_type_ids, spares=True)
     lever = list(table.columns[len(FRONTIER_COLUMNS):])

@@ -18,6 +18,7 @@ from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.dominance import dominators, prune_menu
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.model.joint import joint_bounds
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.options import OptionSpace
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
@@ -64,8 +65,8 @@ def _enumerate(menu: Menu, spec: RiskSpec) -> tuple[float, list[tuple[int, ...]]
 
 
 def _both(menu: Menu, spec: RiskSpec, site: bool = False, en=None, form: str = "menu"):
-    old = solve_menu(menu, en, dataclasses.replace(spec, joint_formulation="bigm"), form, site)
-    new = solve_menu(menu, en, spec, form, site)
+    old = solve_menu(menu, en, dataclasses.replace(spec, joint_formulation="bigm"), SolveSettings(formulation=form, site_chargers=site))
+    new = solve_menu(menu, en, spec, SolveSettings(formulation=form, site_chargers=site))
     return old, new
 
 
@@ -189,7 +190,7 @@ def test_synthetic_joint_brute_force_through_the_kernel(seed: int) -> None:
     for k, alpha in ((0, 0.0), (1, 1 / 6), (2, 1 / 3)):
         spec = RiskSpec("joint", alpha, k)
         brute = brute_force(case, menu, spec, False)
-        plan = solve_menu(menu, en, spec)
+        plan = solve_menu(menu, en, spec, SolveSettings())
         if np.isinf(brute.cost_usd_per_day):
             assert plan.status == "infeasible"
         else:
@@ -214,15 +215,14 @@ def test_robust_winters_and_warm_start() -> None:
     menu = dataclasses.replace(menu, scenario_group=np.array([0, 0, 0, 0, 1, 1, 1, 1]),
                                group_labels=("a", "b"))  # fmt: skip
     spec = RiskSpec("joint", 0.25, 1)
-    old = solve_menu(menu, None, dataclasses.replace(spec, joint_formulation="bigm"),
-                     robust=True)  # fmt: skip
-    new = solve_menu(menu, None, spec, robust=True)
+    old = solve_menu(menu, None, dataclasses.replace(spec, joint_formulation="bigm"), SolveSettings(robust=True))  # fmt: skip
+    new = solve_menu(menu, None, spec, SolveSettings(robust=True))
     assert old.status == new.status
     if old.status == "optimal":
         assert _close(new.objective_usd_per_day, old.objective_usd_per_day)
         # a warm start on options the presolve removed is mapped to their dominators
         warm = tuple(int(menu.block_options(b)[-1]) for b in range(menu.n_blocks))
-        again = solve_menu(menu, None, spec, warm_choice=warm, robust=True)
+        again = solve_menu(menu, None, spec, SolveSettings(robust=True), warm_choice=warm)
         assert _close(again.objective_usd_per_day, new.objective_usd_per_day)
 
 
@@ -292,7 +292,7 @@ def test_kingston_sited_rows_and_optimum_unchanged(kingston_prep) -> None:
     spec = RiskSpec("fleet-mean", 0.1)
     full = build_model(menu, ModelOptions(spec, site_chargers=True))
     out = solve_model(full, load_profile("highs"))
-    plan = solve_menu(menu, None, spec, "menu", True)
+    plan = solve_menu(menu, None, spec, SolveSettings(formulation="menu", site_chargers=True))
     assert out.status == plan.status == "optimal"
     assert np.sum(dominators(menu, site_chargers=True) >= 0) > 0  # the pruning did act
     assert _close(plan.objective_usd_per_day, out.objective)

@@ -10,6 +10,7 @@ from contracts import PLAN_JSON_KEYS
 
 from wrbus_opt.cost import cost_rates, option_cost_usd_per_day
 from wrbus_opt.errors import InputError
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import daily_capital_usd, make_parameters
 from wrbus_opt.simulate.options import OptionSpace, terminal_subsets
@@ -72,7 +73,7 @@ def test_menu_enumeration_and_plan_files(tmp_path) -> None:
     assert (frame.groupby("block_id").size() == 16).all()
     free = frame[~frame.heater & ~frame.opportunity_charging & (frame.buffer == 1.0)]
     assert (free.cost_usd_per_day == 0).all()
-    plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.2))
+    plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.2), SolveSettings())
     d = json.loads(plan.to_json(tmp_path / "plan.json").read_text())
     for key in PLAN_JSON_KEYS:
         assert key in d

@@ -13,6 +13,7 @@ from wrbus_opt.optimise.frontier import run_frontier
 from wrbus_opt.optimise.menu import Menu, ModelOptions
 from wrbus_opt.optimise.model.menu_model import build_model
 from wrbus_opt.optimise.persistent import AlphaSweep
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.risk import RISK_RHS_TOL, RiskSpec, risk_value
 
@@ -51,13 +52,13 @@ def _brute(menu: Menu, spec: RiskSpec) -> float:
 def test_resolved_model_equals_fresh_builds_and_brute_force(seed: int, measure: str) -> None:
     menu = _random_menu(seed)
     jf = "bigm" if measure == "joint" else "strengthened"  # the joint rows with a rhs-only alpha
-    sweep = AlphaSweep(menu, None, measure, 1, profile="highs", joint_formulation=jf)
+    sweep = AlphaSweep(menu, None, measure, 1, SolveSettings(profile="highs"), joint_formulation=jf)
     assert sweep.persistent
     warm = None
     for a in sorted(ALPHAS):
         spec = RiskSpec(measure, a, 1, jf)
         p = sweep.solve(a, warm)
-        f = solve_menu(menu, None, spec, profile="highs", warm_choice=warm)
+        f = solve_menu(menu, None, spec, SolveSettings(profile="highs"), warm_choice=warm)
         best = _brute(menu, spec)
         assert p.status == f.status
         if math.isinf(best):
@@ -76,10 +77,10 @@ def test_resolved_model_equals_fresh_builds_and_brute_force(seed: int, measure: 
 @pytest.mark.parametrize("seed", range(4))
 def test_robust_sweep_equals_fresh_builds(seed: int) -> None:
     menu = _random_menu(seed + 10)
-    sweep = AlphaSweep(menu, None, "fleet-mean", 0, profile="highs", robust=True)
+    sweep = AlphaSweep(menu, None, "fleet-mean", 0, SolveSettings(profile="highs", robust=True))
     for a in ALPHAS:  # any order, no MIP start
         p = sweep.solve(a)
-        f = solve_menu(menu, None, RiskSpec("fleet-mean", a, 0), profile="highs", robust=True)
+        f = solve_menu(menu, None, RiskSpec("fleet-mean", a, 0), SolveSettings(profile="highs", robust=True))
         assert (p.status, p.choice, p.robust) == (f.status, f.choice, f.robust)
         assert p.objective_usd_per_day == pytest.approx(f.objective_usd_per_day, nan_ok=True)
 
@@ -88,11 +89,11 @@ def test_the_strengthened_joint_rows_are_rebuilt_per_alpha() -> None:
     """Their quantile big-M depend on alpha: the sweep builds a fresh model per alpha (same
     plans as solve_menu) and a mutable alpha is refused."""
     menu = _random_menu(3)
-    sweep = AlphaSweep(menu, None, "joint", 0, profile="highs")
+    sweep = AlphaSweep(menu, None, "joint", 0, SolveSettings(profile="highs"))
     assert not sweep.persistent
     for a in (0.0, 0.2, 0.5):
         p = sweep.solve(a)
-        f = solve_menu(menu, None, RiskSpec("joint", a, 0), profile="highs")
+        f = solve_menu(menu, None, RiskSpec("joint", a, 0), SolveSettings(profile="highs"))
         assert (p.status, p.choice) == (f.status, f.choice)
     assert sweep.n_builds == 3
     with pytest.raises(ValueError, match="mutable alpha"):
@@ -108,7 +109,7 @@ def test_mutable_alpha_is_the_rhs() -> None:
 def test_frontier_with_one_model_equals_fresh_builds() -> None:
     menu = _random_menu(5, n_blocks=5)
     a = run_frontier(menu, None, ALPHAS, profile="highs")
-    fresh = AlphaSweep(menu, None, profile="highs", persistent=False)
+    fresh = AlphaSweep(menu, None, settings=SolveSettings(profile="highs"), persistent=False)
     b = run_frontier(menu, None, ALPHAS, profile="highs", sweep=fresh)
     assert fresh.n_builds == len(ALPHAS)
     assert a[0].equals(b[0])

@@ -19,6 +19,7 @@ from wrbus_opt.optimise.quantile_padding import (
     padded_draws,
     quantile_padding_plans,
 )
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
 from wrbus_opt.simulate.scoring import TripDraws
@@ -87,7 +88,7 @@ def test_optimiser_at_the_padded_in_sample_risk_is_no_dearer(prepared):
     for p in quantile_padding_plans(prepared, QS):
         o = np.asarray(p.choice)
         risk = risk_value(np.asarray(menu.fail)[o], menu.weights, RiskSpec("fleet-mean", 1.0))
-        plan = solve_menu(menu, None, RiskSpec("fleet-mean", float(risk)), "menu")
+        plan = solve_menu(menu, None, RiskSpec("fleet-mean", float(risk)), SolveSettings(formulation="menu"))
         assert plan.status == "optimal"
         assert plan.objective_usd_per_day <= p.cost_usd_per_day + 1e-6
 

@@ -12,6 +12,7 @@ import pytest
 from wrbus_opt.optimise.menu import ModelOptions
 from wrbus_opt.optimise.model.chargers import SITED_HIGHS_OPTIONS, site_highs_options
 from wrbus_opt.optimise.model.menu_model import build_model
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve import load_profile, solve_model
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.options import OptionSpace
@@ -54,8 +55,8 @@ def test_options_only_on_sited_models_and_recorded_in_the_plan() -> None:
     m_plain = build_model(plain, ModelOptions(spec))
     assert site_highs_options(m_sited) == SITED_HIGHS_OPTIONS
     assert site_highs_options(m_plain) == {}
-    p_sited = solve_menu(sited, None, spec, "menu", True)
-    p_plain = solve_menu(plain, None, spec, "menu", False)
+    p_sited = solve_menu(sited, None, spec, SolveSettings(formulation="menu", site_chargers=True))
+    p_plain = solve_menu(plain, None, spec, SolveSettings(formulation="menu", site_chargers=False))
     assert p_sited.provenance["highs_options"] == SITED_HIGHS_OPTIONS
     assert "highs_options" not in p_plain.provenance
 

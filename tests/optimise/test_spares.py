@@ -13,6 +13,7 @@ import pytest
 
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.model.spares import SpareInputs, build_spares_model, spare_usd_per_day
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
@@ -158,7 +159,7 @@ def test_milp_matches_brute_force_and_never_costs_more(seed, measure, alpha, k):
     menu, table, usd = random_case(seed)
     spec = RiskSpec(measure, alpha, k)
     want = brute_optimum(menu, table, usd, spec)
-    plan = solve_menu(menu, None, spec, spares=SpareInputs(table, usd))
+    plan = solve_menu(menu, None, spec, SolveSettings(), spares=SpareInputs(table, usd))
     got = plan.objective_usd_per_day if plan.choice is not None else math.inf
     if math.isinf(want):
         assert plan.status == "infeasible"
@@ -172,10 +173,10 @@ def test_milp_matches_brute_force_and_never_costs_more(seed, measure, alpha, k):
         n_spares = sum(int(r["count"]) for r in plan.spare_buses)
         own = float(np.asarray(menu.cost_usd_per_day)[list(plan.choice)].sum()) + usd * n_spares
         assert got == pytest.approx(own, rel=1e-12, abs=1e-9)
-    plain = solve_menu(menu, None, spec)
+    plain = solve_menu(menu, None, spec, SolveSettings())
     plain_cost = plain.objective_usd_per_day if plain.choice is not None else math.inf
     assert got <= plain_cost + 1e-6  # adding the lever never raises the optimum
-    pricey = solve_menu(menu, None, spec, spares=SpareInputs(table, 1e6))
+    pricey = solve_menu(menu, None, spec, SolveSettings(), spares=SpareInputs(table, 1e6))
     if plain.choice is not None:  # spares too dear to buy: the plain optimum
         assert pricey.objective_usd_per_day == pytest.approx(plain_cost, rel=1e-9)
         assert pricey.spare_buses == []
@@ -187,8 +188,8 @@ def test_cases_are_not_vacuous():
     for seed in range(6):
         menu, table, usd = random_case(seed)
         spec = RiskSpec("fleet-mean", 0.0)
-        a = solve_menu(menu, None, spec, spares=SpareInputs(table, usd))
-        b = solve_menu(menu, None, spec)
+        a = solve_menu(menu, None, spec, SolveSettings(), spares=SpareInputs(table, usd))
+        b = solve_menu(menu, None, spec, SolveSettings())
         cost_b = b.objective_usd_per_day if b.choice is not None else math.inf
         if a.choice is not None and a.objective_usd_per_day < cost_b - 1e-6:
             lowered += 1
@@ -203,8 +204,8 @@ def test_model_names_and_no_candidates():
 
     m = build_spares_model(menu, SpareInputs(empty, usd), ModelOptions(RiskSpec("joint", 0.5)))
     assert len(m.rescue) == 0 and len(m.spares) == 0
-    plain = solve_menu(menu, None, RiskSpec("fleet-mean", 0.5))
-    assert solve_menu(menu, None, RiskSpec("fleet-mean", 0.5), spares=SpareInputs(
+    plain = solve_menu(menu, None, RiskSpec("fleet-mean", 0.5), SolveSettings())
+    assert solve_menu(menu, None, RiskSpec("fleet-mean", 0.5), SolveSettings(), spares=SpareInputs(
         empty, usd)).objective_usd_per_day == pytest.approx(plain.objective_usd_per_day)  # fmt: skip
 
 
@@ -220,7 +221,7 @@ def test_extensive_formulation_refuses_spares():
 
     menu, table, usd = random_case(0)
     with pytest.raises(InputError, match="--spare-buses"):
-        solve_menu(menu, None, RiskSpec(), "extensive", spares=SpareInputs(table, usd))
+        solve_menu(menu, None, RiskSpec(), SolveSettings(formulation="extensive"), spares=SpareInputs(table, usd))
 
 
 def _doc_names() -> set[str]:
@@ -362,7 +363,7 @@ def test_pruned_spare_model_matches_brute_force(seed, measure, alpha, k):
     menu, table, usd = dominated_case(seed)
     spec = RiskSpec(measure, alpha, k)
     want = brute_optimum(menu, table, usd, spec)
-    plan = solve_menu(menu, None, spec, spares=SpareInputs(table, usd))
+    plan = solve_menu(menu, None, spec, SolveSettings(), spares=SpareInputs(table, usd))
     if math.isinf(want):
         assert plan.status == "infeasible"
     else:
@@ -383,8 +384,7 @@ def test_dominance_and_bound_cases_are_not_vacuous():
     for seed in range(6):
         menu, table, usd = dominated_case(seed)
         removed += int((spare_dominators(menu, SpareInputs(table, usd).usable(menu)) >= 0).sum())
-        plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.34),
-                          spares=SpareInputs(table, usd))  # fmt: skip
+        plan = solve_menu(menu, None, RiskSpec("fleet-mean", 0.34), SolveSettings(), spares=SpareInputs(table, usd))  # fmt: skip
         bought += bool(plan.spare_buses)
         n_max = plan.provenance["spares"].get("max_spares")
         proved_none += n_max == 0  # the bound alone proves the plan without spares optimal
@@ -428,7 +428,7 @@ def test_pruned_and_bounded_solve_equals_the_unpruned_model(seed, site, measure,
                         start + rng.integers(1, 4, len(o)))  # fmt: skip
     spec = RiskSpec(measure, alpha, k)
     usd = float(np.median(mn.cost_usd_per_day)) + 1.0
-    plan = solve_menu(mn, None, spec, site_chargers=site, spares=SpareInputs(table, usd))
+    plan = solve_menu(mn, None, spec, SolveSettings(site_chargers=site), spares=SpareInputs(table, usd))
     m = build_spares_model(mn, SpareInputs(table, usd), ModelOptions(spec, site_chargers=site))
     out = solve_model(m, load_profile("highs"))
     if out.status == "infeasible":

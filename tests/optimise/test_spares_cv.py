@@ -22,6 +22,7 @@ from wrbus_opt.energy.physics.model import PhysicsModel
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.prepare import prepare
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.optimise.spare_prepare import fold_spares
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
@@ -115,8 +116,8 @@ def test_fold_solve_matches_brute_force_and_never_costs_more(prep_sp, measure, a
     for fold in prep_sp.folds:
         menu, _ = prep_sp.menu_for(fold.train_days)
         sp = fold_spares(prep_sp, fold.train_days)
-        plan = solve_menu(menu, None, spec, spares=sp)
-        plain = solve_menu(menu, None, spec)
+        plan = solve_menu(menu, None, spec, SolveSettings(), spares=sp)
+        plain = solve_menu(menu, None, spec, SolveSettings())
         want = brute_separable(menu, sp.rescues, sp.usd_per_day, spec)
         got = plan.objective_usd_per_day if plan.choice is not None else math.inf
         assert got == pytest.approx(want, rel=1e-6, abs=1e-6), fold.winter

@@ -22,6 +22,7 @@ from wrbus_opt.energy.timetable import timetable_from_instance
 from wrbus_opt.instance import load_instance
 from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.prepare import prepare
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.depot import depot_start_soc
 from wrbus_opt.simulate.rescue_kernel import first_failures, rescue_rows
@@ -124,10 +125,10 @@ def test_typed_milp_with_spares_matches_brute_force(typed, one):
         want = best
     else:
         want = _brute_on(menu, typed.spares, spec, None)
-    plan = solve_menu(menu, None, spec, spares=typed.spares)
+    plan = solve_menu(menu, None, spec, SolveSettings(), spares=typed.spares)
     got = plan.objective_usd_per_day if plan.choice is not None else math.inf
     assert got == pytest.approx(want, rel=1e-6, abs=1e-6)
-    plain = solve_menu(menu, None, spec)
+    plain = solve_menu(menu, None, spec, SolveSettings())
     assert got <= plain.objective_usd_per_day + 1e-6
     if one:
         types = {b["bus_type"] for b in plan.blocks}

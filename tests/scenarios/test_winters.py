@@ -29,6 +29,7 @@ from wrbus_opt.optimise.api import prepare
 from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.menu import ModelOptions
 from wrbus_opt.optimise.plan import build_formulation
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.scenarios.winters import (
@@ -242,8 +243,8 @@ def grouped_case(seed: int, energy_scale: float = 1.0):
 def test_robust_plan_is_the_brute_force_optimum_in_every_winter(seed, spec, formulation):
     menu, en, w, group = grouped_case(seed)
     rob_bf, plain_bf = brute(menu, spec, within(w, group)), brute(menu, spec, [w])
-    plain = solve_menu(menu, en, spec, formulation)
-    rob = solve_menu(menu, en, spec, formulation, robust=True)
+    plain = solve_menu(menu, en, spec, SolveSettings(formulation=formulation))
+    rob = solve_menu(menu, en, spec, SolveSettings(formulation=formulation, robust=True))
     assert rob.robust == "winters" and plain.robust is None
     assert_optimum(plain, plain_bf.cost)
     assert rob_bf.cost >= plain_bf.cost  # every winter holding implies the pooled one holds
@@ -281,8 +282,8 @@ def test_a_single_winter_group_changes_nothing(formulation, spec):
     one = dataclasses.replace(menu, scenario_group=np.zeros(12, dtype=np.int64),
                               group_labels=("2018-19",))  # fmt: skip
     want = brute(one, spec, [w]).cost
-    rob = solve_menu(one, en, spec, formulation, robust=True)
-    plain = solve_menu(one, en, spec, formulation)
+    rob = solve_menu(one, en, spec, SolveSettings(formulation=formulation, robust=True))
+    plain = solve_menu(one, en, spec, SolveSettings(formulation=formulation))
     assert_optimum(rob, want)
     assert_optimum(plain, want)
     assert rob.per_winter_in_sample == {"2018-19": pytest.approx(rob.in_sample_failure,
@@ -297,7 +298,7 @@ def test_unmeetable_robust_target_reports_the_min_max_risk(formulation, measure_
     assert probe.min_max_risk > 0.0, "needs a case where no plan is risk-free in every winter"
     spec = RiskSpec(measure_name, probe.min_max_risk * 0.99, 1)
     assert np.isinf(brute(menu, spec, within(w, group)).cost)
-    rob = solve_menu(menu, en, spec, formulation, robust=True)
+    rob = solve_menu(menu, en, spec, SolveSettings(formulation=formulation, robust=True))
     assert rob.status == "infeasible" and rob.choice is None
     assert rob.min_achievable_risk == pytest.approx(probe.min_max_risk, rel=1e-9, abs=1e-9)
 
@@ -306,7 +307,7 @@ def test_robust_needs_winter_labels():
     menu, en, _, _ = grouped_case(0)
     bare = dataclasses.replace(menu, scenario_group=None, group_labels=())
     with pytest.raises(InputError, match="--robust"):
-        solve_menu(bare, en, RiskSpec("fleet-mean", 0.2), robust=True)
+        solve_menu(bare, en, RiskSpec("fleet-mean", 0.2), SolveSettings(robust=True))
 
 
 def test_robust_extensive_model_keeps_its_charge_set():

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.parameters import make_parameters, replace_parameters
 from wrbus_opt.simulate.depot import depot_start_soc, depot_window_h
@@ -66,8 +67,8 @@ def test_menu_extensive_and_brute_force_agree_on_a_low_start(alpha):
     menu, en = case_menu(case, OptionSpace())
     assert en.soc_start is not None and (en.soc_start < case.params.soc_max).all()
     spec = RiskSpec("fleet-mean", alpha)
-    a = solve_menu(menu, en, spec, "menu")
-    b = solve_menu(menu, en, spec, "extensive")
+    a = solve_menu(menu, en, spec, SolveSettings(formulation="menu"))
+    b = solve_menu(menu, en, spec, SolveSettings(formulation="extensive"))
     bf = brute_force(case, menu, spec, site_chargers=False)
     assert a.status == b.status
     if bf.choice is None:
@@ -83,6 +84,6 @@ def test_a_short_depot_window_makes_the_plan_dearer():
     costs = []
     for c in (case, _short_depot(case)):
         menu, en = case_menu(c, OptionSpace())
-        costs.append(solve_menu(menu, en, RiskSpec("fleet-mean", 0.3), "menu")
+        costs.append(solve_menu(menu, en, RiskSpec("fleet-mean", 0.3), SolveSettings(formulation="menu"))
                      .objective_usd_per_day)  # fmt: skip
     assert costs[1] > costs[0] + 1.0

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from wrbus_opt.energy.context import EnergyContext
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.bounds import clopper_pearson_upper
 from wrbus_opt.simulate.oos import oos_bound, plan_policy, simulate_on_draws
@@ -35,7 +36,7 @@ def test_fleet_mean_clt_uses_scenario_fractions() -> None:
 def test_oos_on_fresh_draws() -> None:
     case = random_case(4, n_blocks=3, n_scenarios=10)
     menu, _ = case_menu(case, OptionSpace(buffer_levels=(1.0, 1.1)))
-    plan = solve_menu(menu, None, RiskSpec("joint", 0.0))
+    plan = solve_menu(menu, None, RiskSpec("joint", 0.0), SolveSettings())
     heater, buffer, oc, terms = plan_policy(menu, plan.choice)
     res = simulate_on_draws(case.tt, lambda h, b: synthetic_draws(case, h, b, 100, case.seed + 1),
                           case.params, heater, buffer, oc, terms)  # fmt: skip

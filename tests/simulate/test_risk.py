@@ -7,6 +7,7 @@ import pytest
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.menu import Menu
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
 
@@ -47,7 +48,7 @@ def test_joint_versus_fleet_mean_by_hand() -> None:
     menu = _menu(fail, np.array([0.0, 1.0, 0.0, 1.0]), np.array([0, 0, 1, 1]))
 
     def cost(spec: RiskSpec) -> float:  # HiGHS's objective: exact up to its tolerances
-        return solve_menu(menu, None, spec).objective_usd_per_day
+        return solve_menu(menu, None, spec, SolveSettings()).objective_usd_per_day
     # fleet-mean 0.25 allows one failing (block, scenario) pair of 4: cost 1
     assert cost(RiskSpec("fleet-mean", 0.25)) == pytest.approx(1.0, abs=ABS_TOL)
     # joint k=0, alpha 0.5: one of two scenarios may break: cost 1

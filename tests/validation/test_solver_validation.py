@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.kernel import charge_plan, simulate
 from wrbus_opt.simulate.options import OptionSpace
@@ -43,7 +44,7 @@ def test_menu_extensive_brute_agree(seed: int, site: bool) -> None:
         spec = RiskSpec(measure, alpha)
         brute = brute_force(case, menu, spec, site)
         for form in ("menu", "extensive"):
-            plan = solve_menu(menu, en, spec, form, site)
+            plan = solve_menu(menu, en, spec, SolveSettings(formulation=form, site_chargers=site))
             if np.isinf(brute.cost_usd_per_day):
                 assert plan.status == "infeasible"
                 assert plan.min_achievable_risk == pytest.approx(brute.min_risk)
@@ -58,7 +59,7 @@ def test_three_blocks_joint_k1() -> None:
     spec = RiskSpec("joint", 0.2, 1)
     brute = brute_force(case, menu, spec, False)
     for form in ("menu", "extensive"):
-        assert _close(solve_menu(menu, en, spec, form).objective_usd_per_day,
+        assert _close(solve_menu(menu, en, spec, SolveSettings(formulation=form)).objective_usd_per_day,
                       brute.cost_usd_per_day)  # fmt: skip
 
 
@@ -71,10 +72,10 @@ def test_infeasible_alpha_reports_min_risk(measure: str) -> None:
     target = RiskSpec(measure, floor / 2)
     assert np.isinf(brute_force(case, menu, target, False).cost_usd_per_day)
     for form in ("menu", "extensive"):
-        p = solve_menu(menu, en, target, form)
+        p = solve_menu(menu, en, target, SolveSettings(formulation=form))
         assert p.status == "infeasible" and p.choice is None
         assert p.min_achievable_risk == pytest.approx(floor)
-    at_floor = solve_menu(menu, en, RiskSpec(measure, floor))
+    at_floor = solve_menu(menu, en, RiskSpec(measure, floor), SolveSettings())
     assert at_floor.status == "optimal"
 
 
@@ -91,7 +92,7 @@ def test_one_scenario_equals_deterministic() -> None:
     # fleet-mean needs alpha < 1/B
     for measure, alpha in (("fleet-mean", 0.4 / menu.n_blocks), ("per-block", 0.5), ("joint", 0.5)):
         for form in ("menu", "extensive"):
-            plan = solve_menu(menu, en, RiskSpec(measure, alpha), form)
+            plan = solve_menu(menu, en, RiskSpec(measure, alpha), SolveSettings(formulation=form))
             assert _close(plan.objective_usd_per_day, det)
 
 
@@ -108,19 +109,19 @@ def test_identical_scenarios_equal_one() -> None:
         lay_kwh=np.repeat(en1.lay_kwh, rep, axis=2),
     )  # fmt: skip
     for form in ("menu", "extensive"):
-        one = solve_menu(menu1, en1, RiskSpec("joint", 0.0), form).objective_usd_per_day
-        four = solve_menu(menu4, en4, RiskSpec("joint", 0.0), form).objective_usd_per_day
+        one = solve_menu(menu1, en1, RiskSpec("joint", 0.0), SolveSettings(formulation=form)).objective_usd_per_day
+        four = solve_menu(menu4, en4, RiskSpec("joint", 0.0), SolveSettings(formulation=form)).objective_usd_per_day
         assert _close(one, four)
 
 
 def test_cost_monotone_in_alpha_and_alpha_one_is_do_nothing() -> None:
     case = random_case(2, n_blocks=3, n_scenarios=8)
     menu, en = case_menu(case, OptionSpace())
-    costs = [solve_menu(menu, en, RiskSpec("fleet-mean", a)).objective_usd_per_day
+    costs = [solve_menu(menu, en, RiskSpec("fleet-mean", a), SolveSettings()).objective_usd_per_day
              for a in (0.0, 0.05, 0.1, 0.2, 0.4, 1.0)]  # fmt: skip
     finite = [c for c in costs if np.isfinite(c)]
     assert all(a >= b - 1e-9 for a, b in zip(finite, finite[1:], strict=False))
-    plan = solve_menu(menu, en, RiskSpec("fleet-mean", 1.0))
+    plan = solve_menu(menu, en, RiskSpec("fleet-mean", 1.0), SolveSettings())
     assert plan.objective_usd_per_day == pytest.approx(0.0, abs=1e-9)
     assert all(not r["heater"] and not r["opportunity_charging"] and r["buffer"] == 1.0
                for r in plan.blocks)  # fmt: skip
@@ -130,7 +131,7 @@ def test_cost_monotone_in_alpha_and_alpha_one_is_do_nothing() -> None:
 def test_in_sample_failure_equals_simulator(site: bool) -> None:
     case = random_case(4, n_blocks=3, n_scenarios=10)
     menu, en = case_menu(case, dataclasses.replace(SPACE, site_chargers=site))
-    plan = solve_menu(menu, en, RiskSpec("fleet-mean", 0.15), "menu", site)
+    plan = solve_menu(menu, en, RiskSpec("fleet-mean", 0.15), SolveSettings(formulation="menu", site_chargers=site))
     o = np.asarray(plan.choice)
     oc = menu.opportunity_charging[o]
     draws = synthetic_draws(case, menu.heater[o], menu.buffer[o])

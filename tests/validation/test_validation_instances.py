@@ -23,6 +23,7 @@ from wrbus_opt.energy.context import EnergyContext
 from wrbus_opt.errors import InputError
 from wrbus_opt.instance import instance_hash, load_instance
 from wrbus_opt.optimise.config import SolveConfig
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.validation.known_optima import COLUMNS, read_known_optima
 
 REPO = Path(__file__).resolve().parents[2]
@@ -301,7 +302,7 @@ def test_every_validation_instance_reaches_its_known_optima(folder: Path, tmp_pa
             forms.append("extensive")
         previous[r.measure] = r.cost_usd_per_day
         for form in forms:
-            plan = solve_menu(prep.menu, prep.energies, spec, form, False, None)
+            plan = solve_menu(prep.menu, prep.energies, spec, SolveSettings(formulation=form, site_chargers=False, profile=None))
             got = math.inf if plan.status == "infeasible" else plan.objective_usd_per_day
             assert plan.status in ("optimal", "infeasible"), (form, r.measure, r.alpha)
             assert _close(float(got), r.cost_usd_per_day), (form, r.measure, r.alpha, got)

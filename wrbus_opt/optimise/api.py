@@ -28,6 +28,7 @@ from wrbus_opt.optimise.config import SolveConfig
 from wrbus_opt.optimise.persistent import AlphaSweep
 from wrbus_opt.optimise.plan import Plan
 from wrbus_opt.optimise.prepare import Prepared, model_name, prepare
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.oos import oos_bound
 from wrbus_opt.simulate.risk import RiskSpec
@@ -91,7 +92,6 @@ def solve_prepared(
     joint measure's rows (``strengthened`` or ``bigm``, same optimum; formulations/risk.md).
     """
     from wrbus_opt.optimise.winter_cv import (
-        SolveSettings,
         observed_winter_checks,
         run_winter_cv,
         winter_cv_fields,
@@ -108,8 +108,8 @@ def solve_prepared(
 
     def attempt(internal: RiskSpec, warm: tuple[int, ...] | None) -> tuple[Plan, list, list]:
         prep.oos.prefetch_tables(prep.days)  # made while HiGHS solves (oos.py)
-        plan = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers,
-                          profile, warm_choice=warm, robust=robust, spares=prep.spares)  # fmt: skip
+        plan = solve_menu(prep.menu, prep.energies, internal, settings, warm_choice=warm,
+                          spares=prep.spares)  # fmt: skip
         plan = dataclasses.replace(plan, alpha=spec.alpha)
         if plan.choice is not None:
             plan = oos_check(prep, plan, spec)
@@ -153,7 +153,8 @@ def _with_premium(prep: Prepared, plan: Plan, internal: RiskSpec, formulation: s
     the same internal alpha (None when either has no solution)."""
     if plan.choice is None:
         return plan
-    plain = solve_menu(prep.menu, prep.energies, internal, formulation, site_chargers, profile)
+    plain = solve_menu(prep.menu, prep.energies, internal,
+                       SolveSettings(formulation, site_chargers, profile))
     if plain.choice is None:
         return plan
     return dataclasses.replace(plan, robust_premium_usd_per_day=float(
@@ -204,8 +205,8 @@ def frontier_instance(
     alphas, measure, formulation = config.alphas, config.measure, config.formulation
     site_chargers, profile, robust = config.site_chargers, config.profile, config.robust
     kk = int(prep.inst.params.joint_k if config.k is None else config.k)
-    sweep = AlphaSweep(prep.menu, prep.energies, measure, kk, formulation, site_chargers,
-                       profile, robust)  # fmt: skip
+    settings = SolveSettings(formulation, site_chargers, profile, robust)
+    sweep = AlphaSweep(prep.menu, prep.energies, measure, kk, settings)
     table, plans, fixed = run_frontier(
         prep.menu, prep.energies, alphas, measure, kk, formulation, site_chargers, profile,
         out_dir=None, progress=progress, robust=robust, spares=prep.spares,
@@ -230,8 +231,8 @@ def frontier_instance(
         # sited plans buy chargers (typed plans packs, spared plans spares) the padded plans do
         # not price
         t0 = time.perf_counter()
-        peers = sweep if not robust else AlphaSweep(prep.menu, prep.energies, measure, kk,
-                                                    formulation, False, profile)  # fmt: skip
+        peers = sweep if not robust else AlphaSweep(
+            prep.menu, prep.energies, measure, kk, SolveSettings(formulation, False, profile))
         unpriced = site_chargers or prep.bus_types is not None or prep.spares is not None
         baselines = None if unpriced else baselines_table(
             prep, RiskSpec(measure, 1.0, kk),
@@ -262,7 +263,8 @@ def _stochastic_peer(prep: Prepared, spec: RiskSpec, formulation: str, profile: 
         if sweep is not None:
             plan = sweep.solve(internal.alpha)
         else:
-            plan = solve_menu(prep.menu, prep.energies, internal, formulation, False, profile)
+            plan = solve_menu(prep.menu, prep.energies, internal,
+                              SolveSettings(formulation, False, profile))
         if plan.choice is None or plan.objective_usd_per_day is None:
             return None
         plan = oos_check(prep, plan, internal)

@@ -20,6 +20,7 @@ from wrbus_opt.io import json_default, write_csv_atomic, write_text_atomic
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.persistent import AlphaSweep
 from wrbus_opt.optimise.plan import Plan
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.policies import SEED_POLICIES, Policy
 from wrbus_opt.simulate.risk import RiskSpec, risk_value
@@ -105,9 +106,9 @@ def run_frontier(
     """
     from tqdm import tqdm
 
+    settings = SolveSettings(formulation, site_chargers, profile, robust)
     if sweep is None:
-        sweep = AlphaSweep(menu, energies, measure, k, formulation, site_chargers, profile,
-                           robust)  # fmt: skip
+        sweep = AlphaSweep(menu, energies, measure, k, settings)
     plans: list[Plan] = []
     warm = None
     ordered = sorted(float(v) for v in alphas)
@@ -115,8 +116,7 @@ def run_frontier(
         if spares is None:
             plan = sweep.solve(a, warm_choice=warm)
         else:  # the spare-bus model is rebuilt per alpha (formulations/spares.md)
-            plan = solve_menu(menu, energies, RiskSpec(measure, a, k), formulation,
-                              site_chargers, profile, warm_choice=warm, robust=robust,
+            plan = solve_menu(menu, energies, RiskSpec(measure, a, k), settings, warm_choice=warm,
                               spares=spares)  # fmt: skip
         if oos is not None and plan.choice is not None:
             plan = oos(plan)
@@ -202,7 +202,7 @@ def with_winter_cv(
     like the main sweep) and checked on its held-out winter; the plans gain ``winter_cv``."""
     from tqdm import tqdm
 
-    from wrbus_opt.optimise.winter_cv import SolveSettings, solve_fold, winter_cv_fields
+    from wrbus_opt.optimise.winter_cv import solve_fold, winter_cv_fields
 
     settings = SolveSettings(formulation, site_chargers, profile, robust)
     order = sorted(range(len(plans)), key=lambda i: plans[i].alpha)
@@ -213,8 +213,7 @@ def with_winter_cv(
         sweep = None  # with spares every alpha rebuilds the fold's model (spares.md)
         if prep.spares is None:
             fold_menu, fold_energies = prep.menu_for(fold.train_days)
-            sweep = AlphaSweep(fold_menu, fold_energies, measure, k, formulation, site_chargers,
-                               profile, robust)  # fmt: skip
+            sweep = AlphaSweep(fold_menu, fold_energies, measure, k, settings)
         for i in order:
             spec = RiskSpec(measure, plans[i].alpha, k)
             p, c = solve_fold(prep, fold, spec, spec, settings, warm, sweep)

@@ -21,7 +21,6 @@ every alpha is a fresh :func:`~wrbus_opt.optimise.solve_plan.solve_menu`.
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 from typing import Any
 
 import pyomo.environ as pyo
@@ -37,7 +36,8 @@ from wrbus_opt.optimise.plan import (
     plan_from_outcome,
     set_warm_start,
 )
-from wrbus_opt.optimise.solve import Deadline, SolverProfile, load_profile, solve_model
+from wrbus_opt.optimise.settings import SolveSettings
+from wrbus_opt.optimise.solve import Deadline, load_profile, solve_model
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.simulate.risk import RISK_RHS_TOL, RiskSpec
 
@@ -87,16 +87,16 @@ class AlphaSweep:
 
     def __init__(
         self, menu: Menu, energies: Any, measure: str = "fleet-mean", k: int = 0,
-        formulation: str = "menu", site_chargers: bool = False,
-        profile: str | Path | SolverProfile | None = None, robust: bool = False,
-        joint_formulation: str = "strengthened", persistent: bool = True,
+        settings: SolveSettings = SolveSettings(), joint_formulation: str = "strengthened",
+        persistent: bool = True,
     ) -> None:  # fmt: skip
         self.menu, self.energies = menu, energies
-        self.measure, self.k, self.formulation = measure, int(k), formulation
-        self.site_chargers, self.robust = bool(site_chargers), bool(robust)
+        self.measure, self.k, self.formulation = measure, int(k), settings.formulation
+        self.site_chargers, self.robust = bool(settings.site_chargers), bool(settings.robust)
         self.joint_formulation = joint_formulation
-        self.profile = load_profile(profile)
-        self.persistent = bool(persistent) and rhs_only(measure, formulation, joint_formulation)
+        self.settings = settings
+        self.profile = load_profile(settings.profile)
+        self.persistent = bool(persistent) and rhs_only(measure, settings.formulation, joint_formulation)
         self.n_builds = 0
         self._model: pyo.ConcreteModel | None = None
         self._var = "x"
@@ -112,9 +112,7 @@ class AlphaSweep:
         spec = self.spec(alpha)
         if not self.persistent:
             self.n_builds += 1
-            return solve_menu(self.menu, self.energies, spec, self.formulation,
-                              self.site_chargers, self.profile, deadline, warm_choice,
-                              self.robust)  # fmt: skip
+            return solve_menu(self.menu, self.energies, spec, self.settings, deadline=deadline, warm_choice=warm_choice)  # fmt: skip
         opts = ModelOptions(risk=spec, site_chargers=self.site_chargers, robust=self.robust,
                             mutable_alpha=True)  # fmt: skip
         if self._model is None:

@@ -21,6 +21,7 @@ from wrbus_opt.optimise.model import extensive
 from wrbus_opt.optimise.model import menu_model as menu_mod
 from wrbus_opt.optimise.model.chargers import site_highs_options
 from wrbus_opt.optimise.model.menu_model import chosen_options, strengthened_joint
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve import (
     Deadline,
     SolveOutcome,
@@ -128,18 +129,15 @@ def solve_plain(
     menu: Menu,
     en: extensive.OptionEnergies | None,
     spec: RiskSpec,
-    formulation: str = "menu",
-    site_chargers: bool = False,
-    profile: str | Path | SolverProfile | None = None,
+    settings: SolveSettings = SolveSettings(),
+    *,
     deadline: Deadline | None = None,
     warm_choice: tuple[int, ...] | None = None,
-    robust: bool = False,
 ) -> Plan:
     """One plan without the spare-bus lever (:func:`wrbus_opt.optimise.solve_plan.solve_menu`
     without ``spares``; the spare solve's plan without spares)."""
-    plan = _solve(menu, en, spec, formulation, site_chargers, profile, deadline, warm_choice,
-                  robust)  # fmt: skip
-    return replace(plan, robust="winters") if robust else plan
+    plan = _solve(menu, en, spec, settings, deadline, warm_choice)
+    return replace(plan, robust="winters") if settings.robust else plan
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,12 +184,11 @@ def set_warm_start(m: pyo.ConcreteModel, var: str, warm_choice: tuple[int, ...])
 
 
 def _solve(
-    menu: Menu, en: extensive.OptionEnergies | None, spec: RiskSpec, formulation: str,
-    site_chargers: bool, profile: str | Path | SolverProfile | None, deadline: Deadline | None,
-    warm_choice: tuple[int, ...] | None, robust: bool,
+    menu: Menu, en: extensive.OptionEnergies | None, spec: RiskSpec, settings: SolveSettings,
+    deadline: Deadline | None, warm_choice: tuple[int, ...] | None,
 ) -> Plan:  # fmt: skip
-    prof = load_profile(profile)
-    opts = ModelOptions(risk=spec, site_chargers=site_chargers, robust=robust)
+    prof, formulation = load_profile(settings.profile), settings.formulation
+    opts = ModelOptions(risk=spec, site_chargers=settings.site_chargers, robust=settings.robust)
     mm = model_menu_for(menu, opts, formulation)
     warm_choice = mm.model_choice(warm_choice)
     m, var = build_formulation(mm.menu, en, opts, formulation)

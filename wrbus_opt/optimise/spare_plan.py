@@ -23,6 +23,7 @@ from wrbus_opt.optimise.model.spares import (
     spare_records,
 )
 from wrbus_opt.optimise.plan import Plan, per_group_risk, plan_from_model, solve_plain
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve import load_profile, solve_model
 from wrbus_opt.optimise.spare_bound import free_rescue_menu, lower_bound_usd, max_spares
 from wrbus_opt.optimise.spare_dominance import prune_spares
@@ -60,15 +61,14 @@ def with_spares(plan: Plan, menu: Menu, spares: SpareInputs, spec: RiskSpec,
 
 
 def spare_count_bound(menu: Menu, usable: RescueTable, spares: SpareInputs, spec: RiskSpec,
-                      plain: Plan, site_chargers: bool, prof: Any, deadline: Any, robust: bool
+                      plain: Plan, settings: SolveSettings, deadline: Any
                       ) -> tuple[int | None, dict[str, Any]]:  # fmt: skip
     """``N_max`` of :mod:`~wrbus_opt.optimise.spare_bound` from the plan without spares
     (``C_up``) and the free-rescue relaxation (``LB_free``); None when either has no
     solution."""
     if plain.choice is None or not len(usable):
         return None, {}
-    free = solve_plain(free_rescue_menu(menu, usable), None, spec, "menu", site_chargers, prof,
-                      deadline, robust=robust)  # fmt: skip
+    free = solve_plain(free_rescue_menu(menu, usable), None, spec, settings, deadline=deadline)
     if free.choice is None:
         return None, {}
     lb = lower_bound_usd(free.objective_usd_per_day, free.mip_gap)
@@ -78,20 +78,21 @@ def spare_count_bound(menu: Menu, usable: RescueTable, spares: SpareInputs, spec
 
 
 def solve_with_spares(
-    menu: Menu, spares: SpareInputs, spec: RiskSpec, site_chargers: bool, profile: Any,
-    deadline: Any, warm_choice: tuple[int, ...] | None, robust: bool,
+    menu: Menu, spares: SpareInputs, spec: RiskSpec, settings: SolveSettings, deadline: Any,
+    warm_choice: tuple[int, ...] | None,
 ) -> Plan:  # fmt: skip
     """:func:`~wrbus_opt.optimise.solve_plan.solve_menu` with spares: the plan without spares
     first (the MIP start and ``C_up``), the spare-count bound ``N_max`` (0: that plan is
     optimal), then the spare model on the options left by spare-aware dominance
     (:mod:`~wrbus_opt.optimise.spare_dominance`), with row ``spare_total``."""
-    prof = load_profile(profile)
+    prof = load_profile(settings.profile)
+    site_chargers, robust = settings.site_chargers, settings.robust
+    plain_settings = dataclasses.replace(settings, formulation="menu", profile=prof)
     opts = ModelOptions(risk=spec, site_chargers=site_chargers, robust=robust)
-    plain = solve_plain(menu, None, spec, "menu", site_chargers, prof, deadline, robust=robust)
+    plain = solve_plain(menu, None, spec, plain_settings, deadline=deadline)
     start = plain.choice if plain.choice is not None else warm_choice
     usable = spares.usable(menu)
-    n_max, info = spare_count_bound(menu, usable, spares, spec, plain, site_chargers, prof,
-                                    deadline, robust)  # fmt: skip
+    n_max, info = spare_count_bound(menu, usable, spares, spec, plain, plain_settings, deadline)
     if n_max == 0 or not len(usable):  # no spare can pay: the plan without spares is optimal
         return with_spares(plain, menu, spares, spec, {}, {**info, "rescue_columns": 0})
     pruned = prune_spares(menu, usable, site_chargers, by_type=menu.one_bus_type)

@@ -27,6 +27,7 @@ from datetime import date
 from typing import Any
 
 from wrbus_opt.optimise.plan import Plan
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve_plan import solve_menu
 from wrbus_opt.optimise.spare_prepare import fold_spares, plan_oos_failed
 from wrbus_opt.scenarios.winters import WinterFold
@@ -77,16 +78,6 @@ class FoldCheck:
         return d
 
 
-@dataclass(frozen=True)
-class SolveSettings:
-    """What a fold repeats of the plan's solve."""
-
-    formulation: str = "menu"
-    site_chargers: bool = False
-    profile: Any = "highs"
-    robust: bool = False
-
-
 def solve_fold(
     prep: Any, fold: WinterFold, internal: RiskSpec, spec: RiskSpec, settings: SolveSettings,
     warm_choice: tuple[int, ...] | None = None, sweep: Any = None,
@@ -100,10 +91,7 @@ def solve_fold(
     else:  # with spares: the fold's rescue candidates, the model rebuilt and started from
         # the fold's plan without spares (never worse than it; spares.md)
         menu, energies = prep.menu_for(fold.train_days)
-        plan = solve_menu(menu, energies, internal, settings.formulation,
-                          settings.site_chargers, settings.profile,
-                          warm_choice=warm_choice if spares is None else None,
-                          robust=settings.robust, spares=spares)  # fmt: skip
+        plan = solve_menu(menu, energies, internal, settings, warm_choice=warm_choice if spares is None else None, spares=spares)
     plan = dataclasses.replace(plan, alpha=spec.alpha)
     spare_buses = None if spares is None else tuple(plan.spare_buses)
     if plan.choice is None:

@@ -27,6 +27,7 @@ import pandas as pd
 
 from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.config import SolveConfig
+from wrbus_opt.optimise.settings import SolveSettings
 
 REL_TOL = 1e-6
 """Objectives agree when ``|a - known| <= REL_TOL * max(1, |known|)`` [1]: HiGHS stops at a
@@ -112,8 +113,7 @@ def validate_instance(folder: str | Path, profile: Any = None, brute: bool = Tru
     rows = []
     for r in known.itertuples(index=False):
         spec = RiskSpec(str(r.measure), float(r.alpha), k)
-        vals = {form: _objective(solve_menu(prep.menu, prep.energies, spec, form, False,
-                                            profile)) for form in ("menu", "extensive")}  # fmt: skip
+        vals = {form: _objective(solve_menu(prep.menu, prep.energies, spec, SolveSettings(formulation=form, site_chargers=False, profile=profile))) for form in ("menu", "extensive")}  # fmt: skip
         vals["brute"] = math.nan
         if table is not None:
             n = table.best(spec.measure, spec.alpha, k)

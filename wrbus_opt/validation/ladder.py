@@ -27,6 +27,7 @@ from wrbus_opt.errors import InputError
 from wrbus_opt.optimise.menu import Menu
 from wrbus_opt.optimise.model.extensive import OptionEnergies
 from wrbus_opt.optimise.options import build_menu
+from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.parameters import make_parameters
 from wrbus_opt.simulate.kernel import charge_plan, masked_plan, simulate
 from wrbus_opt.simulate.options import OptionSpace, option_intervals
@@ -300,7 +301,7 @@ def validate_solver(
                 brute = brute_force(case, menu, spec, site_chargers)
                 res = {}
                 for form in ("menu", "extensive"):
-                    plan = solve_menu(menu, en, spec, form, site_chargers, profile)
+                    plan = solve_menu(menu, en, spec, SolveSettings(formulation=form, site_chargers=site_chargers, profile=profile))
                     res[form] = plan
                 agree = all(
                     (np.isinf(brute.cost_usd_per_day) and p.status == "infeasible")
