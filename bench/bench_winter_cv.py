@@ -109,6 +109,7 @@ def leg_folds(instance: Path, alphas: tuple[float, ...]) -> dict[str, Any]:
     from wrbus_opt.instance import load_instance
     from wrbus_opt.optimise import api
     from wrbus_opt.optimise.frontier import run_frontier
+    from wrbus_opt.optimise.settings import SolveSettings
     from wrbus_opt.scenarios.spec import ScenarioSpec
     from wrbus_opt.scenarios.winters import DaySelection, design_days, winter_folds
     from wrbus_opt.simulate.oos import OosScorer, oos_bound
@@ -135,8 +136,8 @@ def leg_folds(instance: Path, alphas: tuple[float, ...]) -> dict[str, Any]:
             r = oos_bound(test.failed(plan.choice), RiskSpec(measure, plan.alpha, k))
             return plan.with_oos(r.failure, r.ci_high, r.meets_target)
 
-        _, plans, _ = run_frontier(prep.menu, prep.energies, alphas, measure, k, "menu", False,
-                                   "highs", oos=check)  # frontier_instance's settings
+        _, plans, _ = run_frontier(prep.menu, alphas, RiskSpec(measure, 1.0, k),
+                                   SolveSettings("menu", False, "highs"), oos=check)  # fmt: skip
         out["fold_wall_s"][fold.winter] = time.perf_counter() - t1
         out["folds"][fold.winter] = {
             "train_days": [d.isoformat() for d in fold.train_days],

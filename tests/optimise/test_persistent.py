@@ -108,9 +108,10 @@ def test_mutable_alpha_is_the_rhs() -> None:
 
 def test_frontier_with_one_model_equals_fresh_builds() -> None:
     menu = _random_menu(5, n_blocks=5)
-    a = run_frontier(menu, None, ALPHAS, profile="highs")
+    a = run_frontier(menu, ALPHAS, RiskSpec("fleet-mean", 1.0, 0), SolveSettings(profile="highs"))
     fresh = AlphaSweep(menu, None, settings=SolveSettings(profile="highs"), persistent=False)
-    b = run_frontier(menu, None, ALPHAS, profile="highs", sweep=fresh)
+    b = run_frontier(menu, ALPHAS, RiskSpec("fleet-mean", 1.0, 0), SolveSettings(profile="highs"),
+                     sweep=fresh)
     assert fresh.n_builds == len(ALPHAS)
     assert a[0].equals(b[0])
     assert [p.choice for p in a[1]] == [p.choice for p in b[1]]

@@ -207,11 +207,11 @@ def frontier_instance(
     kk = int(prep.inst.params.joint_k if config.k is None else config.k)
     settings = SolveSettings(formulation, site_chargers, profile, robust)
     sweep = AlphaSweep(prep.menu, prep.energies, measure, kk, settings)
+    base = RiskSpec(measure, 1.0, kk)
     table, plans, fixed = run_frontier(
-        prep.menu, prep.energies, alphas, measure, kk, formulation, site_chargers, profile,
-        out_dir=None, progress=progress, robust=robust, spares=prep.spares,
+        prep.menu, alphas, base, settings, sweep=None if prep.spares is not None else sweep,
+        spares=prep.spares, progress=progress,
         oos=lambda plan: oos_check(prep, plan, RiskSpec(measure, plan.alpha, kk)),
-        sweep=None if prep.spares is not None else sweep,
     )  # fmt: skip
     plans = [_with_provenance(prep, p, config) for p in plans]
     if robust:
@@ -221,8 +221,7 @@ def frontier_instance(
     if prep.observed_oos is not None:
         table, plans = with_observed_winters(prep, plans, measure, kk)
     elif prep.folds:
-        table, plans = with_winter_cv(prep, table, plans, measure, kk, formulation,
-                                      site_chargers, profile, robust, progress)  # fmt: skip
+        table, plans = with_winter_cv(prep, plans, base, settings, progress)
     fixed = _fixed_out_of_sample(prep, fixed, RiskSpec(measure, 1.0, kk))
     if out_dir is not None:
         from wrbus_opt.optimise.frontier import write_frontier

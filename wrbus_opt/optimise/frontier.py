@@ -79,52 +79,51 @@ def fixed_policy_choice(menu: Menu, policy: Policy) -> tuple[int, ...] | None:
 
 def run_frontier(
     menu: Menu,
-    energies: Any,
     alphas: Sequence[float],
-    measure: str = "fleet-mean",
-    k: int = 0,
-    formulation: str = "menu",
-    site_chargers: bool = False,
-    profile: Any = None,
-    out_dir: str | Path | None = None,
-    oos: Callable[[Plan], Plan] | None = None,
-    progress: bool = False,
-    robust: bool = False,
+    base: RiskSpec,
+    settings: SolveSettings = SolveSettings(),
+    *,
     sweep: AlphaSweep | None = None,
     spares: Any = None,
+    oos: Callable[[Plan], Plan] | None = None,
+    progress: bool = False,
 ) -> tuple[pd.DataFrame, list[Plan], pd.DataFrame]:
     """Sweep ``alphas``; returns (frontier table, plans, fixed-policy table).
 
     ``spares``: the spare-bus lever's :class:`~wrbus_opt.optimise.model.spares.SpareInputs` (None:
     off).
 
-    ``oos`` (optional) fills a plan's out-of-sample fields. With ``out_dir``, writes
-    ``frontier.csv``, ``fixed_policies.csv`` and ``plan_alpha_<a>.json/.csv`` (the figure is
-    report/'s). The solves share one model (``sweep``, default a new
-    :class:`~wrbus_opt.optimise.persistent.AlphaSweep` of these settings: built once, only
-    the risk target's rhs changes between alphas).
+    ``base``: the risk measure (its ``alpha`` is replaced by each of ``alphas``). ``oos``
+    (optional) fills a plan's out-of-sample fields. The solves share one model (``sweep``,
+    default a new :class:`~wrbus_opt.optimise.persistent.AlphaSweep` of ``menu`` and these
+    settings: built once, only the risk target's rhs changes between alphas; the extensive
+    formulation needs one made with the option energies). The tables and plans are written by
+    :func:`write_frontier`, the figure by report/.
     """
     from tqdm import tqdm
 
-    settings = SolveSettings(formulation, site_chargers, profile, robust)
-    if sweep is None:
-        sweep = AlphaSweep(menu, energies, measure, k, settings)
+    measure, k = base.measure, base.k
+    if sweep is None and spares is None:
+        if settings.formulation == "extensive":
+            raise ValueError("the extensive frontier needs a sweep made with the option energies")
+        sweep = AlphaSweep(menu, None, measure, k, settings, base.joint_formulation)
     plans: list[Plan] = []
     warm = None
     ordered = sorted(float(v) for v in alphas)
     for a in tqdm(ordered, desc="frontier", unit="alpha", disable=not progress):
         if spares is None:
+            assert sweep is not None
             plan = sweep.solve(a, warm_choice=warm)
         else:  # the spare-bus model is rebuilt per alpha (formulations/spares.md)
-            plan = solve_menu(menu, energies, RiskSpec(measure, a, k), settings, warm_choice=warm,
-                              spares=spares)  # fmt: skip
+            plan = solve_menu(menu, None, dataclasses.replace(base, alpha=a), settings,
+                              warm_choice=warm, spares=spares)  # fmt: skip
         if oos is not None and plan.choice is not None:
             plan = oos(plan)
         if plan.choice is not None:
             warm = plan.choice
         plans.append(plan)
     table = frontier_table(plans, **frontier_levers(menu, spares))
-    spec = RiskSpec(measure, 1.0, k)
+    spec = dataclasses.replace(base, alpha=1.0)
     fixed_rows = []
     for pol in SEED_POLICIES:
         name = pol.name
@@ -138,8 +137,6 @@ def run_frontier(
             "in_sample_failure": risk_value(np.asarray(menu.fail)[o], menu.weights, spec),
         })  # fmt: skip
     fixed = pd.DataFrame(fixed_rows, columns=["policy", "cost_usd_per_day", "in_sample_failure"])
-    if out_dir is not None:
-        write_frontier(Path(out_dir), table, plans, fixed)
     return table, plans, fixed
 
 
@@ -195,8 +192,7 @@ def _spare_cells(plan: Plan) -> dict[str, Any]:
 
 
 def with_winter_cv(
-    prep: Any, table: pd.DataFrame, plans: list[Plan], measure: str, k: int, formulation: str,
-    site_chargers: bool, profile: Any, robust: bool, progress: bool = False,
+    prep: Any, plans: list[Plan], base: RiskSpec, settings: SolveSettings, progress: bool = False
 ) -> tuple[pd.DataFrame, list[Plan]]:  # fmt: skip
     """Each leave-one-winter-out fold swept over the plans' alphas (increasing, warm-started
     like the main sweep) and checked on its held-out winter; the plans gain ``winter_cv``."""
@@ -204,7 +200,7 @@ def with_winter_cv(
 
     from wrbus_opt.optimise.winter_cv import solve_fold, winter_cv_fields
 
-    settings = SolveSettings(formulation, site_chargers, profile, robust)
+    measure, k = base.measure, base.k
     order = sorted(range(len(plans)), key=lambda i: plans[i].alpha)
     checks: dict[int, list] = {i: [] for i in order}
     folds: dict[int, list] = {i: [] for i in order}
@@ -213,9 +209,10 @@ def with_winter_cv(
         sweep = None  # with spares every alpha rebuilds the fold's model (spares.md)
         if prep.spares is None:
             fold_menu, fold_energies = prep.menu_for(fold.train_days)
-            sweep = AlphaSweep(fold_menu, fold_energies, measure, k, settings)
+            sweep = AlphaSweep(fold_menu, fold_energies, measure, k, settings,
+                               base.joint_formulation)  # fmt: skip
         for i in order:
-            spec = RiskSpec(measure, plans[i].alpha, k)
+            spec = dataclasses.replace(base, alpha=plans[i].alpha)
             p, c = solve_fold(prep, fold, spec, spec, settings, warm, sweep)
             warm = p.choice if p.choice is not None else warm
             checks[i].append(c)
