@@ -166,7 +166,12 @@ def solve_config(args: argparse.Namespace, alphas_default: tuple[float, ...] | N
         changes["engine"] = dataclasses.replace(base.engine, **engine)
     elif not isinstance(base.engine, EngineConfig):
         changes["engine"] = EngineConfig()
-    return dataclasses.replace(base, **changes).validate()
+    config = dataclasses.replace(base, **changes)
+    if config.model is None:  # written out in full: config.toml names the model it ran
+        from wrbus_opt.energy.registry import DEFAULT_MODEL
+
+        config = dataclasses.replace(config, model=DEFAULT_MODEL)
+    return config.validate()
 
 def energy_model(inst, name: str, args: argparse.Namespace):
     """The energy model ``name``, its EnergyPlus reference and Sci-ML ensemble made (and cached)
