@@ -222,14 +222,12 @@ def plan_from_outcome(
             by_group = per_group_risk(menu, fail_r, spec) if opts.robust else {}
             min_risk = max(by_group.values()) if by_group else float(
                 risk_value(fail_r, menu.weights, spec))  # fmt: skip
-        return _plan(menu, spec, formulation, out.status, math.nan, math.nan,
-                     out.solve_seconds + out_r.solve_seconds, None, min_risk, m, prof)  # fmt: skip
+        return plan_from_model(menu, spec, formulation, without_solution(out, out_r.solve_seconds),
+                               None, min_risk, m, prof)  # fmt: skip
     if not out.has_solution:
-        return _plan(menu, spec, formulation, out.status, math.nan, math.nan, out.solve_seconds,
-                     None, None, m, prof)  # fmt: skip
-    choice = chosen(m, var)
-    return _plan(menu, spec, formulation, out.status, out.objective, out.mip_gap,
-                 out.solve_seconds, choice, None, m, prof)  # fmt: skip
+        return plan_from_model(menu, spec, formulation, without_solution(out), None, None, m,
+                               prof)  # fmt: skip
+    return plan_from_model(menu, spec, formulation, out, chosen(m, var), None, m, prof)
 
 
 def _chosen_fail(menu: Menu, choice: np.ndarray) -> np.ndarray:
@@ -245,11 +243,20 @@ def per_group_risk(menu: Menu, fail: np.ndarray, spec: RiskSpec) -> dict[str, fl
             for g, label in enumerate(menu.group_labels)}  # fmt: skip
 
 
-def _plan(
-    menu: Menu, spec: RiskSpec, formulation: str, status: str, objective: float, gap: float,
-    seconds: float, choice: np.ndarray | None, min_risk: float | None, m: pyo.ConcreteModel,
-    prof: SolverProfile,
+def without_solution(out: SolveOutcome, more_seconds: float = 0.0) -> SolveOutcome:
+    """``out`` with no objective or gap (no plan is read back), ``more_seconds`` [s] added to
+    its solve time (the min-risk problem's)."""
+    return replace(out, objective=math.nan, mip_gap=math.nan,
+                   solve_seconds=out.solve_seconds + more_seconds)  # fmt: skip
+
+
+def plan_from_model(
+    menu: Menu, spec: RiskSpec, formulation: str, out: SolveOutcome,
+    choice: np.ndarray | None, min_risk: float | None, m: pyo.ConcreteModel, prof: SolverProfile,
 ) -> Plan:  # fmt: skip
+    """The :class:`Plan` of a solved model (blocks, terminals, in-sample risk of the menu's
+    failure rows, cost breakdown) with ``out``'s status, objective, gap and time; shared by the
+    spare-bus solve (spares.md)."""
     blocks: list[dict[str, Any]] = []
     terminals: list[dict[str, Any]] = []
     in_sample = math.nan
@@ -281,7 +288,8 @@ def _plan(
                     terminals.append({"terminal_id": menu.terminal_ids[t], "chargers": n})
     return Plan(
         alpha=spec.alpha, risk_measure=spec.measure, joint_k=spec.k, formulation=formulation,
-        status=status, objective_usd_per_day=objective, mip_gap=gap, solve_seconds=seconds,
+        status=out.status, objective_usd_per_day=out.objective, mip_gap=out.mip_gap,
+        solve_seconds=out.solve_seconds,
         in_sample_failure=in_sample, min_achievable_risk=min_risk, blocks=blocks,
         terminals=terminals, choice=None if choice is None else tuple(int(c) for c in choice),
         provenance={"solver_profile": asdict(prof), "n_scenarios": menu.n_scenarios,
@@ -291,17 +299,6 @@ def _plan(
         bus_type_summary=None if choice is None or menu.bus_type is None
         else block_type_summary(menu, choice),
     )  # fmt: skip
-
-
-def plan_from_model(
-    menu: Menu, spec: RiskSpec, formulation: str, status: str, objective: float, gap: float,
-    seconds: float, choice: np.ndarray | None, min_risk: float | None, m: pyo.ConcreteModel,
-    prof: SolverProfile,
-) -> Plan:  # fmt: skip
-    """The :class:`Plan` of a solved model (blocks, terminals, in-sample risk of the menu's
-    failure rows, cost breakdown); shared by the spare-bus solve (spares.md)."""
-    return _plan(menu, spec, formulation, status, objective, gap, seconds, choice, min_risk, m,
-                 prof)  # fmt: skip
 
 
 def _breakdown(menu: Menu, choice: np.ndarray | None, terminals: list[dict[str, Any]]

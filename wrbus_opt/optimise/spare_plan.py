@@ -8,7 +8,6 @@ scenarios: the same rule the out-of-sample check and ``wrbus simulate --plan`` a
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
 import numpy as np
@@ -22,7 +21,13 @@ from wrbus_opt.optimise.model.spares import (
     spare_counts,
     spare_records,
 )
-from wrbus_opt.optimise.plan import Plan, per_group_risk, plan_from_model, solve_plain
+from wrbus_opt.optimise.plan import (
+    Plan,
+    per_group_risk,
+    plan_from_model,
+    solve_plain,
+    without_solution,
+)
 from wrbus_opt.optimise.settings import SolveSettings
 from wrbus_opt.optimise.solve import load_profile, solve_model
 from wrbus_opt.optimise.spare_bound import free_rescue_menu, lower_bound_usd, max_spares
@@ -124,17 +129,16 @@ def solve_with_spares(
             by_group = per_group_risk(menu, fail, spec) if robust else {}
             min_risk = max(by_group.values()) if by_group else float(
                 risk_value(fail, menu.weights, spec))  # fmt: skip
-        return plan_from_model(menu, spec, "menu", out.status, math.nan, math.nan,
-                               out.solve_seconds + out_r.solve_seconds, None, min_risk, m, prof)  # fmt: skip
+        return plan_from_model(menu, spec, "menu", without_solution(out, out_r.solve_seconds),
+                               None, min_risk, m, prof)  # fmt: skip
     if not out.has_solution:
-        return plan_from_model(menu, spec, "menu", out.status, math.nan, math.nan,
-                               out.solve_seconds, None, None, m, prof)  # fmt: skip
+        return plan_from_model(menu, spec, "menu", without_solution(out), None, None, m, prof)
     choice = pruned.full_choice(chosen_options(m, pruned.menu, "x"))
     counts = spare_counts(m)
     # the objective of the rounded spare counts (HiGHS may return 0.99999998 of a spare)
     solved = sum(float(pyo.value(m.spares[lo]) or 0.0) for lo in m.L)
     objective = out.objective + spares.usd_per_day * (sum(counts.values()) - solved)
-    plan = plan_from_model(menu, spec, "menu", out.status, objective, out.mip_gap,
-                           out.solve_seconds, choice, None, m, prof)  # fmt: skip
+    plan = plan_from_model(menu, spec, "menu", dataclasses.replace(out, objective=objective),
+                           choice, None, m, prof)  # fmt: skip
     return with_spares(plan, menu, spares, spec, counts,
                        {**info, "bound_usd_per_day": out.bound})  # fmt: skip
