@@ -9,6 +9,7 @@ charge caps are linear in ``w``. :func:`build_model` calls :func:`add_block_opti
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -179,8 +180,8 @@ def build_model(menu: Menu, en: OptionEnergies, opts: ModelOptions) -> pyo.Concr
     add_block_options(m, menu)
     bounds = pair_bounds(menu, en)
     fail = add_soc_recursion(m, menu, en, bounds)
-    add_risk_target(m, fail, menu.weights, menu.n_blocks, opts.risk, opts.min_risk,
-                    risk_groups(menu, opts))
+    add_risk_target(m, fail, menu.weights, menu.n_blocks,
+                    dataclasses.replace(opts, mutable_alpha=False), risk_groups(menu, opts))
     if opts.site_chargers:
         add_menu_chargers(m, menu)
     add_cost(m, np.asarray(menu.cost_usd_per_day, float))

@@ -86,14 +86,11 @@ def build_model(menu: Menu, opts: ModelOptions) -> pyo.ConcreteModel:
     if opts.risk.measure in ("fleet-mean", "per-block"):  # linear in x: one term per option
         fail = np.asarray(menu.fail, dtype=float)
         prob = fail @ np.asarray(menu.weights, dtype=float)
-        add_option_risk_target(m, m.x, menu.option_block, prob, menu.n_blocks, opts.risk,
-                               opts.min_risk, None if groups is None else (fail @ groups.T).T,
-                               opts.mutable_alpha)  # fmt: skip
+        add_option_risk_target(m, m.x, menu.option_block, prob, menu.n_blocks, opts,
+                               None if groups is None else (fail @ groups.T).T)  # fmt: skip
     else:
-        add_risk_target(
-            m, failure_expressions(m, menu), menu.weights, menu.n_blocks, opts.risk,
-            opts.min_risk, groups, menu_joint_bounds(menu, opts), opts.mutable_alpha,
-        )  # fmt: skip
+        add_risk_target(m, failure_expressions(m, menu), menu.weights, menu.n_blocks, opts,
+                        groups, menu_joint_bounds(menu, opts))  # fmt: skip
     if opts.site_chargers:
         add_menu_chargers(m, menu)
     if opts.one_bus_type or menu.one_bus_type:

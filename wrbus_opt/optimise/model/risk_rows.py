@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pyomo.environ as pyo
 
+from wrbus_opt.optimise.menu import ModelOptions
 from wrbus_opt.optimise.model.joint import JointBounds, add_joint_strengthened
 from wrbus_opt.simulate.risk import RISK_RHS_TOL, RiskSpec
 
@@ -24,11 +25,9 @@ def add_risk_target(
     fail: Mapping[tuple[int, int], Any],
     weights: np.ndarray,
     n_blocks: int,
-    spec: RiskSpec,
-    min_risk: bool = False,
+    opts: ModelOptions,
     groups: np.ndarray | None = None,
     joint: JointBounds | None = None,
-    mutable_alpha: bool = False,
 ) -> None:
     """Risk rows (risk.md): ``risk_fleet_mean``, ``risk_per_block[b]`` or ``joint_excess[s]``
     with ``joint_target``; with ``groups`` (robust over winters) the target rows are written
@@ -41,8 +40,10 @@ def add_risk_target(
         ``(b, s) -> f[b,s]``: a Pyomo affine expression in binaries, or an int 0/1 constant.
     weights : numpy.ndarray
         ``(S,)`` scenario probabilities ``p_s``.
-    min_risk : bool
-        Replace ``alpha`` by a variable ``risk_level`` (the min-risk problem's objective).
+    opts : ModelOptions
+        The measure and target (``opts.risk``); ``opts.min_risk``: ``alpha`` replaced by a
+        variable ``risk_level`` (the min-risk problem's objective); ``opts.mutable_alpha``: the
+        target a mutable Param ``risk_alpha`` (one model re-solved per alpha).
     groups : numpy.ndarray or None
         ``(G, S)`` within-group scenario weights ``p^g_s`` (each row sums to 1, zero outside
         group ``g``; :func:`group_weights`): the measure must hold in every group.
@@ -58,6 +59,7 @@ def add_risk_target(
     constant 0); scenarios with ``M_s <= 0`` cannot exceed ``k`` and get no ``y``. Valid:
     ``sum_b f[b,s] <= n_s``. With ``joint``: the strengthened rows (risk.md).
     """
+    spec, min_risk, mutable_alpha = opts.risk, opts.min_risk, opts.mutable_alpha
     p = np.asarray(weights, dtype=float)
     n_scen = len(p)
     m.risk_zero = pyo.Var(bounds=(0.0, 0.0))
@@ -144,10 +146,8 @@ def add_option_risk_target(
     option_block: np.ndarray,
     option_prob: np.ndarray,
     n_blocks: int,
-    spec: RiskSpec,
-    min_risk: bool = False,
+    opts: ModelOptions,
     group_prob: np.ndarray | None = None,
-    mutable_alpha: bool = False,
 ) -> None:
     """Fleet-mean and per-block rows on the option variables directly (menu formulation).
 
@@ -160,6 +160,7 @@ def add_option_risk_target(
     ``group_prob`` ``(G, N)``: ``pi^g_o = sum_s p^g_s fail[o,s]`` per winter group; the rows are
     then ``risk_fleet_mean_group[g]`` / ``risk_per_block_group[g, b]`` (robust over winters).
     """
+    spec, min_risk, mutable_alpha = opts.risk, opts.min_risk, opts.mutable_alpha
     if spec.measure not in ("fleet-mean", "per-block"):
         raise ValueError("add_option_risk_target: fleet-mean or per-block only")
     from pyomo.core.expr.numeric_expr import LinearExpression

@@ -14,6 +14,7 @@ adding the lever never raises the optimum.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -204,7 +205,8 @@ def build_spares_model(menu: Menu, spares: SpareInputs, opts: ModelOptions,
         add_spare_option_risk(m, menu, rescues, opts)
     else:
         add_risk_target(m, spare_failure_expressions(m, menu, rescues), menu.weights,
-                        menu.n_blocks, opts.risk, opts.min_risk, groups, None)  # fmt: skip
+                        menu.n_blocks, dataclasses.replace(opts, mutable_alpha=False), groups,
+                        None)  # fmt: skip
     if opts.site_chargers:
         add_menu_chargers(m, menu)
     if opts.one_bus_type or menu.one_bus_type:  # menu.md eq. one_bus_type
